@@ -1,0 +1,1 @@
+//! The bus vocabulary: fixed-size repr(C) messages, service names, schema version.

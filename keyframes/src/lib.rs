@@ -1,0 +1,1 @@
+//! Motion-clip loading, saliency keyframe extraction, training sampler and the keyframe library.

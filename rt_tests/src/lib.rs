@@ -1,0 +1,1 @@
+//! Multi-process tests: fault injection, isolation, end-to-end runs.

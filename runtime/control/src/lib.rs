@@ -1,0 +1,1 @@
+//! The 500 Hz control process: controllers, safety layer, statistics.

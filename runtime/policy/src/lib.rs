@@ -1,0 +1,1 @@
+//! Policy contract, ONNX loader, allocation-free executor, observation builder, action mapping.

@@ -1,0 +1,1 @@
+//! MuJoCo physics backend for the G1 (sim-to-sim).

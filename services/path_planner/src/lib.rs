@@ -1,0 +1,1 @@
+//! Tangent-aligned arc / Dubins path planner with greedy intermediate goals, as a service.

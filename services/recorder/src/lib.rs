@@ -1,0 +1,1 @@
+//! Records every bus topic to MCAP; inspection, recovery and replay.

@@ -1,0 +1,1 @@
+//! Keyframe retargeting: box-normalised transform and IK, as a service.

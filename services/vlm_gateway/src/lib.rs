@@ -1,0 +1,1 @@
+//! Async gateway to VLM servers (Ollama, OpenAI-compatible) with strict reply validation.
