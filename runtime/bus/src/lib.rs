@@ -1,1 +1,742 @@
-//! Typed iceoryx2 layer: nodes under a root, pre-created services, overwrite-oldest overflow, latest-sample polling.
+//! A thin typed layer over iceoryx2 (pinned at 0.10.0) for KINO-RT.
+//!
+//! - Every node lives under a configurable **root**: service names are `kino/<root>/v<schema>/<topic>`, so two robots
+//!   or two test runs on one machine never share a service, and binaries built against another schema version do
+//!   not find each other's services (and iceoryx2 refuses a payload whose type name or layout differs).
+//! - [`QosTable`] holds the one configuration of every topic. Every service the control loop touches must use
+//!   **overwrite-oldest** overflow (iceoryx2 "safe overflow"): [`QosTable::validate`] refuses anything else, and
+//!   [`Bus::publisher`] / [`Bus::subscriber`] re-check the configuration of the service they actually opened, so a
+//!   service pre-created elsewhere with blocking overflow is refused at start-up with a message naming it.
+//! - [`Subscriber::poll`] implements "latest sample": it drains what arrived and keeps a copy of the newest, so the
+//!   caller never holds shared-memory samples across ticks. Neither `poll` nor [`Publisher::publish`] allocates.
+//!
+//! Facts about iceoryx2's behaviour are in `shared/notes/machine_and_crates.md` §4–6.
+
+use core::marker::PhantomData;
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::NodeState;
+use iceoryx2::port::client::Client as IoxClient;
+use iceoryx2::port::publisher::Publisher as IoxPublisher;
+use iceoryx2::port::server::Server as IoxServer;
+use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use iceoryx2::service::port_factory::request_response::PortFactory as ReqRespFactory;
+
+pub use ipc_schemas::{self as schemas, Message, Topic};
+
+/// The iceoryx2 service flavour: inter-process, single-threaded ports (no internal locking across threads).
+pub type Ipc = ipc::Service;
+
+/// Errors of the bus layer; each names the service and what went wrong.
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    #[error("invalid bus root: {0}")]
+    InvalidRoot(String),
+    #[error("cannot create node {node:?}: {detail}")]
+    Node { node: String, detail: String },
+    #[error("invalid service name {0:?}")]
+    ServiceName(String),
+    #[error("cannot open service {service}: {detail}")]
+    Open { service: String, detail: String },
+    #[error(
+        "service {service} is configured so that it could block the control loop: {detail}; every service the loop \
+         touches must use overwrite-oldest (safe) overflow"
+    )]
+    BlockingConfiguration { service: String, detail: String },
+    #[error("service {service} has an incompatible payload type (built against another schema?): {detail}")]
+    IncompatibleTypes { service: String, detail: String },
+    #[error("cannot create a port on {service}: {detail}")]
+    Port { service: String, detail: String },
+    #[error("sending on {service} failed: {detail}")]
+    Send { service: String, detail: String },
+    #[error("receiving on {service} failed: {detail}")]
+    Receive { service: String, detail: String },
+    #[error("no response on {service} within {timeout:?}")]
+    Timeout { service: String, timeout: Duration },
+}
+
+/// Quality of service of one topic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Qos {
+    /// Overwrite the oldest sample when a subscriber's buffer is full (never block or fail the sender).
+    pub safe_overflow: bool,
+    /// Samples a late subscriber receives on connection (1 = the latest goal reaches a restarted control).
+    pub history: usize,
+    /// Subscriber buffer depth.
+    pub buffer: usize,
+    pub max_publishers: usize,
+    pub max_subscribers: usize,
+    pub max_nodes: usize,
+}
+
+impl Qos {
+    /// Latest-value channel: depth 1, overwrite oldest, history 1.
+    pub const LATEST: Qos = Qos {
+        safe_overflow: true,
+        history: 1,
+        buffer: 1,
+        max_publishers: 4,
+        max_subscribers: 12,
+        max_nodes: 24,
+    };
+    /// Low-rate event stream (planner records, requests): a few samples deep so none is lost between polls.
+    pub const STREAM: Qos = Qos {
+        safe_overflow: true,
+        history: 0,
+        buffer: 16,
+        max_publishers: 4,
+        max_subscribers: 12,
+        max_nodes: 24,
+    };
+    /// Camera frames: large payload, depth 1.
+    pub const CAMERA: Qos = Qos {
+        safe_overflow: true,
+        history: 1,
+        buffer: 1,
+        max_publishers: 2,
+        max_subscribers: 6,
+        max_nodes: 24,
+    };
+}
+
+/// The QoS of every topic. One table, used by the supervisor to pre-create services and by every process to open
+/// them, so they agree by construction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct QosTable {
+    entries: [(Topic, Qos); Topic::ALL.len()],
+}
+
+impl Default for QosTable {
+    fn default() -> Self {
+        let mut entries = [(Topic::RobotState, Qos::LATEST); Topic::ALL.len()];
+        for (i, t) in Topic::ALL.into_iter().enumerate() {
+            let qos = match t {
+                Topic::RobotState
+                | Topic::ObjectState
+                | Topic::JointCommand
+                | Topic::Goal
+                | Topic::ControlStatus
+                | Topic::SafetyOverride => Qos::LATEST,
+                Topic::Camera => Qos::CAMERA,
+                Topic::PlannerLog | Topic::VlmRequest | Topic::VlmReply | Topic::Retarget | Topic::Path => {
+                    Qos::STREAM
+                }
+            };
+            entries[i] = (t, qos);
+        }
+        Self { entries }
+    }
+}
+
+impl QosTable {
+    pub fn get(&self, topic: Topic) -> Qos {
+        self.entries.iter().find(|(t, _)| *t == topic).map(|(_, q)| *q).expect("every topic has an entry")
+    }
+
+    pub fn set(&mut self, topic: Topic, qos: Qos) {
+        for e in self.entries.iter_mut() {
+            if e.0 == topic {
+                e.1 = qos;
+            }
+        }
+    }
+
+    /// Refuses any configuration that could block the control loop or cannot work at all.
+    pub fn validate(&self, root: &str) -> Result<(), BusError> {
+        for (topic, qos) in &self.entries {
+            let service = ipc_schemas::service_name(root, *topic);
+            if topic.touched_by_control_loop() && !qos.safe_overflow {
+                return Err(BusError::BlockingConfiguration {
+                    service,
+                    detail: "safe_overflow = false (a full subscriber buffer would make the publisher retry)".into(),
+                });
+            }
+            if qos.buffer == 0 || qos.max_publishers == 0 || qos.max_subscribers == 0 || qos.max_nodes == 0 {
+                return Err(BusError::Open {
+                    service,
+                    detail: "buffer, max_publishers, max_subscribers and max_nodes must be at least 1".into(),
+                });
+            }
+            if qos.history > qos.buffer {
+                return Err(BusError::Open {
+                    service,
+                    detail: format!("history {} exceeds buffer {}", qos.history, qos.buffer),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A node on the bus under one root.
+pub struct Bus {
+    node: Node<Ipc>,
+    root: String,
+    qos: QosTable,
+    source: u32,
+}
+
+impl Bus {
+    /// Creates a node named `node_name` under `root` with the default QoS table. `source` is the header source id
+    /// this process stamps on what it publishes ([`ipc_schemas::source`]).
+    pub fn new(root: &str, node_name: &str, source: u32) -> Result<Self, BusError> {
+        Self::with_qos(root, node_name, source, QosTable::default())
+    }
+
+    pub fn with_qos(root: &str, node_name: &str, source: u32, qos: QosTable) -> Result<Self, BusError> {
+        ipc_schemas::validate_root(root).map_err(BusError::InvalidRoot)?;
+        qos.validate(root)?;
+        quiet_iceoryx_logs();
+        let name = NodeName::new(node_name).map_err(|e| BusError::Node {
+            node: node_name.into(),
+            detail: format!("{e:?}"),
+        })?;
+        // Signals are the process's business (the supervisor and control handle SIGINT/SIGTERM themselves).
+        let node = NodeBuilder::new()
+            .name(&name)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Ipc>()
+            .map_err(|e| BusError::Node { node: node_name.into(), detail: format!("{e:?}") })?;
+        Ok(Self { node, root: root.to_string(), qos, source })
+    }
+
+    pub fn root(&self) -> &str {
+        &self.root
+    }
+
+    pub fn source(&self) -> u32 {
+        self.source
+    }
+
+    pub fn qos(&self) -> &QosTable {
+        &self.qos
+    }
+
+    pub fn node(&self) -> &Node<Ipc> {
+        &self.node
+    }
+
+    pub fn service_name(&self, topic: Topic) -> String {
+        ipc_schemas::service_name(&self.root, topic)
+    }
+
+    fn iox_name(&self, topic: Topic) -> Result<ServiceName, BusError> {
+        let s = self.service_name(topic);
+        ServiceName::new(&s).map_err(|_| BusError::ServiceName(s))
+    }
+
+    /// Opens (or creates, with the table's QoS) the publish–subscribe service of `T` and checks its configuration.
+    pub fn pubsub_service<T: Message>(&self) -> Result<PubSubService<T>, BusError> {
+        self.pubsub_service_for::<T>(T::TOPIC)
+    }
+
+    /// Like [`Bus::pubsub_service`] for a payload type carried on a topic other than its own (the VLM reply rides
+    /// on its own topic, the path response on the path topic).
+    pub fn pubsub_service_for<T: Copy + ZeroCopySend + core::fmt::Debug + 'static>(
+        &self,
+        topic: Topic,
+    ) -> Result<PubSubService<T>, BusError> {
+        let service = self.service_name(topic);
+        let qos = self.qos.get(topic);
+        let factory = self
+            .node
+            .service_builder(&self.iox_name(topic)?)
+            .publish_subscribe::<T>()
+            .enable_safe_overflow(qos.safe_overflow)
+            .history_size(qos.history)
+            .subscriber_max_buffer_size(qos.buffer)
+            .max_publishers(qos.max_publishers)
+            .max_subscribers(qos.max_subscribers)
+            .max_nodes(qos.max_nodes)
+            .open_or_create()
+            .map_err(|e| open_error(&service, e))?;
+        let cfg = factory.static_config();
+        if topic.touched_by_control_loop() && !cfg.has_safe_overflow() {
+            return Err(BusError::BlockingConfiguration {
+                service,
+                detail: "the existing service was created without safe overflow".into(),
+            });
+        }
+        Ok(PubSubService { factory, topic, service, _t: PhantomData })
+    }
+
+    /// A publisher of `T` on its topic.
+    pub fn publisher<T: Message>(&self) -> Result<Publisher<T>, BusError> {
+        self.pubsub_service::<T>()?.publisher(self.source)
+    }
+
+    /// A latest-sample subscriber of `T` on its topic.
+    pub fn subscriber<T: Message>(&self) -> Result<Subscriber<T>, BusError> {
+        self.pubsub_service::<T>()?.subscriber()
+    }
+
+    /// Opens (or creates) a request–response service.
+    pub fn reqresp_service<Req, Resp>(&self, topic: Topic) -> Result<ReqRespService<Req, Resp>, BusError>
+    where
+        Req: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
+        Resp: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
+    {
+        let service = self.service_name(topic);
+        let qos = self.qos.get(topic);
+        let factory = self
+            .node
+            .service_builder(&self.iox_name(topic)?)
+            .request_response::<Req, Resp>()
+            .enable_safe_overflow_for_requests(true)
+            .enable_safe_overflow_for_responses(true)
+            .max_active_requests_per_client(4)
+            .max_response_buffer_size(4)
+            .max_servers(2)
+            .max_clients(qos.max_subscribers)
+            .max_nodes(qos.max_nodes)
+            .open_or_create()
+            .map_err(|e| BusError::Open { service: service.clone(), detail: format!("{e:?}") })?;
+        Ok(ReqRespService { factory, service })
+    }
+
+    /// A client of a request–response service.
+    pub fn client<Req, Resp>(&self, topic: Topic) -> Result<Client<Req, Resp>, BusError>
+    where
+        Req: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
+        Resp: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
+    {
+        let svc = self.reqresp_service::<Req, Resp>(topic)?;
+        let client = svc
+            .factory
+            .client_builder()
+            .create()
+            .map_err(|e| BusError::Port { service: svc.service.clone(), detail: format!("{e:?}") })?;
+        Ok(Client { _svc: svc.factory, client, service: svc.service })
+    }
+
+    /// A server of a request–response service.
+    pub fn server<Req, Resp>(&self, topic: Topic) -> Result<Server<Req, Resp>, BusError>
+    where
+        Req: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
+        Resp: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
+    {
+        let svc = self.reqresp_service::<Req, Resp>(topic)?;
+        let server = svc
+            .factory
+            .server_builder()
+            .create()
+            .map_err(|e| BusError::Port { service: svc.service.clone(), detail: format!("{e:?}") })?;
+        Ok(Server { _svc: svc.factory, server, service: svc.service })
+    }
+
+    /// Removes the resources of dead nodes (any root). Costs ~60 µs: never call it from the control loop.
+    pub fn cleanup_dead_nodes(&self) -> (usize, usize) {
+        let s = self.node.try_cleanup_dead_nodes();
+        (s.cleanups as usize, s.failed_cleanups as usize)
+    }
+}
+
+/// Counts nodes by state (alive, dead) across the machine's iceoryx2 root.
+pub fn node_census() -> (usize, usize) {
+    let (mut alive, mut dead) = (0, 0);
+    let _ = Node::<Ipc>::list(Config::global_config(), |s| {
+        match s {
+            NodeState::Alive(_) => alive += 1,
+            NodeState::Dead(_) => dead += 1,
+            _ => {}
+        }
+        CallbackProgression::Continue
+    });
+    (alive, dead)
+}
+
+/// Sweeps dead nodes and their stale resources machine-wide; returns (cleaned, failed).
+pub fn sweep_dead_nodes() -> (usize, usize) {
+    let (mut cleaned, mut failed) = (0, 0);
+    let mut dead = Vec::new();
+    let _ = Node::<Ipc>::list(Config::global_config(), |s| {
+        if let NodeState::Dead(view) = s {
+            dead.push(view);
+        }
+        CallbackProgression::Continue
+    });
+    for view in dead {
+        match view.try_remove_stale_resources() {
+            Ok(_) => cleaned += 1,
+            Err(_) => failed += 1,
+        }
+    }
+    (cleaned, failed)
+}
+
+fn quiet_iceoryx_logs() {
+    // iceoryx2 warns on stderr about a missing config file and at each connection change; operators read our logs.
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let level = match std::env::var("KINO_IOX_LOG").as_deref() {
+            Ok("trace") => LogLevel::Trace,
+            Ok("debug") => LogLevel::Debug,
+            Ok("info") => LogLevel::Info,
+            Ok("warn") => LogLevel::Warn,
+            _ => LogLevel::Error,
+        };
+        set_log_level(level);
+    });
+}
+
+fn open_error(service: &str, e: impl core::fmt::Debug) -> BusError {
+    let detail = format!("{e:?}");
+    if detail.contains("IncompatibleTypes") {
+        BusError::IncompatibleTypes { service: service.into(), detail }
+    } else if detail.contains("IncompatibleOverflowBehavior") {
+        BusError::BlockingConfiguration { service: service.into(), detail }
+    } else {
+        BusError::Open { service: service.into(), detail }
+    }
+}
+
+/// A handle that keeps a publish–subscribe service alive (the supervisor holds one per topic).
+pub struct PubSubService<T: Copy + ZeroCopySend + core::fmt::Debug + 'static> {
+    factory: PubSubFactory<Ipc, T, ()>,
+    topic: Topic,
+    service: String,
+    _t: PhantomData<T>,
+}
+
+impl<T: Copy + ZeroCopySend + core::fmt::Debug + 'static> PubSubService<T> {
+    pub fn name(&self) -> &str {
+        &self.service
+    }
+
+    pub fn topic(&self) -> Topic {
+        self.topic
+    }
+
+    /// Whether the service overwrites the oldest sample instead of blocking.
+    pub fn has_safe_overflow(&self) -> bool {
+        self.factory.static_config().has_safe_overflow()
+    }
+
+    pub fn number_of_publishers(&self) -> usize {
+        self.factory.dynamic_config().number_of_publishers()
+    }
+
+    pub fn number_of_subscribers(&self) -> usize {
+        self.factory.dynamic_config().number_of_subscribers()
+    }
+
+    /// A raw publisher (no header stamping): for payloads without a [`Message`] header and for benchmarks.
+    pub fn raw_publisher(&self) -> Result<IoxPublisher<Ipc, T, ()>, BusError> {
+        self.factory
+            .publisher_builder()
+            // Never wait for a slow subscriber: drop to the overwrite-oldest behaviour of the service.
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .map_err(|e| BusError::Port { service: self.service.clone(), detail: format!("{e:?}") })
+    }
+
+    pub fn raw_subscriber(&self) -> Result<IoxSubscriber<Ipc, T, ()>, BusError> {
+        self.factory
+            .subscriber_builder()
+            .create()
+            .map_err(|e| BusError::Port { service: self.service.clone(), detail: format!("{e:?}") })
+    }
+}
+
+impl<T: Message> PubSubService<T> {
+    pub fn publisher(&self, source: u32) -> Result<Publisher<T>, BusError> {
+        Ok(Publisher { inner: self.raw_publisher()?, seq: 0, source, service: self.service.clone() })
+    }
+
+    pub fn subscriber(&self) -> Result<Subscriber<T>, BusError> {
+        Ok(Subscriber {
+            inner: self.raw_subscriber()?,
+            latest: None,
+            received: 0,
+            errors: 0,
+            service: self.service.clone(),
+        })
+    }
+}
+
+/// A typed publisher that stamps the header (sequence number, time, source) and writes into a loaned sample.
+pub struct Publisher<T: Message> {
+    inner: IoxPublisher<Ipc, T, ()>,
+    seq: u64,
+    source: u32,
+    service: String,
+}
+
+impl<T: Message> Publisher<T> {
+    /// Stamps `msg`'s header and sends it through a loaned shared-memory sample. Returns the number of receivers.
+    /// Allocation-free.
+    pub fn publish(&mut self, msg: &T) -> Result<usize, BusError> {
+        self.seq += 1;
+        let mut m = *msg;
+        *m.header_mut() = ipc_schemas::Header::now(self.seq, self.source);
+        let sample = self.inner.loan_uninit().map_err(|e| self.send_err(e))?;
+        let sample = sample.write_payload(m);
+        sample.send().map_err(|e| self.send_err(e))
+    }
+
+    /// Sequence number of the last published message.
+    pub fn last_seq(&self) -> u64 {
+        self.seq
+    }
+
+    pub fn service(&self) -> &str {
+        &self.service
+    }
+
+    #[cold]
+    fn send_err(&self, e: impl core::fmt::Debug) -> BusError {
+        BusError::Send { service: self.service.clone(), detail: format!("{e:?}") }
+    }
+}
+
+impl<T: Message + Default> Publisher<T> {
+    /// Loans a default-initialised sample, lets `fill` write the message in place in shared memory, stamps the
+    /// header and sends it. Allocation-free; avoids building the message on the stack first.
+    pub fn publish_in_place(&mut self, fill: impl FnOnce(&mut T)) -> Result<usize, BusError> {
+        self.seq += 1;
+        let mut sample = self.inner.loan().map_err(|e| self.send_err(e))?;
+        let payload = sample.payload_mut();
+        fill(payload);
+        *payload.header_mut() = ipc_schemas::Header::now(self.seq, self.source);
+        sample.send().map_err(|e| self.send_err(e))
+    }
+}
+
+/// A latest-sample subscriber: [`Subscriber::poll`] drains everything that arrived and keeps a copy of the newest.
+pub struct Subscriber<T: Message> {
+    inner: IoxSubscriber<Ipc, T, ()>,
+    latest: Option<T>,
+    received: u64,
+    errors: u64,
+    service: String,
+}
+
+impl<T: Message> Subscriber<T> {
+    /// Drains the receive buffer; returns true when at least one new sample arrived. Never blocks, never allocates.
+    /// A receive error (a peer's connection being torn down) counts in [`Subscriber::errors`] and leaves the latest
+    /// sample unchanged: for the control loop, a missing update is handled by the age of its inputs.
+    pub fn poll(&mut self) -> bool {
+        let mut updated = false;
+        loop {
+            match self.inner.receive() {
+                Ok(Some(sample)) => {
+                    self.latest = Some(*sample.payload());
+                    self.received += 1;
+                    updated = true;
+                }
+                Ok(None) => break,
+                Err(_) => {
+                    self.errors += 1;
+                    break;
+                }
+            }
+        }
+        updated
+    }
+
+    /// Receives the next sample in order (for event streams where every message matters).
+    pub fn next(&mut self) -> Result<Option<T>, BusError> {
+        match self.inner.receive() {
+            Ok(Some(sample)) => {
+                let v = *sample.payload();
+                self.latest = Some(v);
+                self.received += 1;
+                Ok(Some(v))
+            }
+            Ok(None) => Ok(None),
+            Err(e) => {
+                self.errors += 1;
+                Err(BusError::Receive { service: self.service.clone(), detail: format!("{e:?}") })
+            }
+        }
+    }
+
+    /// The newest sample seen so far.
+    pub fn latest(&self) -> Option<&T> {
+        self.latest.as_ref()
+    }
+
+    /// Forgets the newest sample (e.g. after consuming a one-shot request).
+    pub fn clear(&mut self) {
+        self.latest = None;
+    }
+
+    /// Age of the newest sample at `now_ns` (CLOCK_MONOTONIC), or None when nothing was received.
+    pub fn age_ns(&self, now_ns: u64) -> Option<u64> {
+        self.latest.as_ref().map(|m| now_ns.saturating_sub(m.header().stamp_ns))
+    }
+
+    pub fn received(&self) -> u64 {
+        self.received
+    }
+
+    pub fn errors(&self) -> u64 {
+        self.errors
+    }
+
+    pub fn service(&self) -> &str {
+        &self.service
+    }
+
+    /// Waits (sleeping `poll_interval` between polls) until a sample satisfying `pred` arrives or `timeout` passes.
+    /// For tests and non-real-time processes only.
+    pub fn wait_for(&mut self, timeout: Duration, poll_interval: Duration, mut pred: impl FnMut(&T) -> bool) -> Option<T> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            while let Ok(Some(v)) = self.next() {
+                if pred(&v) {
+                    return Some(v);
+                }
+            }
+            if Instant::now() >= deadline {
+                return None;
+            }
+            std::thread::sleep(poll_interval);
+        }
+    }
+}
+
+/// A request–response service handle.
+pub struct ReqRespService<Req, Resp>
+where
+    Req: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
+    Resp: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
+{
+    factory: ReqRespFactory<Ipc, Req, (), Resp, ()>,
+    service: String,
+}
+
+impl<Req, Resp> ReqRespService<Req, Resp>
+where
+    Req: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
+    Resp: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
+{
+    pub fn name(&self) -> &str {
+        &self.service
+    }
+}
+
+/// Client side of a request–response service.
+pub struct Client<Req, Resp>
+where
+    Req: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
+    Resp: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
+{
+    _svc: ReqRespFactory<Ipc, Req, (), Resp, ()>,
+    client: IoxClient<Ipc, Req, (), Resp, ()>,
+    service: String,
+}
+
+impl<Req, Resp> Client<Req, Resp>
+where
+    Req: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
+    Resp: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
+{
+    /// Sends `req` and waits up to `timeout` for the first response (polling every 200 µs). Not for the RT loop.
+    pub fn call(&self, req: &Req, timeout: Duration) -> Result<Resp, BusError> {
+        let pending = self
+            .client
+            .send_copy(*req)
+            .map_err(|e| BusError::Send { service: self.service.clone(), detail: format!("{e:?}") })?;
+        let deadline = Instant::now() + timeout;
+        loop {
+            match pending.receive() {
+                Ok(Some(resp)) => return Ok(*resp.payload()),
+                Ok(None) => {}
+                Err(e) => {
+                    return Err(BusError::Receive { service: self.service.clone(), detail: format!("{e:?}") })
+                }
+            }
+            if Instant::now() >= deadline {
+                return Err(BusError::Timeout { service: self.service.clone(), timeout });
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+}
+
+/// Server side of a request–response service.
+pub struct Server<Req, Resp>
+where
+    Req: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
+    Resp: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
+{
+    _svc: ReqRespFactory<Ipc, Req, (), Resp, ()>,
+    server: IoxServer<Ipc, Req, (), Resp, ()>,
+    service: String,
+}
+
+impl<Req, Resp> Server<Req, Resp>
+where
+    Req: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
+    Resp: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
+{
+    /// Answers every pending request with `handle`; returns how many were served. Never blocks.
+    pub fn serve_pending(&self, mut handle: impl FnMut(&Req) -> Resp) -> Result<usize, BusError> {
+        let mut n = 0;
+        loop {
+            match self.server.receive() {
+                Ok(Some(active)) => {
+                    let resp = handle(active.payload());
+                    // A client that went away is not the server's failure.
+                    let _ = active.send_copy(resp);
+                    n += 1;
+                }
+                Ok(None) => return Ok(n),
+                Err(e) => {
+                    return Err(BusError::Receive { service: self.service.clone(), detail: format!("{e:?}") })
+                }
+            }
+        }
+    }
+
+    pub fn service(&self) -> &str {
+        &self.service
+    }
+}
+
+/// Pre-created services of every topic, held by the supervisor for the lifetime of a run so that every process opens
+/// the same configuration (and the control loop's services exist before it starts).
+pub struct ServiceSet {
+    _robot_state: PubSubService<schemas::RobotState>,
+    _object_state: PubSubService<schemas::ObjectState>,
+    _joint_command: PubSubService<schemas::JointCommand>,
+    _goal: PubSubService<schemas::Goal>,
+    _control_status: PubSubService<schemas::ControlStatus>,
+    _camera: PubSubService<schemas::CameraFrame>,
+    _planner_log: PubSubService<schemas::PlannerLog>,
+    _safety: PubSubService<schemas::SafetyOverride>,
+    _vlm_request: PubSubService<schemas::VlmRequest>,
+    _vlm_reply: PubSubService<schemas::VlmReply>,
+    _retarget: ReqRespService<schemas::RetargetRequest, schemas::RetargetResponse>,
+    _path: ReqRespService<schemas::PathRequest, schemas::PathResponse>,
+    names: Vec<String>,
+}
+
+impl ServiceSet {
+    pub fn create(bus: &Bus) -> Result<Self, BusError> {
+        let set = Self {
+            _robot_state: bus.pubsub_service()?,
+            _object_state: bus.pubsub_service()?,
+            _joint_command: bus.pubsub_service()?,
+            _goal: bus.pubsub_service()?,
+            _control_status: bus.pubsub_service()?,
+            _camera: bus.pubsub_service()?,
+            _planner_log: bus.pubsub_service()?,
+            _safety: bus.pubsub_service()?,
+            _vlm_request: bus.pubsub_service()?,
+            _vlm_reply: bus.pubsub_service()?,
+            _retarget: bus.reqresp_service(Topic::Retarget)?,
+            _path: bus.reqresp_service(Topic::Path)?,
+            names: Topic::ALL.iter().map(|t| bus.service_name(*t)).collect(),
+        };
+        Ok(set)
+    }
+
+    pub fn names(&self) -> &[String] {
+        &self.names
+    }
+}

@@ -1,1 +1,31 @@
-//! MuJoCo physics backend for the G1 (sim-to-sim).
+//! MuJoCo physics backend for the G1 (sim-to-sim), through mujoco-rs 7.0.0 (MuJoCo 3.17.0).
+//!
+//! - [`MujocoPlant`]: a scene with a G1, stepped at the physics rate with the motor drivers' PD law; publishes
+//!   [`ipc_schemas::RobotState`] and takes [`ipc_schemas::JointCommand`], independent of the bus.
+//! - [`RobotConfig`]: armature and per-joint hold gains (what the MJCF does not say about the real robot).
+//! - [`Camera`]: offscreen third-person RGB (EGL, Mesa software rendering).
+//! - [`Pacer`]: real-time pacing; lockstep needs none (one step per command).
+//! - [`VelocityFollower`]: path-planner goals → (vx, vy, wz) commands for a velocity-commanded policy.
+//! - [`walk`]: the released walking policy in the loop, lockstep; [`bench`]: its throughput.
+pub mod bench;
+pub mod camera;
+pub mod config;
+mod error;
+pub mod follower;
+pub mod pacing;
+pub mod plant;
+pub mod scene;
+pub mod walk;
+
+pub use camera::{Camera, CameraConfig};
+pub use config::{Armature, Hold, RobotConfig};
+pub use error::SimError;
+pub use follower::{FollowerConfig, VelocityFollower};
+pub use pacing::{Mode, Pacer};
+pub use plant::{Contacts, MujocoPlant, PlantOptions};
+pub use scene::{scenes_dir, SceneSpec};
+
+/// The MuJoCo version the library was loaded with at run time (e.g. "3.17.0").
+pub fn mujoco_version() -> &'static str {
+    mujoco_rs::mujoco_version()
+}
