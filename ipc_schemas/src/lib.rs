@@ -227,6 +227,8 @@ pub struct ControlStatus {
     pub skipped_ticks: u64,
     /// Commands the safety layer refused or rewrote (non-finite, out of range).
     pub safety_interventions: u64,
+    /// Heap allocations counted on the loop thread since start (must stay 0).
+    pub loop_allocations: u64,
     /// Age of the robot state used in the last tick, µs.
     pub state_age_us: u32,
     pub wake_p50_us: f32,

@@ -1,17 +1,19 @@
-use kino_keyframes::{clip, saliency, bodies};
+use kino_keyframes::{clip, bodies, library};
+use kino_robot::G1Frames;
 fn main() {
     let p = std::env::args().nth(1).unwrap();
     let c = clip::load(&p, &clip::LoadOptions::default()).unwrap();
-    println!("frames {} fps {} obj {}", c.frames(), c.fps, c.object.is_some());
     let mut fk = bodies::G1Kinematics::new();
-    let prm = saliency::SaliencyParams::default();
-    let e = saliency::extract_clip(&c, &mut fk, &prm).unwrap();
-    println!("cand {:?}", e.candidates);
-    for s in &e.leg_scores { println!("  {:3} t={:.2} per {:.2} ph {:.2} ph0 {:.2} share {:.2} g {:.1} rm {}", s.frame, s.frame as f64/c.fps, s.periodicity, s.phase_similarity, s.in_phase_similarity, s.leg_share, e.gamma_filtered[s.frame], s.removed); }
-    println!("after leg {:?}", e.after_leg_filter);
-    if let Some(o) = &e.object { println!("obj events {:?} t_o {:?}", o.events, o.t_o);
-      for ev in &o.events { println!("   ev {} acc {:.2}", ev, o.accel_filtered[*ev]); } }
-    println!("retained {:?} new {:?}", e.retained, e.object_new);
-    println!("salient {:?}", e.salient);
-    println!("salient s {:?}", e.salient.iter().map(|&f| format!("{:.2}", f as f64 / c.fps)).collect::<Vec<_>>());
+    let fr = G1Frames::new(fk.model()).unwrap();
+    let he = [0.2355, 0.2295, 0.204];
+    for t in (0..c.frames()).step_by(5) {
+        let (rp, rq, q) = (c.root_pos[t], c.root_quat[t], &c.q[t]);
+        let lp = fk.frame_position(fr.left_palm, rp, rq, q);
+        let rpm = fk.frame_position(fr.right_palm, rp, rq, q);
+        let lf = fk.frame_position(fr.left_foot, rp, rq, q);
+        let rf = fk.frame_position(fr.right_foot, rp, rq, q);
+        let o = c.object.as_ref().map(|o| library::ObjectFrame { pos: o.pos[t], quat: o.quat[t], half_extents: he });
+        let (dl, dr, oz) = o.as_ref().map(|o| (library::box_distance(o, lp), library::box_distance(o, rpm), o.pos[2])).unwrap_or((0.0,0.0,0.0));
+        println!("{t:3} {:.2}s root ({:.2},{:.2},{:.3}) knee {:.2} soles {:.3} {:.3} palms L{:.3} R{:.3} obj z {:.3}", t as f64/50.0, rp[0], rp[1], rp[2], q[3], lf[2], rf[2], dl, dr, oz);
+    }
 }

@@ -5,7 +5,8 @@
 //! 1. Γ(t) = Σ_j ‖p̈_j(t)‖ over the selected bodies, p̈ by second differences at the clip's rate
 //!    ([`Extraction::gamma_raw`]).
 //! 2. LPF[Γ]: zero-phase Butterworth low-pass ([`Extraction::gamma_filtered`]).
-//! 3. P_Γ: local maxima of LPF[Γ] over the neighbourhood N = ±`neighbourhood_s` ([`Extraction::candidates`]).
+//! 3. P_Γ: local maxima of LPF[Γ] over the neighbourhood N = ±`neighbourhood_s` that reach
+//!    `min_peak_fraction` × max LPF[Γ] ([`Extraction::candidates`]).
 //! 4. Periodic-leg filter → P̃_Γ ([`Extraction::after_leg_filter`]): left and right leg acceleration profiles
 //!    a_L, a_R (Σ‖p̈‖ over each leg's bodies, low-passed like Γ). Around each candidate t, in the window
 //!    W = t ± `leg_window_s`:
@@ -18,7 +19,8 @@
 //!    regularly alternating leg motion: P ≥ `periodicity_min`, S ≥ `phase_similarity_min`, S > S₀ and
 //!    D ≥ `leg_share_min` ([`LegScores`] keeps the numbers).
 //! 5. Object events P_o: local maxima of |LPF[z̈_o]| (the object's vertical acceleration) over
-//!    ±`object_neighbourhood_s` that reach `object_accel_min`; T_o: the first frame where the object is more than
+//!    ±`object_neighbourhood_s` that reach `object_accel_min` and `object_accel_rel_min` × the largest such peak;
+//!    T_o: the first frame where the object is more than
 //!    `object_move_threshold_m` from where it started.
 //! 6. P_r = {t ∈ P̃_Γ | t ≤ T_o or ∃ s ∈ P_o, |t − s| ≤ δ}; P_o^new = {s ∈ P_o | ∀ t ∈ P_r, |s − t| > δ};
 //!    P_salient = {0, T − 1} ∪ P_r ∪ P_o^new. Without an object, P_o = ∅, T_o = ∞, so P_r = P̃_Γ.
@@ -48,6 +50,9 @@ pub struct SaliencyParams {
     pub lpf_order: usize,
     /// Half-width of the neighbourhood N for local maxima, s. Default 0.2.
     pub neighbourhood_s: f64,
+    /// Local maxima below this fraction of the clip's largest LPF[Γ] are not candidates. Default 0.1. (Our
+    /// addition: in still phases the filter's ringing and retargeting noise make tiny maxima of no meaning.)
+    pub min_peak_fraction: f64,
     /// Half-width of the leg-filter window around a candidate, s. Default 1.0 (about one stride each side).
     pub leg_window_s: f64,
     /// Lags searched for the stride periodicity, s. Default [0.6, 1.4] (human/G1 strides ≈ 0.8–1.2 s).
@@ -62,8 +67,11 @@ pub struct SaliencyParams {
     pub object_lpf_cutoff_hz: f64,
     /// Neighbourhood half-width for object-acceleration peaks, s. Default 0.2.
     pub object_neighbourhood_s: f64,
-    /// Smallest |z̈_o| peak that counts as an object event, m/s². Default 1.0 (carrying bounces stay below).
+    /// Smallest |z̈_o| peak that counts as an object event, m/s². Default 0.5 (above differentiation noise).
     pub object_accel_min: f64,
+    /// ... and as a fraction of the clip's largest |z̈_o| peak. Default 0.5: the bounces of a carried object
+    /// (≈ 1.2–1.4 m/s² in the box clip) stay below half of the lift and set-down peaks (2–3 m/s²).
+    pub object_accel_rel_min: f64,
     /// Displacement from the start pose after which the object "moves" (T_o), m. Default 0.01.
     pub object_move_threshold_m: f64,
     /// Temporal tolerance δ between robot and object events, s. Default 0.2.
@@ -79,6 +87,7 @@ impl Default for SaliencyParams {
             lpf_cutoff_hz: 3.0,
             lpf_order: 2,
             neighbourhood_s: 0.2,
+            min_peak_fraction: 0.1,
             leg_window_s: 1.0,
             stride_period_s: [0.6, 1.4],
             step_lag_s: [0.2, 0.7],
@@ -87,7 +96,8 @@ impl Default for SaliencyParams {
             leg_share_min: 0.5,
             object_lpf_cutoff_hz: 3.0,
             object_neighbourhood_s: 0.2,
-            object_accel_min: 1.0,
+            object_accel_min: 0.5,
+            object_accel_rel_min: 0.5,
             object_move_threshold_m: 0.01,
             delta_s: 0.2,
         }
@@ -249,7 +259,8 @@ pub fn extract_tracks(
     let gamma_raw = acceleration_profile(tracks, &all, fps);
     let mut gamma_filtered = Vec::new();
     lowpass_zero_phase(&gamma_raw, p.lpf_cutoff_hz, fps, p.lpf_order, &mut gamma_filtered);
-    let candidates = local_maxima(&gamma_filtered, frames_of(p.neighbourhood_s, fps), f64::NEG_INFINITY);
+    let gmax = gamma_filtered.iter().fold(0.0, |m: f64, &v| m.max(v));
+    let candidates = local_maxima(&gamma_filtered, frames_of(p.neighbourhood_s, fps), p.min_peak_fraction * gmax);
 
     // 4: periodic-leg filter.
     let mut leg_left = Vec::new();
@@ -332,7 +343,9 @@ fn object_stages(op: &[[f64; 3]], fps: f64, p: &SaliencyParams) -> ObjectStages 
     let mut accel_filtered = Vec::new();
     lowpass_zero_phase(&acc, p.object_lpf_cutoff_hz, fps, p.lpf_order, &mut accel_filtered);
     let magnitude: Vec<f64> = accel_filtered.iter().map(|a| a.abs()).collect();
-    let events = local_maxima(&magnitude, frames_of(p.object_neighbourhood_s, fps), p.object_accel_min);
+    let peaks = local_maxima(&magnitude, frames_of(p.object_neighbourhood_s, fps), p.object_accel_min);
+    let largest = peaks.iter().map(|&t| magnitude[t]).fold(0.0, f64::max);
+    let events = peaks.into_iter().filter(|&t| magnitude[t] >= p.object_accel_rel_min * largest).collect();
     let start = op.first().copied().unwrap_or([0.0; 3]);
     let t_o = op.iter().position(|v| {
         let d = [v[0] - start[0], v[1] - start[1], v[2] - start[2]];

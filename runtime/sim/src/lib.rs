@@ -1,1 +1,12 @@
-//! Robot backends for development: the kinematic plant process (and MuJoCo through kino_sim_mujoco).
+//! Robot backends for development. This crate holds the **kinematic plant**: a plant for testing the planning stack
+//! and the control loop's plumbing — not physics. Each joint is a second-order system driven by the PD law of the
+//! joint command (clamped to the G1's effort limits, as its motor drivers do); the floating base is moved
+//! kinematically toward the goal's root pose at walking speed; an object attaches to the hands when a manipulation
+//! keyframe holding it is reached and detaches when a keyframe without it is reached.
+//!
+//! MuJoCo physics lives in `kino_sim_mujoco`; the `sim` process runs either backend on the bus.
+
+pub mod plant;
+pub mod process;
+
+pub use plant::{CommandCheck, KinematicPlant, PlantConfig};

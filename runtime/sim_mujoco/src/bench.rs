@@ -1,0 +1,97 @@
+//! `kino bench sim`: lockstep throughput of the MuJoCo plant with the walking policy in the loop.
+use crate::walk::{run_schedule, Segment, Walker};
+use crate::{Mode, MujocoPlant, PlantOptions, RobotConfig, SceneSpec, SimError};
+use kino_policy::{LoadOptions, Policy};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// One robot to benchmark.
+#[derive(Debug, Clone)]
+pub struct BenchCase {
+    pub name: String,
+    pub scene: SceneSpec,
+    pub robot: RobotConfig,
+}
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct BenchConfig {
+    pub cases: Vec<BenchCase>,
+    pub policy: PathBuf,
+    pub meta: PathBuf,
+    /// Simulated seconds per case (walking at vx 0.5 m/s).
+    pub seconds: f64,
+}
+
+/// Figures of one case.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchResult {
+    pub name: String,
+    pub nq: usize,
+    pub nv: usize,
+    /// Physics steps per wall-clock second with the policy in the loop (state, observation, policy every 10th).
+    pub steps_per_s: f64,
+    /// Simulated seconds per wall-clock second with the policy in the loop.
+    pub realtime_factor: f64,
+    /// Physics alone (PD + mj_step, no state or policy), steps per second.
+    pub physics_only_steps_per_s: f64,
+    pub steps: u64,
+    pub policy_steps: u64,
+    pub fell: bool,
+}
+
+/// The whole benchmark.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchReport {
+    pub mujoco: String,
+    pub timestep_s: f64,
+    pub seconds_per_case: f64,
+    /// The project's goal: ≥ 10× real time on one core for the 29-DoF G1.
+    pub goal_realtime_factor: f64,
+    pub results: Vec<BenchResult>,
+}
+
+/// Run every case once (single thread).
+pub fn run(cfg: &BenchConfig) -> Result<BenchReport, SimError> {
+    let mut results = Vec::new();
+    let mut dt = 0.0;
+    for case in &cfg.cases {
+        let policy = Policy::load_with_contract(&cfg.policy, &cfg.meta, LoadOptions::default()).map_err(|e| SimError::Policy(e.to_string()))?;
+        let plant = MujocoPlant::load(&case.scene, case.robot.clone(), PlantOptions::default())?;
+        dt = plant.timestep();
+        let (nq, nv) = (plant.model().ffi().nq as usize, plant.model().ffi().nv as usize);
+        let mut walker = Walker::new(plant, policy)?;
+        let rep = run_schedule(&mut walker, &[Segment { seconds: cfg.seconds, command: [0.5, 0.0, 0.0] }], Mode::Lockstep);
+
+        // Physics alone from the same start: hold command, PD + mj_step.
+        let plant = walker.plant_mut();
+        plant.reset();
+        let hold = plant.hold_command();
+        plant.apply_command(&hold);
+        let n = rep.steps;
+        let t0 = Instant::now();
+        for _ in 0..n {
+            plant.step();
+        }
+        let phys = n as f64 / t0.elapsed().as_secs_f64();
+        results.push(BenchResult {
+            name: case.name.clone(),
+            nq,
+            nv,
+            steps_per_s: rep.steps as f64 / rep.wall_seconds,
+            realtime_factor: rep.realtime_factor,
+            physics_only_steps_per_s: phys,
+            steps: rep.steps,
+            policy_steps: rep.policy_steps,
+            fell: rep.fell,
+        });
+    }
+    Ok(BenchReport {
+        mujoco: crate::mujoco_version().to_string(),
+        timestep_s: dt,
+        seconds_per_case: cfg.seconds,
+        goal_realtime_factor: 10.0,
+        results,
+    })
+}

@@ -193,6 +193,10 @@ impl<B: BusPort> Bridge<B> {
         }
         let Some(state) = latest else { return Ok(false) };
         self.safety.on_lowstate(now, &state);
+        if matches!(self.safety.decision(now), Decision::Refused { .. }) {
+            // Not our robot: nothing it reports goes onto the bus either.
+            return Ok(true);
+        }
         let torso_fresh = self
             .torso
             .as_ref()

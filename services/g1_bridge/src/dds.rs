@@ -129,7 +129,7 @@ pub struct DdsTransport {
     // Field order is drop order: the readers and writer go before their participant, the participant before the
     // domain it joined.
     state_reader: DataReader<LowState>,
-    imu_reader: DataReader<ImuState>,
+    _imu_reader: DataReader<ImuState>,
     cmd_writer: DataWriter<LowCmd>,
     _subscriber: Subscriber,
     _publisher: Publisher,
@@ -200,7 +200,7 @@ impl DdsTransport {
             raw_state: RawReader::new(state_reader.entity()),
             raw_imu: RawReader::new(imu_reader.entity()),
             state_reader,
-            imu_reader,
+            _imu_reader: imu_reader,
             cmd_writer,
             _subscriber: subscriber,
             _publisher: publisher,

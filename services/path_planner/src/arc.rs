@@ -94,8 +94,16 @@ mod tests {
 
     #[test]
     fn a_goal_straight_ahead_is_a_straight_arc() {
-        let a = candidate(&Pose2::new(1.0, 1.0, FRAC_PI_2), &Pose2::new(1.0, 4.0, FRAC_PI_2)).unwrap();
-        assert!(a.curvature.abs() < 1e-15 && (a.length - 3.0).abs() < 1e-12 && a.heading_error.abs() < 1e-12);
+        let a = candidate(
+            &Pose2::new(1.0, 1.0, FRAC_PI_2),
+            &Pose2::new(1.0, 4.0, FRAC_PI_2),
+        )
+        .unwrap();
+        assert!(
+            a.curvature.abs() < 1e-15
+                && (a.length - 3.0).abs() < 1e-12
+                && a.heading_error.abs() < 1e-12
+        );
     }
 
     #[test]

@@ -23,7 +23,13 @@ pub struct BenchConfig {
 
 impl Default for BenchConfig {
     fn default() -> Self {
-        Self { pairs: 20_000, radius_m: 5.0, passes: 3, seed: 0x6b69_6e6f, limits: Limits::default() }
+        Self {
+            pairs: 20_000,
+            radius_m: 5.0,
+            passes: 3,
+            seed: 0x6b69_6e6f,
+            limits: Limits::default(),
+        }
     }
 }
 
@@ -102,7 +108,11 @@ pub fn random_pairs(n: usize, radius: f64, seed: u64) -> Vec<(Pose2, Pose2)> {
     let mut rng = SplitMix(seed);
     (0..n)
         .map(|_| {
-            let s = Pose2::new(rng.range(-5.0, 5.0), rng.range(-5.0, 5.0), rng.range(-PI, PI));
+            let s = Pose2::new(
+                rng.range(-5.0, 5.0),
+                rng.range(-5.0, 5.0),
+                rng.range(-PI, PI),
+            );
             let r = radius * rng.unit().sqrt();
             let a = rng.range(-PI, PI);
             let g = Pose2::new(s.x + r * a.cos(), s.y + r * a.sin(), rng.range(-PI, PI));
@@ -124,7 +134,11 @@ fn stats(mut ns: Vec<u64>, batch_total_ns: u128, calls: usize) -> Stats {
         p50_us: q(0.5),
         p99_us: q(0.99),
         max_us: ns.last().map_or(0.0, |&m| m as f64 / 1e3),
-        batch_mean_us: if calls == 0 { 0.0 } else { batch_total_ns as f64 / calls as f64 / 1e3 },
+        batch_mean_us: if calls == 0 {
+            0.0
+        } else {
+            batch_total_ns as f64 / calls as f64 / 1e3
+        },
     }
 }
 
@@ -133,7 +147,11 @@ fn to_ref(p: &Pose2) -> PosRot {
 }
 
 /// Times `f` once per pair and pass (per-call clock reads), then once more as one untimed-inside batch.
-fn time_each<F: FnMut(&(Pose2, Pose2))>(pairs: &[(Pose2, Pose2)], passes: usize, mut f: F) -> Stats {
+fn time_each<F: FnMut(&(Pose2, Pose2))>(
+    pairs: &[(Pose2, Pose2)],
+    passes: usize,
+    mut f: F,
+) -> Stats {
     let mut ns = Vec::with_capacity(pairs.len() * passes);
     for _ in 0..passes {
         for pair in pairs {
@@ -171,10 +189,16 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, PlanError> {
     }
 
     // Agreement of the two Dubins solvers on the same pairs.
-    let mut agreement = Agreement { compared: 0, same_word: 0, max_segment_diff_m: 0.0 };
+    let mut agreement = Agreement {
+        compared: 0,
+        same_word: 0,
+        max_segment_diff_m: 0.0,
+    };
     for (s, g) in &pairs {
-        let (Some(ours), Ok(theirs)) = (dubins::shortest(s, g, rho), RefPath::shortest_from(to_ref(s), to_ref(g), rho))
-        else {
+        let (Some(ours), Ok(theirs)) = (
+            dubins::shortest(s, g, rho),
+            RefPath::shortest_from(to_ref(s), to_ref(g), rho),
+        ) else {
             continue;
         };
         agreement.compared += 1;
@@ -194,7 +218,11 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, PlanError> {
         black_box(dubins::shortest(black_box(s), black_box(g), black_box(rho)));
     });
     let dubins_reference = time_each(&pairs, passes, |(s, g)| {
-        let _ = black_box(RefPath::shortest_from(black_box(to_ref(s)), black_box(to_ref(g)), black_box(rho)));
+        let _ = black_box(RefPath::shortest_from(
+            black_box(to_ref(s)),
+            black_box(to_ref(g)),
+            black_box(rho),
+        ));
     });
     let step = limits.sample_step_m;
     let reference_path_and_samples = time_each(&pairs, passes, |(s, g)| {
@@ -240,13 +268,26 @@ mod tests {
 
     #[test]
     fn a_small_benchmark_reports_consistent_figures() {
-        let r = run(&BenchConfig { pairs: 300, passes: 1, ..Default::default() }).unwrap();
+        let r = run(&BenchConfig {
+            pairs: 300,
+            passes: 1,
+            ..Default::default()
+        })
+        .unwrap();
         assert_eq!(r.arcs + r.dubins, 300);
         assert_eq!(r.agreement.compared, 300);
         assert_eq!(r.agreement.same_word, 300);
         assert!(r.agreement.max_segment_diff_m < 1e-8);
-        for s in [r.full_plan, r.dubins_ours, r.dubins_reference, r.reference_path_and_samples] {
-            assert!(s.p50_us <= s.p99_us && s.p99_us <= s.max_us && s.p50_us > 0.0, "{s:?}");
+        for s in [
+            r.full_plan,
+            r.dubins_ours,
+            r.dubins_reference,
+            r.reference_path_and_samples,
+        ] {
+            assert!(
+                s.p50_us <= s.p99_us && s.p99_us <= s.max_us && s.p50_us > 0.0,
+                "{s:?}"
+            );
         }
         assert!(r.mean_goals >= 1.0 && r.mean_samples >= 2.0);
         let json = serde_json::to_string(&r).unwrap();

@@ -56,7 +56,14 @@ pub enum Word {
 
 impl Word {
     /// Evaluation order, identical to `dubins_paths::PathType::ALL` so that ties resolve the same way.
-    pub const ALL: [Word; 6] = [Word::Lsl, Word::Lsr, Word::Rsl, Word::Rsr, Word::Rlr, Word::Lrl];
+    pub const ALL: [Word; 6] = [
+        Word::Lsl,
+        Word::Lsr,
+        Word::Rsl,
+        Word::Rsr,
+        Word::Rlr,
+        Word::Lrl,
+    ];
 
     pub const fn letters(self) -> [Turn; 3] {
         use Turn::*;
@@ -184,7 +191,17 @@ impl Normalised {
     /// `bound` long.
     #[inline]
     fn word_bounded(&self, word: Word, bound: f64) -> Option<[f64; 3]> {
-        let Self { alpha, beta, d, sa, ca, sb, cb, c_ab, d_sq } = *self;
+        let Self {
+            alpha,
+            beta,
+            d,
+            sa,
+            ca,
+            sb,
+            cb,
+            c_ab,
+            d_sq,
+        } = *self;
         match word {
             Word::Lsl => {
                 let p_sq = 2.0 * d * (sa - sb) + 2.0 + d_sq - 2.0 * c_ab;
@@ -280,14 +297,24 @@ pub fn shortest(q0: &Pose2, q1: &Pose2, rho: f64) -> Option<DubinsPath> {
             }
         }
     }
-    best.map(|(word, params)| DubinsPath { start: *q0, rho, word, params })
+    best.map(|(word, params)| DubinsPath {
+        start: *q0,
+        rho,
+        word,
+        params,
+    })
 }
 
 /// The path of one given word, if it exists.
 pub fn path_of_word(q0: &Pose2, q1: &Pose2, rho: f64, word: Word) -> Option<DubinsPath> {
     Normalised::new(q0, q1, rho)
         .word(word)
-        .map(|params| DubinsPath { start: *q0, rho, word, params })
+        .map(|params| DubinsPath {
+            start: *q0,
+            rho,
+            word,
+            params,
+        })
 }
 
 #[cfg(test)]
@@ -311,23 +338,43 @@ mod tests {
         // Spot rows of Walker's Monte-Carlo table (notes/interfaces.md §6).
         let n = canonical(-FRAC_PI_2, -FRAC_PI_2, 10.0);
         let lsl = n.word(Word::Lsl).unwrap();
-        assert!(close(lsl[0], FRAC_PI_2, 1e-8) && close(lsl[1], 10.0, 1e-8) && close(lsl[2], 1.5 * PI, 1e-8));
+        assert!(
+            close(lsl[0], FRAC_PI_2, 1e-8)
+                && close(lsl[1], 10.0, 1e-8)
+                && close(lsl[2], 1.5 * PI, 1e-8)
+        );
         let lsr = n.word(Word::Lsr).unwrap();
         assert!(close(lsr.iter().sum::<f64>(), 11.3929, 1e-4), "{lsr:?}");
-        assert!(close(lsr[0], 1.8235, 1e-4) && close(lsr[1], 7.7460, 1e-4) && close(lsr[2], 1.8235, 1e-4));
+        assert!(
+            close(lsr[0], 1.8235, 1e-4)
+                && close(lsr[1], 7.7460, 1e-4)
+                && close(lsr[2], 1.8235, 1e-4)
+        );
         assert!(n.word(Word::Rlr).is_none() && n.word(Word::Lrl).is_none());
 
         let n = canonical(-FRAC_PI_2, -FRAC_PI_2, 0.2);
         assert!(n.word(Word::Lsr).is_none());
-        assert!(close(n.word(Word::Rlr).unwrap().iter().sum::<f64>(), 12.3663, 1e-4));
-        assert!(close(n.word(Word::Lrl).unwrap().iter().sum::<f64>(), 12.3663, 1e-4));
+        assert!(close(
+            n.word(Word::Rlr).unwrap().iter().sum::<f64>(),
+            12.3663,
+            1e-4
+        ));
+        assert!(close(
+            n.word(Word::Lrl).unwrap().iter().sum::<f64>(),
+            12.3663,
+            1e-4
+        ));
     }
 
     #[test]
     fn straight_ahead_is_a_pure_straight_segment() {
         let p = shortest(&Pose2::new(0.0, 0.0, 0.0), &Pose2::new(4.0, 0.0, 0.0), 1.0).unwrap();
         assert_eq!(p.word, Word::Lsl);
-        assert!(close(p.params[0], 0.0, 1e-12) && close(p.params[1], 4.0, 1e-12) && close(p.params[2], 0.0, 1e-12));
+        assert!(
+            close(p.params[0], 0.0, 1e-12)
+                && close(p.params[1], 4.0, 1e-12)
+                && close(p.params[2], 0.0, 1e-12)
+        );
         let p = shortest(&Pose2::new(0.0, 0.0, 0.0), &Pose2::new(10.0, 0.0, 0.0), 1.0).unwrap();
         assert!(close(p.length(), 10.0, 1e-12));
     }
@@ -342,14 +389,24 @@ mod tests {
     #[test]
     fn a_goal_facing_back_two_radii_to_the_left_is_a_half_loop() {
         let r = 0.5;
-        let p = shortest(&Pose2::new(0.0, 0.0, 0.0), &Pose2::new(0.0, 2.0 * r, -PI), r).unwrap();
+        let p = shortest(
+            &Pose2::new(0.0, 0.0, 0.0),
+            &Pose2::new(0.0, 2.0 * r, -PI),
+            r,
+        )
+        .unwrap();
         assert!(close(p.length(), PI * r, 1e-9), "{p:?}");
         assert_eq!(p.word.letters()[0], Turn::L);
     }
 
     #[test]
     fn a_goal_close_behind_and_facing_back_picks_lrl() {
-        let p = shortest(&Pose2::new(0.0, 0.0, FRAC_PI_2), &Pose2::new(1.0, 0.0, -FRAC_PI_2), 1.0).unwrap();
+        let p = shortest(
+            &Pose2::new(0.0, 0.0, FRAC_PI_2),
+            &Pose2::new(1.0, 0.0, -FRAC_PI_2),
+            1.0,
+        )
+        .unwrap();
         assert_eq!(p.word, Word::Lrl);
         assert!(p.params[1] > PI, "CCC middle arc exceeds π: {p:?}");
     }
@@ -384,7 +441,11 @@ mod tests {
         let best = shortest(&a, &b, 0.5).unwrap();
         for w in Word::ALL {
             if let Some(p) = path_of_word(&a, &b, 0.5, w) {
-                assert!(best.length() <= p.length() + 1e-12, "{w} shorter than {}", best.word);
+                assert!(
+                    best.length() <= p.length() + 1e-12,
+                    "{w} shorter than {}",
+                    best.word
+                );
             }
         }
     }
@@ -397,7 +458,10 @@ mod tests {
             if let Some(p) = path_of_word(&a, &b, 0.4, w) {
                 let e = Path::from_dubins(&p).endpoint();
                 assert!(e.distance(&b) < 1e-9, "{w}: {e:?}");
-                assert!(crate::geom::angle_diff(e.yaw, b.yaw).abs() < 1e-9, "{w}: {e:?}");
+                assert!(
+                    crate::geom::angle_diff(e.yaw, b.yaw).abs() < 1e-9,
+                    "{w}: {e:?}"
+                );
             }
         }
     }

@@ -23,7 +23,10 @@ impl Pose2 {
 
     /// The same pose with its yaw wrapped to (−π, π].
     pub fn wrapped(self) -> Self {
-        Self { yaw: wrap_pi(self.yaw), ..self }
+        Self {
+            yaw: wrap_pi(self.yaw),
+            ..self
+        }
     }
 
     /// The pose as `[x, y, yaw]`.
@@ -93,11 +96,24 @@ mod tests {
 
     #[test]
     fn mod2pi_maps_every_input_into_the_half_open_turn() {
-        for &x in &[-1e-300, -f64::EPSILON, -TAU, TAU, 7.0 * PI, -7.0 * PI, 0.0, 1e6, -1e6] {
+        for &x in &[
+            -1e-300,
+            -f64::EPSILON,
+            -TAU,
+            TAU,
+            7.0 * PI,
+            -7.0 * PI,
+            0.0,
+            1e6,
+            -1e6,
+        ] {
             let r = mod2pi(x);
             assert!((0.0..TAU).contains(&r), "mod2pi({x}) = {r}");
             // Same angle: the sine and cosine agree.
-            assert!((r.sin() - x.sin()).abs() < 1e-9 && (r.cos() - x.cos()).abs() < 1e-9, "{x}");
+            assert!(
+                (r.sin() - x.sin()).abs() < 1e-9 && (r.cos() - x.cos()).abs() < 1e-9,
+                "{x}"
+            );
         }
     }
 
@@ -113,7 +129,11 @@ mod tests {
 
     #[test]
     fn rigid_motion_preserves_distances_and_adds_its_angle() {
-        let t = Rigid2 { angle: 0.7, tx: 3.0, ty: -2.0 };
+        let t = Rigid2 {
+            angle: 0.7,
+            tx: 3.0,
+            ty: -2.0,
+        };
         let a = Pose2::new(1.0, 2.0, 0.3);
         let b = Pose2::new(-0.5, 4.0, -1.0);
         assert!((t.apply(&a).distance(&t.apply(&b)) - a.distance(&b)).abs() < 1e-12);

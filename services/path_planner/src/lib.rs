@@ -16,6 +16,8 @@ pub mod service;
 pub use dubins::{DubinsPath, Turn, Word};
 pub use geom::{angle_diff, mod2pi, wrap_pi, Pose2, Rigid2};
 pub use path::{Path, PathKind, Sample, Segment};
-pub use planner::{plan, plan_path, select_goals, Goals, Limits, Plan, PlanError, Planner, MAX_GOALS};
+pub use planner::{
+    plan, plan_path, select_goals, Goals, Limits, Plan, PlanError, Planner, MAX_GOALS,
+};
 pub use report::PlanReport;
 pub use service::{handle_request, PathService};

@@ -9,7 +9,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 #[derive(Parser)]
-#[command(name = "path_planner", about = "KINO path planner service (arc / Dubins, greedy goals)")]
+#[command(
+    name = "path_planner",
+    about = "KINO path planner service (arc / Dubins, greedy goals)"
+)]
 struct Args {
     /// Bus root: services are kino/<root>/v<schema>/path.
     #[arg(long, default_value = "kino")]
@@ -62,20 +65,28 @@ fn main() -> anyhow::Result<()> {
     };
     let mut service = PathService::new(defaults).context("default limits")?;
     install_signal_handlers();
-    let bus = kino_bus::Bus::new(&args.root, "path_planner", source::PATH_PLANNER).context("opening the bus")?;
-    let server = bus.server::<PathRequest, PathResponse>(Topic::Path).context("opening the path service")?;
-    eprintln!("path_planner: serving {} (defaults {defaults:?})", server.service());
+    let bus = kino_bus::Bus::new(&args.root, "path_planner", source::PATH_PLANNER)
+        .context("opening the bus")?;
+    let server = bus
+        .server::<PathRequest, PathResponse>(Topic::Path)
+        .context("opening the path service")?;
+    eprintln!(
+        "path_planner: serving {} (defaults {defaults:?})",
+        server.service()
+    );
 
     let mut served = 0u64;
     let mut receive_errors = 0u64;
     while !STOP.load(Ordering::SeqCst) {
         let n = server.serve_pending(|req| {
             // The planner does not panic on any input; should a bug make it, the client still gets an answer.
-            catch_unwind(AssertUnwindSafe(|| service.handle(req))).unwrap_or_else(|_| PathResponse {
-                request_id: req.request_id,
-                status: status::INTERNAL,
-                error: Text::new("path planner panicked").unwrap_or_default(),
-                ..Default::default()
+            catch_unwind(AssertUnwindSafe(|| service.handle(req))).unwrap_or_else(|_| {
+                PathResponse {
+                    request_id: req.request_id,
+                    status: status::INTERNAL,
+                    error: Text::new("path planner panicked").unwrap_or_default(),
+                    ..Default::default()
+                }
             })
         });
         match n {

@@ -68,7 +68,11 @@ pub fn advance(p: &Pose2, k: f64, s: f64) -> Pose2 {
     let half = 0.5 * k * s;
     let chord = s * sinc(half);
     let (sd, cd) = (p.yaw + half).sin_cos();
-    Pose2 { x: p.x + chord * cd, y: p.y + chord * sd, yaw: p.yaw + k * s }
+    Pose2 {
+        x: p.x + chord * cd,
+        y: p.y + chord * sd,
+        yaw: p.yaw + k * s,
+    }
 }
 
 /// A path from `start`: a kind and its segments.
@@ -85,17 +89,35 @@ impl Path {
     pub fn arc(start: Pose2, curvature: f64, length: f64) -> Self {
         let mut segs = [Segment::default(); MAX_SEGMENTS];
         segs[0] = Segment { curvature, length };
-        Self { start, kind: PathKind::Arc, segs, n: 1 }
+        Self {
+            start,
+            kind: PathKind::Arc,
+            segs,
+            n: 1,
+        }
     }
 
     pub fn from_dubins(p: &DubinsPath) -> Self {
-        let k = 1.0 / p.rho;
+        Self::from_dubins_with_curvature(p, 1.0 / p.rho)
+    }
+
+    /// Like [`Path::from_dubins`] with the turning curvature given as `k` (= 1/ρ), so a planner working
+    /// from a curvature limit keeps it bit for bit (1/(1/k) may differ from k in the last place).
+    pub fn from_dubins_with_curvature(p: &DubinsPath, k: f64) -> Self {
         let letters = p.word.letters();
         let mut segs = [Segment::default(); MAX_SEGMENTS];
         for i in 0..3 {
-            segs[i] = Segment { curvature: letters[i].sign() * k, length: p.params[i] * p.rho };
+            segs[i] = Segment {
+                curvature: letters[i].sign() * k,
+                length: p.params[i] * p.rho,
+            };
         }
-        Self { start: p.start, kind: PathKind::Dubins(p.word), segs, n: 3 }
+        Self {
+            start: p.start,
+            kind: PathKind::Dubins(p.word),
+            segs,
+            n: 3,
+        }
     }
 
     pub fn segments(&self) -> &[Segment] {
@@ -109,12 +131,17 @@ impl Path {
 
     /// Largest absolute curvature of any segment (1/m).
     pub fn max_abs_curvature(&self) -> f64 {
-        self.segments().iter().map(|s| s.curvature.abs()).fold(0.0, f64::max)
+        self.segments()
+            .iter()
+            .map(|s| s.curvature.abs())
+            .fold(0.0, f64::max)
     }
 
     /// Pose at the end of the path (continuous yaw).
     pub fn endpoint(&self) -> Pose2 {
-        self.segments().iter().fold(self.start, |p, seg| advance(&p, seg.curvature, seg.length))
+        self.segments()
+            .iter()
+            .fold(self.start, |p, seg| advance(&p, seg.curvature, seg.length))
     }
 
     /// Pose at arc length `s`, clamped to [0, length].
@@ -180,7 +207,11 @@ impl Path {
                     let mut local = local0;
                     while k_idx < n_inner && (local < seg.length || last_seg) {
                         out.push(Sample {
-                            pose: Pose2 { x, y, yaw: seg_start.yaw + kc * local },
+                            pose: Pose2 {
+                                x,
+                                y,
+                                yaw: seg_start.yaw + kc * local,
+                            },
                             s: seg_s + local,
                             turn: seg_turn + kc.abs() * local,
                         });
@@ -198,7 +229,11 @@ impl Path {
             seg_s = seg_end_s;
             seg_turn += kc.abs() * seg.length;
         }
-        out.push(Sample { pose: seg_start, s: seg_s, turn: seg_turn });
+        out.push(Sample {
+            pose: seg_start,
+            s: seg_s,
+            turn: seg_turn,
+        });
     }
 }
 
@@ -239,13 +274,19 @@ mod tests {
         for (i, smp) in out[..out.len() - 1].iter().enumerate() {
             assert!((smp.s - i as f64 * step).abs() < 1e-12);
             let q = path.sample(smp.s);
-            assert!(q.distance(&smp.pose) < 1e-12, "sample {i}: {q:?} vs {:?}", smp.pose);
+            assert!(
+                q.distance(&smp.pose) < 1e-12,
+                "sample {i}: {q:?} vs {:?}",
+                smp.pose
+            );
             assert!((q.yaw - smp.pose.yaw).abs() < 1e-12);
         }
         let last = out.last().unwrap();
         assert_eq!(last.pose, path.endpoint());
         assert!((last.s - path.length()).abs() < 1e-12);
-        assert!(out.windows(2).all(|w| w[1].turn >= w[0].turn && w[1].s > w[0].s));
+        assert!(out
+            .windows(2)
+            .all(|w| w[1].turn >= w[0].turn && w[1].s > w[0].s));
     }
 
     #[test]

@@ -61,15 +61,28 @@ pub enum PlanError {
     #[error("{field} is not finite ({value})")]
     NonFinite { field: &'static str, value: f64 },
     #[error("{field} = {value} is outside ±{max}")]
-    PoseOutOfRange { field: &'static str, value: f64, max: f64 },
+    PoseOutOfRange {
+        field: &'static str,
+        value: f64,
+        max: f64,
+    },
     #[error("limit {name} = {value} is outside [{min}, {max}]")]
-    LimitOutOfRange { name: &'static str, value: f64, min: f64, max: f64 },
+    LimitOutOfRange {
+        name: &'static str,
+        value: f64,
+        min: f64,
+        max: f64,
+    },
     #[error("limits are inconsistent: {reason}")]
     InconsistentLimits { reason: &'static str },
     #[error("no path from the start to the goal: {reason}")]
     Unreachable { reason: &'static str },
     #[error("path of {length_m} m needs {needed} samples at this step, more than {max}")]
-    TooManySamples { length_m: f64, needed: usize, max: usize },
+    TooManySamples {
+        length_m: f64,
+        needed: usize,
+        max: usize,
+    },
     #[error("path of {length_m} m needs more than {max} goals")]
     TooManyGoals { length_m: f64, max: usize },
 }
@@ -92,7 +105,12 @@ impl Limits {
                 return Err(PlanError::NonFinite { field: name, value });
             }
             if !(*min..=*max).contains(&value) {
-                return Err(PlanError::LimitOutOfRange { name, value, min: *min, max: *max });
+                return Err(PlanError::LimitOutOfRange {
+                    name,
+                    value,
+                    min: *min,
+                    max: *max,
+                });
             }
         }
         // Every single step must be selectable as a goal, or the greedy walk could not advance.
@@ -101,7 +119,9 @@ impl Limits {
                 reason: "sample_step_m exceeds max_displacement_m",
             });
         }
-        if self.sample_step_m * self.max_curvature + self.arc_heading_tol_rad > self.max_heading_change_rad {
+        if self.sample_step_m * self.max_curvature + self.arc_heading_tol_rad
+            > self.max_heading_change_rad
+        {
             return Err(PlanError::InconsistentLimits {
                 reason: "one sample step (step × curvature) plus arc_heading_tol_rad exceeds max_heading_change_rad",
             });
@@ -111,7 +131,11 @@ impl Limits {
 }
 
 fn check_pose(p: &Pose2, names: [&'static str; 3]) -> Result<(), PlanError> {
-    for (field, value, max) in [(names[0], p.x, MAX_COORD_M), (names[1], p.y, MAX_COORD_M), (names[2], p.yaw, MAX_YAW_RAD)] {
+    for (field, value, max) in [
+        (names[0], p.x, MAX_COORD_M),
+        (names[1], p.y, MAX_COORD_M),
+        (names[2], p.yaw, MAX_YAW_RAD),
+    ] {
         if !value.is_finite() {
             return Err(PlanError::NonFinite { field, value });
         }
@@ -138,15 +162,25 @@ pub fn plan_path(start: &Pose2, goal: &Pose2, limits: &Limits) -> Result<Path, P
 
 #[inline]
 fn plan_path_unchecked(start: &Pose2, goal: &Pose2, limits: &Limits) -> Result<Path, PlanError> {
-    if let Some(p) = arc::accepted(start, goal, limits.max_curvature, limits.arc_heading_tol_rad) {
+    if let Some(p) = arc::accepted(
+        start,
+        goal,
+        limits.max_curvature,
+        limits.arc_heading_tol_rad,
+    ) {
         return Ok(p);
     }
-    let p = dubins::shortest(start, goal, 1.0 / limits.max_curvature)
-        .ok_or(PlanError::Unreachable { reason: "no Dubins word has a solution" })?;
+    let p = dubins::shortest(start, goal, 1.0 / limits.max_curvature).ok_or(
+        PlanError::Unreachable {
+            reason: "no Dubins word has a solution",
+        },
+    )?;
     if !p.length().is_finite() {
-        return Err(PlanError::Unreachable { reason: "Dubins path length is not finite" });
+        return Err(PlanError::Unreachable {
+            reason: "Dubins path length is not finite",
+        });
     }
-    Ok(Path::from_dubins(&p))
+    Ok(Path::from_dubins_with_curvature(&p, limits.max_curvature))
 }
 
 /// Goals in a fixed-capacity buffer: poses in the world frame, the last one the target exactly.
@@ -159,7 +193,11 @@ pub struct Goals {
 
 impl Goals {
     const fn new() -> Self {
-        Self { poses: [Pose2::new(0.0, 0.0, 0.0); MAX_GOALS], sample_index: [0; MAX_GOALS], len: 0 }
+        Self {
+            poses: [Pose2::new(0.0, 0.0, 0.0); MAX_GOALS],
+            sample_index: [0; MAX_GOALS],
+            len: 0,
+        }
     }
 
     pub fn as_slice(&self) -> &[Pose2] {
@@ -192,7 +230,11 @@ impl Goals {
 ///
 /// Returned goals: every selected sample's pose with yaw wrapped to (−π, π], except the last, which is
 /// `target` bit for bit.
-pub fn select_goals(samples: &[Sample], target: &Pose2, limits: &Limits) -> Result<Goals, PlanError> {
+pub fn select_goals(
+    samples: &[Sample],
+    target: &Pose2,
+    limits: &Limits,
+) -> Result<Goals, PlanError> {
     let mut goals = Goals::new();
     let last = samples.len().saturating_sub(1);
     let max_turn = limits.max_heading_change_rad + SELECT_EPS;
@@ -214,12 +256,21 @@ pub fn select_goals(samples: &[Sample], target: &Pose2, limits: &Limits) -> Resu
         let pick = j - 1;
         if pick == g {
             // Unreachable with validated limits (one step always fits); kept as a typed refusal.
-            return Err(PlanError::InconsistentLimits { reason: "a single sample step breaks a goal rule" });
+            return Err(PlanError::InconsistentLimits {
+                reason: "a single sample step breaks a goal rule",
+            });
         }
         if goals.len == MAX_GOALS {
-            return Err(PlanError::TooManyGoals { length_m: samples[last].s, max: MAX_GOALS });
+            return Err(PlanError::TooManyGoals {
+                length_m: samples[last].s,
+                max: MAX_GOALS,
+            });
         }
-        goals.poses[goals.len] = if pick == last { *target } else { samples[pick].pose.wrapped() };
+        goals.poses[goals.len] = if pick == last {
+            *target
+        } else {
+            samples[pick].pose.wrapped()
+        };
         goals.sample_index[goals.len] = pick as u32;
         goals.len += 1;
         g = pick;
@@ -245,7 +296,10 @@ pub struct Planner {
 impl Planner {
     pub fn new(limits: Limits) -> Result<Self, PlanError> {
         limits.validate()?;
-        Ok(Self { limits, samples: Vec::with_capacity(1024) })
+        Ok(Self {
+            limits,
+            samples: Vec::with_capacity(1024),
+        })
     }
 
     pub fn limits(&self) -> &Limits {
@@ -271,16 +325,27 @@ impl Planner {
         let step = self.limits.sample_step_m;
         let needed = path.sample_count(step);
         if needed > MAX_SAMPLES {
-            return Err(PlanError::TooManySamples { length_m: path.length(), needed, max: MAX_SAMPLES });
+            return Err(PlanError::TooManySamples {
+                length_m: path.length(),
+                needed,
+                max: MAX_SAMPLES,
+            });
         }
         path.sample_into(step, &mut self.samples);
         // The path ends at the target position; its arrival yaw may differ from the target's (an arc
         // within the heading tolerance). The last sample becomes the target, and that final turn in
         // place counts as heading change.
-        let end = self.samples.last_mut().expect("sample_into yields at least two samples");
+        let end = self
+            .samples
+            .last_mut()
+            .expect("sample_into yields at least two samples");
         let residual = angle_diff(goal.yaw, end.pose.yaw);
         *end = Sample {
-            pose: Pose2 { x: goal.x, y: goal.y, yaw: end.pose.yaw + residual },
+            pose: Pose2 {
+                x: goal.x,
+                y: goal.y,
+                yaw: end.pose.yaw + residual,
+            },
             s: end.s,
             turn: end.turn + residual.abs(),
         };
@@ -311,31 +376,86 @@ mod tests {
     #[test]
     fn out_of_range_and_non_finite_limits_are_refused_with_their_name() {
         let bad = [
-            (Limits { max_curvature: 0.0, ..Default::default() }, "max_curvature"),
-            (Limits { max_curvature: f64::NAN, ..Default::default() }, "max_curvature"),
-            (Limits { sample_step_m: -0.1, ..Default::default() }, "sample_step_m"),
-            (Limits { max_heading_change_rad: 2.0, ..Default::default() }, "max_heading_change_rad"),
-            (Limits { max_displacement_m: f64::INFINITY, ..Default::default() }, "max_displacement_m"),
+            (
+                Limits {
+                    max_curvature: 0.0,
+                    ..Default::default()
+                },
+                "max_curvature",
+            ),
+            (
+                Limits {
+                    max_curvature: f64::NAN,
+                    ..Default::default()
+                },
+                "max_curvature",
+            ),
+            (
+                Limits {
+                    sample_step_m: -0.1,
+                    ..Default::default()
+                },
+                "sample_step_m",
+            ),
+            (
+                Limits {
+                    max_heading_change_rad: 2.0,
+                    ..Default::default()
+                },
+                "max_heading_change_rad",
+            ),
+            (
+                Limits {
+                    max_displacement_m: f64::INFINITY,
+                    ..Default::default()
+                },
+                "max_displacement_m",
+            ),
         ];
         for (l, name) in bad {
             let e = l.validate().unwrap_err();
             assert!(e.to_string().contains(name), "{e}");
             assert!(plan(&Pose2::default(), &Pose2::new(1.0, 0.0, 0.0), &l).is_err());
         }
-        let e = Limits { sample_step_m: 0.5, max_displacement_m: 0.1, ..Default::default() }.validate();
-        assert!(matches!(e, Err(PlanError::InconsistentLimits { .. })), "{e:?}");
+        let e = Limits {
+            sample_step_m: 0.5,
+            max_displacement_m: 0.1,
+            ..Default::default()
+        }
+        .validate();
+        assert!(
+            matches!(e, Err(PlanError::InconsistentLimits { .. })),
+            "{e:?}"
+        );
     }
 
     #[test]
     fn nan_and_huge_poses_are_refused_naming_the_field() {
         let l = Limits::default();
-        let e = plan(&Pose2::new(0.0, f64::NAN, 0.0), &Pose2::new(1.0, 0.0, 0.0), &l).unwrap_err();
-        assert!(matches!(e, PlanError::NonFinite { field: "start.y", value } if value.is_nan()), "{e:?}");
+        let e = plan(
+            &Pose2::new(0.0, f64::NAN, 0.0),
+            &Pose2::new(1.0, 0.0, 0.0),
+            &l,
+        )
+        .unwrap_err();
+        assert!(
+            matches!(e, PlanError::NonFinite { field: "start.y", value } if value.is_nan()),
+            "{e:?}"
+        );
         assert!(e.to_string().contains("start.y"));
         let e = plan(&Pose2::default(), &Pose2::new(0.0, 0.0, f64::INFINITY), &l).unwrap_err();
         assert!(e.to_string().contains("goal.yaw"), "{e}");
         let e = plan(&Pose2::default(), &Pose2::new(2e4, 0.0, 0.0), &l).unwrap_err();
-        assert!(matches!(e, PlanError::PoseOutOfRange { field: "goal.x", .. }), "{e:?}");
+        assert!(
+            matches!(
+                e,
+                PlanError::PoseOutOfRange {
+                    field: "goal.x",
+                    ..
+                }
+            ),
+            "{e:?}"
+        );
     }
 
     #[test]
@@ -362,19 +482,34 @@ mod tests {
         let t = Pose2::new(-1.0, 0.0, core::f64::consts::PI);
         let p = plan(&Pose2::default(), &t, &Limits::default()).unwrap();
         assert!(matches!(p.path.kind, PathKind::Dubins(_)));
-        assert!(p.goals.len() >= 4, "at least 180° of turning in 45° steps: {:?}", p.goals);
+        assert!(
+            p.goals.len() >= 4,
+            "at least 180° of turning in 45° steps: {:?}",
+            p.goals
+        );
         assert_eq!(*p.goals.as_slice().last().unwrap(), t);
     }
 
     #[test]
     fn a_path_needing_more_than_the_goal_capacity_is_refused() {
-        let e = plan(&Pose2::default(), &Pose2::new(70.0, 0.0, 0.0), &Limits::default()).unwrap_err();
-        assert!(matches!(e, PlanError::TooManyGoals { max: MAX_GOALS, .. }), "{e:?}");
+        let e = plan(
+            &Pose2::default(),
+            &Pose2::new(70.0, 0.0, 0.0),
+            &Limits::default(),
+        )
+        .unwrap_err();
+        assert!(
+            matches!(e, PlanError::TooManyGoals { max: MAX_GOALS, .. }),
+            "{e:?}"
+        );
     }
 
     #[test]
     fn a_path_needing_too_many_samples_is_refused_before_sampling() {
-        let l = Limits { sample_step_m: 1e-3, ..Default::default() };
+        let l = Limits {
+            sample_step_m: 1e-3,
+            ..Default::default()
+        };
         let e = plan(&Pose2::default(), &Pose2::new(100.0, 0.0, 0.0), &l).unwrap_err();
         assert!(matches!(e, PlanError::TooManySamples { .. }), "{e:?}");
     }

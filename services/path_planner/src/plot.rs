@@ -51,7 +51,11 @@ pub struct PlotOptions {
 
 impl Default for PlotOptions {
     fn default() -> Self {
-        Self { width: 900, height: 800, text: TextMode::Auto }
+        Self {
+            width: 900,
+            height: 800,
+            text: TextMode::Auto,
+        }
     }
 }
 
@@ -67,8 +71,13 @@ pub fn font() -> Option<&'static PathBuf> {
     static FONT: OnceLock<Option<PathBuf>> = OnceLock::new();
     FONT.get_or_init(|| {
         let env = std::env::var_os("KINO_FONT").map(PathBuf::from);
-        for path in env.into_iter().chain(FONT_CANDIDATES.iter().map(PathBuf::from)) {
-            let Ok(bytes) = std::fs::read(&path) else { continue };
+        for path in env
+            .into_iter()
+            .chain(FONT_CANDIDATES.iter().map(PathBuf::from))
+        {
+            let Ok(bytes) = std::fs::read(&path) else {
+                continue;
+            };
             // plotters keeps a &'static reference to the font data; it is loaded once per process.
             let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
             if plotters::style::register_font(FONT_FAMILY, FontStyle::Normal, bytes).is_ok() {
@@ -82,7 +91,12 @@ pub fn font() -> Option<&'static PathBuf> {
 
 /// Equal-scale axis ranges around all points, for a plotting area of `w` × `h` pixels.
 fn ranges(points: impl Iterator<Item = (f64, f64)>, w: f64, h: f64) -> ((f64, f64), (f64, f64)) {
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
     for (x, y) in points {
         x0 = x0.min(x);
         x1 = x1.max(x);
@@ -117,32 +131,59 @@ pub fn plot_path(
         TextMode::Off => None,
     };
     let text = font.is_some();
-    let err = |e: &dyn std::fmt::Display| PlotError::Draw { out: out.to_path_buf(), msg: e.to_string() };
+    let err = |e: &dyn std::fmt::Display| PlotError::Draw {
+        out: out.to_path_buf(),
+        msg: e.to_string(),
+    };
 
-    let (margin, x_area, y_area, caption) = if text { (15u32, 40u32, 55u32, 40u32) } else { (15, 0, 0, 0) };
+    let (margin, x_area, y_area, caption) = if text {
+        (15u32, 40u32, 55u32, 40u32)
+    } else {
+        (15, 0, 0, 0)
+    };
     let plot_w = f64::from(opts.width.saturating_sub(2 * margin + y_area).max(10));
-    let plot_h = f64::from(opts.height.saturating_sub(2 * margin + x_area + caption).max(10));
+    let plot_h = f64::from(
+        opts.height
+            .saturating_sub(2 * margin + x_area + caption)
+            .max(10),
+    );
     let goals = plan.goals.as_slice();
-    let pts = samples.iter().map(|s| (s.pose.x, s.pose.y)).chain(goals.iter().map(|g| (g.x, g.y)));
+    let pts = samples
+        .iter()
+        .map(|s| (s.pose.x, s.pose.y))
+        .chain(goals.iter().map(|g| (g.x, g.y)));
     let ((x0, x1), (y0, y1)) = ranges(pts, plot_w, plot_h);
     let arrow = 0.06 * (x1 - x0).max(y1 - y0);
 
     let root = BitMapBackend::new(out, (opts.width, opts.height)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let mut builder = ChartBuilder::on(&root);
-    builder.margin(margin).x_label_area_size(x_area).y_label_area_size(y_area);
+    builder
+        .margin(margin)
+        .x_label_area_size(x_area)
+        .y_label_area_size(y_area);
     if text {
         let title = match plan.path.kind.word() {
-            Some(w) => format!("Dubins {w}, {:.2} m, {} goals", plan.path.length(), goals.len()),
+            Some(w) => format!(
+                "Dubins {w}, {:.2} m, {} goals",
+                plan.path.length(),
+                goals.len()
+            ),
             None => format!("arc, {:.2} m, {} goals", plan.path.length(), goals.len()),
         };
         builder.caption(title, (FONT_FAMILY, 22));
     }
-    let mut chart = builder.build_cartesian_2d(x0..x1, y0..y1).map_err(|e| err(&e))?;
+    let mut chart = builder
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| err(&e))?;
     let mut mesh = chart.configure_mesh();
-    mesh.x_labels(10).y_labels(10).light_line_style(RGBColor(235, 235, 235));
+    mesh.x_labels(10)
+        .y_labels(10)
+        .light_line_style(RGBColor(235, 235, 235));
     if text {
-        mesh.x_desc("x [m]").y_desc("y [m]").label_style((FONT_FAMILY, 14));
+        mesh.x_desc("x [m]")
+            .y_desc("y [m]")
+            .label_style((FONT_FAMILY, 14));
     }
     mesh.draw().map_err(|e| err(&e))?;
 
@@ -151,14 +192,23 @@ pub fn plot_path(
     let start_color = RGBColor(44, 160, 44);
     let samples_xy: Vec<(f64, f64)> = samples.iter().map(|s| (s.pose.x, s.pose.y)).collect();
     let line = chart
-        .draw_series(LineSeries::new(samples_xy.iter().copied(), path_color.stroke_width(2)))
+        .draw_series(LineSeries::new(
+            samples_xy.iter().copied(),
+            path_color.stroke_width(2),
+        ))
         .map_err(|e| err(&e))?;
     if text {
         line.label(format!("path ({})", plan.path.kind.name()))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], path_color.stroke_width(2)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], path_color.stroke_width(2))
+            });
     }
     let dots = chart
-        .draw_series(samples_xy.iter().map(|&p| Circle::new(p, 1, RGBColor(120, 120, 120).filled())))
+        .draw_series(
+            samples_xy
+                .iter()
+                .map(|&p| Circle::new(p, 1, RGBColor(120, 120, 120).filled())),
+        )
         .map_err(|e| err(&e))?;
     if text {
         dots.label("dense samples")
@@ -168,21 +218,40 @@ pub fn plot_path(
     // Heading arrows: a shaft along the yaw and two barbs at ±150° from it.
     let arrow_lines = |p: &Pose2| -> [Vec<(f64, f64)>; 2] {
         let tip = (p.x + arrow * p.yaw.cos(), p.y + arrow * p.yaw.sin());
-        let barb = |da: f64| (tip.0 + 0.35 * arrow * (p.yaw + da).cos(), tip.1 + 0.35 * arrow * (p.yaw + da).sin());
+        let barb = |da: f64| {
+            (
+                tip.0 + 0.35 * arrow * (p.yaw + da).cos(),
+                tip.1 + 0.35 * arrow * (p.yaw + da).sin(),
+            )
+        };
         [vec![(p.x, p.y), tip], vec![barb(2.6), tip, barb(-2.6)]]
     };
-    for (poses, color, radius) in [(std::slice::from_ref(start), start_color, 6), (goals, goal_color, 5)] {
+    for (poses, color, radius) in [
+        (std::slice::from_ref(start), start_color, 6),
+        (goals, goal_color, 5),
+    ] {
         for p in poses {
             for l in arrow_lines(p) {
-                chart.draw_series(std::iter::once(PathElement::new(l, color.stroke_width(2)))).map_err(|e| err(&e))?;
+                chart
+                    .draw_series(std::iter::once(PathElement::new(l, color.stroke_width(2))))
+                    .map_err(|e| err(&e))?;
             }
         }
         let s = chart
-            .draw_series(poses.iter().map(|p| Circle::new((p.x, p.y), radius, color.filled())))
+            .draw_series(
+                poses
+                    .iter()
+                    .map(|p| Circle::new((p.x, p.y), radius, color.filled())),
+            )
             .map_err(|e| err(&e))?;
         if text {
-            let name = if color == start_color { "start" } else { "goals (last = target)" };
-            s.label(name).legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+            let name = if color == start_color {
+                "start"
+            } else {
+                "goals (last = target)"
+            };
+            s.label(name)
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
         }
     }
     if text {
@@ -195,5 +264,8 @@ pub fn plot_path(
             .map_err(|e| err(&e))?;
     }
     root.present().map_err(|e| err(&e))?;
-    Ok(PlotInfo { text_rendered: text, font })
+    Ok(PlotInfo {
+        text_rendered: text,
+        font,
+    })
 }

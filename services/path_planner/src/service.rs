@@ -7,7 +7,9 @@
 use crate::geom::Pose2;
 use crate::path::PathKind;
 use crate::planner::{Limits, Plan, PlanError, Planner};
-use ipc_schemas::{path_kind, source, status, Header, PathRequest, PathResponse, Text, MAX_PATH_GOALS};
+use ipc_schemas::{
+    path_kind, source, status, Header, PathRequest, PathResponse, Text, MAX_PATH_GOALS,
+};
 
 // The goal buffer and the message have the same capacity, so a plan always fits its response.
 const _: () = assert!(crate::planner::MAX_GOALS == MAX_PATH_GOALS);
@@ -16,8 +18,12 @@ const _: () = assert!(crate::planner::MAX_GOALS == MAX_PATH_GOALS);
 pub fn status_of(e: &PlanError) -> u32 {
     match e {
         PlanError::NonFinite { .. } => status::NON_FINITE_INPUT,
-        PlanError::PoseOutOfRange { .. } | PlanError::TooManySamples { .. } => status::INVALID_INPUT,
-        PlanError::LimitOutOfRange { .. } | PlanError::InconsistentLimits { .. } => status::LIMITS_OUT_OF_RANGE,
+        PlanError::PoseOutOfRange { .. } | PlanError::TooManySamples { .. } => {
+            status::INVALID_INPUT
+        }
+        PlanError::LimitOutOfRange { .. } | PlanError::InconsistentLimits { .. } => {
+            status::LIMITS_OUT_OF_RANGE
+        }
         PlanError::Unreachable { .. } => status::UNREACHABLE,
         PlanError::TooManyGoals { .. } => status::TOO_MANY_GOALS,
     }
@@ -60,7 +66,11 @@ pub struct PathService {
 impl PathService {
     /// `defaults` fill the request fields left at 0; they are validated here.
     pub fn new(defaults: Limits) -> Result<Self, PlanError> {
-        Ok(Self { defaults, planner: Planner::new(defaults)?, seq: 0 })
+        Ok(Self {
+            defaults,
+            planner: Planner::new(defaults)?,
+            seq: 0,
+        })
     }
 
     /// Answers one request. Every failure becomes a response with a status code and an error text.

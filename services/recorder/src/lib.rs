@@ -1,1 +1,20 @@
-//! Records every bus topic to MCAP; inspection, recovery and replay.
+//! Records every bus topic to MCAP; inspection, recovery, replay and plots of recordings.
+//!
+//! - [`recorder`]: the recording process ([`recorder::spawn`] for a thread, [`recorder::run`] until a flag,
+//!   the `recorder` binary for `kino up`).
+//! - [`sink`]: the file's channels: JSON per topic (JSON Schema), Foxglove well-known schemas for FK transforms,
+//!   markers and images, and a packed protobuf-wrapped copy of every bus message for bit-exact replay.
+//! - [`read`]: `kino inspect` (also `--recover`), series for `kino plot`; [`replay`]: `kino replay`;
+//!   [`bench`]: `kino bench recorder`.
+//!
+//! The encoding decision and measured figures are in this crate's README.
+pub mod bench;
+pub mod codec;
+pub mod foxglove;
+pub mod plot;
+pub mod read;
+pub mod recorder;
+pub mod replay;
+pub mod sink;
+
+pub use recorder::{run, spawn, RecorderConfig, RecorderError, RecorderHandle, RecordingSummary};

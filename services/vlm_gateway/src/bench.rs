@@ -1,0 +1,285 @@
+//! `kino bench planner`, gateway half: the gateway's own cost per request — request build
+//! (prompt, PNG + base64 image encoding, JSON) and reply parsing + validation — measured on real
+//! requests to a loopback [`testserver`](crate::testserver) that answers at once, so the model's
+//! time is zero and the network is loopback. Round trips are reported separately.
+
+use std::fmt;
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::{GatewayConfig, ImageCompression};
+use crate::gateway::{BlockingGateway, GatewayError, VlmTiming};
+use crate::library::KeyframeInfo;
+use crate::request::{GoalErrors, PlannerContext, PlannerRequest, Pose, RgbImage};
+use crate::testserver::{MockConfig, MockServer, Policy, Protocol};
+
+/// What to measure.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BenchConfig {
+    pub requests: usize,
+    /// Requests before measuring (connection setup, allocator warm-up).
+    pub warmup: usize,
+    pub image_width: u32,
+    pub image_height: u32,
+    /// Size of the synthetic keyframe library.
+    pub keyframes: usize,
+    pub protocol: Protocol,
+    pub compression: ImageCompression,
+}
+
+impl Default for BenchConfig {
+    fn default() -> Self {
+        BenchConfig {
+            requests: 1000,
+            warmup: 20,
+            image_width: 320,
+            image_height: 240,
+            keyframes: 24,
+            protocol: Protocol::Ollama,
+            compression: ImageCompression::default(),
+        }
+    }
+}
+
+/// Order statistics of a set of durations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Percentiles {
+    pub p50: Duration,
+    pub p99: Duration,
+    pub max: Duration,
+}
+
+impl Percentiles {
+    /// Nearest-rank percentiles; all zero for an empty set.
+    pub fn of(samples: &mut [Duration]) -> Percentiles {
+        if samples.is_empty() {
+            return Percentiles::default();
+        }
+        samples.sort_unstable();
+        let rank = |p: f64| {
+            samples[((p * samples.len() as f64).ceil() as usize).clamp(1, samples.len()) - 1]
+        };
+        Percentiles {
+            p50: rank(0.50),
+            p99: rank(0.99),
+            max: samples[samples.len() - 1],
+        }
+    }
+}
+
+/// The measured costs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BenchReport {
+    pub requests: usize,
+    pub protocol: String,
+    pub image_width: u32,
+    pub image_height: u32,
+    pub keyframes: usize,
+    pub request_bytes: usize,
+    /// Build + validation: the figure the ≤ 1 ms p99 goal is about.
+    pub overhead: Percentiles,
+    pub image_encode: Percentiles,
+    pub validate: Percentiles,
+    /// Loopback HTTP round trip including the test server's own request checks (PNG decoding).
+    pub round_trip: Percentiles,
+}
+
+impl fmt::Display for BenchReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let us = |d: Duration| d.as_secs_f64() * 1e6;
+        writeln!(
+            f,
+            "vlm_gateway overhead: {} requests, {} protocol, {}x{} RGB image, {} keyframes, {} request bytes",
+            self.requests, self.protocol, self.image_width, self.image_height, self.keyframes, self.request_bytes
+        )?;
+        writeln!(f, "{:<28} {:>10} {:>10} {:>10}", "µs", "p50", "p99", "max")?;
+        for (name, p) in [
+            ("overhead (build+validate)", self.overhead),
+            ("  image encode (PNG+b64)", self.image_encode),
+            ("  parse + validate", self.validate),
+            ("loopback round trip", self.round_trip),
+        ] {
+            writeln!(
+                f,
+                "{:<28} {:>10.1} {:>10.1} {:>10.1}",
+                name,
+                us(p.p50),
+                us(p.p99),
+                us(p.max)
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// A camera-like synthetic frame: smooth shading, a few flat regions and sensor noise, so PNG
+/// compression sees neither a trivial nor an incompressible image.
+pub fn synthetic_image(width: u32, height: u32, seed: u64) -> RgbImage {
+    let mut state = seed | 1;
+    let mut data = Vec::with_capacity(width as usize * height as usize * 3);
+    for y in 0..height {
+        for x in 0..width {
+            // xorshift64: cheap deterministic noise.
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let noise = (state & 7) as u8;
+            let in_box = (x / 40 + y / 30) % 5 == 0;
+            let base = if in_box {
+                [180u8, 120, 60]
+            } else {
+                [
+                    (x * 255 / width.max(1)) as u8,
+                    (y * 255 / height.max(1)) as u8,
+                    128,
+                ]
+            };
+            data.extend(base.iter().map(|c| c.saturating_add(noise)));
+        }
+    }
+    RgbImage {
+        width,
+        height,
+        data,
+    }
+}
+
+fn library(n: usize) -> Vec<KeyframeInfo> {
+    (0..n.max(1))
+        .map(|i| {
+            KeyframeInfo::new(
+                format!("keyframe_{i:02}"),
+                format!("Synthetic keyframe number {i} for the benchmark."),
+            )
+        })
+        .collect()
+}
+
+fn request(image: RgbImage) -> PlannerRequest {
+    PlannerRequest {
+        instruction: "Pick up the box in front of you and place it on the table to your left."
+            .into(),
+        context: PlannerContext {
+            previous_keyframe: Some("keyframe_03".into()),
+            previous_finished: true,
+            previous_succeeded: true,
+            robot_root_pose: Pose {
+                position: [0.52, -0.11, 0.79],
+                orientation_wxyz: [0.99, 0.0, 0.0, 0.12],
+            },
+            object_pose: Some(Pose {
+                position: [1.2, 0.1, 0.3],
+                orientation_wxyz: [1.0, 0.0, 0.0, 0.0],
+            }),
+            target_object_pose: Some(Pose {
+                position: [0.0, 1.5, 0.75],
+                orientation_wxyz: [1.0, 0.0, 0.0, 0.0],
+            }),
+            goal_errors: Some(GoalErrors {
+                root_position_m: 0.04,
+                joint_rmse_rad: 0.06,
+                object_position_m: Some(0.02),
+            }),
+        },
+        image: Some(image),
+    }
+}
+
+/// Runs the benchmark against a loopback test server.
+pub fn bench_overhead(cfg: &BenchConfig) -> Result<BenchReport, GatewayError> {
+    let server = MockServer::start(MockConfig::new(cfg.protocol, Policy::FirstKeyframe))
+        .map_err(|e| GatewayError::Runtime(format!("cannot start the benchmark server: {e}")))?;
+    let mut config = GatewayConfig::from_planner_spec(&server.planner_spec("bench-model"))?;
+    if cfg.protocol == Protocol::OpenAi {
+        // The test server requires thinking off, as the real Qwen3-class servers need.
+        if let crate::config::Backend::OpenAi { extras, .. } = &mut config.backend {
+            extras.disable_thinking_template_kwarg = true;
+        }
+    }
+    config.image_compression = cfg.compression;
+    config.max_retries = 0;
+    let keyframes = library(cfg.keyframes);
+    let gateway = BlockingGateway::new(config, &keyframes)?;
+    let req = request(synthetic_image(
+        cfg.image_width,
+        cfg.image_height,
+        0x6b69_6e6f,
+    ));
+    let mut timings: Vec<VlmTiming> = Vec::with_capacity(cfg.requests);
+    for i in 0..cfg.warmup + cfg.requests {
+        let (_, timing) = gateway.choose(&req)?;
+        if i >= cfg.warmup {
+            timings.push(timing);
+        }
+    }
+    let col = |f: fn(&VlmTiming) -> Duration| {
+        Percentiles::of(&mut timings.iter().map(f).collect::<Vec<_>>())
+    };
+    Ok(BenchReport {
+        requests: cfg.requests,
+        protocol: format!("{:?}", cfg.protocol).to_lowercase(),
+        image_width: cfg.image_width,
+        image_height: cfg.image_height,
+        keyframes: keyframes.len(),
+        request_bytes: timings.first().map(|t| t.request_bytes).unwrap_or(0),
+        overhead: col(|t| t.overhead),
+        image_encode: col(|t| t.image_encode),
+        validate: col(|t| t.validate),
+        round_trip: col(|t| t.round_trip),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_use_nearest_rank() {
+        let mut v: Vec<Duration> = (1..=100).rev().map(Duration::from_millis).collect();
+        let p = Percentiles::of(&mut v);
+        assert_eq!(
+            (p.p50, p.p99, p.max),
+            (
+                Duration::from_millis(50),
+                Duration::from_millis(99),
+                Duration::from_millis(100)
+            )
+        );
+        assert_eq!(Percentiles::of(&mut []), Percentiles::default());
+        let p = Percentiles::of(&mut [Duration::from_millis(7)]);
+        assert_eq!(
+            (p.p50, p.p99),
+            (Duration::from_millis(7), Duration::from_millis(7))
+        );
+    }
+
+    #[test]
+    fn the_synthetic_image_is_deterministic_and_sized() {
+        let a = synthetic_image(64, 48, 1);
+        assert_eq!(a.data.len(), 64 * 48 * 3);
+        assert_eq!(a, synthetic_image(64, 48, 1));
+        assert_ne!(a, synthetic_image(64, 48, 2));
+    }
+
+    #[test]
+    fn a_short_benchmark_reports_consistent_figures_for_both_protocols() {
+        for protocol in [Protocol::Ollama, Protocol::OpenAi] {
+            let cfg = BenchConfig {
+                requests: 20,
+                warmup: 2,
+                image_width: 64,
+                image_height: 48,
+                protocol,
+                ..Default::default()
+            };
+            let r = bench_overhead(&cfg).unwrap();
+            assert_eq!(r.requests, 20);
+            assert!(r.request_bytes > 1000);
+            assert!(r.overhead.p50 <= r.overhead.p99 && r.overhead.p99 <= r.overhead.max);
+            assert!(r.image_encode.p50 <= r.overhead.max);
+            assert!(r.overhead.p50 > Duration::ZERO);
+            assert!(r.to_string().contains("overhead (build+validate)"));
+        }
+    }
+}

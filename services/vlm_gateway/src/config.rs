@@ -13,7 +13,9 @@ use thiserror::Error;
 /// Errors in the configuration or the keyframe library given to the gateway.
 #[derive(Debug, Error, Clone, PartialEq, Eq)]
 pub enum ConfigError {
-    #[error("planner spec {spec:?} is not `ollama:URL#MODEL` or `openai[+vllm|+llamacpp]:URL#MODEL`")]
+    #[error(
+        "planner spec {spec:?} is not `ollama:URL#MODEL` or `openai[+vllm|+llamacpp]:URL#MODEL`"
+    )]
     BadSpec { spec: String },
     #[error("unknown backend kind {0:?} (expected ollama, openai, openai+vllm, openai+llamacpp)")]
     UnknownBackend(String),
@@ -80,12 +82,20 @@ pub struct OpenAiExtras {
 impl OpenAiExtras {
     /// The extras for vLLM (`openai+vllm:`).
     pub fn vllm() -> Self {
-        OpenAiExtras { vllm_structured_outputs: true, disable_thinking_template_kwarg: true, reasoning_effort_none: false }
+        OpenAiExtras {
+            vllm_structured_outputs: true,
+            disable_thinking_template_kwarg: true,
+            reasoning_effort_none: false,
+        }
     }
 
     /// The extras for llama.cpp `llama-server` (`openai+llamacpp:`).
     pub fn llama_cpp() -> Self {
-        OpenAiExtras { vllm_structured_outputs: false, disable_thinking_template_kwarg: true, reasoning_effort_none: true }
+        OpenAiExtras {
+            vllm_structured_outputs: false,
+            disable_thinking_template_kwarg: true,
+            reasoning_effort_none: true,
+        }
     }
 }
 
@@ -94,7 +104,9 @@ impl FromStr for Backend {
 
     /// Parses `KIND:URL#MODEL`; the model may contain `:` and `/` (`qwen2.5vl:7b`, `Qwen/Qwen2.5-VL-7B-Instruct`).
     fn from_str(spec: &str) -> Result<Self, Self::Err> {
-        let bad = || ConfigError::BadSpec { spec: spec.to_string() };
+        let bad = || ConfigError::BadSpec {
+            spec: spec.to_string(),
+        };
         let (kind, rest) = spec.split_once(':').ok_or_else(bad)?;
         let (url, model) = rest.split_once('#').ok_or_else(bad)?;
         if url.is_empty() {
@@ -106,9 +118,21 @@ impl FromStr for Backend {
         let (url, model) = (url.to_string(), model.to_string());
         match kind {
             "ollama" => Ok(Backend::Ollama { url, model }),
-            "openai" => Ok(Backend::OpenAi { url, model, extras: OpenAiExtras::default() }),
-            "openai+vllm" => Ok(Backend::OpenAi { url, model, extras: OpenAiExtras::vllm() }),
-            "openai+llamacpp" => Ok(Backend::OpenAi { url, model, extras: OpenAiExtras::llama_cpp() }),
+            "openai" => Ok(Backend::OpenAi {
+                url,
+                model,
+                extras: OpenAiExtras::default(),
+            }),
+            "openai+vllm" => Ok(Backend::OpenAi {
+                url,
+                model,
+                extras: OpenAiExtras::vllm(),
+            }),
+            "openai+llamacpp" => Ok(Backend::OpenAi {
+                url,
+                model,
+                extras: OpenAiExtras::llama_cpp(),
+            }),
             other => Err(ConfigError::UnknownBackend(other.to_string())),
         }
     }
@@ -176,7 +200,11 @@ pub struct GatewayConfig {
     /// Attempts after the first one, for transport failures, timeouts and 5xx/429/408.
     #[serde(default = "d::retries")]
     pub max_retries: u32,
-    #[serde(default = "d::backoff_initial", with = "ms", rename = "backoff_initial_ms")]
+    #[serde(
+        default = "d::backoff_initial",
+        with = "ms",
+        rename = "backoff_initial_ms"
+    )]
     pub backoff_initial: Duration,
     #[serde(default = "d::backoff_max", with = "ms", rename = "backoff_max_ms")]
     pub backoff_max: Duration,
@@ -297,20 +325,34 @@ mod tests {
 
     #[test]
     fn an_ollama_spec_keeps_the_colon_in_the_model_tag() {
-        let b: Backend = "ollama:http://127.0.0.1:11434#qwen2.5vl:7b".parse().unwrap();
-        assert_eq!(b, Backend::Ollama { url: "http://127.0.0.1:11434".into(), model: "qwen2.5vl:7b".into() });
+        let b: Backend = "ollama:http://127.0.0.1:11434#qwen2.5vl:7b"
+            .parse()
+            .unwrap();
+        assert_eq!(
+            b,
+            Backend::Ollama {
+                url: "http://127.0.0.1:11434".into(),
+                model: "qwen2.5vl:7b".into()
+            }
+        );
     }
 
     #[test]
     fn openai_spec_flavours_select_their_extras() {
-        let plain: Backend = "openai:http://gpu:8000#Qwen/Qwen2.5-VL-7B-Instruct".parse().unwrap();
+        let plain: Backend = "openai:http://gpu:8000#Qwen/Qwen2.5-VL-7B-Instruct"
+            .parse()
+            .unwrap();
         let vllm: Backend = "openai+vllm:http://gpu:8000#m".parse().unwrap();
         let lcpp: Backend = "openai+llamacpp:http://gpu:8080/v1#m".parse().unwrap();
         match (plain, vllm, lcpp) {
             (
-                Backend::OpenAi { extras: e0, model, .. },
+                Backend::OpenAi {
+                    extras: e0, model, ..
+                },
                 Backend::OpenAi { extras: e1, .. },
-                Backend::OpenAi { extras: e2, url, .. },
+                Backend::OpenAi {
+                    extras: e2, url, ..
+                },
             ) => {
                 assert_eq!(model, "Qwen/Qwen2.5-VL-7B-Instruct");
                 assert_eq!(e0, OpenAiExtras::default());
@@ -324,12 +366,29 @@ mod tests {
 
     #[test]
     fn malformed_specs_are_rejected_with_typed_errors() {
-        assert!(matches!("http://x#m".parse::<Backend>(), Err(ConfigError::UnknownBackend(_))));
-        assert!(matches!("ollama:http://x".parse::<Backend>(), Err(ConfigError::BadSpec { .. })));
-        assert!(matches!("ollama:http://x#  ".parse::<Backend>(), Err(ConfigError::EmptyModel)));
-        assert!(matches!("ollama:#m".parse::<Backend>(), Err(ConfigError::BadSpec { .. })));
-        assert!(matches!("grpc:http://x#m".parse::<Backend>(), Err(ConfigError::UnknownBackend(k)) if k == "grpc"));
-        assert!(matches!("nothing".parse::<Backend>(), Err(ConfigError::BadSpec { .. })));
+        assert!(matches!(
+            "http://x#m".parse::<Backend>(),
+            Err(ConfigError::UnknownBackend(_))
+        ));
+        assert!(matches!(
+            "ollama:http://x".parse::<Backend>(),
+            Err(ConfigError::BadSpec { .. })
+        ));
+        assert!(matches!(
+            "ollama:http://x#  ".parse::<Backend>(),
+            Err(ConfigError::EmptyModel)
+        ));
+        assert!(matches!(
+            "ollama:#m".parse::<Backend>(),
+            Err(ConfigError::BadSpec { .. })
+        ));
+        assert!(
+            matches!("grpc:http://x#m".parse::<Backend>(), Err(ConfigError::UnknownBackend(k)) if k == "grpc")
+        );
+        assert!(matches!(
+            "nothing".parse::<Backend>(),
+            Err(ConfigError::BadSpec { .. })
+        ));
     }
 
     #[test]
@@ -364,9 +423,19 @@ mod tests {
         let mut c = GatewayConfig::from_planner_spec("ollama:http://x#m").unwrap();
         assert_eq!(c.validate(), Ok(()));
         c.max_reply_bytes = 0;
-        assert_eq!(c.validate(), Err(ConfigError::NonPositive { field: "max_reply_bytes" }));
+        assert_eq!(
+            c.validate(),
+            Err(ConfigError::NonPositive {
+                field: "max_reply_bytes"
+            })
+        );
         c.max_reply_bytes = 1;
         c.attempt_timeout = Duration::ZERO;
-        assert_eq!(c.validate(), Err(ConfigError::NonPositive { field: "attempt_timeout" }));
+        assert_eq!(
+            c.validate(),
+            Err(ConfigError::NonPositive {
+                field: "attempt_timeout"
+            })
+        );
     }
 }

@@ -15,7 +15,9 @@ use crate::http::{exchange, Endpoint, HttpError, HttpReply};
 use crate::library::{check_library, decision_schema, KeyframeInfo};
 use crate::prompt::{self, PromptError};
 use crate::reply::{validate_reply, Choice, ReplyError};
-use crate::request::{base64_encode, encode_png, user_text, ImageError, PlannerContext, PlannerRequest, RgbImage};
+use crate::request::{
+    base64_encode, encode_png, user_text, ImageError, PlannerContext, PlannerRequest, RgbImage,
+};
 use crate::wire::{self, EnvelopeError, ServerTiming};
 
 /// Why one attempt produced no decision.
@@ -38,7 +40,9 @@ impl AttemptError {
         match self {
             AttemptError::Http(HttpError::TooLarge { .. }) => false,
             AttemptError::Http(_) => true,
-            AttemptError::Status { status, .. } => *status >= 500 || *status == 429 || *status == 408,
+            AttemptError::Status { status, .. } => {
+                *status >= 500 || *status == 429 || *status == 408
+            }
             AttemptError::Envelope(_) | AttemptError::Reply(_) => false,
         }
     }
@@ -136,7 +140,10 @@ pub struct Gateway {
 
 impl std::fmt::Debug for Gateway {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Gateway").field("backend", &self.inner.config.backend).field("keyframes", &self.inner.names).finish()
+        f.debug_struct("Gateway")
+            .field("backend", &self.inner.config.backend)
+            .field("keyframes", &self.inner.names)
+            .finish()
     }
 }
 
@@ -153,12 +160,23 @@ impl Gateway {
         let names: Vec<String> = keyframes.iter().map(|k| k.name.clone()).collect();
         let schema = decision_schema(&names);
         let template = match &config.system_prompt_path {
-            Some(path) => std::fs::read_to_string(path)
-                .map_err(|e| ConfigError::PromptFile { path: path.clone(), message: e.to_string() })?,
+            Some(path) => std::fs::read_to_string(path).map_err(|e| ConfigError::PromptFile {
+                path: path.clone(),
+                message: e.to_string(),
+            })?,
             None => prompt::DEFAULT_TEMPLATE.to_string(),
         };
         let system_prompt = prompt::render(&template, keyframes, &schema)?;
-        Ok(Gateway { inner: Arc::new(Inner { config, endpoint, keyframes: keyframes.to_vec(), names, schema, system_prompt }) })
+        Ok(Gateway {
+            inner: Arc::new(Inner {
+                config,
+                endpoint,
+                keyframes: keyframes.to_vec(),
+                names,
+                schema,
+                system_prompt,
+            }),
+        })
     }
 
     pub fn config(&self) -> &GatewayConfig {
@@ -183,7 +201,10 @@ impl Gateway {
         let start = std::time::Instant::now();
         let inner = &*self.inner;
         let image_b64 = match &request.image {
-            Some(img) => Some(base64_encode(&encode_png(img, inner.config.image_compression)?)),
+            Some(img) => Some(base64_encode(&encode_png(
+                img,
+                inner.config.image_compression,
+            )?)),
             None => None,
         };
         let image_encode = start.elapsed();
@@ -199,16 +220,34 @@ impl Gateway {
             ),
             Backend::OpenAi { model, extras, .. } => {
                 let uri = image_b64.as_deref().map(wire::png_data_uri);
-                wire::openai_body(model, &inner.system_prompt, &user, uri.as_deref(), &inner.schema, &inner.config.options, extras)
+                wire::openai_body(
+                    model,
+                    &inner.system_prompt,
+                    &user,
+                    uri.as_deref(),
+                    &inner.schema,
+                    &inner.config.options,
+                    extras,
+                )
             }
         };
-        Ok(BuiltRequest { body: Bytes::from(body), build: start.elapsed(), image_encode })
+        Ok(BuiltRequest {
+            body: Bytes::from(body),
+            build: start.elapsed(),
+            image_encode,
+        })
     }
 
     /// Turns a complete HTTP reply into a validated decision (pure; used by `choose` and the benchmark).
-    pub fn interpret_reply(&self, reply: &HttpReply) -> Result<(Choice, ServerTiming), AttemptError> {
+    pub fn interpret_reply(
+        &self,
+        reply: &HttpReply,
+    ) -> Result<(Choice, ServerTiming), AttemptError> {
         if !reply.status.is_success() {
-            return Err(AttemptError::Status { status: reply.status.as_u16(), message: wire::error_message(&reply.body) });
+            return Err(AttemptError::Status {
+                status: reply.status.as_u16(),
+                message: wire::error_message(&reply.body),
+            });
         }
         let answer = match self.inner.config.backend {
             Backend::Ollama { .. } => wire::parse_ollama_reply(&reply.body)?,
@@ -220,9 +259,13 @@ impl Gateway {
 
     /// Asks the server for the next keyframe. Every error is typed; nothing unvalidated is returned.
     /// Returns within `total_timeout` (plus scheduling slack).
-    pub async fn choose(&self, request: &PlannerRequest) -> Result<(Choice, VlmTiming), GatewayError> {
+    pub async fn choose(
+        &self,
+        request: &PlannerRequest,
+    ) -> Result<(Choice, VlmTiming), GatewayError> {
         let built = self.build_request(request)?;
-        self.send_with_retries(built, self.inner.config.attempt_timeout, Instant::now()).await
+        self.send_with_retries(built, self.inner.config.attempt_timeout, Instant::now())
+            .await
     }
 
     async fn send_with_retries(
@@ -252,7 +295,9 @@ impl Gateway {
             let round_trip = sent.elapsed();
             let validate_start = std::time::Instant::now();
             let reply_bytes = result.as_ref().map(|r| r.body.len()).unwrap_or(0);
-            let outcome = result.map_err(AttemptError::from).and_then(|reply| self.interpret_reply(&reply));
+            let outcome = result
+                .map_err(AttemptError::from)
+                .and_then(|reply| self.interpret_reply(&reply));
             let validate = validate_start.elapsed();
             let error = match outcome {
                 Ok((choice, server)) => {
@@ -273,11 +318,15 @@ impl Gateway {
                 Err(e) => e,
             };
             let retry = attempts <= cfg.max_retries
-                && (error.is_transient() || (cfg.retry_invalid_replies && matches!(error, AttemptError::Reply(_))));
+                && (error.is_transient()
+                    || (cfg.retry_invalid_replies && matches!(error, AttemptError::Reply(_))));
             let wake = Instant::now() + backoff;
             if !retry || wake >= total_deadline {
                 tracing::warn!(attempts, error = %error, "planner request failed");
-                return Err(GatewayError::Failed { attempts, last: error });
+                return Err(GatewayError::Failed {
+                    attempts,
+                    last: error,
+                });
             }
             tracing::warn!(attempts, error = %error, ?backoff, "planner request failed; retrying");
             tokio::time::sleep_until(wake).await;
@@ -305,24 +354,51 @@ impl Gateway {
                 cfg.max_reply_bytes,
             )
             .await
-            .map_err(|e| GatewayError::Failed { attempts: 1, last: e.into() })?;
+            .map_err(|e| GatewayError::Failed {
+                attempts: 1,
+                last: e.into(),
+            })?;
             if !reply.status.is_success() {
-                let last = AttemptError::Status { status: reply.status.as_u16(), message: wire::error_message(&reply.body) };
+                let last = AttemptError::Status {
+                    status: reply.status.as_u16(),
+                    message: wire::error_message(&reply.body),
+                };
                 return Err(GatewayError::Failed { attempts: 1, last });
             }
-            wire::parse_ollama_preload(&reply.body).map_err(|e| GatewayError::Failed { attempts: 1, last: e.into() })?;
+            wire::parse_ollama_preload(&reply.body).map_err(|e| GatewayError::Failed {
+                attempts: 1,
+                last: e.into(),
+            })?;
             preloaded = true;
         }
         let built = self.build_request(&self_test_request())?;
-        match self.send_with_retries(built, cfg.self_test_timeout, Instant::now()).await {
-            Ok((choice, timing)) => Ok(SelfTestReport { preloaded, provocation: Ok(choice), timing }),
-            Err(GatewayError::Failed { last: AttemptError::Reply(e), attempts }) => {
+        match self
+            .send_with_retries(built, cfg.self_test_timeout, Instant::now())
+            .await
+        {
+            Ok((choice, timing)) => Ok(SelfTestReport {
+                preloaded,
+                provocation: Ok(choice),
+                timing,
+            }),
+            Err(GatewayError::Failed {
+                last: AttemptError::Reply(e),
+                attempts,
+            }) => {
                 if cfg.require_enforced_schema {
                     return Err(GatewayError::SchemaNotEnforced(e));
                 }
                 tracing::warn!(error = %e, "the VLM server does not enforce the schema; every reply is validated");
-                let timing = VlmTiming { wall: started.elapsed(), attempts, ..VlmTiming::default() };
-                Ok(SelfTestReport { preloaded, provocation: Err(e), timing })
+                let timing = VlmTiming {
+                    wall: started.elapsed(),
+                    attempts,
+                    ..VlmTiming::default()
+                };
+                Ok(SelfTestReport {
+                    preloaded,
+                    provocation: Err(e),
+                    timing,
+                })
             }
             Err(e) => Err(e),
         }
@@ -386,14 +462,40 @@ mod tests {
     #[test]
     fn only_transport_failures_and_overload_statuses_are_transient() {
         let t = |e: AttemptError| e.is_transient();
-        assert!(t(HttpError::Timeout { phase: crate::http::Phase::Body }.into()));
-        assert!(t(HttpError::Connect { addr: "x".into(), message: "refused".into() }.into()));
-        assert!(t(AttemptError::Status { status: 500, message: String::new() }));
-        assert!(t(AttemptError::Status { status: 503, message: String::new() }));
-        assert!(t(AttemptError::Status { status: 429, message: String::new() }));
-        assert!(!t(AttemptError::Status { status: 400, message: String::new() }));
-        assert!(!t(AttemptError::Status { status: 404, message: String::new() }));
-        assert!(!t(HttpError::TooLarge { limit: 1, declared: None }.into()));
+        assert!(t(HttpError::Timeout {
+            phase: crate::http::Phase::Body
+        }
+        .into()));
+        assert!(t(HttpError::Connect {
+            addr: "x".into(),
+            message: "refused".into()
+        }
+        .into()));
+        assert!(t(AttemptError::Status {
+            status: 500,
+            message: String::new()
+        }));
+        assert!(t(AttemptError::Status {
+            status: 503,
+            message: String::new()
+        }));
+        assert!(t(AttemptError::Status {
+            status: 429,
+            message: String::new()
+        }));
+        assert!(!t(AttemptError::Status {
+            status: 400,
+            message: String::new()
+        }));
+        assert!(!t(AttemptError::Status {
+            status: 404,
+            message: String::new()
+        }));
+        assert!(!t(HttpError::TooLarge {
+            limit: 1,
+            declared: None
+        }
+        .into()));
         assert!(!t(EnvelopeError::TokenLimit.into()));
         assert!(!t(ReplyError::Empty.into()));
     }
@@ -401,7 +503,10 @@ mod tests {
     #[test]
     fn a_gateway_refuses_an_empty_library_or_an_https_url() {
         let cfg = GatewayConfig::from_planner_spec("ollama:http://127.0.0.1:1#m").unwrap();
-        assert!(matches!(Gateway::new(cfg.clone(), &[]), Err(GatewayError::Config(ConfigError::EmptyLibrary))));
+        assert!(matches!(
+            Gateway::new(cfg.clone(), &[]),
+            Err(GatewayError::Config(ConfigError::EmptyLibrary))
+        ));
         let cfg = GatewayConfig::from_planner_spec("ollama:https://127.0.0.1:1#m").unwrap();
         assert!(matches!(
             Gateway::new(cfg, &[KeyframeInfo::new("a", "")]),

@@ -28,28 +28,63 @@ impl Endpoint {
     /// Joins a base URL (`http://h:p`, optionally with a path prefix such as `/v1`) and `api_path`.
     /// Only `http` is supported: the VLM server is on loopback or a trusted LAN.
     pub fn parse(base: &str, api_path: &str) -> Result<Endpoint, ConfigError> {
-        let bad = |reason: &str| ConfigError::BadUrl { url: base.to_string(), reason: reason.to_string() };
-        let uri: http::Uri = base.parse().map_err(|e: http::uri::InvalidUri| bad(&e.to_string()))?;
+        let bad = |reason: &str| ConfigError::BadUrl {
+            url: base.to_string(),
+            reason: reason.to_string(),
+        };
+        let uri: http::Uri = base
+            .parse()
+            .map_err(|e: http::uri::InvalidUri| bad(&e.to_string()))?;
         match uri.scheme_str() {
             Some("http") => {}
-            Some(other) => return Err(bad(&format!("scheme {other:?} is not supported (plain http only)"))),
+            Some(other) => {
+                return Err(bad(&format!(
+                    "scheme {other:?} is not supported (plain http only)"
+                )))
+            }
             None => return Err(bad("no scheme (expected http://host:port)")),
         }
-        let host = uri.host().filter(|h| !h.is_empty()).ok_or_else(|| bad("no host"))?;
+        let host = uri
+            .host()
+            .filter(|h| !h.is_empty())
+            .ok_or_else(|| bad("no host"))?;
         if uri.query().is_some() {
             return Err(bad("query strings are not allowed in the base URL"));
         }
-        let port = uri.port_u16().unwrap_or(80);
+        // `Uri` drops an out-of-range port silently; refuse it instead of falling back to 80.
+        let after_host = uri
+            .authority()
+            .map(|a| a.as_str())
+            .and_then(|a| a.rsplit_once(host))
+            .map(|(_, rest)| rest);
+        let port = match (uri.port_u16(), after_host) {
+            (Some(p), _) => p,
+            (None, None) | (None, Some("")) => 80,
+            (None, Some(_)) => return Err(bad("invalid port")),
+        };
         // IPv6 literals keep their brackets in the Host header but not for connecting.
-        let connect_host = host.trim_start_matches('[').trim_end_matches(']').to_string();
+        let connect_host = host
+            .trim_start_matches('[')
+            .trim_end_matches(']')
+            .to_string();
         let prefix = uri.path().trim_end_matches('/');
         // Accept a base URL that already ends in the API's first segment (`…/v1` + `/v1/chat/completions`).
-        let first_segment = api_path.get(1..).and_then(|rest| rest.find('/')).map(|i| &api_path[..i + 1]);
+        let first_segment = api_path
+            .get(1..)
+            .and_then(|rest| rest.find('/'))
+            .map(|i| &api_path[..i + 1]);
         let path = match first_segment {
-            Some(first) if prefix.ends_with(first) => format!("{prefix}{}", &api_path[first.len()..]),
+            Some(first) if prefix.ends_with(first) => {
+                format!("{prefix}{}", &api_path[first.len()..])
+            }
             _ => format!("{prefix}{api_path}"),
         };
-        Ok(Endpoint { host: connect_host, port, authority: format!("{host}:{port}"), path })
+        Ok(Endpoint {
+            host: connect_host,
+            port,
+            authority: format!("{host}:{port}"),
+            path,
+        })
     }
 }
 
@@ -125,15 +160,38 @@ pub async fn exchange(
 ) -> Result<HttpReply, HttpError> {
     let connect = TcpStream::connect((ep.host.as_str(), ep.port));
     let stream = match timeout_at(connect_by.min(deadline), connect).await {
-        Err(_) => return Err(HttpError::Timeout { phase: Phase::Connect }),
-        Ok(Err(e)) => return Err(HttpError::Connect { addr: ep.authority.clone(), message: e.to_string() }),
+        Err(_) => {
+            return Err(HttpError::Timeout {
+                phase: Phase::Connect,
+            })
+        }
+        Ok(Err(e)) => {
+            return Err(HttpError::Connect {
+                addr: ep.authority.clone(),
+                message: e.to_string(),
+            })
+        }
         Ok(Ok(s)) => s,
     };
     // A small request/response exchange: do not wait for Nagle.
     let _ = stream.set_nodelay(true);
-    let (mut sender, conn) = match timeout_at(deadline, hyper::client::conn::http1::handshake(TokioIo::new(stream))).await {
-        Err(_) => return Err(HttpError::Timeout { phase: Phase::Connect }),
-        Ok(Err(e)) => return Err(HttpError::Transport { phase: Phase::Connect, message: chain(&e) }),
+    let (mut sender, conn) = match timeout_at(
+        deadline,
+        hyper::client::conn::http1::handshake(TokioIo::new(stream)),
+    )
+    .await
+    {
+        Err(_) => {
+            return Err(HttpError::Timeout {
+                phase: Phase::Connect,
+            })
+        }
+        Ok(Err(e)) => {
+            return Err(HttpError::Transport {
+                phase: Phase::Connect,
+                message: chain(&e),
+            })
+        }
         Ok(Ok(pair)) => pair,
     };
     let _conn = AbortOnDrop(tokio::spawn(async move {
@@ -150,10 +208,22 @@ pub async fn exchange(
     }
     let request = builder
         .body(Full::new(body.unwrap_or_default()))
-        .map_err(|e| HttpError::Transport { phase: Phase::Connect, message: e.to_string() })?;
+        .map_err(|e| HttpError::Transport {
+            phase: Phase::Connect,
+            message: e.to_string(),
+        })?;
     let response = match timeout_at(deadline, sender.send_request(request)).await {
-        Err(_) => return Err(HttpError::Timeout { phase: Phase::Headers }),
-        Ok(Err(e)) => return Err(HttpError::Transport { phase: Phase::Headers, message: chain(&e) }),
+        Err(_) => {
+            return Err(HttpError::Timeout {
+                phase: Phase::Headers,
+            })
+        }
+        Ok(Err(e)) => {
+            return Err(HttpError::Transport {
+                phase: Phase::Headers,
+                message: chain(&e),
+            })
+        }
         Ok(Ok(r)) => r,
     };
     let (parts, mut incoming) = response.into_parts();
@@ -164,25 +234,44 @@ pub async fn exchange(
         .and_then(|v| v.trim().parse::<u64>().ok());
     if let Some(d) = declared {
         if d > max_bytes as u64 {
-            return Err(HttpError::TooLarge { limit: max_bytes, declared: Some(d) });
+            return Err(HttpError::TooLarge {
+                limit: max_bytes,
+                declared: Some(d),
+            });
         }
     }
-    let mut buf: Vec<u8> = Vec::with_capacity(declared.map(|d| d as usize).unwrap_or(8 * 1024).min(max_bytes));
+    let mut buf: Vec<u8> = Vec::with_capacity(
+        declared
+            .map(|d| d as usize)
+            .unwrap_or(8 * 1024)
+            .min(max_bytes),
+    );
     loop {
         let frame = match timeout_at(deadline, incoming.frame()).await {
             Err(_) => return Err(HttpError::Timeout { phase: Phase::Body }),
             Ok(None) => break,
-            Ok(Some(Err(e))) => return Err(HttpError::Transport { phase: Phase::Body, message: chain(&e) }),
+            Ok(Some(Err(e))) => {
+                return Err(HttpError::Transport {
+                    phase: Phase::Body,
+                    message: chain(&e),
+                })
+            }
             Ok(Some(Ok(f))) => f,
         };
         if let Ok(data) = frame.into_data() {
             if buf.len() + data.len() > max_bytes {
-                return Err(HttpError::TooLarge { limit: max_bytes, declared });
+                return Err(HttpError::TooLarge {
+                    limit: max_bytes,
+                    declared,
+                });
             }
             buf.extend_from_slice(&data);
         }
     }
-    Ok(HttpReply { status: parts.status, body: Bytes::from(buf) })
+    Ok(HttpReply {
+        status: parts.status,
+        body: Bytes::from(buf),
+    })
 }
 
 #[cfg(test)]
@@ -192,7 +281,15 @@ mod tests {
     #[test]
     fn base_urls_are_joined_with_the_api_path() {
         let e = Endpoint::parse("http://127.0.0.1:11434", "/api/chat").unwrap();
-        assert_eq!((e.host.as_str(), e.port, e.authority.as_str(), e.path.as_str()), ("127.0.0.1", 11434, "127.0.0.1:11434", "/api/chat"));
+        assert_eq!(
+            (
+                e.host.as_str(),
+                e.port,
+                e.authority.as_str(),
+                e.path.as_str()
+            ),
+            ("127.0.0.1", 11434, "127.0.0.1:11434", "/api/chat")
+        );
         let e = Endpoint::parse("http://gpu-box:8000/", "/v1/chat/completions").unwrap();
         assert_eq!(e.path, "/v1/chat/completions");
         let e = Endpoint::parse("http://gpu-box:8000/v1", "/v1/chat/completions").unwrap();
@@ -200,13 +297,29 @@ mod tests {
         let e = Endpoint::parse("http://proxy/llm/v1/", "/v1/chat/completions").unwrap();
         assert_eq!((e.port, e.path.as_str()), (80, "/llm/v1/chat/completions"));
         let e = Endpoint::parse("http://[::1]:8080", "/api/chat").unwrap();
-        assert_eq!((e.host.as_str(), e.authority.as_str()), ("::1", "[::1]:8080"));
+        assert_eq!(
+            (e.host.as_str(), e.authority.as_str()),
+            ("::1", "[::1]:8080")
+        );
     }
 
     #[test]
     fn unsupported_or_malformed_urls_are_config_errors() {
-        for bad in ["https://x:1", "x:1", "localhost", "http://", "http://h:1/?q=1", "http://h:99999"] {
-            assert!(matches!(Endpoint::parse(bad, "/api/chat"), Err(ConfigError::BadUrl { .. })), "{bad} accepted");
+        for bad in [
+            "https://x:1",
+            "x:1",
+            "localhost",
+            "http://",
+            "http://h:1/?q=1",
+            "http://h:99999",
+        ] {
+            assert!(
+                matches!(
+                    Endpoint::parse(bad, "/api/chat"),
+                    Err(ConfigError::BadUrl { .. })
+                ),
+                "{bad} accepted"
+            );
         }
     }
 }

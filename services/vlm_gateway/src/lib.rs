@@ -23,10 +23,12 @@ pub mod request;
 pub mod testserver;
 pub mod wire;
 
-pub use config::{Backend, ConfigError, GatewayConfig, GenerationOptions, ImageCompression, OpenAiExtras};
+pub use config::{
+    Backend, ConfigError, GatewayConfig, GenerationOptions, ImageCompression, OpenAiExtras,
+};
 pub use gateway::{
-    self_test_request, AttemptError, BlockingGateway, BuiltRequest, Gateway, GatewayError, SelfTestReport, VlmTiming,
-    SELF_TEST_BAIT,
+    self_test_request, AttemptError, BlockingGateway, BuiltRequest, Gateway, GatewayError,
+    SelfTestReport, VlmTiming, SELF_TEST_BAIT,
 };
 pub use http::{HttpError, Phase};
 pub use library::{decision_schema, KeyframeInfo};

@@ -15,7 +15,10 @@ pub struct KeyframeInfo {
 
 impl KeyframeInfo {
     pub fn new(name: impl Into<String>, description: impl Into<String>) -> Self {
-        KeyframeInfo { name: name.into(), description: description.into() }
+        KeyframeInfo {
+            name: name.into(),
+            description: description.into(),
+        }
     }
 }
 
@@ -75,7 +78,11 @@ mod tests {
             Err(ConfigError::EmptyKeyframeName { index: 1 })
         );
         assert_eq!(
-            check_library(&[KeyframeInfo::new("a", "1"), KeyframeInfo::new("b", ""), KeyframeInfo::new("a", "2")]),
+            check_library(&[
+                KeyframeInfo::new("a", "1"),
+                KeyframeInfo::new("b", ""),
+                KeyframeInfo::new("a", "2")
+            ]),
             Err(ConfigError::DuplicateKeyframe("a".into()))
         );
         assert_eq!(check_library(&[KeyframeInfo::new("a", "")]), Ok(()));

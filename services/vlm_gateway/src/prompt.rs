@@ -42,8 +42,15 @@ pub fn library_listing(keyframes: &[KeyframeInfo]) -> String {
 }
 
 /// Fills the template.
-pub fn render(template: &str, keyframes: &[KeyframeInfo], schema: &serde_json::Value) -> Result<String, PromptError> {
-    for (placeholder, name) in [(LIBRARY, "{{keyframe_library}}"), (SCHEMA, "{{output_schema}}")] {
+pub fn render(
+    template: &str,
+    keyframes: &[KeyframeInfo],
+    schema: &serde_json::Value,
+) -> Result<String, PromptError> {
+    for (placeholder, name) in [
+        (LIBRARY, "{{keyframe_library}}"),
+        (SCHEMA, "{{output_schema}}"),
+    ] {
         if !template.contains(placeholder) {
             return Err(PromptError::MissingPlaceholder(name));
         }
@@ -55,7 +62,9 @@ pub fn render(template: &str, keyframes: &[KeyframeInfo], schema: &serde_json::V
         let end = after.find("}}").map(|e| e + 2).unwrap_or(after.len());
         let token = &after[..end];
         if ![LIBRARY, SCHEMA, NAMES].contains(&token) {
-            return Err(PromptError::UnknownPlaceholder(token.chars().take(60).collect()));
+            return Err(PromptError::UnknownPlaceholder(
+                token.chars().take(60).collect(),
+            ));
         }
         rest = &after[end..];
     }
@@ -87,7 +96,10 @@ mod tests {
     fn lib() -> Vec<KeyframeInfo> {
         vec![
             KeyframeInfo::new("stand", "Stand upright,\n feet apart."),
-            KeyframeInfo::new("crouch_to_pick_box", "Crouch {{with}} both hands on the box."),
+            KeyframeInfo::new(
+                "crouch_to_pick_box",
+                "Crouch {{with}} both hands on the box.",
+            ),
         ]
     }
 
@@ -99,7 +111,13 @@ mod tests {
         assert!(text.contains("- `crouch_to_pick_box`: Crouch {{with}} both hands on the box."));
         assert!(text.contains("\"additionalProperties\": false"));
         assert!(text.contains("`stand`, `crouch_to_pick_box`"));
-        for duty in ["one keyframe at a time", "task_complete", "retry", "recovery keyframe", "PLANNER CONTEXT"] {
+        for duty in [
+            "one keyframe at a time",
+            "task_complete",
+            "retry",
+            "recovery keyframe",
+            "PLANNER CONTEXT",
+        ] {
             assert!(text.contains(duty), "system prompt lacks {duty:?}");
         }
         assert!(!text.contains("{{keyframe_library}}") && !text.contains("{{output_schema}}"));
@@ -108,12 +126,22 @@ mod tests {
     #[test]
     fn a_template_without_the_library_placeholder_is_rejected() {
         let r = render("schema: {{output_schema}}", &lib(), &serde_json::json!({}));
-        assert_eq!(r, Err(PromptError::MissingPlaceholder("{{keyframe_library}}")));
+        assert_eq!(
+            r,
+            Err(PromptError::MissingPlaceholder("{{keyframe_library}}"))
+        );
     }
 
     #[test]
     fn a_misspelt_placeholder_is_rejected() {
-        let r = render("{{keyframe_library}} {{output_schema}} {{keyframe_name}}", &lib(), &serde_json::json!({}));
-        assert_eq!(r, Err(PromptError::UnknownPlaceholder("{{keyframe_name}}".into())));
+        let r = render(
+            "{{keyframe_library}} {{output_schema}} {{keyframe_name}}",
+            &lib(),
+            &serde_json::json!({}),
+        );
+        assert_eq!(
+            r,
+            Err(PromptError::UnknownPlaceholder("{{keyframe_name}}".into()))
+        );
     }
 }

@@ -78,7 +78,11 @@ pub enum ReplyError {
     #[error("missing key {0:?}")]
     MissingKey(&'static str),
     #[error("{key:?} must be {expected}, found {found}")]
-    WrongType { key: &'static str, expected: JsonKind, found: JsonKind },
+    WrongType {
+        key: &'static str,
+        expected: JsonKind,
+        found: JsonKind,
+    },
     #[error("keyframe {0:?} is not in the library")]
     UnknownKeyframe(String),
 }
@@ -151,7 +155,10 @@ impl<'de> Visitor<'de> for TopVisitor {
 fn syntax(e: &serde_json::Error) -> ReplyError {
     match e.classify() {
         serde_json::error::Category::Eof => ReplyError::Truncated,
-        _ => ReplyError::Syntax { line: e.line(), column: e.column() },
+        _ => ReplyError::Syntax {
+            line: e.line(),
+            column: e.column(),
+        },
     }
 }
 
@@ -163,7 +170,10 @@ pub fn validate_reply(text: &str, names: &[String]) -> Result<Choice, ReplyError
     let mut de = serde_json::Deserializer::from_str(text);
     let top = TopLevel::deserialize(&mut de).map_err(|e| syntax(&e))?;
     // `end` accepts trailing JSON whitespace only.
-    de.end().map_err(|e| ReplyError::TrailingText { line: e.line(), column: e.column() })?;
+    de.end().map_err(|e| ReplyError::TrailingText {
+        line: e.line(),
+        column: e.column(),
+    })?;
     let entries = match top {
         TopLevel::Object(entries) => entries,
         TopLevel::Other(found) => return Err(ReplyError::NotAnObject { found }),
@@ -178,21 +188,41 @@ pub fn validate_reply(text: &str, names: &[String]) -> Result<Choice, ReplyError
         }
     }
     let [Some(kf), Some(obj), Some(done)] = slots else {
-        let missing = KEYS.iter().zip(slots).find(|(_, s)| s.is_none()).map(|(k, _)| *k).unwrap_or(KEYS[0]);
+        let missing = KEYS
+            .iter()
+            .zip(slots)
+            .find(|(_, s)| s.is_none())
+            .map(|(k, _)| *k)
+            .unwrap_or(KEYS[0]);
         return Err(ReplyError::MissingKey(missing));
     };
     let serde_json::Value::String(keyframe) = kf else {
-        return Err(ReplyError::WrongType { key: KEYS[0], expected: JsonKind::String, found: JsonKind::of(kf) });
+        return Err(ReplyError::WrongType {
+            key: KEYS[0],
+            expected: JsonKind::String,
+            found: JsonKind::of(kf),
+        });
     };
     let flag = |key: &'static str, v: &serde_json::Value| match v {
         serde_json::Value::Bool(b) => Ok(*b),
-        other => Err(ReplyError::WrongType { key, expected: JsonKind::Bool, found: JsonKind::of(other) }),
+        other => Err(ReplyError::WrongType {
+            key,
+            expected: JsonKind::Bool,
+            found: JsonKind::of(other),
+        }),
     };
     let object_to_manipulate = flag(KEYS[1], obj)?;
     let task_complete = flag(KEYS[2], done)?;
-    let keyframe_index =
-        names.iter().position(|n| n == keyframe).ok_or_else(|| ReplyError::UnknownKeyframe(capped(keyframe)))?;
-    Ok(Choice { keyframe: keyframe.clone(), keyframe_index, object_to_manipulate, task_complete })
+    let keyframe_index = names
+        .iter()
+        .position(|n| n == keyframe)
+        .ok_or_else(|| ReplyError::UnknownKeyframe(capped(keyframe)))?;
+    Ok(Choice {
+        keyframe: keyframe.clone(),
+        keyframe_index,
+        object_to_manipulate,
+        task_complete,
+    })
 }
 
 #[cfg(test)]
@@ -202,7 +232,10 @@ mod tests {
     use super::*;
 
     fn names() -> Vec<String> {
-        ["stand", "walk_to_box", "crouch_to_pick_box", "place_box"].iter().map(|s| s.to_string()).collect()
+        ["stand", "walk_to_box", "crouch_to_pick_box", "place_box"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
     }
 
     fn ok(text: &str) -> Choice {
@@ -218,7 +251,9 @@ mod tests {
 
     #[test]
     fn a_valid_answer_becomes_a_choice_with_its_library_index() {
-        let c = ok(r#"{"keyframe":"crouch_to_pick_box","object_to_manipulate":true,"task_complete":false}"#);
+        let c = ok(
+            r#"{"keyframe":"crouch_to_pick_box","object_to_manipulate":true,"task_complete":false}"#,
+        );
         assert_eq!(
             c,
             Choice {
@@ -233,7 +268,10 @@ mod tests {
     #[test]
     fn key_order_and_surrounding_whitespace_do_not_matter() {
         let c = ok(" \n\t{ \"task_complete\" : true ,\n \"keyframe\":\"stand\", \"object_to_manipulate\": false }\r\n ");
-        assert_eq!((c.keyframe.as_str(), c.keyframe_index, c.task_complete), ("stand", 0, true));
+        assert_eq!(
+            (c.keyframe.as_str(), c.keyframe_index, c.task_complete),
+            ("stand", 0, true)
+        );
     }
 
     #[test]
@@ -262,7 +300,9 @@ mod tests {
     #[test]
     fn an_unknown_keyframe_name_is_capped_in_the_error() {
         let long = "x".repeat(10_000);
-        let text = format!(r#"{{"keyframe":"{long}","object_to_manipulate":false,"task_complete":false}}"#);
+        let text = format!(
+            r#"{{"keyframe":"{long}","object_to_manipulate":false,"task_complete":false}}"#
+        );
         match err(&text) {
             ReplyError::UnknownKeyframe(n) => assert!(n.chars().count() <= MAX_NAME_IN_ERROR + 1),
             e => panic!("{e:?}"),
@@ -272,11 +312,15 @@ mod tests {
     #[test]
     fn extra_keys_are_rejected_even_when_the_rest_is_valid() {
         assert_eq!(
-            err(r#"{"keyframe":"stand","object_to_manipulate":false,"task_complete":false,"reason":"x"}"#),
+            err(
+                r#"{"keyframe":"stand","object_to_manipulate":false,"task_complete":false,"reason":"x"}"#
+            ),
             ReplyError::UnknownKey("reason".into())
         );
         assert_eq!(
-            err(r#"{"thinking":"...","keyframe":"stand","object_to_manipulate":false,"task_complete":false}"#),
+            err(
+                r#"{"thinking":"...","keyframe":"stand","object_to_manipulate":false,"task_complete":false}"#
+            ),
             ReplyError::UnknownKey("thinking".into())
         );
     }
@@ -284,16 +328,27 @@ mod tests {
     #[test]
     fn a_repeated_key_is_rejected_instead_of_taking_the_last() {
         assert_eq!(
-            err(r#"{"keyframe":"stand","keyframe":"fly","object_to_manipulate":false,"task_complete":false}"#),
+            err(
+                r#"{"keyframe":"stand","keyframe":"fly","object_to_manipulate":false,"task_complete":false}"#
+            ),
             ReplyError::DuplicateKey("keyframe".into())
         );
     }
 
     #[test]
     fn each_missing_key_is_named() {
-        assert_eq!(err(r#"{"object_to_manipulate":false,"task_complete":false}"#), ReplyError::MissingKey("keyframe"));
-        assert_eq!(err(r#"{"keyframe":"stand","task_complete":false}"#), ReplyError::MissingKey("object_to_manipulate"));
-        assert_eq!(err(r#"{"keyframe":"stand","object_to_manipulate":true}"#), ReplyError::MissingKey("task_complete"));
+        assert_eq!(
+            err(r#"{"object_to_manipulate":false,"task_complete":false}"#),
+            ReplyError::MissingKey("keyframe")
+        );
+        assert_eq!(
+            err(r#"{"keyframe":"stand","task_complete":false}"#),
+            ReplyError::MissingKey("object_to_manipulate")
+        );
+        assert_eq!(
+            err(r#"{"keyframe":"stand","object_to_manipulate":true}"#),
+            ReplyError::MissingKey("task_complete")
+        );
         assert_eq!(err("{}"), ReplyError::MissingKey("keyframe"));
     }
 
@@ -301,31 +356,56 @@ mod tests {
     fn wrong_value_types_are_rejected() {
         assert_eq!(
             err(r#"{"keyframe":3,"object_to_manipulate":false,"task_complete":false}"#),
-            ReplyError::WrongType { key: "keyframe", expected: JsonKind::String, found: JsonKind::Number }
+            ReplyError::WrongType {
+                key: "keyframe",
+                expected: JsonKind::String,
+                found: JsonKind::Number
+            }
         );
         assert_eq!(
             err(r#"{"keyframe":["stand"],"object_to_manipulate":false,"task_complete":false}"#),
-            ReplyError::WrongType { key: "keyframe", expected: JsonKind::String, found: JsonKind::Array }
+            ReplyError::WrongType {
+                key: "keyframe",
+                expected: JsonKind::String,
+                found: JsonKind::Array
+            }
         );
         // Stringly booleans and 0/1 are not booleans.
         assert_eq!(
             err(r#"{"keyframe":"stand","object_to_manipulate":"true","task_complete":false}"#),
-            ReplyError::WrongType { key: "object_to_manipulate", expected: JsonKind::Bool, found: JsonKind::String }
+            ReplyError::WrongType {
+                key: "object_to_manipulate",
+                expected: JsonKind::Bool,
+                found: JsonKind::String
+            }
         );
         assert_eq!(
             err(r#"{"keyframe":"stand","object_to_manipulate":false,"task_complete":1}"#),
-            ReplyError::WrongType { key: "task_complete", expected: JsonKind::Bool, found: JsonKind::Number }
+            ReplyError::WrongType {
+                key: "task_complete",
+                expected: JsonKind::Bool,
+                found: JsonKind::Number
+            }
         );
         assert_eq!(
             err(r#"{"keyframe":"stand","object_to_manipulate":null,"task_complete":false}"#),
-            ReplyError::WrongType { key: "object_to_manipulate", expected: JsonKind::Bool, found: JsonKind::Null }
+            ReplyError::WrongType {
+                key: "object_to_manipulate",
+                expected: JsonKind::Bool,
+                found: JsonKind::Null
+            }
         );
     }
 
     #[test]
     fn text_after_the_object_is_rejected() {
-        let e = err(r#"{"keyframe":"stand","object_to_manipulate":false,"task_complete":false} I chose stand."#);
-        assert!(matches!(e, ReplyError::TrailingText { line: 1, .. }), "{e:?}");
+        let e = err(
+            r#"{"keyframe":"stand","object_to_manipulate":false,"task_complete":false} I chose stand."#,
+        );
+        assert!(
+            matches!(e, ReplyError::TrailingText { line: 1, .. }),
+            "{e:?}"
+        );
         let e = err(r#"{"keyframe":"stand","object_to_manipulate":false,"task_complete":false}{}"#);
         assert!(matches!(e, ReplyError::TrailingText { .. }), "{e:?}");
     }
@@ -344,12 +424,16 @@ mod tests {
             err("<think>hmm</think>{\"keyframe\":\"stand\",\"object_to_manipulate\":false,\"task_complete\":false}"),
             ReplyError::Syntax { .. }
         ));
-        assert!(matches!(err("{'keyframe': 'stand'}"), ReplyError::Syntax { .. }));
+        assert!(matches!(
+            err("{'keyframe': 'stand'}"),
+            ReplyError::Syntax { .. }
+        ));
     }
 
     #[test]
     fn a_cut_off_answer_is_truncated() {
-        let full = r#"{"keyframe":"walk_to_box","object_to_manipulate":false,"task_complete":false}"#;
+        let full =
+            r#"{"keyframe":"walk_to_box","object_to_manipulate":false,"task_complete":false}"#;
         for cut in 1..full.len() {
             let e = err(&full[..cut]);
             assert_eq!(e, ReplyError::Truncated, "cut at {cut}: {:?}", &full[..cut]);
@@ -358,30 +442,65 @@ mod tests {
 
     #[test]
     fn non_object_values_report_their_kind() {
-        assert_eq!(err("\"stand\""), ReplyError::NotAnObject { found: JsonKind::String });
-        assert_eq!(err("[1,2,{}]"), ReplyError::NotAnObject { found: JsonKind::Array });
-        assert_eq!(err("null"), ReplyError::NotAnObject { found: JsonKind::Null });
-        assert_eq!(err("true"), ReplyError::NotAnObject { found: JsonKind::Bool });
-        assert_eq!(err("-1.5e3"), ReplyError::NotAnObject { found: JsonKind::Number });
+        assert_eq!(
+            err("\"stand\""),
+            ReplyError::NotAnObject {
+                found: JsonKind::String
+            }
+        );
+        assert_eq!(
+            err("[1,2,{}]"),
+            ReplyError::NotAnObject {
+                found: JsonKind::Array
+            }
+        );
+        assert_eq!(
+            err("null"),
+            ReplyError::NotAnObject {
+                found: JsonKind::Null
+            }
+        );
+        assert_eq!(
+            err("true"),
+            ReplyError::NotAnObject {
+                found: JsonKind::Bool
+            }
+        );
+        assert_eq!(
+            err("-1.5e3"),
+            ReplyError::NotAnObject {
+                found: JsonKind::Number
+            }
+        );
     }
 
     #[test]
     fn a_nested_object_as_keyframe_is_a_type_error() {
         assert_eq!(
-            err(r#"{"keyframe":{"name":"stand"},"object_to_manipulate":false,"task_complete":false}"#),
-            ReplyError::WrongType { key: "keyframe", expected: JsonKind::String, found: JsonKind::Object }
+            err(
+                r#"{"keyframe":{"name":"stand"},"object_to_manipulate":false,"task_complete":false}"#
+            ),
+            ReplyError::WrongType {
+                key: "keyframe",
+                expected: JsonKind::String,
+                found: JsonKind::Object
+            }
         );
     }
 
     #[test]
     fn escaped_names_are_compared_after_unescaping() {
-        let c = ok(r#"{"keyframe":"st\u0061nd","object_to_manipulate":false,"task_complete":false}"#);
+        let c =
+            ok(r#"{"keyframe":"st\u0061nd","object_to_manipulate":false,"task_complete":false}"#);
         assert_eq!(c.keyframe, "stand");
     }
 
     #[test]
     fn an_empty_library_accepts_nothing() {
-        let r = validate_reply(r#"{"keyframe":"stand","object_to_manipulate":false,"task_complete":false}"#, &[]);
+        let r = validate_reply(
+            r#"{"keyframe":"stand","object_to_manipulate":false,"task_complete":false}"#,
+            &[],
+        );
         assert_eq!(r, Err(ReplyError::UnknownKeyframe("stand".into())));
     }
 

@@ -16,7 +16,10 @@ pub struct Pose {
 
 impl Default for Pose {
     fn default() -> Self {
-        Pose { position: [0.0; 3], orientation_wxyz: [1.0, 0.0, 0.0, 0.0] }
+        Pose {
+            position: [0.0; 3],
+            orientation_wxyz: [1.0, 0.0, 0.0, 0.0],
+        }
     }
 }
 
@@ -61,7 +64,12 @@ pub enum ImageError {
     #[error("image has zero width or height")]
     Empty,
     #[error("image of {width}x{height} needs {expected} bytes, has {actual}")]
-    DataLength { width: u32, height: u32, expected: usize, actual: usize },
+    DataLength {
+        width: u32,
+        height: u32,
+        expected: usize,
+        actual: usize,
+    },
     #[error("PNG encoding failed: {0}")]
     Encode(String),
 }
@@ -74,7 +82,12 @@ pub fn encode_png(image: &RgbImage, compression: ImageCompression) -> Result<Vec
     let expected = (image.width as usize)
         .checked_mul(image.height as usize)
         .and_then(|n| n.checked_mul(3))
-        .ok_or(ImageError::DataLength { width: image.width, height: image.height, expected: usize::MAX, actual: image.data.len() })?;
+        .ok_or(ImageError::DataLength {
+            width: image.width,
+            height: image.height,
+            expected: usize::MAX,
+            actual: image.data.len(),
+        })?;
     if image.data.len() != expected {
         return Err(ImageError::DataLength {
             width: image.width,
@@ -93,9 +106,15 @@ pub fn encode_png(image: &RgbImage, compression: ImageCompression) -> Result<Vec
         ImageCompression::Fast => png::Compression::Fast,
         ImageCompression::Balanced => png::Compression::Balanced,
     });
-    let mut writer = enc.write_header().map_err(|e| ImageError::Encode(e.to_string()))?;
-    writer.write_image_data(&image.data).map_err(|e| ImageError::Encode(e.to_string()))?;
-    writer.finish().map_err(|e| ImageError::Encode(e.to_string()))?;
+    let mut writer = enc
+        .write_header()
+        .map_err(|e| ImageError::Encode(e.to_string()))?;
+    writer
+        .write_image_data(&image.data)
+        .map_err(|e| ImageError::Encode(e.to_string()))?;
+    writer
+        .finish()
+        .map_err(|e| ImageError::Encode(e.to_string()))?;
     Ok(out)
 }
 
@@ -115,7 +134,10 @@ pub fn user_text(request: &PlannerRequest) -> String {
     // except for NaN/inf, which serde_json writes as null — acceptable for the model.
     let context = serde_json::to_string(&request.context).unwrap_or_else(|_| "null".to_string());
     let image = match &request.image {
-        Some(img) => format!("one third-person RGB view of the scene is attached ({}x{} pixels).", img.width, img.height),
+        Some(img) => format!(
+            "one third-person RGB view of the scene is attached ({}x{} pixels).",
+            img.width, img.height
+        ),
         None => "none at this step.".to_string(),
     };
     let mut s = String::with_capacity(request.instruction.len() + context.len() + 160);
@@ -131,7 +153,8 @@ pub fn user_text(request: &PlannerRequest) -> String {
 /// Reads the planner context back out of a user message made by [`user_text`].
 pub fn parse_user_context(text: &str) -> Option<PlannerContext> {
     let start = text.find(CONTEXT_HEADER)? + CONTEXT_HEADER.len();
-    let mut stream = serde_json::Deserializer::from_str(&text[start..]).into_iter::<PlannerContext>();
+    let mut stream =
+        serde_json::Deserializer::from_str(&text[start..]).into_iter::<PlannerContext>();
     stream.next()?.ok()
 }
 
@@ -152,18 +175,32 @@ mod tests {
                 data.extend_from_slice(&[(x % 256) as u8, (y % 256) as u8, ((x + y) % 256) as u8]);
             }
         }
-        RgbImage { width: w, height: h, data }
+        RgbImage {
+            width: w,
+            height: h,
+            data,
+        }
     }
 
     #[test]
     fn an_encoded_image_decodes_to_the_same_pixels_at_every_compression() {
         let img = gradient(37, 21);
-        for c in [ImageCompression::None, ImageCompression::Fastest, ImageCompression::Fast, ImageCompression::Balanced] {
+        for c in [
+            ImageCompression::None,
+            ImageCompression::Fastest,
+            ImageCompression::Fast,
+            ImageCompression::Balanced,
+        ] {
             let bytes = encode_png(&img, c).unwrap();
-            let mut reader = png::Decoder::new(std::io::Cursor::new(&bytes)).read_info().unwrap();
+            let mut reader = png::Decoder::new(std::io::Cursor::new(&bytes))
+                .read_info()
+                .unwrap();
             let mut buf = vec![0; reader.output_buffer_size().unwrap()];
             let info = reader.next_frame(&mut buf).unwrap();
-            assert_eq!((info.width, info.height, info.color_type), (37, 21, png::ColorType::Rgb));
+            assert_eq!(
+                (info.width, info.height, info.color_type),
+                (37, 21, png::ColorType::Rgb)
+            );
             assert_eq!(&buf[..info.buffer_size()], &img.data[..], "{c:?}");
         }
     }
@@ -174,10 +211,22 @@ mod tests {
         img.data.pop();
         assert_eq!(
             encode_png(&img, ImageCompression::Fast),
-            Err(ImageError::DataLength { width: 4, height: 4, expected: 48, actual: 47 })
+            Err(ImageError::DataLength {
+                width: 4,
+                height: 4,
+                expected: 48,
+                actual: 47
+            })
         );
-        let empty = RgbImage { width: 0, height: 4, data: vec![] };
-        assert_eq!(encode_png(&empty, ImageCompression::Fast), Err(ImageError::Empty));
+        let empty = RgbImage {
+            width: 0,
+            height: 4,
+            data: vec![],
+        };
+        assert_eq!(
+            encode_png(&empty, ImageCompression::Fast),
+            Err(ImageError::Empty)
+        );
     }
 
     #[test]
@@ -192,10 +241,17 @@ mod tests {
             previous_keyframe: Some("walk_to_box".into()),
             previous_finished: true,
             previous_succeeded: false,
-            robot_root_pose: Pose { position: [1.0, 2.0, 0.78], orientation_wxyz: [1.0, 0.0, 0.0, 0.0] },
+            robot_root_pose: Pose {
+                position: [1.0, 2.0, 0.78],
+                orientation_wxyz: [1.0, 0.0, 0.0, 0.0],
+            },
             object_pose: Some(Pose::default()),
             target_object_pose: None,
-            goal_errors: Some(GoalErrors { root_position_m: 0.4, joint_rmse_rad: 0.1, object_position_m: None }),
+            goal_errors: Some(GoalErrors {
+                root_position_m: 0.4,
+                joint_rmse_rad: 0.1,
+                object_position_m: None,
+            }),
         };
         let req = PlannerRequest {
             instruction: "  Pick up the box and put it on the table.\n".into(),
@@ -203,10 +259,15 @@ mod tests {
             image: Some(gradient(2, 2)),
         };
         let text = user_text(&req);
-        assert!(text.starts_with("INSTRUCTION:\nPick up the box and put it on the table.\n\nPLANNER CONTEXT (JSON):\n{"));
+        assert!(text.starts_with(
+            "INSTRUCTION:\nPick up the box and put it on the table.\n\nPLANNER CONTEXT (JSON):\n{"
+        ));
         assert!(text.ends_with("attached (2x2 pixels)."));
         assert_eq!(parse_user_context(&text), Some(ctx));
-        assert_eq!(parse_user_instruction(&text), Some("Pick up the box and put it on the table."));
+        assert_eq!(
+            parse_user_instruction(&text),
+            Some("Pick up the box and put it on the table.")
+        );
         let no_image = user_text(&PlannerRequest { image: None, ..req });
         assert!(no_image.ends_with("IMAGE: none at this step."));
     }

@@ -97,8 +97,16 @@ pub fn ollama_body(
     let req = OllamaRequest {
         model,
         messages: [
-            OllamaMessage { role: "system", content: system, images: None },
-            OllamaMessage { role: "user", content: user, images: image_base64.map(|b| [b]) },
+            OllamaMessage {
+                role: "system",
+                content: system,
+                images: None,
+            },
+            OllamaMessage {
+                role: "user",
+                content: user,
+                images: image_base64.map(|b| [b]),
+            },
         ],
         stream: false,
         format: schema,
@@ -145,7 +153,8 @@ struct OllamaReplyMessage {
 
 /// Reads an Ollama `/api/chat` reply (status 200).
 pub fn parse_ollama_reply(body: &[u8]) -> Result<ServerAnswer, EnvelopeError> {
-    let r: OllamaReply = serde_json::from_slice(body).map_err(|e| EnvelopeError::NotJson(e.to_string()))?;
+    let r: OllamaReply =
+        serde_json::from_slice(body).map_err(|e| EnvelopeError::NotJson(e.to_string()))?;
     if let Some(e) = r.error {
         return Err(EnvelopeError::ServerError(e));
     }
@@ -157,7 +166,10 @@ pub fn parse_ollama_reply(body: &[u8]) -> Result<ServerAnswer, EnvelopeError> {
         Some("length") => return Err(EnvelopeError::TokenLimit),
         Some(other) => return Err(EnvelopeError::UnexpectedStop(other.to_string())),
     }
-    let content = r.message.and_then(|m| m.content).ok_or(EnvelopeError::MissingContent)?;
+    let content = r
+        .message
+        .and_then(|m| m.content)
+        .ok_or(EnvelopeError::MissingContent)?;
     let ns = |v: Option<u64>| v.map(Duration::from_nanos);
     Ok(ServerAnswer {
         content,
@@ -174,13 +186,16 @@ pub fn parse_ollama_reply(body: &[u8]) -> Result<ServerAnswer, EnvelopeError> {
 
 /// Reads an Ollama preload reply.
 pub fn parse_ollama_preload(body: &[u8]) -> Result<(), EnvelopeError> {
-    let r: OllamaReply = serde_json::from_slice(body).map_err(|e| EnvelopeError::NotJson(e.to_string()))?;
+    let r: OllamaReply =
+        serde_json::from_slice(body).map_err(|e| EnvelopeError::NotJson(e.to_string()))?;
     if let Some(e) = r.error {
         return Err(EnvelopeError::ServerError(e));
     }
     match (r.done, r.done_reason.as_deref()) {
         (Some(true), Some("load")) => Ok(()),
-        (Some(true), other) => Err(EnvelopeError::UnexpectedStop(other.unwrap_or("none").to_string())),
+        (Some(true), other) => Err(EnvelopeError::UnexpectedStop(
+            other.unwrap_or("none").to_string(),
+        )),
         _ => Err(EnvelopeError::NotDone),
     }
 }
@@ -275,7 +290,12 @@ pub fn openai_body(
     extras: &OpenAiExtras,
 ) -> Vec<u8> {
     let user_content = match image_data_uri {
-        Some(url) => OpenAiContent::Parts(vec![Part::Text { text: user }, Part::ImageUrl { image_url: ImageUrl { url } }]),
+        Some(url) => OpenAiContent::Parts(vec![
+            Part::Text { text: user },
+            Part::ImageUrl {
+                image_url: ImageUrl { url },
+            },
+        ]),
         None => OpenAiContent::Text(user),
     };
     let (response_format, structured_outputs) = if extras.vllm_structured_outputs {
@@ -284,7 +304,11 @@ pub fn openai_body(
         (
             Some(ResponseFormat {
                 kind: "json_schema",
-                json_schema: JsonSchemaSpec { name: SCHEMA_NAME, schema, strict: true },
+                json_schema: JsonSchemaSpec {
+                    name: SCHEMA_NAME,
+                    schema,
+                    strict: true,
+                },
             }),
             None,
         )
@@ -292,8 +316,14 @@ pub fn openai_body(
     let req = OpenAiRequest {
         model,
         messages: [
-            OpenAiMessage { role: "system", content: OpenAiContent::Text(system) },
-            OpenAiMessage { role: "user", content: user_content },
+            OpenAiMessage {
+                role: "system",
+                content: OpenAiContent::Text(system),
+            },
+            OpenAiMessage {
+                role: "user",
+                content: user_content,
+            },
         ],
         stream: false,
         temperature: opts.temperature,
@@ -301,7 +331,11 @@ pub fn openai_body(
         max_tokens: opts.max_tokens,
         response_format,
         structured_outputs,
-        chat_template_kwargs: extras.disable_thinking_template_kwarg.then_some(TemplateKwargs { enable_thinking: false }),
+        chat_template_kwargs: extras
+            .disable_thinking_template_kwarg
+            .then_some(TemplateKwargs {
+                enable_thinking: false,
+            }),
         reasoning_effort: extras.reasoning_effort_none.then_some("none"),
     };
     serde_json::to_vec(&req).expect("serialising the OpenAI request")
@@ -340,13 +374,15 @@ struct LlamaCppTimings {
 }
 
 fn ms(v: Option<f64>) -> Option<Duration> {
-    v.filter(|x| x.is_finite() && *x >= 0.0).map(|x| Duration::from_secs_f64(x / 1000.0))
+    v.filter(|x| x.is_finite() && *x >= 0.0)
+        .map(|x| Duration::from_secs_f64(x / 1000.0))
 }
 
 /// The message of an error body (`{error: "..."}` or `{error: {message: "..."}}`), for status errors.
 pub fn error_message(body: &[u8]) -> String {
     let text = match serde_json::from_slice::<Value>(body) {
-        Ok(v) => error_value_message(&v["error"]).unwrap_or_else(|| String::from_utf8_lossy(body).into_owned()),
+        Ok(v) => error_value_message(&v["error"])
+            .unwrap_or_else(|| String::from_utf8_lossy(body).into_owned()),
         Err(_) => String::from_utf8_lossy(body).into_owned(),
     };
     text.chars().take(300).collect()
@@ -355,35 +391,62 @@ pub fn error_message(body: &[u8]) -> String {
 fn error_value_message(e: &Value) -> Option<String> {
     match e {
         Value::String(s) => Some(s.clone()),
-        Value::Object(o) => Some(o.get("message").and_then(Value::as_str).unwrap_or("unspecified").to_string()),
+        Value::Object(o) => Some(
+            o.get("message")
+                .and_then(Value::as_str)
+                .unwrap_or("unspecified")
+                .to_string(),
+        ),
         _ => None,
     }
 }
 
 /// Reads an OpenAI-compatible chat completion (status 200).
 pub fn parse_openai_reply(body: &[u8]) -> Result<ServerAnswer, EnvelopeError> {
-    let r: OpenAiReply = serde_json::from_slice(body).map_err(|e| EnvelopeError::NotJson(e.to_string()))?;
+    let r: OpenAiReply =
+        serde_json::from_slice(body).map_err(|e| EnvelopeError::NotJson(e.to_string()))?;
     if let Some(e) = r.error {
         let message = error_value_message(&e).unwrap_or_else(|| e.to_string());
-        return Err(EnvelopeError::ServerError(message.chars().take(300).collect()));
+        return Err(EnvelopeError::ServerError(
+            message.chars().take(300).collect(),
+        ));
     }
-    let choice = r.choices.and_then(|c| c.into_iter().next()).ok_or(EnvelopeError::MissingContent)?;
+    let choice = r
+        .choices
+        .and_then(|c| c.into_iter().next())
+        .ok_or(EnvelopeError::MissingContent)?;
     match choice.finish_reason.as_deref() {
         None | Some("stop") => {}
         Some("length") => return Err(EnvelopeError::TokenLimit),
         Some(other) => return Err(EnvelopeError::UnexpectedStop(other.to_string())),
     }
     // The answer must be in `content`: JSON that lands in `reasoning(_content)` is not accepted.
-    let content = choice.message.and_then(|m| m.content).ok_or(EnvelopeError::MissingContent)?;
-    let (prompt_tokens, eval_tokens) = r.usage.map(|u| (u.prompt_tokens, u.completion_tokens)).unwrap_or((None, None));
-    let (prompt_eval, eval) = r.timings.map(|t| (ms(t.prompt_ms), ms(t.predicted_ms))).unwrap_or((None, None));
+    let content = choice
+        .message
+        .and_then(|m| m.content)
+        .ok_or(EnvelopeError::MissingContent)?;
+    let (prompt_tokens, eval_tokens) = r
+        .usage
+        .map(|u| (u.prompt_tokens, u.completion_tokens))
+        .unwrap_or((None, None));
+    let (prompt_eval, eval) = r
+        .timings
+        .map(|t| (ms(t.prompt_ms), ms(t.predicted_ms)))
+        .unwrap_or((None, None));
     let total = match (prompt_eval, eval) {
         (Some(p), Some(e)) => Some(p + e),
         _ => None,
     };
     Ok(ServerAnswer {
         content,
-        timing: ServerTiming { total, load: None, prompt_eval, eval, prompt_tokens, eval_tokens },
+        timing: ServerTiming {
+            total,
+            load: None,
+            prompt_eval,
+            eval,
+            prompt_tokens,
+            eval_tokens,
+        },
     })
 }
 
@@ -399,21 +462,48 @@ mod tests {
 
     #[test]
     fn the_ollama_body_has_the_documented_shape() {
-        let body = ollama_body("m:7b", "sys", "usr", Some("QUJD"), &schema(), &GenerationOptions::default());
+        let body = ollama_body(
+            "m:7b",
+            "sys",
+            "usr",
+            Some("QUJD"),
+            &schema(),
+            &GenerationOptions::default(),
+        );
         let v: Value = serde_json::from_slice(&body).unwrap();
         assert_eq!(v["model"], "m:7b");
         assert_eq!(v["stream"], false);
         assert_eq!(v["think"], false);
         assert_eq!(v["keep_alive"], -1);
-        assert_eq!(v["format"], schema(), "format is the schema object, not a string");
-        assert_eq!(v["messages"][0], json!({"role": "system", "content": "sys"}));
-        assert_eq!(v["messages"][1], json!({"role": "user", "content": "usr", "images": ["QUJD"]}));
-        assert_eq!(v["options"], json!({"temperature": 0.0, "seed": 0, "num_ctx": 8192, "num_predict": 128}));
+        assert_eq!(
+            v["format"],
+            schema(),
+            "format is the schema object, not a string"
+        );
+        assert_eq!(
+            v["messages"][0],
+            json!({"role": "system", "content": "sys"})
+        );
+        assert_eq!(
+            v["messages"][1],
+            json!({"role": "user", "content": "usr", "images": ["QUJD"]})
+        );
+        assert_eq!(
+            v["options"],
+            json!({"temperature": 0.0, "seed": 0, "num_ctx": 8192, "num_predict": 128})
+        );
     }
 
     #[test]
     fn a_text_only_ollama_request_has_no_images_field() {
-        let body = ollama_body("m", "s", "u", None, &schema(), &GenerationOptions::default());
+        let body = ollama_body(
+            "m",
+            "s",
+            "u",
+            None,
+            &schema(),
+            &GenerationOptions::default(),
+        );
         let v: Value = serde_json::from_slice(&body).unwrap();
         assert!(v["messages"][1].get("images").is_none());
     }
@@ -421,33 +511,66 @@ mod tests {
     #[test]
     fn the_openai_body_nests_the_schema_and_sends_the_image_as_a_data_uri_part() {
         let uri = png_data_uri("QUJD");
-        let body = openai_body("m", "s", "u", Some(&uri), &schema(), &GenerationOptions::default(), &OpenAiExtras::default());
+        let body = openai_body(
+            "m",
+            "s",
+            "u",
+            Some(&uri),
+            &schema(),
+            &GenerationOptions::default(),
+            &OpenAiExtras::default(),
+        );
         let v: Value = serde_json::from_slice(&body).unwrap();
         assert_eq!(
             v["response_format"],
             json!({"type": "json_schema", "json_schema": {"name": SCHEMA_NAME, "schema": schema(), "strict": true}})
         );
-        assert_eq!(v["messages"][1]["content"][0], json!({"type": "text", "text": "u"}));
+        assert_eq!(
+            v["messages"][1]["content"][0],
+            json!({"type": "text", "text": "u"})
+        );
         assert_eq!(
             v["messages"][1]["content"][1],
             json!({"type": "image_url", "image_url": {"url": "data:image/png;base64,QUJD"}})
         );
         assert_eq!(v["max_tokens"], 128);
         assert_eq!(v["stream"], false);
-        for absent in ["structured_outputs", "chat_template_kwargs", "reasoning_effort", "think", "format"] {
+        for absent in [
+            "structured_outputs",
+            "chat_template_kwargs",
+            "reasoning_effort",
+            "think",
+            "format",
+        ] {
             assert!(v.get(absent).is_none(), "{absent} present");
         }
     }
 
     #[test]
     fn vllm_extras_move_the_schema_to_structured_outputs_and_turn_thinking_off() {
-        let body = openai_body("m", "s", "u", None, &schema(), &GenerationOptions::default(), &OpenAiExtras::vllm());
+        let body = openai_body(
+            "m",
+            "s",
+            "u",
+            None,
+            &schema(),
+            &GenerationOptions::default(),
+            &OpenAiExtras::vllm(),
+        );
         let v: Value = serde_json::from_slice(&body).unwrap();
         assert_eq!(v["structured_outputs"], json!({"json": schema()}));
         assert!(v.get("response_format").is_none());
         assert_eq!(v["chat_template_kwargs"], json!({"enable_thinking": false}));
         assert_eq!(v["messages"][1]["content"], "u");
-        let body = openai_body("m", "s", "u", None, &schema(), &GenerationOptions::default(), &OpenAiExtras::llama_cpp());
+        let body = openai_body(
+            "m",
+            "s",
+            "u",
+            None,
+            &schema(),
+            &GenerationOptions::default(),
+            &OpenAiExtras::llama_cpp(),
+        );
         let v: Value = serde_json::from_slice(&body).unwrap();
         assert_eq!(v["reasoning_effort"], "none");
         assert!(v["response_format"].is_object());
@@ -469,7 +592,10 @@ mod tests {
         assert_eq!(a.timing.load, Some(Duration::from_millis(2)));
         assert_eq!(a.timing.prompt_eval, Some(Duration::from_millis(100)));
         assert_eq!(a.timing.eval, Some(Duration::from_millis(40)));
-        assert_eq!((a.timing.prompt_tokens, a.timing.eval_tokens), (Some(900), Some(20)));
+        assert_eq!(
+            (a.timing.prompt_tokens, a.timing.eval_tokens),
+            (Some(900), Some(20))
+        );
     }
 
     #[test]
@@ -479,14 +605,26 @@ mod tests {
             p(json!({"message": {"content": "{"}, "done": true, "done_reason": "length"})),
             Err(EnvelopeError::TokenLimit)
         );
-        assert_eq!(p(json!({"message": {"content": "x"}, "done": false})), Err(EnvelopeError::NotDone));
-        assert_eq!(p(json!({"error": "model is loading"})), Err(EnvelopeError::ServerError("model is loading".into())));
-        assert_eq!(p(json!({"done": true, "done_reason": "stop"})), Err(EnvelopeError::MissingContent));
+        assert_eq!(
+            p(json!({"message": {"content": "x"}, "done": false})),
+            Err(EnvelopeError::NotDone)
+        );
+        assert_eq!(
+            p(json!({"error": "model is loading"})),
+            Err(EnvelopeError::ServerError("model is loading".into()))
+        );
+        assert_eq!(
+            p(json!({"done": true, "done_reason": "stop"})),
+            Err(EnvelopeError::MissingContent)
+        );
         assert_eq!(
             p(json!({"message": {"content": ""}, "done": true, "done_reason": "load"})),
             Err(EnvelopeError::UnexpectedStop("load".into()))
         );
-        assert!(matches!(parse_ollama_reply(b"<html>502</html>"), Err(EnvelopeError::NotJson(_))));
+        assert!(matches!(
+            parse_ollama_reply(b"<html>502</html>"),
+            Err(EnvelopeError::NotJson(_))
+        ));
     }
 
     #[test]
@@ -501,28 +639,47 @@ mod tests {
         assert_eq!(a.content, "{}");
         assert_eq!(a.timing.prompt_eval, Some(Duration::from_micros(12_500)));
         assert_eq!(a.timing.total, Some(Duration::from_millis(20)));
-        assert_eq!((a.timing.prompt_tokens, a.timing.eval_tokens), (Some(10), Some(5)));
+        assert_eq!(
+            (a.timing.prompt_tokens, a.timing.eval_tokens),
+            (Some(10), Some(5))
+        );
     }
 
     #[test]
     fn openai_answers_only_in_reasoning_or_cut_at_the_limit_are_rejected() {
         let p = |v: Value| parse_openai_reply(v.to_string().as_bytes());
         assert_eq!(
-            p(json!({"choices": [{"message": {"content": null, "reasoning_content": "{}"}, "finish_reason": "stop"}]})),
+            p(
+                json!({"choices": [{"message": {"content": null, "reasoning_content": "{}"}, "finish_reason": "stop"}]})
+            ),
             Err(EnvelopeError::MissingContent)
         );
         assert_eq!(
             p(json!({"choices": [{"message": {"content": "{"}, "finish_reason": "length"}]})),
             Err(EnvelopeError::TokenLimit)
         );
-        assert_eq!(p(json!({"choices": []})), Err(EnvelopeError::MissingContent));
-        assert!(matches!(p(json!({"error": {"message": "boom", "type": "server_error"}})), Err(EnvelopeError::ServerError(m)) if m == "boom"));
+        assert_eq!(
+            p(json!({"choices": []})),
+            Err(EnvelopeError::MissingContent)
+        );
+        assert!(
+            matches!(p(json!({"error": {"message": "boom", "type": "server_error"}})), Err(EnvelopeError::ServerError(m)) if m == "boom")
+        );
     }
 
     #[test]
     fn error_messages_are_read_from_both_error_shapes() {
-        assert_eq!(error_message(br#"{"error":"model 'x' not found"}"#), "model 'x' not found");
-        assert_eq!(error_message(br#"{"error":{"message":"bad","type":"invalid_request_error"}}"#), "bad");
-        assert_eq!(error_message(b"Internal Server Error"), "Internal Server Error");
+        assert_eq!(
+            error_message(br#"{"error":"model 'x' not found"}"#),
+            "model 'x' not found"
+        );
+        assert_eq!(
+            error_message(br#"{"error":{"message":"bad","type":"invalid_request_error"}}"#),
+            "bad"
+        );
+        assert_eq!(
+            error_message(b"Internal Server Error"),
+            "Internal Server Error"
+        );
     }
 }

@@ -25,7 +25,7 @@ pub fn npz_array(path: &std::path::Path, name: &str) -> (Vec<u64>, Vec<f64>) {
     let npy = npyz::NpyFile::new(&bytes[..]).expect("npy header");
     let shape = npy.shape().to_vec();
     let dtype = npy.dtype();
-    let data: Vec<f64> = match dtype.descr().as_str() {
+    let data: Vec<f64> = match dtype.descr().trim_matches(|c| c == '\'' || c == '"') {
         "<f4" => npy.into_vec::<f32>().expect("f32 data").into_iter().map(f64::from).collect(),
         "<f8" => npy.into_vec::<f64>().expect("f64 data"),
         "<i8" => npy.into_vec::<i64>().expect("i64 data").into_iter().map(|v| v as f64).collect(),

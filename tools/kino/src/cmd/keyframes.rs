@@ -1,10 +1,253 @@
-//! kino keyframes extract|check, kino bench keyframes.
-//! (Placeholder while the area is being built: every entry point refuses with a clear message.)
-use anyhow::bail;
+//! `kino keyframes extract|check|list` and `kino bench keyframes`.
+//!
+//! The work lives in `kino_keyframes`; this module parses arguments, writes files and prints.
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use kino_keyframes::bodies::G1Kinematics;
+use kino_keyframes::indicatif::{ProgressBar, ProgressStyle};
+use kino_keyframes::library::{Library, LibraryError};
+use kino_keyframes::saliency::SaliencyParams;
+use kino_keyframes::{clip, plot, process_clip, saliency, ExtractOptions};
 
 #[derive(clap::Subcommand)]
-pub enum KeyframesCmd { Check }
+pub enum KeyframesCmd {
+    /// Extract salient keyframes from clips; write stages, sampling tables (JSON + NPZ) and plots to --out.
+    Extract(ExtractArgs),
+    /// Validate a keyframe library (a .toml file or a directory of them; default: the embedded G1 library).
+    Check(CheckArgs),
+    /// List the names of a library by task, in file order.
+    List(CheckArgs),
+}
+
 #[derive(clap::Args)]
-pub struct BenchArgs {}
-pub fn run(_: KeyframesCmd) -> anyhow::Result<()> { bail!("not built yet") }
-pub fn bench(_: BenchArgs) -> anyhow::Result<()> { bail!("not built yet") }
+pub struct ExtractArgs {
+    /// Clips: .npz (BeyondMimic/holosoma), .csv with a time_s header, or LAFAN1-style G1 .csv.
+    #[arg(required = true)]
+    pub clips: Vec<PathBuf>,
+    /// Output folder (created).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also draw the keyframe-selection figure (<clip>.png).
+    #[arg(long)]
+    pub plot: bool,
+    /// Frame rate, Hz: required meaning for LAFAN CSVs (default 30); overrides the file's rate otherwise.
+    #[arg(long)]
+    pub fps: Option<f64>,
+    /// Print one JSON object {clips: [{path, frames, fps, salient, object_events, t_o}]} on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Saliency parameters (TOML, any subset of the fields of SaliencyParams).
+    #[arg(long)]
+    pub params: Option<PathBuf>,
+    /// Share of salient goals in the sampling table (default 0.5).
+    #[arg(long)]
+    pub salient_ratio: Option<f64>,
+}
+
+#[derive(clap::Args)]
+pub struct CheckArgs {
+    /// Library file or directory; the embedded G1 library when omitted.
+    pub lib: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+pub struct BenchArgs {
+    /// Clip to process (default: the box clip NPZ in $KINO_SHARED or ../shared).
+    #[arg(long)]
+    pub clip: Option<PathBuf>,
+    /// Minimum measuring time, s.
+    #[arg(long, default_value_t = 2.0)]
+    pub seconds: f64,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(cmd: KeyframesCmd) -> anyhow::Result<()> {
+    match cmd {
+        KeyframesCmd::Extract(a) => extract(a),
+        KeyframesCmd::Check(a) => check(a),
+        KeyframesCmd::List(a) => list(a),
+    }
+}
+
+fn stem(p: &Path) -> String {
+    p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "clip".into())
+}
+
+fn extract(a: ExtractArgs) -> anyhow::Result<()> {
+    let mut opts = ExtractOptions::default();
+    opts.load.fps = a.fps;
+    if let Some(p) = &a.params {
+        let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+        opts.saliency = toml::from_str::<SaliencyParams>(&text).with_context(|| format!("parsing {}", p.display()))?;
+    }
+    if let Some(r) = a.salient_ratio {
+        opts.sampler.salient_ratio = r;
+    }
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let bar = ProgressBar::new(a.clips.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} clips {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let mut fk = G1Kinematics::new();
+    let mut summaries = Vec::new();
+    let mut failures = Vec::new();
+    let mut unlabelled_plot = false;
+    for path in &a.clips {
+        bar.set_message(path.display().to_string());
+        match process_clip(path, &opts, &mut fk) {
+            Ok(r) => {
+                let s = stem(path);
+                let write = |name: String, text: String| -> anyhow::Result<()> {
+                    let p = a.out.join(name);
+                    std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))
+                };
+                write(format!("{s}.extraction.json"), serde_json::to_string(&r.extraction)?)?;
+                write(format!("{s}.sampling.json"), r.table.to_json())?;
+                r.table.write_npz(&a.out.join(format!("{s}.sampling.npz")))?;
+                if a.plot {
+                    let title = format!("{} — {} salient keyframes", path.display(), r.extraction.salient.len());
+                    let rep = plot::plot_extraction(&a.out.join(format!("{s}.png")), &r.extraction, &title, true)?;
+                    unlabelled_plot |= !rep.labelled;
+                }
+                if !a.json {
+                    bar.println(format!(
+                        "{}: {} frames @ {} fps, salient {:?}",
+                        path.display(),
+                        r.clip.frames(),
+                        r.clip.fps,
+                        r.extraction.salient
+                    ));
+                }
+                summaries.push(r.summary());
+            }
+            Err(e) => {
+                bar.println(format!("error: {e}"));
+                failures.push(e.to_string());
+            }
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    if unlabelled_plot {
+        eprintln!("note: no font found (set KINO_FONT to a .ttf); plots were drawn without text");
+    }
+    if a.json {
+        println!("{}", serde_json::json!({ "clips": summaries, "errors": failures }));
+    }
+    if !failures.is_empty() {
+        bail!("{} of {} clips failed", failures.len(), a.clips.len());
+    }
+    Ok(())
+}
+
+fn load_lib(lib: &Option<PathBuf>) -> anyhow::Result<(String, Library)> {
+    Ok(match lib {
+        Some(p) => (p.display().to_string(), Library::load_unchecked(p)?),
+        None => ("embedded G1 library".into(), Library::embedded_g1()),
+    })
+}
+
+fn check(a: CheckArgs) -> anyhow::Result<()> {
+    let (what, lib) = match load_lib(&a.lib) {
+        Ok(v) => v,
+        Err(e) => match e.downcast_ref::<LibraryError>() {
+            Some(LibraryError::Parse { .. }) => {
+                eprintln!("{e}");
+                bail!("library does not parse");
+            }
+            _ => return Err(e),
+        },
+    };
+    let issues = lib.check();
+    for i in &issues {
+        eprintln!("{i}");
+    }
+    if !issues.is_empty() {
+        bail!("{what}: {} problem(s) in {} keyframes", issues.len(), lib.entries.len());
+    }
+    println!("{what}: {} keyframes OK", lib.entries.len());
+    Ok(())
+}
+
+fn list(a: CheckArgs) -> anyhow::Result<()> {
+    let (_, lib) = load_lib(&a.lib)?;
+    for e in &lib.entries {
+        println!("{:<28} {:<7} {:<24} {}", e.name, e.task.as_str(), e.tags.join(","), e.description);
+    }
+    Ok(())
+}
+
+/// Pin the calling thread to one CPU (best effort) so "one core" means one core.
+fn pin_to_one_cpu() -> bool {
+    // SAFETY: cpu_set_t is plain data; sched_setaffinity reads it for the calling thread only.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(0, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+    }
+}
+
+pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
+    let path = a
+        .clip
+        .unwrap_or_else(|| kino_keyframes::shared_dir().join("motions/g1_omomo_sub3_largebox_003_w_obj.npz"));
+    if !path.exists() {
+        bail!("{}: clip not found (set KINO_SHARED or pass --clip)", path.display());
+    }
+    let pinned = pin_to_one_cpu();
+    let load = clip::LoadOptions::default();
+    let params = SaliencyParams::default();
+    let mut fk = G1Kinematics::new();
+    // Warm-up (page cache, allocator).
+    let warm = clip::load(&path, &load)?;
+    let frames_per_clip = warm.frames();
+    let (mut t_load, mut t_extract) = (0.0f64, 0.0f64);
+    let mut iterations = 0usize;
+    let start = Instant::now();
+    let mut salient = 0;
+    while start.elapsed().as_secs_f64() < a.seconds || iterations < 3 {
+        let t0 = Instant::now();
+        let c = clip::load(&path, &load)?;
+        let t1 = Instant::now();
+        let e = saliency::extract_clip(&c, &mut fk, &params)?;
+        let t2 = Instant::now();
+        salient = e.salient.len();
+        t_load += (t1 - t0).as_secs_f64();
+        t_extract += (t2 - t1).as_secs_f64();
+        iterations += 1;
+    }
+    let frames = (frames_per_clip * iterations) as f64;
+    let total = t_load + t_extract;
+    let fps = frames / total;
+    let out = serde_json::json!({
+        "bench": "keyframes",
+        "clip": path.display().to_string(),
+        "frames_per_clip": frames_per_clip,
+        "iterations": iterations,
+        "threads": 1,
+        "pinned_cpu0": pinned,
+        "frames_per_s": fps,
+        "load_frames_per_s": frames / t_load,
+        "fk_extract_frames_per_s": frames / t_extract,
+        "us_per_clip": total / iterations as f64 * 1e6,
+        "salient_keyframes": salient,
+        "goal_frames_per_s": 100_000.0,
+        "meets_goal": fps >= 100_000.0,
+    });
+    if a.json {
+        println!("{out}");
+    } else {
+        println!(
+            "keyframes: {:.0} frames/s (load {:.0}, FK + extraction {:.0}) over {iterations} runs of {}",
+            fps,
+            frames / t_load,
+            frames / t_extract,
+            path.display()
+        );
+    }
+    Ok(())
+}

@@ -1,10 +1,212 @@
-//! kino path plan|plot, kino bench path.
-//! (Placeholder while the area is being built: every entry point refuses with a clear message.)
-use anyhow::bail;
+//! `kino path plan|plot` and `kino bench path`: thin wrappers over `kino_path_planner`.
+use anyhow::{Context, Result};
+use kino_path_planner::bench::{self, BenchConfig};
+use kino_path_planner::plot::{plot_path, PlotOptions, TextMode};
+use kino_path_planner::{Limits, PlanReport, Planner, Pose2};
+use std::path::PathBuf;
+
+/// A pose "x,y,yaw" (metres, metres, radians).
+fn parse_pose(s: &str) -> Result<Pose2, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|t| {
+            t.trim()
+                .parse::<f64>()
+                .map_err(|e| format!("{t:?} in {s:?}: {e}"))
+        })
+        .collect::<Result<_, _>>()?;
+    match v[..] {
+        [x, y, yaw] => Ok(Pose2::new(x, y, yaw)),
+        _ => Err(format!(
+            "expected x,y,yaw (3 numbers), got {} in {s:?}",
+            v.len()
+        )),
+    }
+}
+
+/// Planner limits; each one left out takes the paper's default.
+#[derive(clap::Args, Clone, Debug)]
+pub struct LimitArgs {
+    /// Curvature limit, 1/m (default 3; minimum turning radius = 1/K).
+    #[arg(long)]
+    curvature: Option<f64>,
+    /// Dense sampling step, m (default 0.02).
+    #[arg(long)]
+    step: Option<f64>,
+    /// Heading-change limit between consecutive goals, degrees (default 45).
+    #[arg(long)]
+    max_heading_deg: Option<f64>,
+    /// Displacement limit between consecutive goals, m (default 2).
+    #[arg(long)]
+    max_step_m: Option<f64>,
+    /// Arrival-heading tolerance for using the single arc, degrees (default 10).
+    #[arg(long)]
+    arc_tol_deg: Option<f64>,
+}
+
+impl LimitArgs {
+    fn limits(&self) -> Limits {
+        let d = Limits::default();
+        Limits {
+            max_curvature: self.curvature.unwrap_or(d.max_curvature),
+            sample_step_m: self.step.unwrap_or(d.sample_step_m),
+            max_heading_change_rad: self
+                .max_heading_deg
+                .map_or(d.max_heading_change_rad, f64::to_radians),
+            max_displacement_m: self.max_step_m.unwrap_or(d.max_displacement_m),
+            arc_heading_tol_rad: self
+                .arc_tol_deg
+                .map_or(d.arc_heading_tol_rad, f64::to_radians),
+        }
+    }
+}
+
+#[derive(clap::Args)]
+pub struct PlanArgs {
+    /// Start root pose x,y,yaw (m, m, rad), world frame.
+    #[arg(long, value_parser = parse_pose, allow_hyphen_values = true)]
+    from: Pose2,
+    /// Target root pose x,y,yaw (m, m, rad), world frame.
+    #[arg(long, value_parser = parse_pose, allow_hyphen_values = true)]
+    to: Pose2,
+    #[command(flatten)]
+    limits: LimitArgs,
+    /// Print one JSON object: kind, word, segments, length_m, goals.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args)]
+pub struct PlotArgs {
+    /// Start root pose x,y,yaw (m, m, rad).
+    #[arg(long, value_parser = parse_pose, allow_hyphen_values = true)]
+    from: Pose2,
+    /// Target root pose x,y,yaw (m, m, rad).
+    #[arg(long, value_parser = parse_pose, allow_hyphen_values = true)]
+    to: Pose2,
+    /// Output PNG.
+    #[arg(long, default_value = "path.png")]
+    out: PathBuf,
+    #[command(flatten)]
+    limits: LimitArgs,
+    #[arg(long, default_value_t = 900)]
+    width: u32,
+    #[arg(long, default_value_t = 800)]
+    height: u32,
+    /// Draw no text even when a font is available.
+    #[arg(long)]
+    no_text: bool,
+}
 
 #[derive(clap::Subcommand)]
-pub enum PathCmd { Plan }
+pub enum PathCmd {
+    /// Plan from one root pose to another and print the path and its goals.
+    Plan(PlanArgs),
+    /// Plot the path, its dense samples and the goals with headings to a PNG.
+    Plot(PlotArgs),
+}
+
 #[derive(clap::Args)]
-pub struct BenchArgs {}
-pub fn run(_: PathCmd) -> anyhow::Result<()> { bail!("not built yet") }
-pub fn bench(_: BenchArgs) -> anyhow::Result<()> { bail!("not built yet") }
+pub struct BenchArgs {
+    /// Random start/goal pairs.
+    #[arg(long, default_value_t = 20_000)]
+    pairs: usize,
+    /// Goals lie within this distance of their start (m).
+    #[arg(long, default_value_t = 5.0)]
+    radius: f64,
+    /// Passes over the pairs.
+    #[arg(long, default_value_t = 3)]
+    passes: usize,
+    #[arg(long, default_value_t = 0x6b69_6e6f)]
+    seed: u64,
+    #[command(flatten)]
+    limits: LimitArgs,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(c: PathCmd) -> Result<()> {
+    match c {
+        PathCmd::Plan(a) => {
+            let mut planner = Planner::new(a.limits.limits()).context("limits")?;
+            let plan = planner.plan(&a.from, &a.to).context("planning")?;
+            let r = PlanReport::new(&plan);
+            if a.json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                println!(
+                    "{} {} length {:.3} m, segments {:?} m",
+                    r.kind,
+                    r.word.as_deref().unwrap_or(""),
+                    r.length_m,
+                    r.segments
+                );
+                for (i, g) in r.goals.iter().enumerate() {
+                    println!("goal {i}: x {:.3} y {:.3} yaw {:.4}", g[0], g[1], g[2]);
+                }
+            }
+            Ok(())
+        }
+        PathCmd::Plot(a) => {
+            let mut planner = Planner::new(a.limits.limits()).context("limits")?;
+            let plan = planner.plan(&a.from, &a.to).context("planning")?;
+            let opts = PlotOptions {
+                width: a.width,
+                height: a.height,
+                text: if a.no_text {
+                    TextMode::Off
+                } else {
+                    TextMode::Auto
+                },
+            };
+            let info = plot_path(&plan, planner.samples(), &a.from, &a.out, &opts)?;
+            match &info.font {
+                Some(f) => eprintln!("wrote {} (text with {})", a.out.display(), f.display()),
+                None => eprintln!(
+                    "wrote {} (no text: no font found or --no-text)",
+                    a.out.display()
+                ),
+            }
+            Ok(())
+        }
+    }
+}
+
+pub fn bench(a: BenchArgs) -> Result<()> {
+    let cfg = BenchConfig {
+        pairs: a.pairs,
+        radius_m: a.radius,
+        passes: a.passes,
+        seed: a.seed,
+        limits: a.limits.limits(),
+    };
+    let r = bench::run(&cfg).context("path benchmark")?;
+    if a.json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        let row = |name: &str, s: &bench::Stats| {
+            println!(
+                "{name:<34} p50 {:>7.3} µs  p99 {:>7.3} µs  max {:>8.3} µs  batch mean {:>7.3} µs",
+                s.p50_us, s.p99_us, s.max_us, s.batch_mean_us
+            )
+        };
+        row("plan + sample + select (ours)", &r.full_plan);
+        row("shortest Dubins (ours)", &r.dubins_ours);
+        row("shortest Dubins (dubins_paths)", &r.dubins_reference);
+        row("dubins_paths + sample_many", &r.reference_path_and_samples);
+        println!(
+            "{} arcs, {} Dubins; {:.2} goals, {:.1} samples per plan; words agree {}/{}, max segment diff {:.2e} m",
+            r.arcs, r.dubins, r.mean_goals, r.mean_samples, r.agreement.same_word, r.agreement.compared,
+            r.agreement.max_segment_diff_m
+        );
+        println!(
+            "goal p99 ≤ {} µs: {}; path speed-up vs dubins_paths p50 {:.2}×, batch mean {:.2}×",
+            r.goal_full_plan_p99_us,
+            r.meets_full_plan_goal,
+            r.path_speedup_p50,
+            r.path_speedup_batch_mean
+        );
+    }
+    Ok(())
+}

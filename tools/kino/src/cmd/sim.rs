@@ -1,10 +1,210 @@
-//! kino sim walk, kino bench sim.
-//! (Placeholder while the area is being built: every entry point refuses with a clear message.)
-use anyhow::bail;
+//! `kino sim walk`, `kino sim render`, `kino bench sim`: MuJoCo sim-to-sim. Thin: the logic is in
+//! kino_sim_mujoco (walk, camera, bench).
+use anyhow::{bail, Context};
+use kino_policy::{LoadOptions, Policy};
+use kino_sim_mujoco::walk::{run_schedule, Segment, Walker};
+use kino_sim_mujoco::{bench as simbench, camera, Armature, Camera, CameraConfig, Mode, MujocoPlant, PlantOptions, RobotConfig, SceneSpec};
+use std::path::PathBuf;
 
 #[derive(clap::Subcommand)]
-pub enum SimCmd { Walk }
-#[derive(clap::Args)]
-pub struct BenchArgs {}
-pub fn run(_: SimCmd) -> anyhow::Result<()> { bail!("not built yet") }
-pub fn bench(_: BenchArgs) -> anyhow::Result<()> { bail!("not built yet") }
+pub enum SimCmd {
+    /// Walk a velocity-commanded policy in MuJoCo and report whether it fell and how far it went.
+    Walk(WalkArgs),
+    /// Render the third-person camera image of a scene to a PNG.
+    Render(RenderArgs),
+}
+
+/// Scene, robot and robot configuration.
+#[derive(clap::Args, Debug, Clone)]
+pub struct SceneArgs {
+    /// Scene MJCF: a complete model, or a project scene (runtime/sim_mujoco/scenes/) together with --robot.
+    #[arg(long)]
+    model: PathBuf,
+    /// Robot MJCF to put into a project scene's `robot` model slot.
+    #[arg(long)]
+    robot: Option<PathBuf>,
+    /// Robot configuration TOML (armature, hold gains), e.g. runtime/sim_mujoco/scenes/g1_29dof.toml.
+    #[arg(long)]
+    robot_config: Option<PathBuf>,
+    /// Armature source, overriding the configuration: `model` or `joint_table`.
+    #[arg(long)]
+    armature: Option<String>,
+    /// Hold-gain overrides for joints the policy does not drive: PATTERN=KP/KD[,…] (`waist=/15`).
+    #[arg(long)]
+    hold_gains: Option<String>,
+    /// Physics step, s (default: the model's).
+    #[arg(long)]
+    dt: Option<f64>,
+}
+
+impl SceneArgs {
+    fn load(&self) -> anyhow::Result<MujocoPlant> {
+        let mut cfg = match &self.robot_config {
+            Some(p) => RobotConfig::from_file(p)?,
+            None => RobotConfig::default(),
+        };
+        match self.armature.as_deref() {
+            None => {}
+            Some("model") => cfg.armature = Armature::Model,
+            Some("joint_table") => cfg.armature = Armature::JointTable,
+            Some(o) => bail!("--armature {o}: expected `model` or `joint_table`"),
+        }
+        if let Some(h) = &self.hold_gains {
+            cfg.apply_hold_spec(h)?;
+        }
+        let scene = SceneSpec { scene: self.model.clone(), robot: self.robot.clone() };
+        let opts = PlantOptions { timestep: self.dt, ..PlantOptions::default() };
+        MujocoPlant::load(&scene, cfg, opts).with_context(|| format!("loading {}", self.model.display()))
+    }
+}
+
+#[derive(clap::Args, Debug)]
+pub struct WalkArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Policy ONNX file.
+    #[arg(long)]
+    policy: PathBuf,
+    /// Policy contract JSON (e.g. weights/unitree_g1_walking.json).
+    #[arg(long)]
+    meta: PathBuf,
+    /// Velocity command vx,vy,wz (m/s, m/s, rad/s).
+    #[arg(long, value_delimiter = ',', num_args = 3, allow_hyphen_values = true)]
+    command: Vec<f64>,
+    /// Seconds to walk with the command.
+    #[arg(long)]
+    seconds: f64,
+    /// Then command zero for this many seconds.
+    #[arg(long)]
+    then_stop: Option<f64>,
+    /// One physics step per command tick, as fast as the CPU allows (default: paced to the wall clock).
+    #[arg(long)]
+    lockstep: bool,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Output PNG.
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, default_value_t = 320)]
+    width: u32,
+    #[arg(long, default_value_t = 240)]
+    height: u32,
+    /// Seconds of physics (robot held by its hold gains) before the frame.
+    #[arg(long, default_value_t = 0.0)]
+    settle: f64,
+}
+
+pub fn run(c: SimCmd) -> anyhow::Result<()> {
+    match c {
+        SimCmd::Walk(a) => walk(a),
+        SimCmd::Render(a) => render(a),
+    }
+}
+
+fn walk(a: WalkArgs) -> anyhow::Result<()> {
+    let [vx, vy, wz]: [f64; 3] = a.command.as_slice().try_into().context("--command takes vx,vy,wz")?;
+    if !(a.seconds.is_finite() && a.seconds > 0.0) {
+        bail!("--seconds must be positive");
+    }
+    let plant = a.scene.load()?;
+    let policy = Policy::load_with_contract(&a.policy, &a.meta, LoadOptions::default())
+        .with_context(|| format!("loading policy {}", a.policy.display()))?;
+    let mut walker = Walker::new(plant, policy)?;
+    let mut schedule = vec![Segment { seconds: a.seconds, command: [vx, vy, wz] }];
+    if let Some(s) = a.then_stop {
+        schedule.push(Segment { seconds: s, command: [0.0; 3] });
+    }
+    let mode = if a.lockstep { Mode::Lockstep } else { Mode::RealTime };
+    let r = run_schedule(&mut walker, &schedule, mode);
+    if a.json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        println!(
+            "fell {} | pelvis z ≥ {:.3} m | tilt ≤ {:.1}° | displacement ({:.2}, {:.2}) m | yaw {:+.2} rad | {} steps, {:.1}× real time",
+            r.fell, r.min_pelvis_z_m, r.max_tilt_deg, r.displacement_m[0], r.displacement_m[1], r.yaw_change_rad, r.steps, r.realtime_factor
+        );
+    }
+    Ok(())
+}
+
+fn render(a: RenderArgs) -> anyhow::Result<()> {
+    let mut plant = a.scene.load()?;
+    let hold = plant.hold_command();
+    plant.apply_command(&hold);
+    for _ in 0..(a.settle / plant.timestep()).round() as u64 {
+        plant.step();
+    }
+    let mut cam = Camera::new(&plant, CameraConfig { width: a.width, height: a.height, ..CameraConfig::default() })?;
+    let mut buf = vec![0u8; cam.frame_bytes()];
+    cam.render_rgb(&mut plant, &mut buf)?;
+    camera::save_png(&a.out, a.width, a.height, &buf)?;
+    println!("wrote {}", a.out.display());
+    Ok(())
+}
+
+#[derive(clap::Args, Debug)]
+pub struct BenchArgs {
+    /// Simulated seconds per robot.
+    #[arg(long, default_value_t = 10.0)]
+    seconds: f64,
+    /// Reference data folder with robots/ and policies/ (default: $KINO_SHARED, else ../shared of the checkout).
+    #[arg(long)]
+    shared: Option<PathBuf>,
+    /// Policy ONNX (default: <shared>/policies/g1_locomotion/g1_motion_lstm.onnx).
+    #[arg(long)]
+    policy: Option<PathBuf>,
+    /// Policy contract (default: weights/unitree_g1_walking.json of the checkout).
+    #[arg(long)]
+    meta: Option<PathBuf>,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
+    let root = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
+    let shared = a
+        .shared
+        .or_else(|| std::env::var_os("KINO_SHARED").map(PathBuf::from))
+        .unwrap_or_else(|| root.join("../shared"));
+    let cfg = simbench::BenchConfig {
+        cases: vec![
+            simbench::BenchCase {
+                name: "g1_12dof".into(),
+                scene: SceneSpec::file(shared.join("robots/g1_12dof/scene.xml")),
+                robot: RobotConfig::default(),
+            },
+            simbench::BenchCase {
+                name: "g1_29dof".into(),
+                scene: SceneSpec::with_robot(kino_sim_mujoco::scenes_dir().join("g1_flat.xml"), shared.join("robots/g1/g1_mjlab_nomesh.xml")),
+                robot: RobotConfig::default().with_stiff_waist(),
+            },
+        ],
+        policy: a.policy.unwrap_or_else(|| shared.join("policies/g1_locomotion/g1_motion_lstm.onnx")),
+        meta: a.meta.unwrap_or_else(|| root.join("weights/unitree_g1_walking.json")),
+        seconds: a.seconds,
+    };
+    let r = simbench::run(&cfg)?;
+    if a.json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        for c in &r.results {
+            println!(
+                "{:10} {:>9.0} steps/s with policy ({:.1}× real time), {:>9.0} steps/s physics only{}",
+                c.name,
+                c.steps_per_s,
+                c.realtime_factor,
+                c.physics_only_steps_per_s,
+                if c.fell { "  (FELL)" } else { "" }
+            );
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,564 @@
+//! The control core: mode machine, built-in controllers (damping, stand-up, hold/follow pose), the slot for a
+//! learned policy, and the safety layer. Allocation-free after construction.
+
+use ipc_schemas::{
+    mode_reason, ControlMode, ControlStatus, Goal, JointCommand, ObjectState, RobotState, SafetyOverride,
+    NUM_JOINTS,
+};
+
+use crate::config::{ConfigError, ControlConfig, Resolved};
+use crate::safety;
+
+/// Everything a controller may read in one tick.
+#[derive(Clone, Copy)]
+pub struct TickInput<'a> {
+    pub now_ns: u64,
+    pub tick: u64,
+    pub state: &'a RobotState,
+    pub goal: Option<&'a Goal>,
+    pub object: Option<&'a ObjectState>,
+}
+
+/// A controller failure; the core falls back to damping and reports it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ControllerFault {
+    pub reason: &'static str,
+}
+
+/// A controller that can drive the joints (the policy controller implements this).
+pub trait Controller: Send {
+    fn name(&self) -> &'static str;
+    /// Called when the controller becomes active (reset recurrent state, history, phase).
+    fn enter(&mut self, input: &TickInput);
+    /// Writes q, dq, kp, kd and tau_ff of `cmd`. Must not allocate, lock or block.
+    fn tick(&mut self, input: &TickInput, cmd: &mut JointCommand) -> Result<(), ControllerFault>;
+}
+
+/// A mode transition, reported to a non-real-time thread.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ModeEvent {
+    pub tick: u64,
+    pub from: ControlMode,
+    pub to: ControlMode,
+    pub reason: u32,
+}
+
+impl ModeEvent {
+    pub fn reason_name(&self) -> &'static str {
+        match self.reason {
+            mode_reason::STARTUP => "startup",
+            mode_reason::STATE_STALE => "robot state stale",
+            mode_reason::NON_FINITE => "non-finite command",
+            mode_reason::OPERATOR => "operator/supervisor override",
+            mode_reason::STAND_UP_DONE => "stand-up finished",
+            mode_reason::GOAL_RECEIVED => "goal received",
+            mode_reason::POLICY_FAULT => "policy fault",
+            mode_reason::STATE_RECOVERED => "robot state fresh again",
+            _ => "unknown",
+        }
+    }
+}
+
+/// The control core.
+pub struct ControlCore {
+    cfg: Resolved,
+    mode: ControlMode,
+    reason: u32,
+    tick: u64,
+    cmd: JointCommand,
+    prev_q: [f32; NUM_JOINTS],
+    last_q_meas: [f32; NUM_JOINTS],
+    goal: Option<Goal>,
+    standup_from: [f32; NUM_JOINTS],
+    standup_t0: u64,
+    hold_target: [f32; NUM_JOINTS],
+    policy: Option<Box<dyn Controller>>,
+    /// Damping latched by an override or a fault, until cleared on purpose.
+    latched: bool,
+    events: Option<rtrb::Producer<ModeEvent>>,
+    events_dropped: u64,
+    stationary_ticks: u64,
+    interventions: u64,
+    rejected_goals: u64,
+    last_override_seq: u64,
+    state_age_us: u32,
+}
+
+impl ControlCore {
+    /// Builds the core; `events` receives mode transitions (optional), `policy` is the learned controller entered
+    /// after stand-up (optional: without it the robot holds / follows keyframe poses).
+    pub fn new(
+        cfg: &ControlConfig,
+        policy: Option<Box<dyn Controller>>,
+        events: Option<rtrb::Producer<ModeEvent>>,
+    ) -> Result<Self, ConfigError> {
+        let cfg = cfg.resolve()?;
+        Ok(Self {
+            mode: ControlMode::Damping,
+            reason: mode_reason::STARTUP,
+            tick: 0,
+            cmd: JointCommand { mode: ControlMode::Damping as u32, kd: cfg.damping_kd, ..Default::default() },
+            prev_q: cfg.default_q,
+            last_q_meas: cfg.default_q,
+            goal: None,
+            standup_from: cfg.default_q,
+            standup_t0: 0,
+            hold_target: cfg.default_q,
+            policy,
+            latched: false,
+            events,
+            events_dropped: 0,
+            stationary_ticks: 0,
+            interventions: 0,
+            rejected_goals: 0,
+            last_override_seq: 0,
+            state_age_us: 0,
+            cfg,
+        })
+    }
+
+    pub fn mode(&self) -> ControlMode {
+        self.mode
+    }
+
+    pub fn mode_reason(&self) -> u32 {
+        self.reason
+    }
+
+    pub fn command(&self) -> &JointCommand {
+        &self.cmd
+    }
+
+    pub fn current_goal(&self) -> Option<&Goal> {
+        self.goal.as_ref()
+    }
+
+    pub fn interventions(&self) -> u64 {
+        self.interventions
+    }
+
+    pub fn rejected_goals(&self) -> u64 {
+        self.rejected_goals
+    }
+
+    pub fn resolved(&self) -> &Resolved {
+        &self.cfg
+    }
+
+    pub fn period_ns(&self) -> u64 {
+        self.cfg.period_ns
+    }
+
+    pub fn status_every(&self) -> u64 {
+        self.cfg.status_every
+    }
+
+    fn set_mode(&mut self, to: ControlMode, reason: u32) {
+        if to == self.mode {
+            return;
+        }
+        let ev = ModeEvent { tick: self.tick, from: self.mode, to, reason };
+        if let Some(p) = self.events.as_mut() {
+            if p.push(ev).is_err() {
+                self.events_dropped += 1;
+            }
+        }
+        self.mode = to;
+        self.reason = reason;
+    }
+
+    fn start_standup(&mut self, q_meas: &[f32; NUM_JOINTS], reason: u32) {
+        self.standup_from = *q_meas;
+        self.standup_t0 = self.tick;
+        self.set_mode(ControlMode::StandUp, reason);
+    }
+
+    /// One control tick. `state` is the latest robot state (None until one arrived), `goal` the latest goal,
+    /// `object` the latest object state, `override_msg` the latest supervisor/operator override.
+    pub fn tick(
+        &mut self,
+        now_ns: u64,
+        state: Option<&RobotState>,
+        goal: Option<&Goal>,
+        object: Option<&ObjectState>,
+        override_msg: Option<&SafetyOverride>,
+    ) -> &JointCommand {
+        self.tick += 1;
+
+        // Goals: keep the last valid one; refuse non-finite ones (counted, never half-applied).
+        if let Some(g) = goal {
+            let is_new = self.goal.map(|cur| cur.goal_id != g.goal_id).unwrap_or(true);
+            if is_new && g.goal_id != 0 {
+                if g.is_finite() {
+                    self.goal = Some(*g);
+                } else if self.rejected_goals == 0 || self.goal.map(|c| c.goal_id).unwrap_or(0) != g.goal_id {
+                    self.rejected_goals += 1;
+                }
+            }
+        }
+
+        // Overrides: damping latches; a Passive override clears the latch on purpose.
+        if let Some(o) = override_msg {
+            if o.header.seq != self.last_override_seq {
+                self.last_override_seq = o.header.seq;
+                if o.mode == ControlMode::Damping as u32 {
+                    self.latched = true;
+                    self.set_mode(ControlMode::Damping, mode_reason::OPERATOR);
+                } else if o.mode == ControlMode::Passive as u32 && self.latched {
+                    self.latched = false;
+                }
+            }
+        }
+
+        // State freshness decides everything else.
+        let fresh = match state {
+            Some(s) => {
+                let age = now_ns.saturating_sub(s.header.stamp_ns);
+                self.state_age_us = (age / 1000).min(u32::MAX as u64) as u32;
+                age <= self.cfg.state_stale_ns && s.is_finite() && s.header.seq != 0
+            }
+            None => false,
+        };
+        let state = match (fresh, state) {
+            (true, Some(s)) => s,
+            _ => {
+                if self.mode != ControlMode::Damping {
+                    let reason = match state {
+                        Some(s) if !s.is_finite() => mode_reason::NON_FINITE,
+                        _ => mode_reason::STATE_STALE,
+                    };
+                    self.set_mode(ControlMode::Damping, reason);
+                } else if self.reason == mode_reason::STARTUP || self.reason == mode_reason::STATE_RECOVERED {
+                    self.reason = mode_reason::STATE_STALE;
+                }
+                let q = self.last_q_meas;
+                safety::write_damping(&self.cfg, &q, &mut self.cmd);
+                self.finish(state);
+                return &self.cmd;
+            }
+        };
+        self.last_q_meas = state.q;
+
+        let goal_now = self.goal;
+        let input = TickInput { now_ns, tick: self.tick, state, goal: goal_now.as_ref(), object };
+
+        // Leave damping when allowed: after start-up or after the state recovered.
+        if self.mode == ControlMode::Damping
+            && !self.latched
+            && self.cfg.auto_standup
+            && matches!(self.reason, mode_reason::STARTUP | mode_reason::STATE_STALE | mode_reason::STATE_RECOVERED)
+        {
+            self.start_standup(&state.q, mode_reason::STATE_RECOVERED);
+        }
+
+        match self.mode {
+            ControlMode::Damping | ControlMode::Passive => {
+                safety::write_damping(&self.cfg, &state.q, &mut self.cmd);
+            }
+            ControlMode::StandUp => {
+                let n = self.cfg.standup_ticks.max(1);
+                let k = (self.tick - self.standup_t0).min(n);
+                let a = k as f32 / n as f32;
+                for i in 0..NUM_JOINTS {
+                    self.cmd.q[i] = self.standup_from[i] + a * (self.cfg.default_q[i] - self.standup_from[i]);
+                }
+                self.write_hold_gains();
+                if k >= n {
+                    self.hold_target = self.cmd.q;
+                    if self.policy.is_some() {
+                        self.set_mode(ControlMode::Policy, mode_reason::STAND_UP_DONE);
+                        if let Some(p) = self.policy.as_mut() {
+                            p.enter(&input);
+                        }
+                    } else {
+                        self.set_mode(ControlMode::HoldPose, mode_reason::STAND_UP_DONE);
+                    }
+                }
+            }
+            ControlMode::HoldPose => {
+                let target = match self.goal.as_ref() {
+                    Some(g) => g.q,
+                    None => self.cfg.default_q,
+                };
+                let step = self.cfg.hold_step;
+                for (i, tgt) in target.iter().enumerate() {
+                    // Goals outside the limits are followed up to the limit (the safety layer clamps too).
+                    let t = tgt.clamp(self.cfg.lower[i], self.cfg.upper[i]);
+                    let d = (t - self.hold_target[i]).clamp(-step, step);
+                    self.hold_target[i] += d;
+                    self.cmd.q[i] = self.hold_target[i];
+                }
+                self.write_hold_gains();
+            }
+            ControlMode::Policy => {
+                let res = match self.policy.as_mut() {
+                    Some(p) => p.tick(&input, &mut self.cmd),
+                    None => Err(ControllerFault { reason: "no policy" }),
+                };
+                self.cmd.mode = ControlMode::Policy as u32;
+                if res.is_err() {
+                    self.latched = true;
+                    self.set_mode(ControlMode::Damping, mode_reason::POLICY_FAULT);
+                    safety::write_damping(&self.cfg, &state.q, &mut self.cmd);
+                }
+            }
+        }
+        if self.mode != ControlMode::Damping {
+            self.cmd.mode = self.mode as u32;
+        }
+
+        let prev = self.prev_q;
+        let outcome = safety::apply(&self.cfg, &mut self.cmd, &prev, &state.q);
+        if outcome.replaced_by_damping {
+            self.interventions += 1;
+            self.latched = true;
+            self.set_mode(ControlMode::Damping, mode_reason::NON_FINITE);
+        } else if outcome.clamped > 0 {
+            self.interventions += 1;
+        }
+        if self.mode == ControlMode::HoldPose {
+            // Keep the interpolator where the safety layer actually put the target.
+            self.hold_target = self.cmd.q;
+        }
+        self.update_stationary(state);
+        self.finish(Some(state));
+        &self.cmd
+    }
+
+    fn write_hold_gains(&mut self) {
+        self.cmd.kp = self.cfg.hold_kp;
+        self.cmd.kd = self.cfg.hold_kd;
+        self.cmd.dq = [0.0; NUM_JOINTS];
+        self.cmd.tau_ff = [0.0; NUM_JOINTS];
+    }
+
+    fn finish(&mut self, state: Option<&RobotState>) {
+        self.prev_q = self.cmd.q;
+        self.cmd.goal_id = self.goal.map(|g| g.goal_id).unwrap_or(0);
+        self.cmd.state_seq = state.map(|s| s.header.seq).unwrap_or(0);
+        if self.mode == ControlMode::Damping {
+            self.cmd.mode = ControlMode::Damping as u32;
+        }
+    }
+
+    fn update_stationary(&mut self, s: &RobotState) {
+        let joint_still = s.dq.iter().all(|v| v.abs() < self.cfg.stationary_joint_speed);
+        let v = s.base_lin_vel;
+        let base_still = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() < self.cfg.stationary_base_speed;
+        if joint_still && base_still {
+            self.stationary_ticks += 1;
+        } else {
+            self.stationary_ticks = 0;
+        }
+    }
+
+    /// Fills the non-statistics part of a status message (mode, goal errors, stationary flag).
+    pub fn fill_status(&self, state: Option<&RobotState>, object: Option<&ObjectState>, st: &mut ControlStatus) {
+        st.mode = self.mode as u32;
+        st.mode_reason = self.reason;
+        st.goal_id = self.goal.map(|g| g.goal_id).unwrap_or(0);
+        st.stationary = (self.stationary_ticks >= self.cfg.stationary_ticks) as u8;
+        st.safety_interventions = self.interventions;
+        st.state_age_us = self.state_age_us;
+        st.root_err_m = f32::NAN;
+        st.joint_rmse_rad = f32::NAN;
+        st.object_err_m = f32::NAN;
+        if let (Some(g), Some(s)) = (self.goal.as_ref(), state) {
+            st.root_err_m = dist(&g.root_pos, &s.root_pos);
+            let mut se = 0.0;
+            for i in 0..NUM_JOINTS {
+                let d = g.q[i] - s.q[i];
+                se += d * d;
+            }
+            st.joint_rmse_rad = (se / NUM_JOINTS as f32).sqrt();
+            if g.has_object != 0 {
+                if let Some(o) = object.filter(|o| o.valid != 0) {
+                    st.object_err_m = dist(&g.object_pos, &o.pos);
+                }
+            }
+        }
+    }
+}
+
+fn dist(a: &[f32; 3], b: &[f32; 3]) -> f32 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipc_schemas::Header;
+
+    fn state(seq: u64, stamp: u64, q: [f32; NUM_JOINTS]) -> RobotState {
+        RobotState {
+            header: Header { seq, stamp_ns: stamp, source: 0, _reserved: 0 },
+            q,
+            imu_quat: [1.0, 0.0, 0.0, 0.0],
+            root_quat: [1.0, 0.0, 0.0, 0.0],
+            projected_gravity: [0.0, 0.0, -1.0],
+            ..Default::default()
+        }
+    }
+
+    fn core() -> ControlCore {
+        let cfg = ControlConfig { standup_seconds: 0.2, ..Default::default() };
+        ControlCore::new(&cfg, None, None).unwrap()
+    }
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn without_any_state_the_core_commands_damping() {
+        let mut c = core();
+        let cmd = *c.tick(10 * MS, None, None, None, None);
+        assert_eq!(cmd.mode, ControlMode::Damping as u32);
+        assert!(cmd.kp.iter().all(|&k| k == 0.0));
+        assert!(cmd.kd.iter().all(|&k| k > 0.0));
+    }
+
+    #[test]
+    fn a_fresh_state_starts_the_stand_up_from_the_measured_pose_and_ends_at_the_default_pose() {
+        let mut c = core();
+        let q0 = [0.0f32; NUM_JOINTS];
+        let mut t = 0;
+        let mut last = JointCommand::default();
+        for k in 1..=200u64 {
+            t += 2 * MS;
+            last = *c.tick(t, Some(&state(k, t, q0)), None, None, None);
+            if k == 1 {
+                assert_eq!(c.mode(), ControlMode::StandUp);
+            }
+        }
+        assert_eq!(c.mode(), ControlMode::HoldPose);
+        let def = c.resolved().default_q;
+        for i in 0..NUM_JOINTS {
+            assert!((last.q[i] - def[i]).abs() < 1e-5, "joint {i}");
+        }
+    }
+
+    #[test]
+    fn a_stale_state_switches_to_damping_and_a_fresh_one_stands_up_again() {
+        let mut c = core();
+        let q0 = c.resolved().default_q;
+        let mut t = 0;
+        for k in 1..=150u64 {
+            t += 2 * MS;
+            c.tick(t, Some(&state(k, t, q0)), None, None, None);
+        }
+        assert_eq!(c.mode(), ControlMode::HoldPose);
+        let old = state(150, t, q0);
+        t += 30 * MS; // older than the 20 ms staleness limit
+        c.tick(t, Some(&old), None, None, None);
+        assert_eq!(c.mode(), ControlMode::Damping);
+        assert_eq!(c.mode_reason(), mode_reason::STATE_STALE);
+        t += 2 * MS;
+        c.tick(t, Some(&state(151, t, q0)), None, None, None);
+        assert_eq!(c.mode(), ControlMode::StandUp);
+    }
+
+    #[test]
+    fn a_nan_in_the_state_is_treated_as_unusable_and_gives_damping() {
+        let mut c = core();
+        let mut q = c.resolved().default_q;
+        let t = 2 * MS;
+        c.tick(t, Some(&state(1, t, q)), None, None, None);
+        q[4] = f32::NAN;
+        let cmd = *c.tick(2 * t, Some(&state(2, 2 * t, q)), None, None, None);
+        assert_eq!(cmd.mode, ControlMode::Damping as u32);
+        assert_eq!(c.mode_reason(), mode_reason::NON_FINITE);
+        assert!(cmd.is_finite());
+    }
+
+    #[test]
+    fn hold_pose_follows_the_goal_at_the_configured_speed_and_keeps_it_when_goals_stop() {
+        let mut c = core();
+        let q0 = c.resolved().default_q;
+        let mut t = 0;
+        let mut k = 0;
+        for _ in 0..120 {
+            k += 1;
+            t += 2 * MS;
+            c.tick(t, Some(&state(k, t, q0)), None, None, None);
+        }
+        let mut goal = Goal { goal_id: 7, q: q0, root_quat: [1.0, 0.0, 0.0, 0.0], ..Default::default() };
+        goal.q[18] = q0[18] + 0.5; // left elbow
+        k += 1;
+        t += 2 * MS;
+        let cmd = *c.tick(t, Some(&state(k, t, q0)), Some(&goal), None, None);
+        let step = c.resolved().hold_step;
+        assert!((cmd.q[18] - (q0[18] + step)).abs() < 1e-6);
+        // The goal topic goes silent: the last valid goal is kept and reached.
+        for _ in 0..1000 {
+            k += 1;
+            t += 2 * MS;
+            c.tick(t, Some(&state(k, t, q0)), None, None, None);
+        }
+        assert!((c.command().q[18] - goal.q[18]).abs() < 1e-5);
+        assert_eq!(c.command().goal_id, 7);
+    }
+
+    #[test]
+    fn a_goal_with_nan_is_refused_and_the_previous_goal_stays() {
+        let mut c = core();
+        let q0 = c.resolved().default_q;
+        let t = 2 * MS;
+        let good = Goal { goal_id: 1, q: q0, root_quat: [1.0, 0.0, 0.0, 0.0], ..Default::default() };
+        c.tick(t, Some(&state(1, t, q0)), Some(&good), None, None);
+        let mut bad = good;
+        bad.goal_id = 2;
+        bad.q[0] = f32::NAN;
+        c.tick(2 * t, Some(&state(2, 2 * t, q0)), Some(&bad), None, None);
+        assert_eq!(c.current_goal().unwrap().goal_id, 1);
+        assert_eq!(c.rejected_goals(), 1);
+    }
+
+    #[test]
+    fn a_damping_override_latches_until_cleared_on_purpose() {
+        let mut c = core();
+        let q0 = c.resolved().default_q;
+        let mut t = 2 * MS;
+        c.tick(t, Some(&state(1, t, q0)), None, None, None);
+        let o = SafetyOverride { header: Header { seq: 1, ..Default::default() }, mode: 1, ..Default::default() };
+        t += 2 * MS;
+        c.tick(t, Some(&state(2, t, q0)), None, None, Some(&o));
+        assert_eq!(c.mode(), ControlMode::Damping);
+        for k in 3..50 {
+            t += 2 * MS;
+            c.tick(t, Some(&state(k, t, q0)), None, None, Some(&o));
+        }
+        assert_eq!(c.mode(), ControlMode::Damping, "stays latched while the override repeats");
+        let clear = SafetyOverride { header: Header { seq: 2, ..Default::default() }, mode: 0, ..Default::default() };
+        t += 2 * MS;
+        c.tick(t, Some(&state(50, t, q0)), None, None, Some(&clear));
+        // Cleared on purpose: the operator decides when to stand up again (the latch is gone, reason stays).
+        assert!(!c.latched);
+    }
+
+    struct NanPolicy;
+    impl Controller for NanPolicy {
+        fn name(&self) -> &'static str {
+            "nan"
+        }
+        fn enter(&mut self, _: &TickInput) {}
+        fn tick(&mut self, _: &TickInput, cmd: &mut JointCommand) -> Result<(), ControllerFault> {
+            cmd.q = [f32::NAN; NUM_JOINTS];
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_policy_that_outputs_nan_is_replaced_by_damping_and_latched() {
+        let cfg = ControlConfig { standup_seconds: 0.1, ..Default::default() };
+        let mut c = ControlCore::new(&cfg, Some(Box::new(NanPolicy)), None).unwrap();
+        let q0 = c.resolved().default_q;
+        let mut t = 0;
+        for k in 1..=60u64 {
+            t += 2 * MS;
+            let cmd = *c.tick(t, Some(&state(k, t, q0)), None, None, None);
+            assert!(cmd.is_finite());
+        }
+        assert_eq!(c.mode(), ControlMode::Damping);
+        assert_eq!(c.mode_reason(), mode_reason::NON_FINITE);
+        assert!(c.interventions() >= 1);
+    }
+}

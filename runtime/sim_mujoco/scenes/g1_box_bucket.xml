@@ -1,0 +1,47 @@
+<!-- KINO-RT scene: the pick-and-place task — floor, light, a box, a bucket, a target marker, and a G1.
+     The robot is not part of this project: the loader points the `robot` model asset below at the user's G1
+     MJCF (kino_sim_mujoco::SceneSpec::with_robot). Loaded as is, MuJoCo looks for `robot.xml` beside this file.
+     Box: 0.471 x 0.459 x 0.408 m, the box of the holosoma pick-carry-place clip (shared/motions/, README);
+     its 2.0 kg mass is this project's choice (the clip records no mass). Bucket: open container 0.5 x 0.5 m,
+     0.35 m high, 1.5 kg, made of a bottom and four 1 cm walls. Both stand off the robot's walking lanes
+     (+x, +y, turning in place) so the walking checks run unobstructed. -->
+<mujoco model="kino_g1_box_bucket">
+  <option timestep="0.002"/>
+  <statistic center="1.0 0.0 0.8" extent="2.5"/>
+  <visual>
+    <global offwidth="640" offheight="480" azimuth="135" elevation="-20"/>
+    <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>
+    <quality shadowsize="0" offsamples="0"/>
+  </visual>
+  <asset>
+    <model name="robot" file="robot.xml"/>
+    <texture type="skybox" builtin="gradient" rgb1="0.6 0.75 0.9" rgb2="0.2 0.3 0.4" width="64" height="384"/>
+    <texture type="2d" name="groundplane" builtin="checker" mark="edge" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3"
+             markrgb="0.8 0.8 0.8" width="300" height="300"/>
+    <material name="groundplane" texture="groundplane" texuniform="true" texrepeat="5 5" reflectance="0"/>
+    <material name="cardboard" rgba="0.72 0.52 0.30 1"/>
+    <material name="bucket" rgba="0.15 0.35 0.8 1"/>
+  </asset>
+  <worldbody>
+    <light pos="1 0 3.5" dir="0 0 -1" directional="true"/>
+    <geom name="floor" type="plane" size="0 0 0.05" friction="1 0.005 0.0001" material="groundplane"/>
+    <attach model="robot" body="pelvis" prefix=""/>
+    <body name="box" pos="1.0 -1.2 0.204">
+      <freejoint name="box_joint"/>
+      <geom name="box_geom" type="box" size="0.2355 0.2295 0.204" mass="2.0" material="cardboard"/>
+    </body>
+    <body name="bucket" pos="-1.2 1.2 0">
+      <freejoint name="bucket_joint"/>
+      <geom name="bucket_bottom" type="box" pos="0 0 0.005" size="0.25 0.25 0.005" mass="0.5" material="bucket"/>
+      <geom name="bucket_wall_px" type="box" pos="0.245 0 0.175" size="0.005 0.25 0.175" mass="0.25" material="bucket"/>
+      <geom name="bucket_wall_nx" type="box" pos="-0.245 0 0.175" size="0.005 0.25 0.175" mass="0.25" material="bucket"/>
+      <geom name="bucket_wall_py" type="box" pos="0 0.245 0.175" size="0.24 0.005 0.175" mass="0.25" material="bucket"/>
+      <geom name="bucket_wall_ny" type="box" pos="0 -0.245 0.175" size="0.24 0.005 0.175" mass="0.25" material="bucket"/>
+    </body>
+    <body name="target_marker" mocap="true" pos="3 0 0">
+      <geom name="target_disc" type="cylinder" size="0.3 0.002" rgba="0.1 0.9 0.2 0.5" contype="0" conaffinity="0"/>
+      <geom name="target_heading" type="box" pos="0.2 0 0.004" size="0.1 0.02 0.002" rgba="0.1 0.6 0.1 0.8"
+            contype="0" conaffinity="0"/>
+    </body>
+  </worldbody>
+</mujoco>

@@ -1,0 +1,205 @@
+//! Replay: re-publishes the packed bus messages of a recording on a bus root, at the recorded timing (scaled) or
+//! as fast as possible, so the executive or the retargeter can be re-run offline on recorded data.
+//!
+//! Messages are sent with their recorded headers (sequence number, source) byte for byte; only the time stamp is,
+//! by default, shifted to "now" so consumers that judge inputs by their age accept them. Camera frames are
+//! recorded as images for viewing only and are not replayed.
+
+use crate::read::{bus_messages, ReadError, Recorded};
+use crate::sink::Sample;
+use ipc_schemas::Topic;
+use kino_bus::{Bus, BusError, Ipc, PubSubService};
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// How replayed headers are stamped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum StampMode {
+    /// Shift every stamp by (replay start − first recorded time): relative timing kept, ages look fresh.
+    Shifted,
+    /// Keep the recorded stamps (bit-exact messages).
+    Original,
+}
+
+/// Replay options.
+#[derive(Debug, Clone)]
+pub struct ReplayConfig {
+    pub root: String,
+    /// Playback speed relative to the recording; `None` = as fast as possible.
+    pub speed: Option<f64>,
+    /// Only these topics (default: every recorded topic).
+    pub topics: Option<Vec<Topic>>,
+    pub stamps: StampMode,
+    /// Wait up to this long for at least one subscriber on every replayed topic before starting.
+    pub wait_for_subscribers: Duration,
+    pub node_name: String,
+}
+
+impl ReplayConfig {
+    pub fn new(root: &str) -> Self {
+        Self {
+            root: root.to_string(),
+            speed: Some(1.0),
+            topics: None,
+            stamps: StampMode::Shifted,
+            wait_for_subscribers: Duration::ZERO,
+            node_name: format!("replay-{}", std::process::id()),
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    #[error(transparent)]
+    Bus(#[from] BusError),
+    #[error("sending on {topic}: {detail}")]
+    Send { topic: &'static str, detail: String },
+}
+
+/// What a replay published.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ReplayReport {
+    pub published: BTreeMap<String, u64>,
+    pub duration_s: f64,
+    /// Recorded time span, s.
+    pub recorded_s: f64,
+}
+
+struct Port<T: Copy + iceoryx2::prelude::ZeroCopySend + core::fmt::Debug + 'static> {
+    service: PubSubService<T>,
+    publisher: iceoryx2::port::publisher::Publisher<Ipc, T, ()>,
+}
+
+impl<T: ipc_schemas::Message> Port<T> {
+    fn open(bus: &Bus) -> Result<Self, BusError> {
+        let service = bus.pubsub_service::<T>()?;
+        let publisher = service.raw_publisher()?;
+        Ok(Self { service, publisher })
+    }
+
+    fn send(&self, mut m: T, stamp_shift: Option<i128>) -> Result<(), ReplayError> {
+        if let Some(shift) = stamp_shift {
+            let h = m.header_mut();
+            h.stamp_ns = (h.stamp_ns as i128 + shift).max(0) as u64;
+        }
+        self.publisher
+            .send_copy(m)
+            .map(|_| ())
+            .map_err(|e| ReplayError::Send { topic: T::TOPIC.name(), detail: format!("{e:?}") })
+    }
+}
+
+#[derive(Default)]
+struct Ports {
+    robot_state: Option<Port<ipc_schemas::RobotState>>,
+    object_state: Option<Port<ipc_schemas::ObjectState>>,
+    joint_command: Option<Port<ipc_schemas::JointCommand>>,
+    goal: Option<Port<ipc_schemas::Goal>>,
+    control_status: Option<Port<ipc_schemas::ControlStatus>>,
+    planner_log: Option<Port<ipc_schemas::PlannerLog>>,
+    safety: Option<Port<ipc_schemas::SafetyOverride>>,
+    vlm_request: Option<Port<ipc_schemas::VlmRequest>>,
+    vlm_reply: Option<Port<ipc_schemas::VlmReply>>,
+}
+
+fn open<T: ipc_schemas::Message>(slot: &mut Option<Port<T>>, bus: &Bus) -> Result<(), BusError> {
+    if slot.is_none() {
+        *slot = Some(Port::open(bus)?);
+    }
+    Ok(())
+}
+
+impl Ports {
+    fn open_for(&mut self, bus: &Bus, t: Topic) -> Result<(), BusError> {
+        match t {
+            Topic::RobotState => open(&mut self.robot_state, bus),
+            Topic::ObjectState => open(&mut self.object_state, bus),
+            Topic::JointCommand => open(&mut self.joint_command, bus),
+            Topic::Goal => open(&mut self.goal, bus),
+            Topic::ControlStatus => open(&mut self.control_status, bus),
+            Topic::PlannerLog => open(&mut self.planner_log, bus),
+            Topic::SafetyOverride => open(&mut self.safety, bus),
+            Topic::VlmRequest => open(&mut self.vlm_request, bus),
+            Topic::VlmReply => open(&mut self.vlm_reply, bus),
+            _ => Ok(()),
+        }
+    }
+
+    fn subscribers(&self) -> Vec<usize> {
+        let mut v = Vec::new();
+        macro_rules! n {
+            ($($f:ident),*) => { $( if let Some(p) = &self.$f { v.push(p.service.number_of_subscribers()); } )* };
+        }
+        n!(robot_state, object_state, joint_command, goal, control_status, planner_log, safety, vlm_request, vlm_reply);
+        v
+    }
+
+    fn send(&self, s: &Sample, shift: Option<i128>) -> Result<(), ReplayError> {
+        fn go<T: ipc_schemas::Message>(p: &Option<Port<T>>, m: T, shift: Option<i128>) -> Result<(), ReplayError> {
+            match p {
+                Some(p) => p.send(m, shift),
+                None => Ok(()),
+            }
+        }
+        match s {
+            Sample::RobotState(m) => go(&self.robot_state, *m, shift),
+            Sample::ObjectState(m) => go(&self.object_state, *m, shift),
+            Sample::JointCommand(m) => go(&self.joint_command, *m, shift),
+            Sample::Goal(m) => go(&self.goal, *m, shift),
+            Sample::ControlStatus(m) => go(&self.control_status, *m, shift),
+            Sample::PlannerLog(m) => go(&self.planner_log, **m, shift),
+            Sample::SafetyOverride(m) => go(&self.safety, *m, shift),
+            Sample::VlmRequest(m) => go(&self.vlm_request, **m, shift),
+            Sample::VlmReply(m) => go(&self.vlm_reply, **m, shift),
+            Sample::Camera(_) => Ok(()),
+        }
+    }
+}
+
+/// Replays `path` on `cfg.root` until the end of the recording or `stop`.
+pub fn replay(path: &Path, cfg: &ReplayConfig, stop: &AtomicBool) -> Result<ReplayReport, ReplayError> {
+    let msgs: Vec<Recorded> = bus_messages(path, cfg.topics.as_deref())?;
+    let bus = Bus::new(&cfg.root, &cfg.node_name, ipc_schemas::source::REPLAY)?;
+    let mut ports = Ports::default();
+    for m in &msgs {
+        ports.open_for(&bus, m.sample.topic())?;
+    }
+    let wait_until = Instant::now() + cfg.wait_for_subscribers;
+    while Instant::now() < wait_until && ports.subscribers().iter().any(|&n| n == 0) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let mut published: BTreeMap<String, u64> = BTreeMap::new();
+    let (Some(first), Some(last)) = (msgs.first(), msgs.last()) else {
+        return Ok(ReplayReport { published, duration_s: 0.0, recorded_s: 0.0 });
+    };
+    let t0 = first.log_time;
+    let recorded_s = (last.log_time - t0) as f64 / 1e9;
+    let start = Instant::now();
+    let shift = match cfg.stamps {
+        StampMode::Shifted => Some(ipc_schemas::monotonic_ns() as i128 - t0 as i128),
+        StampMode::Original => None,
+    };
+    for m in &msgs {
+        if stop.load(Ordering::SeqCst) {
+            break;
+        }
+        if let Some(speed) = cfg.speed.filter(|s| *s > 0.0) {
+            let due = Duration::from_secs_f64((m.log_time - t0) as f64 / 1e9 / speed);
+            loop {
+                let now = start.elapsed();
+                if now >= due {
+                    break;
+                }
+                // Sleep most of the way, then finish the last 200 µs with short sleeps.
+                std::thread::sleep((due - now).saturating_sub(Duration::from_micros(200)).max(Duration::from_micros(50)));
+            }
+        }
+        ports.send(&m.sample, shift)?;
+        *published.entry(m.sample.topic().name().to_string()).or_default() += 1;
+    }
+    Ok(ReplayReport { published, duration_s: start.elapsed().as_secs_f64(), recorded_s })
+}
