@@ -273,6 +273,12 @@ impl CameraFrame {
     }
 }
 
+impl Default for CameraFrame {
+    fn default() -> Self {
+        Self { header: Header::default(), width: 0, height: 0, data: [0; CAMERA_MAX_BYTES] }
+    }
+}
+
 impl core::fmt::Debug for CameraFrame {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.debug_struct("CameraFrame")
@@ -641,7 +647,7 @@ impl Header {
 }
 
 /// All messages carry a header; this lets generic code (recorder, bus statistics) read it.
-pub trait Message: Copy + ZeroCopySend + core::fmt::Debug + 'static {
+pub trait Message: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static {
     const TOPIC: Topic;
     fn header(&self) -> &Header;
     fn header_mut(&mut self) -> &mut Header;

@@ -7,8 +7,15 @@
 //!   **overwrite-oldest** overflow (iceoryx2 "safe overflow"): [`QosTable::validate`] refuses anything else, and
 //!   [`Bus::publisher`] / [`Bus::subscriber`] re-check the configuration of the service they actually opened, so a
 //!   service pre-created elsewhere with blocking overflow is refused at start-up with a message naming it.
-//! - [`Subscriber::poll`] implements "latest sample": it drains what arrived and keeps a copy of the newest, so the
-//!   caller never holds shared-memory samples across ticks. Neither `poll` nor [`Publisher::publish`] allocates.
+//! - [`Subscriber::poll`] implements "latest sample": it keeps a copy of the newest value, so the caller never holds
+//!   shared-memory samples across ticks.
+//! - **Latest-value topics** (everything the control loop touches) are iceoryx2 **blackboards**: one entry per topic,
+//!   written by a single writer with a lock-free store and read with a wait-free load. Measured reason: in iceoryx2
+//!   0.10 every publish–subscribe `loan`/`send_copy` allocates a reference-counted sample handle (`Rc::new` in
+//!   `ChunkMutSharedState::new`), which would put one heap allocation per tick into the loop, and publish/receive run
+//!   `update_connections` (peers coming and going cost the caller). Blackboard reads and writes do neither. A value is
+//!   "new" when its header sequence number changed; a reader may skip values (like a depth-1 queue) and counts the gap.
+//! - Event streams (planner records, requests, camera frames) stay publish–subscribe with a bounded queue.
 //!
 //! Facts about iceoryx2's behaviour are in `shared/notes/machine_and_crates.md` §4–6.
 
@@ -19,8 +26,11 @@ use iceoryx2::node::NodeState;
 use iceoryx2::port::client::Client as IoxClient;
 use iceoryx2::port::publisher::Publisher as IoxPublisher;
 use iceoryx2::port::server::Server as IoxServer;
+use iceoryx2::port::reader::EntryHandle;
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
+use iceoryx2::port::writer::EntryHandleMut;
 use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::blackboard::PortFactory as BlackboardFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2::service::port_factory::request_response::PortFactory as ReqRespFactory;
 
@@ -263,14 +273,51 @@ impl Bus {
         Ok(PubSubService { factory, topic, service, _t: PhantomData })
     }
 
-    /// A publisher of `T` on its topic.
-    pub fn publisher<T: Message>(&self) -> Result<Publisher<T>, BusError> {
+    /// A publisher of `T` on its topic (a blackboard writer for latest-value topics).
+    pub fn publisher<T: Message + Default>(&self) -> Result<Publisher<T>, BusError> {
+        if is_latest_value(T::TOPIC) {
+            let bb = self.blackboard::<T>()?;
+            return bb.publisher(self, self.source);
+        }
         self.pubsub_service::<T>()?.publisher(self.source)
     }
 
-    /// A latest-sample subscriber of `T` on its topic.
-    pub fn subscriber<T: Message>(&self) -> Result<Subscriber<T>, BusError> {
+    /// A latest-sample subscriber of `T` on its topic (a blackboard reader for latest-value topics).
+    pub fn subscriber<T: Message + Default>(&self) -> Result<Subscriber<T>, BusError> {
+        if is_latest_value(T::TOPIC) {
+            return self.blackboard::<T>()?.subscriber();
+        }
         self.pubsub_service::<T>()?.subscriber()
+    }
+
+    /// Opens (or creates) the blackboard of a latest-value topic.
+    pub fn blackboard<T: Message + Default>(&self) -> Result<Blackboard<T>, BusError> {
+        let topic = T::TOPIC;
+        let service = self.service_name(topic);
+        let qos = self.qos.get(topic);
+        let name = self.iox_name(topic)?;
+        let mut last = String::new();
+        // Open, else create; two processes racing to create retry the open.
+        for _ in 0..50 {
+            match self.node.service_builder(&name).blackboard_opener::<u64>().max_readers(qos.max_subscribers).max_nodes(qos.max_nodes).open() {
+                Ok(factory) => return Blackboard::checked(factory, service),
+                Err(e) => last = format!("open: {e:?}"),
+            }
+            match self
+                .node
+                .service_builder(&name)
+                .blackboard_creator::<u64>()
+                .max_readers(qos.max_subscribers)
+                .max_nodes(qos.max_nodes)
+                .add_with_default::<T>(0)
+                .create()
+            {
+                Ok(factory) => return Blackboard::checked(factory, service),
+                Err(e) => last = format!("{last}; create: {e:?}"),
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        Err(BusError::Open { service, detail: last })
     }
 
     /// Opens (or creates) a request–response service.
@@ -393,6 +440,92 @@ fn open_error(service: &str, e: impl core::fmt::Debug) -> BusError {
     }
 }
 
+/// Whether `topic` is carried as a latest-value blackboard (see the crate docs for why).
+pub fn is_latest_value(topic: Topic) -> bool {
+    topic.touched_by_control_loop()
+}
+
+/// A latest-value topic's blackboard (one entry, key 0).
+pub struct Blackboard<T: Message + Default> {
+    factory: BlackboardFactory<Ipc, u64>,
+    service: String,
+    _t: PhantomData<T>,
+}
+
+impl<T: Message + Default> Blackboard<T> {
+    fn checked(factory: BlackboardFactory<Ipc, u64>, service: String) -> Result<Self, BusError> {
+        // The entry's value type is checked when a port opens it (a layout from another build is refused there).
+        Ok(Self { factory, service, _t: PhantomData })
+    }
+
+    pub fn name(&self) -> &str {
+        &self.service
+    }
+
+    /// The single writer of this topic. A writer left by a killed process is cleaned up first.
+    pub fn publisher(&self, bus: &Bus, source: u32) -> Result<Publisher<T>, BusError> {
+        let mut last = String::new();
+        for attempt in 0..3 {
+            match self.factory.writer_builder().create() {
+                Ok(writer) => {
+                    let entry = writer.entry::<T>(&0).map_err(|e| self.type_err(e))?;
+                    return Ok(Publisher {
+                        inner: PubImpl::Latest { entry, _writer: writer },
+                        seq: 0,
+                        source,
+                        service: self.service.clone(),
+                    });
+                }
+                Err(e) => {
+                    last = format!("{e:?}");
+                    if attempt < 2 {
+                        bus.cleanup_dead_nodes();
+                        std::thread::sleep(Duration::from_millis(5));
+                    }
+                }
+            }
+        }
+        Err(BusError::Port {
+            service: self.service.clone(),
+            detail: format!("{last} (a latest-value topic has exactly one writer: is another process publishing it?)"),
+        })
+    }
+
+    pub fn subscriber(&self) -> Result<Subscriber<T>, BusError> {
+        let reader = self
+            .factory
+            .reader_builder()
+            .create()
+            .map_err(|e| BusError::Port { service: self.service.clone(), detail: format!("{e:?}") })?;
+        let entry = reader.entry::<T>(&0).map_err(|e| self.type_err(e))?;
+        Ok(Subscriber {
+            inner: SubImpl::Latest { entry, _reader: reader },
+            latest: None,
+            received: 0,
+            errors: 0,
+            gaps: 0,
+            service: self.service.clone(),
+        })
+    }
+
+    fn type_err(&self, e: impl core::fmt::Debug) -> BusError {
+        BusError::IncompatibleTypes {
+            service: self.service.clone(),
+            detail: format!("{e:?}: the blackboard's entry does not hold {}", core::any::type_name::<T>()),
+        }
+    }
+}
+
+enum PubImpl<T: Message> {
+    Queue(IoxPublisher<Ipc, T, ()>),
+    Latest { entry: EntryHandleMut<Ipc, u64, T>, _writer: iceoryx2::port::writer::Writer<Ipc, u64> },
+}
+
+enum SubImpl<T: Message> {
+    Queue(IoxSubscriber<Ipc, T, ()>),
+    Latest { entry: EntryHandle<Ipc, u64, T>, _reader: iceoryx2::port::reader::Reader<Ipc, u64> },
+}
+
 /// A handle that keeps a publish–subscribe service alive (the supervisor holds one per topic).
 pub struct PubSubService<T: Copy + ZeroCopySend + core::fmt::Debug + 'static> {
     factory: PubSubFactory<Ipc, T, ()>,
@@ -443,15 +576,16 @@ impl<T: Copy + ZeroCopySend + core::fmt::Debug + 'static> PubSubService<T> {
 
 impl<T: Message> PubSubService<T> {
     pub fn publisher(&self, source: u32) -> Result<Publisher<T>, BusError> {
-        Ok(Publisher { inner: self.raw_publisher()?, seq: 0, source, service: self.service.clone() })
+        Ok(Publisher { inner: PubImpl::Queue(self.raw_publisher()?), seq: 0, source, service: self.service.clone() })
     }
 
     pub fn subscriber(&self) -> Result<Subscriber<T>, BusError> {
         Ok(Subscriber {
-            inner: self.raw_subscriber()?,
+            inner: SubImpl::Queue(self.raw_subscriber()?),
             latest: None,
             received: 0,
             errors: 0,
+            gaps: 0,
             service: self.service.clone(),
         })
     }
@@ -459,7 +593,7 @@ impl<T: Message> PubSubService<T> {
 
 /// A typed publisher that stamps the header (sequence number, time, source) and writes into a loaned sample.
 pub struct Publisher<T: Message> {
-    inner: IoxPublisher<Ipc, T, ()>,
+    inner: PubImpl<T>,
     seq: u64,
     source: u32,
     service: String,
@@ -470,11 +604,24 @@ impl<T: Message> Publisher<T> {
     /// Allocation-free.
     pub fn publish(&mut self, msg: &T) -> Result<usize, BusError> {
         self.seq += 1;
-        let mut m = *msg;
-        *m.header_mut() = ipc_schemas::Header::now(self.seq, self.source);
-        let sample = self.inner.loan_uninit().map_err(|e| self.send_err(e))?;
-        let sample = sample.write_payload(m);
-        sample.send().map_err(|e| self.send_err(e))
+        let header = ipc_schemas::Header::now(self.seq, self.source);
+        match &mut self.inner {
+            PubImpl::Queue(p) => {
+                let mut m = *msg;
+                *m.header_mut() = header;
+                let sample = match p.loan_uninit() {
+                    Ok(s) => s,
+                    Err(e) => return Err(send_err(&self.service, e)),
+                };
+                sample.write_payload(m).send().map_err(|e| send_err(&self.service, e))
+            }
+            PubImpl::Latest { entry, .. } => {
+                let mut m = *msg;
+                *m.header_mut() = header;
+                entry.update_with_copy(m);
+                Ok(1)
+            }
+        }
     }
 
     /// Sequence number of the last published message.
@@ -486,31 +633,20 @@ impl<T: Message> Publisher<T> {
         &self.service
     }
 
-    #[cold]
-    fn send_err(&self, e: impl core::fmt::Debug) -> BusError {
-        BusError::Send { service: self.service.clone(), detail: format!("{e:?}") }
-    }
 }
 
-impl<T: Message + Default> Publisher<T> {
-    /// Loans a default-initialised sample, lets `fill` write the message in place in shared memory, stamps the
-    /// header and sends it. Allocation-free; avoids building the message on the stack first.
-    pub fn publish_in_place(&mut self, fill: impl FnOnce(&mut T)) -> Result<usize, BusError> {
-        self.seq += 1;
-        let mut sample = self.inner.loan().map_err(|e| self.send_err(e))?;
-        let payload = sample.payload_mut();
-        fill(payload);
-        *payload.header_mut() = ipc_schemas::Header::now(self.seq, self.source);
-        sample.send().map_err(|e| self.send_err(e))
-    }
+#[cold]
+fn send_err(service: &str, e: impl core::fmt::Debug) -> BusError {
+    BusError::Send { service: service.into(), detail: format!("{e:?}") }
 }
 
 /// A latest-sample subscriber: [`Subscriber::poll`] drains everything that arrived and keeps a copy of the newest.
 pub struct Subscriber<T: Message> {
-    inner: IoxSubscriber<Ipc, T, ()>,
+    inner: SubImpl<T>,
     latest: Option<T>,
     received: u64,
     errors: u64,
+    gaps: u64,
     service: String,
 }
 
@@ -519,9 +655,13 @@ impl<T: Message> Subscriber<T> {
     /// A receive error (a peer's connection being torn down) counts in [`Subscriber::errors`] and leaves the latest
     /// sample unchanged: for the control loop, a missing update is handled by the age of its inputs.
     pub fn poll(&mut self) -> bool {
+        if let SubImpl::Latest { .. } = self.inner {
+            return self.poll_latest().is_some();
+        }
+        let SubImpl::Queue(inner) = &self.inner else { return false };
         let mut updated = false;
         loop {
-            match self.inner.receive() {
+            match inner.receive() {
                 Ok(Some(sample)) => {
                     self.latest = Some(*sample.payload());
                     self.received += 1;
@@ -537,9 +677,31 @@ impl<T: Message> Subscriber<T> {
         updated
     }
 
-    /// Receives the next sample in order (for event streams where every message matters).
+    /// A new blackboard value (header sequence number changed), counting skipped values.
+    fn poll_latest(&mut self) -> Option<T> {
+        let SubImpl::Latest { entry, .. } = &self.inner else { return None };
+        let v: T = *entry.get();
+        let seq = v.header().seq;
+        let last = self.latest.as_ref().map(|m| m.header().seq).unwrap_or(0);
+        if seq == 0 || seq == last {
+            return None;
+        }
+        if last != 0 && seq > last + 1 {
+            self.gaps += seq - last - 1;
+        }
+        self.latest = Some(v);
+        self.received += 1;
+        Some(v)
+    }
+
+    /// Receives the next sample in order (for event streams where every message matters). On a latest-value
+    /// topic it returns the newest value when it changed (intermediate values may be skipped: see [`Subscriber::gaps`]).
     pub fn next(&mut self) -> Result<Option<T>, BusError> {
-        match self.inner.receive() {
+        if let SubImpl::Latest { .. } = self.inner {
+            return Ok(self.poll_latest());
+        }
+        let SubImpl::Queue(inner) = &self.inner else { return Ok(None) };
+        match inner.receive() {
             Ok(Some(sample)) => {
                 let v = *sample.payload();
                 self.latest = Some(v);
@@ -575,6 +737,11 @@ impl<T: Message> Subscriber<T> {
 
     pub fn errors(&self) -> u64 {
         self.errors
+    }
+
+    /// Values skipped on a latest-value topic (sequence-number gaps between consecutive reads).
+    pub fn gaps(&self) -> u64 {
+        self.gaps
     }
 
     pub fn service(&self) -> &str {
@@ -701,14 +868,14 @@ where
 /// Pre-created services of every topic, held by the supervisor for the lifetime of a run so that every process opens
 /// the same configuration (and the control loop's services exist before it starts).
 pub struct ServiceSet {
-    _robot_state: PubSubService<schemas::RobotState>,
-    _object_state: PubSubService<schemas::ObjectState>,
-    _joint_command: PubSubService<schemas::JointCommand>,
-    _goal: PubSubService<schemas::Goal>,
-    _control_status: PubSubService<schemas::ControlStatus>,
+    _robot_state: Blackboard<schemas::RobotState>,
+    _object_state: Blackboard<schemas::ObjectState>,
+    _joint_command: Blackboard<schemas::JointCommand>,
+    _goal: Blackboard<schemas::Goal>,
+    _control_status: Blackboard<schemas::ControlStatus>,
     _camera: PubSubService<schemas::CameraFrame>,
     _planner_log: PubSubService<schemas::PlannerLog>,
-    _safety: PubSubService<schemas::SafetyOverride>,
+    _safety: Blackboard<schemas::SafetyOverride>,
     _vlm_request: PubSubService<schemas::VlmRequest>,
     _vlm_reply: PubSubService<schemas::VlmReply>,
     _retarget: ReqRespService<schemas::RetargetRequest, schemas::RetargetResponse>,
@@ -719,14 +886,14 @@ pub struct ServiceSet {
 impl ServiceSet {
     pub fn create(bus: &Bus) -> Result<Self, BusError> {
         let set = Self {
-            _robot_state: bus.pubsub_service()?,
-            _object_state: bus.pubsub_service()?,
-            _joint_command: bus.pubsub_service()?,
-            _goal: bus.pubsub_service()?,
-            _control_status: bus.pubsub_service()?,
+            _robot_state: bus.blackboard()?,
+            _object_state: bus.blackboard()?,
+            _joint_command: bus.blackboard()?,
+            _goal: bus.blackboard()?,
+            _control_status: bus.blackboard()?,
             _camera: bus.pubsub_service()?,
             _planner_log: bus.pubsub_service()?,
-            _safety: bus.pubsub_service()?,
+            _safety: bus.blackboard()?,
             _vlm_request: bus.pubsub_service()?,
             _vlm_reply: bus.pubsub_service()?,
             _retarget: bus.reqresp_service(Topic::Retarget)?,

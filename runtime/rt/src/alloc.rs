@@ -37,16 +37,29 @@ unsafe impl GlobalAlloc for CountingAlloc {
     }
 }
 
+static TRAP_REPORTS: AtomicU64 = AtomicU64::new(0);
+static TRAP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
 #[inline]
 fn count() {
     // try_with: the thread-local may already be destroyed during thread exit.
     if ARMED.try_with(|a| a.get()).unwrap_or(false) {
         ARMED_ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        if TRAP.load(Ordering::Relaxed) && TRAP_REPORTS.fetch_add(1, Ordering::Relaxed) < 3 {
+            // Debug aid (KINO_ALLOC_TRAP=1): show where an armed thread allocates. Disarm while printing.
+            ARMED.with(|a| a.set(false));
+            eprintln!("armed allocation at:\n{}", std::backtrace::Backtrace::force_capture());
+            ARMED.with(|a| a.set(true));
+        }
     }
 }
 
-/// Starts counting allocations made by the calling thread.
+/// Starts counting allocations made by the calling thread. With `KINO_ALLOC_TRAP=1` in the environment the first
+/// few counted allocations print their stack (a debugging aid for real-time code).
 pub fn arm() {
+    if std::env::var_os("KINO_ALLOC_TRAP").is_some() {
+        TRAP.store(true, Ordering::Relaxed);
+    }
     ARMED.with(|a| a.set(true));
 }
 

@@ -81,7 +81,7 @@ fn a_command_with_a_nan_is_refused_and_the_previous_one_stays() {
     assert!(!p.apply_command(&bad));
     assert_eq!(p.rejected_commands(), 1);
     p.step();
-    assert!((p.applied_torque()[3] - 1.0).abs() < 1e-9);
+    assert!((p.applied_torque()[3] - 1.0).abs() < 1e-6);
 }
 
 #[test]

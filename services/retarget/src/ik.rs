@@ -209,7 +209,7 @@ impl IkSolver {
         posture: Option<&[f64]>,
         opts: &IkOptions,
     ) -> Result<IkReport, IkError> {
-        let (nq, nv, nj) = (self.model.nq(), self.model.nv(), self.model.joints.len());
+        let (nq, nj) = (self.model.nq(), self.model.joints.len());
         if qpos.len() != nq {
             return Err(IkError::Length { what: "qpos", expected: nq, got: qpos.len() });
         }

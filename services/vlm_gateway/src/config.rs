@@ -172,10 +172,11 @@ impl Default for GenerationOptions {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ImageCompression {
-    /// Stored deflate blocks: the fastest, the largest request.
-    None,
-    /// Light compression, still very fast.
+    /// Stored deflate blocks: the fastest to encode (the default: keeps the gateway's overhead
+    /// far below 1 ms at 320x240), the largest request (about 4/3 of the raw pixels after base64).
     #[default]
+    None,
+    /// Light compression: roughly half the bytes on camera-like images, about 1.7x the encode time.
     Fastest,
     Fast,
     Balanced,

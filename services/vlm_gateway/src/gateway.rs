@@ -209,17 +209,17 @@ impl Gateway {
         };
         let image_encode = start.elapsed();
         let user = user_text(request);
-        let body = match &inner.config.backend {
+        let body_with = |image_b64: Option<&str>| match &inner.config.backend {
             Backend::Ollama { model, .. } => wire::ollama_body(
                 model,
                 &inner.system_prompt,
                 &user,
-                image_b64.as_deref(),
+                image_b64,
                 &inner.schema,
                 &inner.config.options,
             ),
             Backend::OpenAi { model, extras, .. } => {
-                let uri = image_b64.as_deref().map(wire::png_data_uri);
+                let uri = image_b64.map(wire::png_data_uri);
                 wire::openai_body(
                     model,
                     &inner.system_prompt,
@@ -230,6 +230,13 @@ impl Gateway {
                     extras,
                 )
             }
+        };
+        let body = match &image_b64 {
+            None => body_with(None),
+            // Base64 never needs JSON escaping: serialise around a marker and copy the image in,
+            // instead of running ~100 kB through the JSON string escaper.
+            Some(b64) => wire::splice_image(&body_with(Some(wire::IMAGE_MARKER)), b64)
+                .unwrap_or_else(|| body_with(Some(b64))),
         };
         Ok(BuiltRequest {
             body: Bytes::from(body),

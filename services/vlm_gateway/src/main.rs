@@ -82,6 +82,9 @@ enum Command {
         keyframes: usize,
         #[arg(long, value_enum, default_value_t = ProtocolArg::Ollama)]
         protocol: ProtocolArg,
+        /// PNG compression: none, fastest, fast, balanced.
+        #[arg(long, default_value = "none")]
+        compression: String,
         /// Print the report as JSON.
         #[arg(long)]
         json: bool,
@@ -172,15 +175,19 @@ fn main() -> Result<()> {
             height,
             keyframes,
             protocol,
+            compression,
             json,
         } => {
+            let compression: ImageCompression =
+                serde_json::from_value(serde_json::Value::String(compression))
+                    .context("--compression must be none, fastest, fast or balanced")?;
             let cfg = BenchConfig {
                 requests,
                 image_width: width,
                 image_height: height,
                 keyframes,
                 protocol: protocol.into(),
-                compression: ImageCompression::default(),
+                compression,
                 ..BenchConfig::default()
             };
             let report = bench_overhead(&cfg)?;

@@ -51,6 +51,32 @@ pub struct ServerAnswer {
     pub timing: ServerTiming,
 }
 
+/// Stands for the image while the body is serialised. Its control characters come out escaped
+/// (`\u0001`), so [`splice_image`] finds exactly one occurrence unless some other text produced
+/// the same bytes, in which case it declines.
+pub const IMAGE_MARKER: &str = "\u{1}kino-image\u{1}";
+const IMAGE_MARKER_JSON: &[u8] = b"\\u0001kino-image\\u0001";
+
+/// Replaces the single serialised [`IMAGE_MARKER`] in `body` by `base64` (standard alphabet,
+/// which JSON strings carry verbatim). `None` when the marker is absent or not unique.
+pub fn splice_image(body: &[u8], base64: &str) -> Option<Vec<u8>> {
+    let find = |from: usize| {
+        body.get(from..)?
+            .windows(IMAGE_MARKER_JSON.len())
+            .position(|w| w == IMAGE_MARKER_JSON)
+            .map(|i| i + from)
+    };
+    let at = find(0)?;
+    if find(at + 1).is_some() {
+        return None;
+    }
+    let mut out = Vec::with_capacity(body.len() + base64.len());
+    out.extend_from_slice(&body[..at]);
+    out.extend_from_slice(base64.as_bytes());
+    out.extend_from_slice(&body[at + IMAGE_MARKER_JSON.len()..]);
+    Some(out)
+}
+
 // ---------------------------------------------------------------- Ollama
 
 #[derive(Serialize)]
@@ -458,6 +484,46 @@ mod tests {
 
     fn schema() -> Value {
         crate::library::decision_schema(&["a".to_string()])
+    }
+
+    #[test]
+    fn splicing_the_image_gives_the_same_bytes_as_serialising_it() {
+        let b64 = "iVBORw0KGgo+/AAAA==";
+        let opts = GenerationOptions::default();
+        let direct = ollama_body("m", "sys", "usr", Some(b64), &schema(), &opts);
+        let skeleton = ollama_body("m", "sys", "usr", Some(IMAGE_MARKER), &schema(), &opts);
+        assert_eq!(splice_image(&skeleton, b64).unwrap(), direct);
+        let extras = OpenAiExtras::default();
+        let direct = openai_body(
+            "m",
+            "s",
+            "u",
+            Some(&png_data_uri(b64)),
+            &schema(),
+            &opts,
+            &extras,
+        );
+        let skeleton = openai_body(
+            "m",
+            "s",
+            "u",
+            Some(&png_data_uri(IMAGE_MARKER)),
+            &schema(),
+            &opts,
+            &extras,
+        );
+        assert_eq!(splice_image(&skeleton, b64).unwrap(), direct);
+    }
+
+    #[test]
+    fn splicing_declines_when_other_text_serialises_like_the_marker() {
+        let opts = GenerationOptions::default();
+        // The marker itself, and escaped-looking text that ends in the control character.
+        for user in [IMAGE_MARKER, "\\u0001kino-image\u{1}"] {
+            let skeleton = ollama_body("m", "s", user, Some(IMAGE_MARKER), &schema(), &opts);
+            assert_eq!(splice_image(&skeleton, "AAAA"), None, "{user:?}");
+        }
+        assert_eq!(splice_image(b"{}", "AAAA"), None);
     }
 
     #[test]
