@@ -9,7 +9,7 @@
 //!    `min_peak_fraction` × max LPF[Γ] ([`Extraction::candidates`]).
 //! 4. Periodic-leg filter → P̃_Γ ([`Extraction::after_leg_filter`]): left and right leg acceleration profiles
 //!    a_L, a_R (Σ‖p̈‖ over each leg's bodies, low-passed like Γ). Around each candidate t, in the window
-//!    W = t ± `leg_window_s`:
+//!    W = t ± `leg_window_s` (shifted to stay inside the clip near its ends):
 //!    - periodicity P(t) = max over lags τ in `stride_period_s` of ½ (r_LL(τ) + r_RR(τ)),
 //!    - phase similarity S(t) = max over |τ| in `step_lag_s` of r_LR(τ) (the legs do the same thing half a
 //!      stride apart), against the in-phase similarity S₀(t) = r_LR(0),
@@ -275,8 +275,14 @@ pub fn extract_tracks(
     let mut leg_scores = Vec::with_capacity(candidates.len());
     let mut after_leg_filter = Vec::with_capacity(candidates.len());
     for &t in &candidates {
-        let lo = t.saturating_sub(w);
-        let hi = (t + w).min(n - 1);
+        // A window of fixed length, shifted inside the clip at its ends (a clipped one would hold less than a
+        // stride next to the first and last frames).
+        let mut lo = t.saturating_sub(w);
+        let mut hi = (lo + 2 * w).min(n - 1);
+        if hi - lo < 2 * w {
+            lo = hi.saturating_sub(2 * w);
+            hi = (lo + 2 * w).min(n - 1);
+        }
         let (l, r) = (&leg_left[lo..=hi], &leg_right[lo..=hi]);
         let periodicity = 0.5
             * (max_lagged(l, l, per_lo, per_hi, false, min_overlap) + max_lagged(r, r, per_lo, per_hi, false, min_overlap));

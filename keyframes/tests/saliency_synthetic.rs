@@ -96,10 +96,12 @@ fn object_events_are_the_vertical_acceleration_peaks_and_t_o_is_when_it_starts_t
     let obj: Vec<[f64; 3]> = (0..n).map(|i| [1.0, 0.0, object_height(i as f64 / FPS)]).collect();
     let e = extract_tracks(&tr, FPS, Some(&obj), &SaliencyParams::default()).unwrap();
     let o = e.object.as_ref().unwrap();
+    // The ramps' acceleration jumps at 2, 3, 6 and 7 s; the 3 Hz low-pass moves each |z̈| peak ≈ 0.1 s into
+    // the ramp.
     let expect = [100usize, 150, 300, 350];
     assert_eq!(o.events.len(), 4, "events {:?}", o.events);
     for (got, want) in o.events.iter().zip(expect) {
-        assert!(got.abs_diff(want) <= 3, "events {:?}", o.events);
+        assert!(got.abs_diff(want) <= 8, "events {:?}", o.events);
     }
     let t_o = o.t_o.unwrap();
     assert!((100..=110).contains(&t_o), "T_o {t_o}");

@@ -1,1 +1,73 @@
-//! Multi-process tests: fault injection, isolation, end-to-end runs.
+//! Multi-process tests of the microkernel: schema round trips through shared memory between processes, supervisor
+//! fault injection (kill -9), isolation of the control loop, and clean shutdown. Helpers shared by the tests live
+//! here.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// Directory of the workspace's built binaries (kino, control, sim, …) for the profile the tests were built with.
+pub fn bin_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    // target/<profile>/deps/<test> → target/<profile>
+    exe.parent().and_then(|p| p.parent()).expect("target directory").to_path_buf()
+}
+
+/// Path of a workspace binary; panics with a clear message when it was not built.
+pub fn bin(name: &str) -> PathBuf {
+    let p = bin_dir().join(name);
+    assert!(p.is_file(), "{} is missing: build the workspace first (cargo build --workspace)", p.display());
+    p
+}
+
+/// A bus root no other test or run uses.
+pub fn unique_root(tag: &str) -> String {
+    format!("t-{tag}-{}-{}", std::process::id(), kino_rt::now_ns() % 1_000_000_000)
+}
+
+/// Polls `f` until it returns Some or `timeout` passes.
+pub fn wait_until<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
+    let t0 = Instant::now();
+    loop {
+        if let Some(v) = f() {
+            return Some(v);
+        }
+        if t0.elapsed() > timeout {
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// The iceoryx2 files of a bus root currently in /dev/shm and the temp directory.
+pub fn shm_files_of(root: &str) -> Vec<String> {
+    let prefix = kino_bus::shm_prefix(root);
+    let mut found = Vec::new();
+    for dir in ["/dev/shm".into(), std::env::temp_dir().join("iceoryx2")] {
+        walk(&dir, &prefix, &mut found);
+    }
+    found
+}
+
+fn walk(dir: &std::path::Path, prefix: &str, out: &mut Vec<String>) {
+    let Ok(d) = std::fs::read_dir(dir) else { return };
+    for e in d.filter_map(|e| e.ok()) {
+        let p = e.path();
+        if p.is_dir() {
+            walk(&p, prefix, out);
+        } else if e.file_name().to_string_lossy().starts_with(prefix) {
+            out.push(p.display().to_string());
+        }
+    }
+}
+
+/// The iceoryx2 shared-memory files currently in /dev/shm.
+pub fn shm_files() -> std::collections::BTreeSet<String> {
+    std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with("iox2_"))
+                .collect()
+        })
+        .unwrap_or_default()
+}

@@ -205,8 +205,10 @@ impl Bus {
             detail: format!("{e:?}"),
         })?;
         // Signals are the process's business (the supervisor and control handle SIGINT/SIGTERM themselves).
+        let config = root_config(root)?;
         let node = NodeBuilder::new()
             .name(&name)
+            .config(&config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()
             .map_err(|e| BusError::Node { node: node_name.into(), detail: format!("{e:?}") })?;
@@ -381,10 +383,28 @@ impl Bus {
     }
 }
 
-/// Counts nodes by state (alive, dead) across the machine's iceoryx2 root.
-pub fn node_census() -> (usize, usize) {
+/// The iceoryx2 configuration of a bus root: the global configuration with a file prefix naming the root, so every
+/// shared-memory segment, socket and node entry of a run carries its root (`iox2_kino_<root>_…`): runs are isolated
+/// down to the files, and what a run leaves behind can be found by name.
+pub fn root_config(root: &str) -> Result<Config, BusError> {
+    ipc_schemas::validate_root(root).map_err(BusError::InvalidRoot)?;
+    let mut config = Config::global_config().clone();
+    let prefix = shm_prefix(root);
+    config.global.prefix = FileName::new(prefix.as_bytes())
+        .map_err(|e| BusError::InvalidRoot(format!("{root:?} makes an invalid file prefix: {e:?}")))?;
+    Ok(config)
+}
+
+/// The file-name prefix of everything iceoryx2 creates for `root`.
+pub fn shm_prefix(root: &str) -> String {
+    format!("iox2_kino_{root}_")
+}
+
+/// Counts nodes by state (alive, dead) under a root.
+pub fn node_census(root: &str) -> (usize, usize) {
     let (mut alive, mut dead) = (0, 0);
-    let _ = Node::<Ipc>::list(Config::global_config(), |s| {
+    let Ok(config) = root_config(root) else { return (0, 0) };
+    let _ = Node::<Ipc>::list(&config, |s| {
         match s {
             NodeState::Alive(_) => alive += 1,
             NodeState::Dead(_) => dead += 1,
@@ -395,11 +415,12 @@ pub fn node_census() -> (usize, usize) {
     (alive, dead)
 }
 
-/// Sweeps dead nodes and their stale resources machine-wide; returns (cleaned, failed).
-pub fn sweep_dead_nodes() -> (usize, usize) {
+/// Sweeps the dead nodes of a root and their stale resources; returns (cleaned, failed).
+pub fn sweep_dead_nodes(root: &str) -> (usize, usize) {
     let (mut cleaned, mut failed) = (0, 0);
     let mut dead = Vec::new();
-    let _ = Node::<Ipc>::list(Config::global_config(), |s| {
+    let Ok(config) = root_config(root) else { return (0, 0) };
+    let _ = Node::<Ipc>::list(&config, |s| {
         if let NodeState::Dead(view) = s {
             dead.push(view);
         }

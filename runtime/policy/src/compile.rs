@@ -662,16 +662,17 @@ impl<'m> Compiler<'m> {
             }
         };
         let (h0, c0) = (state(5, "initial_h")?, state(6, "initial_c")?);
-        let cols = i_sz + h_sz;
+        // Rows padded with zeros to a multiple of 16 so the product has no scalar tail.
+        let cols = (i_sz + h_sz).div_ceil(16) * 16;
         let mut wc = vec![0.0f32; 4 * h_sz * cols];
         for row in 0..4 * h_sz {
             wc[row * cols..row * cols + i_sz].copy_from_slice(&w[row * i_sz..(row + 1) * i_sz]);
-            wc[row * cols + i_sz..(row + 1) * cols].copy_from_slice(&r[row * h_sz..(row + 1) * h_sz]);
+            wc[row * cols + i_sz..row * cols + i_sz + h_sz].copy_from_slice(&r[row * h_sz..(row + 1) * h_sz]);
         }
         let wd = DenseWeights::new(4 * h_sz, cols, wc, self.opts.precision, self.opts.isa)
             .map_err(|i| PolicyError::Tensor { tensor: node.inputs[1].clone(), detail: format!("weight {i} does not fit in f16") })?;
         self.weight_bytes += wd.bytes();
-        self.macs += 4 * h_sz * cols;
+        self.macs += 4 * h_sz * (i_sz + h_sz);
         let h = self.alloc(h_sz);
         let c = self.alloc(h_sz);
         self.lines.push(format!("lstm {i_sz} -> {h_sz} (fused [W|R] {}x{cols}, {}, from '{n}')", 4 * h_sz, self.opts.precision.name()));

@@ -178,22 +178,27 @@ impl Step {
                 let l = &mut **l;
                 let (i_sz, h_sz) = (l.input, l.hidden);
                 l.xh[..i_sz].copy_from_slice(&arena[l.x.range()]);
+                // xh = [x, h, zero padding].
                 match read_state(arena, &l.h0) {
-                    Some(h) => l.xh[i_sz..].copy_from_slice(h),
-                    None => l.xh[i_sz..].fill(0.0),
+                    Some(h) => l.xh[i_sz..i_sz + h_sz].copy_from_slice(h),
+                    None => l.xh[i_sz..i_sz + h_sz].fill(0.0),
                 }
                 l.w.gemv(&l.xh, Some(&l.bias), &mut l.gates);
+                // Gate activations as whole-slice passes so they vectorise: i, o, f sigmoid; c tanh.
+                let (sig, cand) = l.gates.split_at_mut(3 * h_sz);
+                Act::Sigmoid.apply(sig);
+                Act::Tanh.apply(cand);
                 let c0 = read_state(arena, &l.c0);
-                let g = &l.gates;
+                let (ig, rest) = sig.split_at(h_sz);
+                let (og, fg) = rest.split_at(h_sz);
                 for j in 0..h_sz {
-                    let i_g = crate::kernels::sigmoid_f32(g[j]);
-                    let o_g = crate::kernels::sigmoid_f32(g[h_sz + j]);
-                    let f_g = crate::kernels::sigmoid_f32(g[2 * h_sz + j]);
-                    let c_g = crate::kernels::tanh_f32(g[3 * h_sz + j]);
                     let cp = c0.map_or(0.0, |c| c[j]);
-                    let c = f_g * cp + i_g * c_g;
-                    l.cbuf[j] = c;
-                    l.hbuf[j] = o_g * crate::kernels::tanh_f32(c);
+                    l.cbuf[j] = fg[j] * cp + ig[j] * cand[j];
+                }
+                l.hbuf.copy_from_slice(&l.cbuf);
+                Act::Tanh.apply(&mut l.hbuf);
+                for (h, o) in l.hbuf.iter_mut().zip(og) {
+                    *h *= o;
                 }
                 arena[l.c.range()].copy_from_slice(&l.cbuf);
                 arena[l.h.range()].copy_from_slice(&l.hbuf);

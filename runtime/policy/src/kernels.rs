@@ -46,7 +46,7 @@ impl WeightPrecision {
 pub enum Isa {
     /// Baseline build of the target (SSE2 on x86-64, NEON with FMA on aarch64).
     Portable,
-    /// x86-64 with AVX2 and FMA, detected at run time.
+    /// x86-64 with AVX2, FMA and F16C, detected at run time.
     Avx2Fma,
 }
 
@@ -54,7 +54,7 @@ impl Isa {
     pub fn detect() -> Isa {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") && std::is_x86_feature_detected!("f16c") {
                 return Isa::Avx2Fma;
             }
         }
@@ -69,7 +69,7 @@ impl Isa {
                     "portable"
                 }
             }
-            Isa::Avx2Fma => "x86_64-avx2-fma",
+            Isa::Avx2Fma => "x86_64-avx2-fma-f16c",
         }
     }
 }
@@ -202,6 +202,9 @@ impl DenseWeights {
         match &self.store {
             Store::F32(w) => dispatch(self.isa, w, self.rows, self.cols, x, bias, y),
             Store::Bf16(w) => dispatch(self.isa, w, self.rows, self.cols, x, bias, y),
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Isa::Avx2Fma` is only produced by `Isa::detect` after the CPU reported AVX2, FMA and F16C.
+            Store::F16(w) if self.isa == Isa::Avx2Fma => unsafe { gemv_f16_f16c(w, self.rows, self.cols, x, bias, y) },
             Store::F16(w) => dispatch(self.isa, w, self.rows, self.cols, x, bias, y),
         }
     }
@@ -221,6 +224,48 @@ fn dispatch<T: Elem>(isa: Isa, w: &[T], rows: usize, cols: usize, x: &[f32], bia
 #[target_feature(enable = "avx2,fma")]
 unsafe fn gemv_avx2<T: Elem>(w: &[T], rows: usize, cols: usize, x: &[f32], bias: Option<&[f32]>, y: &mut [f32]) {
     gemv_core::<T, true>(w, rows, cols, x, bias, y)
+}
+
+/// binary16 weights with the hardware conversion (`vcvtph2ps`), which LLVM does not derive from portable code.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma,f16c")]
+unsafe fn gemv_f16_f16c(w: &[F16], rows: usize, cols: usize, x: &[f32], bias: Option<&[f32]>, y: &mut [f32]) {
+    use std::arch::x86_64::*;
+    let full = cols / 8 * 8;
+    let x = &x[..cols];
+    let w = &w[..rows * cols];
+    let hsum8 = |v: __m256| -> f32 {
+        let mut a = [0.0f32; 8];
+        // SAFETY: `a` has room for 8 floats.
+        unsafe { _mm256_storeu_ps(a.as_mut_ptr(), v) };
+        ((a[0] + a[4]) + (a[2] + a[6])) + ((a[1] + a[5]) + (a[3] + a[7]))
+    };
+    let mut r = 0;
+    while r < rows {
+        let nr = (rows - r).min(4);
+        let mut acc = [_mm256_setzero_ps(); 4];
+        let mut c = 0;
+        while c < full {
+            // SAFETY: c + 8 <= cols, so the 8 floats of x and the 8 halves of each row r + j (< rows) are in bounds.
+            unsafe {
+                let xv = _mm256_loadu_ps(x.as_ptr().add(c));
+                for j in 0..nr {
+                    let h = _mm_loadu_si128(w.as_ptr().add((r + j) * cols + c) as *const __m128i);
+                    acc[j] = _mm256_fmadd_ps(_mm256_cvtph_ps(h), xv, acc[j]);
+                }
+            }
+            c += 8;
+        }
+        for j in 0..nr {
+            let row = &w[(r + j) * cols..(r + j + 1) * cols];
+            let mut s = hsum8(acc[j]);
+            for k in full..cols {
+                s = row[k].f().mul_add(x[k], s);
+            }
+            y[r + j] = s + bias.map_or(0.0, |b| b[r + j]);
+        }
+        r += nr;
+    }
 }
 
 const L: usize = 16;

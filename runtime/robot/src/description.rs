@@ -15,12 +15,17 @@ use std::path::Path;
 #[derive(Debug, thiserror::Error)]
 pub enum DescriptionError {
     #[error("URDF {path}: {source}")]
-    Urdf { path: String, source: urdf_rs::UrdfError },
+    Urdf {
+        path: String,
+        source: urdf_rs::UrdfError,
+    },
     #[error("description TOML: {0}")]
     Toml(#[from] toml::de::Error),
     #[error("writing description TOML: {0}")]
     TomlWrite(#[from] toml::ser::Error),
-    #[error("joint {joint}: type {kind} is not supported (revolute, continuous, fixed, floating only)")]
+    #[error(
+        "joint {joint}: type {kind} is not supported (revolute, continuous, fixed, floating only)"
+    )]
     UnsupportedJoint { joint: String, kind: String },
     #[error("the tree has {0} roots; exactly one link must have no parent")]
     Roots(usize),
@@ -31,7 +36,11 @@ pub enum DescriptionError {
     #[error("joint {joint}: axis {axis:?} has no direction")]
     ZeroAxis { joint: String, axis: [f64; 3] },
     #[error("joint {joint}: lower limit {lower} above upper limit {upper}")]
-    BadLimits { joint: String, lower: f64, upper: f64 },
+    BadLimits {
+        joint: String,
+        lower: f64,
+        upper: f64,
+    },
 }
 
 /// One revolute joint connecting a body to its parent; the rotation about `axis` (in the body frame) happens at
@@ -115,7 +124,8 @@ pub fn g1_extra_sites() -> Vec<SiteDesc> {
 impl Description {
     /// The shipped G1 description.
     pub fn g1() -> Description {
-        Description::from_toml(G1_29DOF_TOML).expect("the shipped G1 description parses (checked by tests)")
+        Description::from_toml(G1_29DOF_TOML)
+            .expect("the shipped G1 description parses (checked by tests)")
     }
 
     pub fn from_toml(text: &str) -> Result<Description, DescriptionError> {
@@ -137,43 +147,69 @@ impl Description {
         let mut seen: HashMap<&str, ()> = HashMap::new();
         for b in &self.bodies {
             if !b.parent.is_empty() && !seen.contains_key(b.parent.as_str()) {
-                return Err(DescriptionError::BadParent { body: b.name.clone(), parent: b.parent.clone() });
+                return Err(DescriptionError::BadParent {
+                    body: b.name.clone(),
+                    parent: b.parent.clone(),
+                });
             }
             seen.insert(&b.name, ());
             if let Some(j) = &b.joint {
                 if DVec3::from(j.axis).length() < 1e-9 {
-                    return Err(DescriptionError::ZeroAxis { joint: j.name.clone(), axis: j.axis });
+                    return Err(DescriptionError::ZeroAxis {
+                        joint: j.name.clone(),
+                        axis: j.axis,
+                    });
                 }
                 if j.lower.is_nan() || j.upper.is_nan() || j.lower > j.upper {
-                    return Err(DescriptionError::BadLimits { joint: j.name.clone(), lower: j.lower, upper: j.upper });
+                    return Err(DescriptionError::BadLimits {
+                        joint: j.name.clone(),
+                        lower: j.lower,
+                        upper: j.upper,
+                    });
                 }
             }
         }
         for s in &self.sites {
             if !seen.contains_key(s.body.as_str()) {
-                return Err(DescriptionError::UnknownSiteBody { site: s.name.clone(), body: s.body.clone() });
+                return Err(DescriptionError::UnknownSiteBody {
+                    site: s.name.clone(),
+                    body: s.body.clone(),
+                });
             }
         }
         Ok(())
     }
 
     /// Reads a URDF file and writes it as a description (see [`Description::from_urdf_str`]).
-    pub fn from_urdf_file(path: &Path, extra_sites: &[SiteDesc]) -> Result<Description, DescriptionError> {
-        let robot = urdf_rs::read_file(path)
-            .map_err(|source| DescriptionError::Urdf { path: path.display().to_string(), source })?;
+    pub fn from_urdf_file(
+        path: &Path,
+        extra_sites: &[SiteDesc],
+    ) -> Result<Description, DescriptionError> {
+        let robot = urdf_rs::read_file(path).map_err(|source| DescriptionError::Urdf {
+            path: path.display().to_string(),
+            source,
+        })?;
         Self::from_urdf_robot(&robot, extra_sites)
     }
 
     /// Converts URDF text. Links behind fixed joints become sites of their nearest moving ancestor (named after
     /// the link) with their inertials fused into it; `extra_sites` are appended. Bodies are ordered depth-first
     /// in the URDF's joint order, which for the G1 is the Unitree SDK motor order.
-    pub fn from_urdf_str(text: &str, extra_sites: &[SiteDesc]) -> Result<Description, DescriptionError> {
-        let robot = urdf_rs::read_from_string(text)
-            .map_err(|source| DescriptionError::Urdf { path: "<string>".into(), source })?;
+    pub fn from_urdf_str(
+        text: &str,
+        extra_sites: &[SiteDesc],
+    ) -> Result<Description, DescriptionError> {
+        let robot = urdf_rs::read_from_string(text).map_err(|source| DescriptionError::Urdf {
+            path: "<string>".into(),
+            source,
+        })?;
         Self::from_urdf_robot(&robot, extra_sites)
     }
 
-    fn from_urdf_robot(robot: &urdf_rs::Robot, extra_sites: &[SiteDesc]) -> Result<Description, DescriptionError> {
+    fn from_urdf_robot(
+        robot: &urdf_rs::Robot,
+        extra_sites: &[SiteDesc],
+    ) -> Result<Description, DescriptionError> {
         use urdf_rs::JointType;
         // A floating joint from a "world" link only marks the root; drop it.
         let joints: Vec<&urdf_rs::Joint> = robot
@@ -192,8 +228,10 @@ impl Description {
                 }
             }
         }
-        let child_of: HashMap<&str, &urdf_rs::Joint> = joints.iter().map(|j| (j.child.link.as_str(), *j)).collect();
-        let links: HashMap<&str, &urdf_rs::Link> = robot.links.iter().map(|l| (l.name.as_str(), l)).collect();
+        let child_of: HashMap<&str, &urdf_rs::Joint> =
+            joints.iter().map(|j| (j.child.link.as_str(), *j)).collect();
+        let links: HashMap<&str, &urdf_rs::Link> =
+            robot.links.iter().map(|l| (l.name.as_str(), l)).collect();
         let roots: Vec<&str> = robot
             .links
             .iter()
@@ -230,7 +268,9 @@ impl Description {
                 let r = DMat3::from_quat(rot * ir);
                 let c = pos + rot * ip;
                 let t = &i.inertia;
-                let local = DMat3::from_cols_array(&[t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz]);
+                let local = DMat3::from_cols_array(&[
+                    t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz,
+                ]);
                 fused[body].push((i.mass.value, c, r * local * r.transpose()));
             }
             // Children in URDF joint order; pushed on the stack reversed so the first one is walked first.
@@ -240,12 +280,20 @@ impl Description {
                 let child = j.child.link.as_str();
                 if j.joint_type == JointType::Fixed {
                     let (p, r) = (pos + rot * jp, rot * jr);
-                    sites.push(SiteDesc { name: child.into(), body: bodies[body].name.clone(), pos: p.into(), quat: wxyz(r) });
+                    sites.push(SiteDesc {
+                        name: child.into(),
+                        body: bodies[body].name.clone(),
+                        pos: p.into(),
+                        quat: wxyz(r),
+                    });
                     pending.push((child, body, p, r));
                 } else {
                     let axis = DVec3::from(j.axis.xyz.0);
                     if axis.length() < 1e-12 {
-                        return Err(DescriptionError::ZeroAxis { joint: j.name.clone(), axis: j.axis.xyz.0 });
+                        return Err(DescriptionError::ZeroAxis {
+                            joint: j.name.clone(),
+                            axis: j.axis.xyz.0,
+                        });
                     }
                     let (lower, upper) = if j.joint_type == JointType::Continuous {
                         (f64::NEG_INFINITY, f64::INFINITY)
@@ -285,7 +333,11 @@ impl Description {
             let mut b = bodies[k].clone();
             let parts = &fused[k];
             let m: f64 = parts.iter().map(|p| p.0).sum();
-            let c = if m > 0.0 { parts.iter().map(|p| p.1 * p.0).sum::<DVec3>() / m } else { DVec3::ZERO };
+            let c = if m > 0.0 {
+                parts.iter().map(|p| p.1 * p.0).sum::<DVec3>() / m
+            } else {
+                DVec3::ZERO
+            };
             let mut inertia = DMat3::ZERO;
             for &(mi, ci, ii) in parts {
                 let d = ci - c;
@@ -311,7 +363,10 @@ impl Description {
         out_sites.extend(extra_sites.iter().cloned());
         let d = Description {
             name: robot.name.clone(),
-            source: format!("URDF robot '{}', written by urdf_to_description", robot.name),
+            source: format!(
+                "URDF robot '{}', written by urdf_to_description",
+                robot.name
+            ),
             bodies: out_bodies,
             sites: out_sites,
         };
@@ -326,7 +381,9 @@ fn depth_first(bodies: &[BodyDesc]) -> Vec<usize> {
     let mut stack = vec![0usize];
     while let Some(k) = stack.pop() {
         out.push(k);
-        let children: Vec<usize> = (0..bodies.len()).filter(|&c| bodies[c].parent == bodies[k].name && c != k).collect();
+        let children: Vec<usize> = (0..bodies.len())
+            .filter(|&c| bodies[c].parent == bodies[k].name && c != k)
+            .collect();
         stack.extend(children.into_iter().rev());
     }
     out

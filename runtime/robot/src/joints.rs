@@ -33,6 +33,9 @@ pub struct Joint {
 }
 
 /// The joint table, SDK order (left leg 0–5, right leg 6–11, waist 12–14, left arm 15–21, right arm 22–28).
+// One row per joint reads as the table it is; the limits are the URDF's numbers (e.g. 0.5236), not π fractions.
+#[rustfmt::skip]
+#[allow(clippy::approx_constant)]
 pub const JOINTS: [Joint; NUM_JOINTS] = [
     Joint { name: "left_hip_pitch_joint", lower: -2.5307, upper: 2.8798, effort: 88.0, velocity: 32.0, armature: 0.01017752, default_q: -0.312, hold_kp: 100.0, hold_kd: 2.0, servo_kp: 40.179239, servo_kd: 2.55789 },
     Joint { name: "left_hip_roll_joint", lower: -0.5236, upper: 2.9671, effort: 139.0, velocity: 20.0, armature: 0.025101925, default_q: 0.0, hold_kp: 100.0, hold_kd: 2.0, servo_kp: 99.098428, servo_kd: 6.308802 },

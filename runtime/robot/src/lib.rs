@@ -28,9 +28,14 @@ pub mod description;
 pub mod joints;
 pub mod model;
 
-pub use description::{g1_extra_sites, BodyDesc, Description, DescriptionError, JointDesc, SiteDesc, G1_29DOF_TOML};
+pub use description::{
+    g1_extra_sites, BodyDesc, Description, DescriptionError, JointDesc, SiteDesc, G1_29DOF_TOML,
+};
 pub use joints::{default_pose, joint_index, joint_names, Joint, JOINTS, NUM_JOINTS};
-pub use model::{quat_exp, quat_wxyz, rot_log, wxyz_of, Body, Frame, Kinematics, Model, ModelError, RevoluteJoint, Site};
+pub use model::{
+    quat_exp, quat_wxyz, rot_log, wxyz_of, Body, Frame, Kinematics, Model, ModelError,
+    RevoluteJoint, Site,
+};
 
 /// The frames of the G1 that IK and keyframes use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

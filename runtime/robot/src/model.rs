@@ -64,7 +64,11 @@ pub enum ModelError {
     #[error("no body or site named {0:?}")]
     UnknownFrame(String),
     #[error("{what}: expected length {expected}, got {got}")]
-    Length { what: &'static str, expected: usize, got: usize },
+    Length {
+        what: &'static str,
+        expected: usize,
+        got: usize,
+    },
 }
 
 /// The kinematic model. Immutable after construction; evaluate it into a [`Kinematics`] workspace.
@@ -99,8 +103,14 @@ impl Model {
     }
 
     /// Reads a URDF (fixed links become sites) plus extra sites.
-    pub fn from_urdf(path: &Path, extra_sites: &[crate::SiteDesc]) -> Result<Model, DescriptionError> {
-        Ok(Model::from_description(&Description::from_urdf_file(path, extra_sites)?))
+    pub fn from_urdf(
+        path: &Path,
+        extra_sites: &[crate::SiteDesc],
+    ) -> Result<Model, DescriptionError> {
+        Ok(Model::from_description(&Description::from_urdf_file(
+            path,
+            extra_sites,
+        )?))
     }
 
     /// Builds the model; the description must be valid ([`Description::validate`], done by its constructors).
@@ -109,7 +119,10 @@ impl Model {
         let mut joints = Vec::new();
         for b in &d.bodies {
             let parent = (!b.parent.is_empty()).then(|| {
-                bodies.iter().position(|p| p.name == b.parent).expect("validated: parent precedes child")
+                bodies
+                    .iter()
+                    .position(|p| p.name == b.parent)
+                    .expect("validated: parent precedes child")
             });
             let joint = b.joint.as_ref().map(|j| {
                 let k = joints.len();
@@ -140,7 +153,10 @@ impl Model {
             .iter()
             .map(|s| Site {
                 name: s.name.clone(),
-                body: bodies.iter().position(|b| b.name == s.body).expect("validated: site body exists"),
+                body: bodies
+                    .iter()
+                    .position(|b| b.name == s.body)
+                    .expect("validated: site body exists"),
                 pos: DVec3::from(s.pos),
                 rot: DMat3::from_quat(quat_wxyz(s.quat)),
             })
@@ -156,7 +172,13 @@ impl Model {
             }
             chains.push(c);
         }
-        Model { name: d.name.clone(), bodies, joints, sites, chains }
+        Model {
+            name: d.name.clone(),
+            bodies,
+            joints,
+            sites,
+            chains,
+        }
     }
 
     /// Length of a generalised position: 7 (free joint) + joints.
@@ -229,7 +251,8 @@ impl Model {
     /// MuJoCo does). Allocation-free. Panics if `qpos` is shorter than [`Model::nq`] (use
     /// [`Model::check_qpos`] at boundaries).
     pub fn forward(&self, qpos: &[f64], k: &mut Kinematics) {
-        let root_rot = DMat3::from_quat(quat_wxyz([qpos[3], qpos[4], qpos[5], qpos[6]]).normalize());
+        let root_rot =
+            DMat3::from_quat(quat_wxyz([qpos[3], qpos[4], qpos[5], qpos[6]]).normalize());
         let root_pos = DVec3::new(qpos[0], qpos[1], qpos[2]);
         for (i, b) in self.bodies.iter().enumerate() {
             let (pp, pr) = match b.parent {
@@ -257,7 +280,11 @@ impl Model {
     /// Checks the length and finiteness of a `qpos`.
     pub fn check_qpos(&self, qpos: &[f64]) -> Result<(), ModelError> {
         if qpos.len() != self.nq() {
-            return Err(ModelError::Length { what: "qpos", expected: self.nq(), got: qpos.len() });
+            return Err(ModelError::Length {
+                what: "qpos",
+                expected: self.nq(),
+                got: qpos.len(),
+            });
         }
         Ok(())
     }
@@ -273,7 +300,14 @@ impl Model {
     /// Jacobians of a world point rigidly attached to `body`: `jacp[c]` / `jacr[c]` receive the world linear /
     /// angular velocity of the point per unit velocity c (length [`Model::nv`]; either may be empty to skip it).
     /// Columns outside the body's chain are zeroed. Allocation-free.
-    pub fn jacobian_point(&self, k: &Kinematics, body: usize, point: DVec3, jacp: &mut [DVec3], jacr: &mut [DVec3]) {
+    pub fn jacobian_point(
+        &self,
+        k: &Kinematics,
+        body: usize,
+        point: DVec3,
+        jacp: &mut [DVec3],
+        jacr: &mut [DVec3],
+    ) {
         let nv = self.nv();
         let want_p = !jacp.is_empty();
         let want_r = !jacr.is_empty();

@@ -26,8 +26,20 @@ fn the_joint_table_agrees_with_the_description_in_order_limits_effort_and_veloci
         assert_eq!(j.effort, t.effort, "{}", j.name);
         assert_eq!(j.velocity, t.velocity, "{}", j.name);
         // The table carries the CSV's 5-decimal rounding of the URDF limits (e.g. knee −0.087267 → −0.08727).
-        assert!((j.lower - t.lower).abs() <= 5e-6, "{}: {} vs {}", j.name, j.lower, t.lower);
-        assert!((j.upper - t.upper).abs() <= 5e-6, "{}: {} vs {}", j.name, j.upper, t.upper);
+        assert!(
+            (j.lower - t.lower).abs() <= 5e-6,
+            "{}: {} vs {}",
+            j.name,
+            j.lower,
+            t.lower
+        );
+        assert!(
+            (j.upper - t.upper).abs() <= 5e-6,
+            "{}: {} vs {}",
+            j.name,
+            j.upper,
+            t.upper
+        );
     }
 }
 
@@ -56,10 +68,17 @@ fn malformed_descriptions_are_refused_with_the_offending_item_named() {
     let mut d = Description::g1();
     d.bodies[3].parent = "nowhere_link".into();
     let e = d.validate().unwrap_err().to_string();
-    assert!(e.contains("nowhere_link") && e.contains(&d.bodies[3].name), "{e}");
+    assert!(
+        e.contains("nowhere_link") && e.contains(&d.bodies[3].name),
+        "{e}"
+    );
     let mut d = Description::g1();
     d.bodies[5].joint.as_mut().unwrap().lower = 9.0;
-    assert!(d.validate().unwrap_err().to_string().contains(&d.bodies[5].joint.as_ref().unwrap().name));
+    assert!(d
+        .validate()
+        .unwrap_err()
+        .to_string()
+        .contains(&d.bodies[5].joint.as_ref().unwrap().name));
     let mut d = Description::g1();
     d.sites[0].body = "ghost".into();
     assert!(d.validate().unwrap_err().to_string().contains("ghost"));

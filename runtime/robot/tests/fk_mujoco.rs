@@ -20,11 +20,23 @@ fn fk_of_the_shipped_model_matches_mujoco_mj_kinematics_on_the_mjlab_g1() {
     let mut rng = Rng(5);
     let configs: Vec<Vec<f64>> = (0..1000).map(|_| random_qpos(&model, &mut rng)).collect();
     let bodies: Vec<&str> = model.bodies.iter().map(|b| b.name.as_str()).collect();
-    let sites = ["left_foot", "right_foot", "left_palm", "right_palm", "imu_in_pelvis", "imu_in_torso"];
+    let sites = [
+        "left_foot",
+        "right_foot",
+        "left_palm",
+        "right_palm",
+        "imu_in_pelvis",
+        "imu_in_torso",
+    ];
     let xml = shared().join("robots/g1/g1_mjlab_nomesh.xml");
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/mj_kinematics.py");
     let mut child = Command::new(python())
-        .args([script, xml.to_str().unwrap(), &bodies.join(","), &sites.join(",")])
+        .args([
+            script,
+            xml.to_str().unwrap(),
+            &bodies.join(","),
+            &sites.join(","),
+        ])
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -36,9 +48,18 @@ fn fk_of_the_shipped_model_matches_mujoco_mj_kinematics_on_the_mjlab_g1() {
         text.push_str(&row.join(" "));
         text.push('\n');
     }
-    child.stdin.take().unwrap().write_all(text.as_bytes()).unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(text.as_bytes())
+        .unwrap();
     let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "mujoco oracle failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "mujoco oracle failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let rows: Vec<Vec<f64>> = String::from_utf8(out.stdout)
         .unwrap()
         .lines()
@@ -57,25 +78,39 @@ fn fk_of_the_shipped_model_matches_mujoco_mj_kinematics_on_the_mjlab_g1() {
             let r = DQuat::from_xyzw(row[o + 1], row[o + 2], row[o + 3], row[o]).normalize();
             let (mp, mr) = model.frame_pose(&kin, Frame::Body(i));
             let dp = (mp - p).length();
-            let dr = DQuat::from_mat3(&mr).angle_between(r);
+            let dr = kino_robot::rot_log(mr * DMat3::from_quat(r).transpose()).length();
             worst_p = worst_p.max(dp);
             worst_r = worst_r.max(dr);
-            assert!(dp <= TOL_P && dr <= TOL_R, "body {name}: {dp:e} m, {dr:e} rad");
+            assert!(
+                dp <= TOL_P && dr <= TOL_R,
+                "body {name}: {dp:e} m, {dr:e} rad"
+            );
         }
         for (k, name) in sites.iter().enumerate() {
             let o = 7 * nb + 3 * k;
             let p = DVec3::new(row[o], row[o + 1], row[o + 2]);
             let m0 = 7 * nb + 3 * sites.len() + 9 * k;
             let m = DMat3::from_cols_array(&[
-                row[m0], row[m0 + 3], row[m0 + 6], row[m0 + 1], row[m0 + 4], row[m0 + 7], row[m0 + 2], row[m0 + 5], row[m0 + 8],
+                row[m0],
+                row[m0 + 3],
+                row[m0 + 6],
+                row[m0 + 1],
+                row[m0 + 4],
+                row[m0 + 7],
+                row[m0 + 2],
+                row[m0 + 5],
+                row[m0 + 8],
             ]);
             let f = model.frame(name).unwrap();
             let (mp, mr) = model.frame_pose(&kin, f);
             let dp = (mp - p).length();
-            let dr = DQuat::from_mat3(&mr).angle_between(DQuat::from_mat3(&m));
+            let dr = kino_robot::rot_log(mr * m.transpose()).length();
             worst_p = worst_p.max(dp);
             worst_r = worst_r.max(dr);
-            assert!(dp <= TOL_P && dr <= TOL_R, "site {name}: {dp:e} m, {dr:e} rad");
+            assert!(
+                dp <= TOL_P && dr <= TOL_R,
+                "site {name}: {dp:e} m, {dr:e} rad"
+            );
         }
     }
     eprintln!("worst vs MuJoCo: {worst_p:e} m, {worst_r:e} rad");

@@ -9,7 +9,14 @@ use kino_robot::{rot_log, G1Frames, Model};
 fn position_and_orientation_jacobians_equal_finite_differences_for_every_ik_frame() {
     let model = Model::g1();
     let fr = G1Frames::new(&model).unwrap();
-    let frames = [fr.pelvis, fr.torso, fr.left_foot, fr.right_foot, fr.left_palm, fr.right_palm];
+    let frames = [
+        fr.pelvis,
+        fr.torso,
+        fr.left_foot,
+        fr.right_foot,
+        fr.left_palm,
+        fr.right_palm,
+    ];
     let nv = model.nv();
     let mut kin = model.kinematics();
     let mut jp = vec![DVec3::ZERO; nv];
@@ -38,7 +45,12 @@ fn position_and_orientation_jacobians_equal_finite_differences_for_every_ik_fram
                 let dw = rot_log(rp * rm.transpose()) / (2.0 * h);
                 let e = (dp - jp[c]).length().max((dw - jr[c]).length());
                 worst = worst.max(e);
-                assert!(e <= 1e-6, "frame {f:?} column {c}: jacp {:?} vs fd {dp:?}, jacr {:?} vs fd {dw:?}", jp[c], jr[c]);
+                assert!(
+                    e <= 1e-6,
+                    "frame {f:?} column {c}: jacp {:?} vs fd {dp:?}, jacr {:?} vs fd {dw:?}",
+                    jp[c],
+                    jr[c]
+                );
             }
         }
     }
@@ -57,7 +69,16 @@ fn columns_outside_a_frames_kinematic_chain_are_zero() {
     model.jacobian(&kin, fr.left_palm, &mut jp, &mut jr);
     for j in &model.joints {
         let on_chain = model.chain(model.frame_body(fr.left_palm)).contains(&j.dof);
-        assert_eq!(on_chain, j.name.starts_with("left_") && !j.name.contains("hip") && !j.name.contains("knee") && !j.name.contains("ankle") || j.name.starts_with("waist"), "{}", j.name);
+        assert_eq!(
+            on_chain,
+            j.name.starts_with("left_")
+                && !j.name.contains("hip")
+                && !j.name.contains("knee")
+                && !j.name.contains("ankle")
+                || j.name.starts_with("waist"),
+            "{}",
+            j.name
+        );
         if !on_chain {
             assert_eq!(jp[j.dof], DVec3::ZERO, "{}", j.name);
             assert_eq!(jr[j.dof], DVec3::ZERO, "{}", j.name);
@@ -76,6 +97,10 @@ fn integrating_the_root_angular_velocity_rotates_about_the_body_axes_like_mujoco
     v[3] = 0.3;
     model.integrate(&mut q, &v, 1.0);
     let r = DMat3::from_quat(kino_robot::quat_wxyz([q[3], q[4], q[5], q[6]]));
-    let expected = DMat3::from_rotation_y(0.3) * DMat3::from_rotation_z(std::f64::consts::FRAC_PI_2);
-    assert!((r - expected).abs_diff_eq(DMat3::ZERO, 1e-12), "{r:?} vs {expected:?}");
+    let expected =
+        DMat3::from_rotation_y(0.3) * DMat3::from_rotation_z(std::f64::consts::FRAC_PI_2);
+    assert!(
+        (r - expected).abs_diff_eq(DMat3::ZERO, 1e-12),
+        "{r:?} vs {expected:?}"
+    );
 }

@@ -37,7 +37,11 @@ fn joint_table_matches_the_shared_csv_in_order_and_values() {
 #[test]
 fn every_default_pose_lies_inside_its_joint_limits() {
     for j in &JOINTS {
-        assert!(j.lower <= j.default_q && j.default_q <= j.upper, "{}", j.name);
+        assert!(
+            j.lower <= j.default_q && j.default_q <= j.upper,
+            "{}",
+            j.name
+        );
     }
 }
 

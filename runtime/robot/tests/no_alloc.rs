@@ -36,7 +36,12 @@ fn forward_kinematics_jacobians_and_integration_do_not_allocate_after_set_up() {
     let before = ALLOCS.load(Ordering::SeqCst);
     for _ in 0..1000 {
         model.forward(&q, &mut kin);
-        for f in [frames.left_palm, frames.right_foot, frames.pelvis, frames.torso] {
+        for f in [
+            frames.left_palm,
+            frames.right_foot,
+            frames.pelvis,
+            frames.torso,
+        ] {
             model.jacobian(&kin, f, &mut jp, &mut jr);
         }
         model.integrate(&mut q, &v, 0.01);

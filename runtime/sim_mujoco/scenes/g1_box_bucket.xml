@@ -25,7 +25,7 @@
   <worldbody>
     <light pos="1 0 3.5" dir="0 0 -1" directional="true"/>
     <geom name="floor" type="plane" size="0 0 0.05" friction="1 0.005 0.0001" material="groundplane"/>
-    <attach model="robot" body="pelvis" prefix=""/>
+    <attach model="robot" body="pelvis" prefix="g1/"/>
     <body name="box" pos="1.0 -1.2 0.204">
       <freejoint name="box_joint"/>
       <geom name="box_geom" type="box" size="0.2355 0.2295 0.204" mass="2.0" material="cardboard"/>

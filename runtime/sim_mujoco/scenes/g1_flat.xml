@@ -21,7 +21,7 @@
   <worldbody>
     <light pos="1 0 3.5" dir="0 0 -1" directional="true"/>
     <geom name="floor" type="plane" size="0 0 0.05" friction="1 0.005 0.0001" material="groundplane"/>
-    <attach model="robot" body="pelvis" prefix=""/>
+    <attach model="robot" body="pelvis" prefix="g1/"/>
     <!-- Target marker: a mocap disc, visual only (no collision), moved by the sim to the current goal. -->
     <body name="target_marker" mocap="true" pos="3 0 0">
       <geom name="target_disc" type="cylinder" size="0.3 0.002" rgba="0.1 0.9 0.2 0.5" contype="0" conaffinity="0"/>

@@ -57,12 +57,23 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, SimError> {
     let mut results = Vec::new();
     let mut dt = 0.0;
     for case in &cfg.cases {
-        let policy = Policy::load_with_contract(&cfg.policy, &cfg.meta, LoadOptions::default()).map_err(|e| SimError::Policy(e.to_string()))?;
+        let policy = Policy::load_with_contract(&cfg.policy, &cfg.meta, LoadOptions::default())
+            .map_err(|e| SimError::Policy(e.to_string()))?;
         let plant = MujocoPlant::load(&case.scene, case.robot.clone(), PlantOptions::default())?;
         dt = plant.timestep();
-        let (nq, nv) = (plant.model().ffi().nq as usize, plant.model().ffi().nv as usize);
+        let (nq, nv) = (
+            plant.model().ffi().nq as usize,
+            plant.model().ffi().nv as usize,
+        );
         let mut walker = Walker::new(plant, policy)?;
-        let rep = run_schedule(&mut walker, &[Segment { seconds: cfg.seconds, command: [0.5, 0.0, 0.0] }], Mode::Lockstep);
+        let rep = run_schedule(
+            &mut walker,
+            &[Segment {
+                seconds: cfg.seconds,
+                command: [0.5, 0.0, 0.0],
+            }],
+            Mode::Lockstep,
+        );
 
         // Physics alone from the same start: hold command, PD + mj_step.
         let plant = walker.plant_mut();

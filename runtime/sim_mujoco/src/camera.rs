@@ -27,7 +27,14 @@ pub struct CameraConfig {
 
 impl Default for CameraConfig {
     fn default() -> Self {
-        CameraConfig { width: 320, height: 240, distance: 3.0, azimuth: 135.0, elevation: -20.0, lookat_offset: [0.0, 0.0, -0.2] }
+        CameraConfig {
+            width: 320,
+            height: 240,
+            distance: 3.0,
+            azimuth: 135.0,
+            elevation: -20.0,
+            lookat_offset: [0.0, 0.0, -0.2],
+        }
     }
 }
 
@@ -50,7 +57,10 @@ impl Camera {
             )));
         }
         if (cfg.width * cfg.height * 3) as usize > CAMERA_MAX_BYTES {
-            return Err(SimError::Render(format!("{}x{} exceeds the camera topic's {CAMERA_MAX_BYTES} bytes", cfg.width, cfg.height)));
+            return Err(SimError::Render(format!(
+                "{}x{} exceeds the camera topic's {CAMERA_MAX_BYTES} bytes",
+                cfg.width, cfg.height
+            )));
         }
         let renderer = MjRenderer::builder()
             .width(cfg.width)
@@ -76,24 +86,42 @@ impl Camera {
     pub fn render_rgb(&mut self, plant: &mut MujocoPlant, buf: &mut [u8]) -> Result<(), SimError> {
         let want = self.frame_bytes();
         if buf.len() < want {
-            return Err(SimError::BufferSize { got: buf.len(), want });
+            return Err(SimError::BufferSize {
+                got: buf.len(),
+                want,
+            });
         }
         let (root, _) = plant.root_pose();
         let cam = self.renderer.camera_mut();
-        cam.lookat = [root[0] + self.cfg.lookat_offset[0], root[1] + self.cfg.lookat_offset[1], root[2] + self.cfg.lookat_offset[2]];
+        cam.lookat = [
+            root[0] + self.cfg.lookat_offset[0],
+            root[1] + self.cfg.lookat_offset[1],
+            root[2] + self.cfg.lookat_offset[2],
+        ];
         cam.distance = self.cfg.distance;
         cam.azimuth = self.cfg.azimuth;
         cam.elevation = self.cfg.elevation;
         // sync_data before render: MuJoCo aborts when a scene with geoms is drawn without an update.
-        self.renderer.sync_data(plant.data_mut()).map_err(|e| SimError::Render(e.to_string()))?;
-        self.renderer.render().map_err(|e| SimError::Render(e.to_string()))?;
-        let rgb = self.renderer.rgb_flat().ok_or_else(|| SimError::Render("RGB rendering is off".into()))?;
+        self.renderer
+            .sync_data(plant.data_mut())
+            .map_err(|e| SimError::Render(e.to_string()))?;
+        self.renderer
+            .render()
+            .map_err(|e| SimError::Render(e.to_string()))?;
+        let rgb = self
+            .renderer
+            .rgb_flat()
+            .ok_or_else(|| SimError::Render("RGB rendering is off".into()))?;
         buf[..want].copy_from_slice(&rgb[..want]);
         Ok(())
     }
 
     /// Render into a camera-topic message (in place, e.g. into a loaned sample).
-    pub fn render_frame(&mut self, plant: &mut MujocoPlant, frame: &mut CameraFrame) -> Result<(), SimError> {
+    pub fn render_frame(
+        &mut self,
+        plant: &mut MujocoPlant,
+        frame: &mut CameraFrame,
+    ) -> Result<(), SimError> {
         self.render_rgb(plant, &mut frame.data)?;
         frame.width = self.cfg.width;
         frame.height = self.cfg.height;
@@ -105,9 +133,15 @@ impl Camera {
 pub fn save_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<(), SimError> {
     let want = (width * height * 3) as usize;
     if rgb.len() < want {
-        return Err(SimError::BufferSize { got: rgb.len(), want });
+        return Err(SimError::BufferSize {
+            got: rgb.len(),
+            want,
+        });
     }
-    let file = std::fs::File::create(path).map_err(|source| SimError::Io { path: path.into(), source })?;
+    let file = std::fs::File::create(path).map_err(|source| SimError::Io {
+        path: path.into(),
+        source,
+    })?;
     let mut enc = png::Encoder::new(std::io::BufWriter::new(file), width, height);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);

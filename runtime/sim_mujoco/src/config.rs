@@ -54,10 +54,18 @@ impl Default for RobotConfig {
     /// The real G1: deploy_real hold gains (unitree_rl_gym `deploy_real/configs/g1.yaml`) at q = 0, URDF effort
     /// limits, armature as in the model.
     fn default() -> Self {
-        let mut hold = [Hold { kp: 0.0, kd: 0.0, q: 0.0 }; NUM_JOINTS];
+        let mut hold = [Hold {
+            kp: 0.0,
+            kd: 0.0,
+            q: 0.0,
+        }; NUM_JOINTS];
         let mut effort_limit = [0.0; NUM_JOINTS];
         for (i, j) in JOINTS.iter().enumerate() {
-            hold[i] = Hold { kp: j.hold_kp, kd: j.hold_kd, q: 0.0 };
+            hold[i] = Hold {
+                kp: j.hold_kp,
+                kd: j.hold_kd,
+                q: 0.0,
+            };
             effort_limit[i] = j.effort;
         }
         RobotConfig {
@@ -67,7 +75,10 @@ impl Default for RobotConfig {
             root_body: "pelvis".into(),
             imu_site: "imu_in_pelvis".into(),
             torso_imu_site: "imu_in_torso".into(),
-            foot_bodies: ["left_ankle_roll_link".into(), "right_ankle_roll_link".into()],
+            foot_bodies: [
+                "left_ankle_roll_link".into(),
+                "right_ankle_roll_link".into(),
+            ],
             object_body: "box".into(),
         }
     }
@@ -100,7 +111,8 @@ struct HoldOverride {
 impl RobotConfig {
     /// Parse a robot configuration from TOML text (see `scenes/*.toml`).
     pub fn from_toml(text: &str) -> Result<Self, SimError> {
-        let f: RobotConfigFile = toml::from_str(text).map_err(|e| SimError::Config(e.to_string()))?;
+        let f: RobotConfigFile =
+            toml::from_str(text).map_err(|e| SimError::Config(e.to_string()))?;
         let mut c = RobotConfig::default();
         if let Some(a) = f.armature {
             c.armature = a;
@@ -130,7 +142,10 @@ impl RobotConfig {
 
     /// Read a TOML robot configuration file.
     pub fn from_file(path: &Path) -> Result<Self, SimError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io { path: path.into(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+            path: path.into(),
+            source,
+        })?;
         Self::from_toml(&text)
     }
 
@@ -138,12 +153,19 @@ impl RobotConfig {
     /// waist kd 15 (kp unchanged).
     pub fn with_stiff_waist(mut self) -> Self {
         self.armature = Armature::JointTable;
-        self.set_hold("waist", None, Some(15.0), None).expect("the joint table has waist joints");
+        self.set_hold("waist", None, Some(15.0), None)
+            .expect("the joint table has waist joints");
         self
     }
 
     /// Change the hold gains/target of every G1 joint whose name contains `pattern`. Errors if none matches.
-    pub fn set_hold(&mut self, pattern: &str, kp: Option<f64>, kd: Option<f64>, q: Option<f64>) -> Result<(), SimError> {
+    pub fn set_hold(
+        &mut self,
+        pattern: &str,
+        kp: Option<f64>,
+        kd: Option<f64>,
+        q: Option<f64>,
+    ) -> Result<(), SimError> {
         let mut hit = false;
         for (i, j) in JOINTS.iter().enumerate() {
             if j.name.contains(pattern) {
@@ -163,9 +185,13 @@ impl RobotConfig {
         if !hit {
             return Err(SimError::UnknownJoint(pattern.into()));
         }
-        let bad = self.hold.iter().any(|h| !(h.kp.is_finite() && h.kd.is_finite() && h.q.is_finite()) || h.kp < 0.0 || h.kd < 0.0);
+        let bad = self.hold.iter().any(|h| {
+            !(h.kp.is_finite() && h.kd.is_finite() && h.q.is_finite()) || h.kp < 0.0 || h.kd < 0.0
+        });
         if bad {
-            return Err(SimError::Config(format!("hold gains for `{pattern}` must be finite and non-negative")));
+            return Err(SimError::Config(format!(
+                "hold gains for `{pattern}` must be finite and non-negative"
+            )));
         }
         Ok(())
     }
@@ -185,7 +211,9 @@ impl RobotConfig {
                 if s.is_empty() {
                     return Ok(None);
                 }
-                s.parse().map(Some).map_err(|_| SimError::Config(format!("`{item}`: `{s}` is not a number")))
+                s.parse()
+                    .map(Some)
+                    .map_err(|_| SimError::Config(format!("`{item}`: `{s}` is not a number")))
             };
             self.set_hold(pat.trim(), num(kp)?, num(kd)?, None)?;
         }

@@ -5,7 +5,10 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
     #[error("cannot read {path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("MuJoCo could not load {path}: {message}")]
     Load { path: PathBuf, message: String },
     #[error("scene {scene} has no <model name=\"robot\" file=…> asset to point at a robot model")]

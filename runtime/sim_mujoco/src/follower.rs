@@ -64,7 +64,12 @@ fn wrap_pi(a: f64) -> f64 {
 impl VelocityFollower {
     /// A follower of `goals`, starting from `start` (x, y, yaw).
     pub fn new(cfg: FollowerConfig, goals: &[[f64; 3]], start: [f64; 3]) -> Self {
-        VelocityFollower { cfg, goals: goals.to_vec(), next: 0, anchor: [start[0], start[1]] }
+        VelocityFollower {
+            cfg,
+            goals: goals.to_vec(),
+            next: 0,
+            anchor: [start[0], start[1]],
+        }
     }
 
     /// Replace the goals (a new plan), keeping the configuration.
@@ -110,7 +115,8 @@ impl VelocityFollower {
             let close = (g[0] - pose[0]).hypot(g[1] - pose[1]) <= c.pass_radius_m;
             let seg = [g[0] - self.anchor[0], g[1] - self.anchor[1]];
             let len2 = seg[0] * seg[0] + seg[1] * seg[1];
-            let along = ((pose[0] - self.anchor[0]) * seg[0] + (pose[1] - self.anchor[1]) * seg[1]) / len2.max(1e-9);
+            let along = ((pose[0] - self.anchor[0]) * seg[0] + (pose[1] - self.anchor[1]) * seg[1])
+                / len2.max(1e-9);
             if close || along >= 1.0 {
                 self.anchor = [g[0], g[1]];
                 self.next += 1;
@@ -128,13 +134,18 @@ impl VelocityFollower {
             let b = to_body(fin[0] - pose[0], fin[1] - pose[1]);
             let yaw_err = wrap_pi(fin[2] - pose[2]);
             if d_fin <= c.arrive_radius_m {
-                let wz = if yaw_err.abs() <= c.arrive_yaw_rad { 0.0 } else { (c.k_yaw * yaw_err).clamp(-c.max_wz, c.max_wz) };
+                let wz = if yaw_err.abs() <= c.arrive_yaw_rad {
+                    0.0
+                } else {
+                    (c.k_yaw * yaw_err).clamp(-c.max_wz, c.max_wz)
+                };
                 return [0.0, 0.0, wz];
             }
             return [
                 (c.k_pos * b[0]).clamp(c.min_vx, c.max_vx),
                 (c.k_pos * b[1]).clamp(-c.max_vy, c.max_vy),
-                (c.k_yaw * yaw_err).clamp(-c.max_wz, c.max_wz) * (1.0 - d_fin / c.lookahead_m).clamp(0.0, 1.0),
+                (c.k_yaw * yaw_err).clamp(-c.max_wz, c.max_wz)
+                    * (1.0 - d_fin / c.lookahead_m).clamp(0.0, 1.0),
             ];
         }
 
@@ -146,7 +157,8 @@ impl VelocityFollower {
             [g[0], g[1]]
         } else {
             let u = [seg[0] / len, seg[1] / len];
-            let s = ((pose[0] - self.anchor[0]) * u[0] + (pose[1] - self.anchor[1]) * u[1]).max(0.0);
+            let s =
+                ((pose[0] - self.anchor[0]) * u[0] + (pose[1] - self.anchor[1]) * u[1]).max(0.0);
             let s_la = (s + c.lookahead_m).min(len);
             let p = [self.anchor[0] + u[0] * s_la, self.anchor[1] + u[1] * s_la];
             // Off the path by more than the lookahead: aim at the goal directly.
@@ -184,7 +196,10 @@ mod tests {
         let mut max_cmd: f64 = 0.0;
         for _ in 0..(seconds / dt) as usize {
             let [vx, vy, wz] = f.command(p);
-            max_cmd = max_cmd.max(vx.abs() / 0.5).max(vy.abs() / 0.3).max(wz.abs() / 1.0);
+            max_cmd = max_cmd
+                .max(vx.abs() / 0.5)
+                .max(vy.abs() / 0.3)
+                .max(wz.abs() / 1.0);
             let (c, s) = (p[2].cos(), p[2].sin());
             p[0] += (c * vx - s * vy) * dt;
             p[1] += (s * vx + c * vy) * dt;
@@ -209,7 +224,11 @@ mod tests {
 
     #[test]
     fn pure_pursuit_turns_toward_a_goal_on_the_left() {
-        let mut f = VelocityFollower::new(FollowerConfig::default(), &[[2.0, 2.0, 0.0], [4.0, 4.0, 0.0]], [0.0, 0.0, 0.5]);
+        let mut f = VelocityFollower::new(
+            FollowerConfig::default(),
+            &[[2.0, 2.0, 0.0], [4.0, 4.0, 0.0]],
+            [0.0, 0.0, 0.5],
+        );
         let [vx, vy, wz] = f.command([0.0, 0.0, 0.5]);
         assert!(vx > 0.0 && vy == 0.0 && wz > 0.0, "{vx} {vy} {wz}");
     }

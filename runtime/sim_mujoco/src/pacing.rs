@@ -33,7 +33,11 @@ pub struct Pacer {
 
 impl Pacer {
     pub fn new(period: Duration) -> Self {
-        Pacer { period, next: Instant::now() + period, skipped: 0 }
+        Pacer {
+            period,
+            next: Instant::now() + period,
+            skipped: 0,
+        }
     }
 
     /// Sleep until the next deadline.

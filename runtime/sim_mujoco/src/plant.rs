@@ -23,7 +23,10 @@ pub struct PlantOptions {
 
 impl Default for PlantOptions {
     fn default() -> Self {
-        PlantOptions { timestep: None, cheap_rendering: true }
+        PlantOptions {
+            timestep: None,
+            cheap_rendering: true,
+        }
     }
 }
 
@@ -80,7 +83,11 @@ impl MujocoPlant {
     }
 
     /// Configure a compiled model (armature, timestep, actuation) and wrap it.
-    pub fn from_model(mut model: MjModel, cfg: RobotConfig, opts: PlantOptions) -> Result<Self, SimError> {
+    pub fn from_model(
+        mut model: MjModel,
+        cfg: RobotConfig,
+        opts: PlantOptions,
+    ) -> Result<Self, SimError> {
         if let Some(dt) = opts.timestep {
             if !(dt.is_finite() && dt > 0.0) {
                 return Err(SimError::Timestep(dt));
@@ -101,14 +108,25 @@ impl MujocoPlant {
             }
         }
 
-        let id = |m: &MjModel, t: MjtObjBase, name: &str| m.name_to_id(t, name);
+        // A scene attaches the robot with a name prefix (MuJoCo warns, into MUJOCO_LOG.TXT in the working
+        // directory, about an empty one); the robot's names are looked up behind the prefix of its root body.
+        let prefix = robot_prefix(&model, &cfg.root_body)
+            .ok_or_else(|| SimError::NoRoot(cfg.root_body.clone()))?;
+        let id =
+            |m: &MjModel, t: MjtObjBase, name: &str| m.name_to_id(t, &format!("{prefix}{name}"));
         let mut joints = [None; NUM_JOINTS];
         for (i, j) in JOINTS.iter().enumerate() {
             if let Some(jid) = id(&model, MjtObjBase::mjOBJ_JOINT, j.name) {
                 if model.jnt_type()[jid] != MjtJoint::mjJNT_HINGE {
-                    return Err(SimError::Config(format!("joint `{}` is not a hinge", j.name)));
+                    return Err(SimError::Config(format!(
+                        "joint `{}` is not a hinge",
+                        j.name
+                    )));
                 }
-                joints[i] = Some(Slot { qpos: model.jnt_qposadr()[jid] as usize, dof: model.jnt_dofadr()[jid] as usize });
+                joints[i] = Some(Slot {
+                    qpos: model.jnt_qposadr()[jid] as usize,
+                    dof: model.jnt_dofadr()[jid] as usize,
+                });
             }
         }
         if joints.iter().all(Option::is_none) {
@@ -124,12 +142,16 @@ impl MujocoPlant {
             set_const(&mut model);
         }
 
-        let root_body = id(&model, MjtObjBase::mjOBJ_BODY, &cfg.root_body).ok_or_else(|| SimError::NoRoot(cfg.root_body.clone()))?;
+        let root_body = id(&model, MjtObjBase::mjOBJ_BODY, &cfg.root_body)
+            .ok_or_else(|| SimError::NoRoot(cfg.root_body.clone()))?;
         let jadr = model.body_jntadr()[root_body];
         if jadr < 0 || model.jnt_type()[jadr as usize] != MjtJoint::mjJNT_FREE {
             return Err(SimError::NoRoot(cfg.root_body.clone()));
         }
-        let root = Slot { qpos: model.jnt_qposadr()[jadr as usize] as usize, dof: model.jnt_dofadr()[jadr as usize] as usize };
+        let root = Slot {
+            qpos: model.jnt_qposadr()[jadr as usize] as usize,
+            dof: model.jnt_dofadr()[jadr as usize] as usize,
+        };
 
         // The IMU is rigidly on the root body in the G1 models: its orientation and gyro follow from the root's
         // qpos/qvel and the site's fixed offset, consistent with the state just integrated (site_xmat and cvel
@@ -143,26 +165,42 @@ impl MujocoPlant {
                 has_imu_site = true;
             }
             for s in 0..model.ffi().nsensor as usize {
-                if model.sensor_type()[s] == MjtSensor::mjSENS_ACCELEROMETER && model.sensor_objid()[s] as usize == sid {
+                if model.sensor_type()[s] == MjtSensor::mjSENS_ACCELEROMETER
+                    && model.sensor_objid()[s] as usize == sid
+                {
                     accel_adr = Some(model.sensor_adr()[s] as usize);
                 }
             }
         }
         let torso_site = id(&model, MjtObjBase::mjOBJ_SITE, &cfg.torso_imu_site);
-        let feet = [id(&model, MjtObjBase::mjOBJ_BODY, &cfg.foot_bodies[0]), id(&model, MjtObjBase::mjOBJ_BODY, &cfg.foot_bodies[1])];
+        let feet = [
+            id(&model, MjtObjBase::mjOBJ_BODY, &cfg.foot_bodies[0]),
+            id(&model, MjtObjBase::mjOBJ_BODY, &cfg.foot_bodies[1]),
+        ];
 
         let mut object = None;
-        if let Some(bid) = id(&model, MjtObjBase::mjOBJ_BODY, &cfg.object_body) {
+        // The object belongs to the scene, not the robot: no prefix.
+        if let Some(bid) = model.name_to_id(MjtObjBase::mjOBJ_BODY, &cfg.object_body) {
             let ja = model.body_jntadr()[bid];
             if ja >= 0 && model.jnt_type()[ja as usize] == MjtJoint::mjJNT_FREE {
                 let gadr = model.body_geomadr()[bid];
-                let half_extents = if gadr >= 0 { model.geom_size()[gadr as usize] } else { [0.0; 3] };
-                object = Some(ObjectSlot { qpos: model.jnt_qposadr()[ja as usize] as usize, half_extents });
+                let half_extents = if gadr >= 0 {
+                    model.geom_size()[gadr as usize]
+                } else {
+                    [0.0; 3]
+                };
+                object = Some(ObjectSlot {
+                    qpos: model.jnt_qposadr()[ja as usize] as usize,
+                    half_extents,
+                });
             }
         }
 
         let model = Arc::new(model);
-        let data = MjData::try_new(model.clone()).map_err(|e| SimError::Load { path: "<model>".into(), message: e.to_string() })?;
+        let data = MjData::try_new(model.clone()).map_err(|e| SimError::Load {
+            path: "<model>".into(),
+            message: e.to_string(),
+        })?;
         let mut plant = MujocoPlant {
             data,
             model,
@@ -313,7 +351,10 @@ impl MujocoPlant {
     pub fn root_pose(&self) -> ([f64; 3], [f64; 4]) {
         let q = self.data.qpos();
         let a = self.root.qpos;
-        ([q[a], q[a + 1], q[a + 2]], [q[a + 3], q[a + 4], q[a + 5], q[a + 6]])
+        (
+            [q[a], q[a + 1], q[a + 2]],
+            [q[a + 3], q[a + 4], q[a + 5], q[a + 6]],
+        )
     }
 
     /// Joint positions and velocities in SDK order (0 for absent joints), f64.
@@ -353,7 +394,10 @@ impl MujocoPlant {
         let mut c = Contacts::default();
         for con in self.data.contact() {
             c.total += 1;
-            let b = [bodyid[con.geom[0] as usize] as usize, bodyid[con.geom[1] as usize] as usize];
+            let b = [
+                bodyid[con.geom[0] as usize] as usize,
+                bodyid[con.geom[1] as usize] as usize,
+            ];
             let robot = [rootid[b[0]] == robot_root, rootid[b[1]] == robot_root];
             for k in 0..2 {
                 for (f, foot) in self.feet.iter().enumerate() {
@@ -363,7 +407,9 @@ impl MujocoPlant {
                 }
             }
             let is_foot = |x: usize| self.feet.contains(&Some(x));
-            if robot[0] != robot[1] && ((robot[0] && !is_foot(b[0])) || (robot[1] && !is_foot(b[1]))) {
+            if robot[0] != robot[1]
+                && ((robot[0] && !is_foot(b[0])) || (robot[1] && !is_foot(b[1])))
+            {
                 c.other_robot += 1;
             }
         }
@@ -383,7 +429,11 @@ impl MujocoPlant {
         let g = quat_rotate_inv(&imu_q, &[0.0, 0.0, -1.0]);
         s.header = Header::now(self.seq, ipc_schemas::source::SIM_MUJOCO);
         s.tick = self.tick;
-        s.applied_command_seq = if self.has_command { self.cmd.header.seq } else { 0 };
+        s.applied_command_seq = if self.has_command {
+            self.cmd.header.seq
+        } else {
+            0
+        };
         s.base_lin_vel = f32x(&v_body);
         s.base_ang_vel = f32x(&gyro);
         s.imu_quat = f32x(&imu_q);
@@ -408,7 +458,16 @@ impl MujocoPlant {
             unsafe { mujoco_c::mju_mat2Quat(&mut tq, &mat) };
             let mut vel = [0.0; 6];
             // SAFETY: valid model/data pointers; `site` is a site id found by name in this model.
-            unsafe { mujoco_c::mj_objectVelocity(self.model.ffi(), self.data.ffi(), MjtObjBase::mjOBJ_SITE as i32, site as i32, &mut vel, 1) };
+            unsafe {
+                mujoco_c::mj_objectVelocity(
+                    self.model.ffi(),
+                    self.data.ffi(),
+                    MjtObjBase::mjOBJ_SITE as i32,
+                    site as i32,
+                    &mut vel,
+                    1,
+                )
+            };
             s.torso_imu_quat = f32x(&tq);
             s.torso_gyro = f32x(&[vel[0], vel[1], vel[2]]);
             s.flags |= state_flags::HAS_TORSO_IMU;
@@ -440,6 +499,17 @@ impl MujocoPlant {
             _pad: [0; 2],
         })
     }
+}
+
+/// The name prefix of the robot: `P` when a body is named `P` + `root` (exact name first).
+fn robot_prefix(model: &MjModel, root: &str) -> Option<String> {
+    if model.name_to_id(MjtObjBase::mjOBJ_BODY, root).is_some() {
+        return Some(String::new());
+    }
+    (0..model.ffi().nbody as usize).find_map(|b| {
+        let n = model.id_to_name(MjtObjBase::mjOBJ_BODY, b)?;
+        n.strip_suffix(root).map(str::to_string)
+    })
 }
 
 /// Recompute the model constants that depend on inertia (MuJoCo's compiler does this; changing armature after
@@ -474,7 +544,11 @@ pub fn quat_mul(a: &[f64; 4], b: &[f64; 4]) -> [f64; 4] {
 pub fn quat_rotate_inv(q: &[f64; 4], v: &[f64; 3]) -> [f64; 3] {
     let (w, x, y, z) = (q[0], -q[1], -q[2], -q[3]);
     // v' = v + 2w (u × v) + 2 u × (u × v), u = (x, y, z) of the conjugate.
-    let t = [2.0 * (y * v[2] - z * v[1]), 2.0 * (z * v[0] - x * v[2]), 2.0 * (x * v[1] - y * v[0])];
+    let t = [
+        2.0 * (y * v[2] - z * v[1]),
+        2.0 * (z * v[0] - x * v[2]),
+        2.0 * (x * v[1] - y * v[0]),
+    ];
     [
         v[0] + w * t[0] + (y * t[2] - z * t[1]),
         v[1] + w * t[1] + (z * t[0] - x * t[2]),

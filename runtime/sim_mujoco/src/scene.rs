@@ -24,29 +24,48 @@ pub struct SceneSpec {
 impl SceneSpec {
     /// A complete MJCF loaded as it is.
     pub fn file(scene: impl Into<PathBuf>) -> Self {
-        SceneSpec { scene: scene.into(), robot: None }
+        SceneSpec {
+            scene: scene.into(),
+            robot: None,
+        }
     }
 
     /// A project scene with the given robot model.
     pub fn with_robot(scene: impl Into<PathBuf>, robot: impl Into<PathBuf>) -> Self {
-        SceneSpec { scene: scene.into(), robot: Some(robot.into()) }
+        SceneSpec {
+            scene: scene.into(),
+            robot: Some(robot.into()),
+        }
     }
 
     /// Compile the scene.
     pub fn load(&self) -> Result<MjModel, SimError> {
-        let load_err = |e: &dyn std::fmt::Display| SimError::Load { path: self.scene.clone(), message: e.to_string() };
+        let load_err = |e: &dyn std::fmt::Display| SimError::Load {
+            path: self.scene.clone(),
+            message: e.to_string(),
+        };
         let Some(robot) = &self.robot else {
             return MjModel::from_xml(&self.scene).map_err(|e| load_err(&e));
         };
-        let text = std::fs::read_to_string(&self.scene).map_err(|source| SimError::Io { path: self.scene.clone(), source })?;
-        let robot = std::path::absolute(robot).map_err(|source| SimError::Io { path: robot.clone(), source })?;
+        let text = std::fs::read_to_string(&self.scene).map_err(|source| SimError::Io {
+            path: self.scene.clone(),
+            source,
+        })?;
+        let robot = std::path::absolute(robot).map_err(|source| SimError::Io {
+            path: robot.clone(),
+            source,
+        })?;
         if !robot.is_file() {
             return Err(SimError::Io {
                 path: robot,
                 source: std::io::Error::new(std::io::ErrorKind::NotFound, "robot model not found"),
             });
         }
-        let xml = set_robot_file(&text, &robot.to_string_lossy()).ok_or_else(|| SimError::NoRobotSlot { scene: self.scene.clone() })?;
+        let xml = set_robot_file(&text, &robot.to_string_lossy()).ok_or_else(|| {
+            SimError::NoRobotSlot {
+                scene: self.scene.clone(),
+            }
+        })?;
         // The patched scene is compiled from memory; project scenes reference no other files, so the working
         // directory MuJoCo then resolves relative paths against does not matter.
         MjModel::from_xml_string(&xml).map_err(|e| load_err(&e))
@@ -66,7 +85,11 @@ fn set_robot_file(xml: &str, file: &str) -> Option<String> {
             let quote = tag.as_bytes().get(fpos + 5).copied()? as char;
             let vstart = fpos + 6;
             let vlen = tag[vstart..].find(quote)?;
-            let escaped = file.replace('&', "&amp;").replace('"', "&quot;").replace('<', "&lt;").replace('\'', "&apos;");
+            let escaped = file
+                .replace('&', "&amp;")
+                .replace('"', "&quot;")
+                .replace('<', "&lt;")
+                .replace('\'', "&apos;");
             let mut out = String::with_capacity(xml.len() + file.len());
             out.push_str(&xml[..start + vstart]);
             out.push_str(&escaped);
@@ -86,11 +109,18 @@ mod tests {
     fn the_robot_asset_file_is_replaced_and_nothing_else() {
         let xml = r#"<mujoco><asset><model name="other" file="a.xml"/><model file='x.xml' name='robot'/></asset></mujoco>"#;
         let out = set_robot_file(xml, "/p/g1 & co.xml").unwrap();
-        assert_eq!(out, r#"<mujoco><asset><model name="other" file="a.xml"/><model file='/p/g1 &amp; co.xml' name='robot'/></asset></mujoco>"#);
+        assert_eq!(
+            out,
+            r#"<mujoco><asset><model name="other" file="a.xml"/><model file='/p/g1 &amp; co.xml' name='robot'/></asset></mujoco>"#
+        );
     }
 
     #[test]
     fn a_scene_without_a_robot_asset_is_reported() {
-        assert!(set_robot_file("<mujoco><asset><model name=\"x\" file=\"a\"/></asset></mujoco>", "/r.xml").is_none());
+        assert!(set_robot_file(
+            "<mujoco><asset><model name=\"x\" file=\"a\"/></asset></mujoco>",
+            "/r.xml"
+        )
+        .is_none());
     }
 }

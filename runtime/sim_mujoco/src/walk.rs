@@ -43,7 +43,9 @@ impl Walker {
             driven[i] = true;
         }
         if let Some(missing) = c.joint_sdk.iter().find(|&&i| !plant.has_joint(i)) {
-            return Err(SimError::Policy(format!("the policy drives SDK joint {missing}, which the model lacks")));
+            return Err(SimError::Policy(format!(
+                "the policy drives SDK joint {missing}, which the model lacks"
+            )));
         }
         // Before the first policy step: the default pose with the policy's gains, the rest held.
         let mut cmd = plant.hold_command();
@@ -55,7 +57,16 @@ impl Walker {
         cmd.mode = ControlMode::Policy as u32;
         let mut ctl = PolicyController::new(policy);
         ctl.reset();
-        Ok(Walker { plant, ctl, driven, cmd, out: ActionOutput::default(), state: RobotState::default(), velocity_command: [0.0; 3], ticks: 0 })
+        Ok(Walker {
+            plant,
+            ctl,
+            driven,
+            cmd,
+            out: ActionOutput::default(),
+            state: RobotState::default(),
+            velocity_command: [0.0; 3],
+            ticks: 0,
+        })
     }
 
     pub fn plant(&self) -> &MujocoPlant {
@@ -171,7 +182,14 @@ impl WalkMonitor {
     pub fn new(plant: &MujocoPlant) -> Self {
         let (p, q) = plant.root_pose();
         let yaw = quat_yaw(&q);
-        WalkMonitor { min_z: p[2], max_tilt: quat_tilt(&q), fall: None, yaw_unwrapped: yaw, last_yaw: yaw, non_foot: 0 }
+        WalkMonitor {
+            min_z: p[2],
+            max_tilt: quat_tilt(&q),
+            fall: None,
+            yaw_unwrapped: yaw,
+            last_yaw: yaw,
+            non_foot: 0,
+        }
     }
 
     pub fn update(&mut self, plant: &MujocoPlant) {
@@ -250,7 +268,11 @@ pub fn run_schedule(walker: &mut Walker, schedule: &[Segment], mode: Mode) -> Wa
         policy_steps: walker.policy_steps() - ps0,
         sim_seconds: sim,
         wall_seconds: wall,
-        realtime_factor: if wall > 0.0 { sim / wall } else { f64::INFINITY },
+        realtime_factor: if wall > 0.0 {
+            sim / wall
+        } else {
+            f64::INFINITY
+        },
         non_foot_contact_steps: mon.non_foot,
     }
 }

@@ -1,12 +1,16 @@
 //! The offscreen third-person camera: a real image with the robot in it (EGL + Mesa software rendering).
 mod common;
 use common::*;
-use kino_sim_mujoco::{camera::save_png, scenes_dir, Camera, CameraConfig, MujocoPlant, PlantOptions, RobotConfig, SceneSpec};
+use kino_sim_mujoco::{
+    camera::save_png, scenes_dir, Camera, CameraConfig, MujocoPlant, PlantOptions, RobotConfig,
+    SceneSpec,
+};
 
 #[test]
 fn the_camera_renders_the_robot_and_a_png_is_written() {
     let scene = SceneSpec::with_robot(scenes_dir().join("g1_box_bucket.xml"), robot_12dof());
-    let mut plant = MujocoPlant::load(&scene, RobotConfig::default(), PlantOptions::default()).unwrap();
+    let mut plant =
+        MujocoPlant::load(&scene, RobotConfig::default(), PlantOptions::default()).unwrap();
     let cfg = CameraConfig::default();
     let mut cam = Camera::new(&plant, cfg).unwrap();
     let mut with_robot = vec![0u8; cam.frame_bytes()];
@@ -23,7 +27,18 @@ fn the_camera_renders_the_robot_and_a_png_is_written() {
     plant.data_mut().qpos_mut()[0] += 50.0;
     plant.data_mut().forward();
     // Keep the camera where it was: look at the old pelvis position.
-    let mut cam2 = Camera::new(&plant, CameraConfig { lookat_offset: [cfg.lookat_offset[0] - 50.0, cfg.lookat_offset[1], cfg.lookat_offset[2]], ..cfg }).unwrap();
+    let mut cam2 = Camera::new(
+        &plant,
+        CameraConfig {
+            lookat_offset: [
+                cfg.lookat_offset[0] - 50.0,
+                cfg.lookat_offset[1],
+                cfg.lookat_offset[2],
+            ],
+            ..cfg
+        },
+    )
+    .unwrap();
     let mut without = vec![0u8; cam2.frame_bytes()];
     cam2.render_rgb(&mut plant, &mut without).unwrap();
     assert!(root[2] > 0.7);
@@ -33,7 +48,9 @@ fn the_camera_renders_the_robot_and_a_png_is_written() {
     for y in 0..h {
         for x in 0..w {
             let i = 3 * (y * w + x);
-            let d: i32 = (0..3).map(|c| (with_robot[i + c] as i32 - without[i + c] as i32).abs()).sum();
+            let d: i32 = (0..3)
+                .map(|c| (with_robot[i + c] as i32 - without[i + c] as i32).abs())
+                .sum();
             if d > 30 {
                 n += 1;
                 sx += x;
@@ -43,19 +60,46 @@ fn the_camera_renders_the_robot_and_a_png_is_written() {
     }
     let frac = n as f64 / (w * h) as f64;
     println!("robot covers {:.1} % of the image", 100.0 * frac);
-    assert!(frac > 0.02, "the robot covers only {:.2} % of the image", 100.0 * frac);
-    assert!(frac < 0.6, "most of the image changed ({:.1} %): not a robot silhouette", 100.0 * frac);
+    assert!(
+        frac > 0.02,
+        "the robot covers only {:.2} % of the image",
+        100.0 * frac
+    );
+    assert!(
+        frac < 0.6,
+        "most of the image changed ({:.1} %): not a robot silhouette",
+        100.0 * frac
+    );
     // The camera looks at the pelvis: the robot's pixels are centred in the image.
-    let (cx, cy) = (sx as f64 / n as f64 / w as f64, sy as f64 / n as f64 / h as f64);
-    assert!((0.3..0.7).contains(&cx) && (0.2..0.8).contains(&cy), "robot centroid at ({cx:.2}, {cy:.2}) of the frame");
+    let (cx, cy) = (
+        sx as f64 / n as f64 / w as f64,
+        sy as f64 / n as f64 / h as f64,
+    );
+    assert!(
+        (0.3..0.7).contains(&cx) && (0.2..0.8).contains(&cy),
+        "robot centroid at ({cx:.2}, {cy:.2}) of the frame"
+    );
     // The image is not blank: the floor, the sky and the robot give many colours.
-    let distinct: std::collections::HashSet<[u8; 3]> = with_robot.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let distinct: std::collections::HashSet<[u8; 3]> =
+        with_robot.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
     assert!(distinct.len() > 50, "{} colours", distinct.len());
 }
 
 #[test]
 fn a_frame_larger_than_the_offscreen_buffer_is_refused() {
-    let plant = MujocoPlant::load(&SceneSpec::file(scene_12dof()), RobotConfig::default(), PlantOptions::default()).unwrap();
-    let err = Camera::new(&plant, CameraConfig { width: 1280, height: 720, ..CameraConfig::default() });
+    let plant = MujocoPlant::load(
+        &SceneSpec::file(scene_12dof()),
+        RobotConfig::default(),
+        PlantOptions::default(),
+    )
+    .unwrap();
+    let err = Camera::new(
+        &plant,
+        CameraConfig {
+            width: 1280,
+            height: 720,
+            ..CameraConfig::default()
+        },
+    );
     assert!(err.is_err());
 }

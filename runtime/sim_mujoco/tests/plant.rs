@@ -7,7 +7,12 @@ use kino_sim_mujoco::{scenes_dir, Armature, MujocoPlant, PlantOptions, RobotConf
 use mujoco_rs::prelude::MjtObjBase;
 
 fn plant_12dof() -> MujocoPlant {
-    MujocoPlant::load(&SceneSpec::file(scene_12dof()), RobotConfig::default(), PlantOptions::default()).unwrap()
+    MujocoPlant::load(
+        &SceneSpec::file(scene_12dof()),
+        RobotConfig::default(),
+        PlantOptions::default(),
+    )
+    .unwrap()
 }
 
 fn plant_29dof(cfg: RobotConfig) -> MujocoPlant {
@@ -38,7 +43,11 @@ fn the_initial_state_is_upright_at_the_models_qpos0() {
     assert_eq!(s.imu_quat, [1.0, 0.0, 0.0, 0.0]);
     assert_eq!(s.projected_gravity, [0.0, 0.0, -1.0]);
     assert!(s.q.iter().all(|&q| q == 0.0));
-    assert_ne!(s.flags & ipc_schemas::state_flags::GROUND_TRUTH, 0, "root pose is flagged as ground truth");
+    assert_ne!(
+        s.flags & ipc_schemas::state_flags::GROUND_TRUTH,
+        0,
+        "root pose is flagged as ground truth"
+    );
 }
 
 #[test]
@@ -104,23 +113,42 @@ fn lockstep_runs_are_bit_identical() {
 
 #[test]
 fn the_timestep_is_configurable() {
-    let opts = PlantOptions { timestep: Some(0.001), ..Default::default() };
-    let mut p = MujocoPlant::load(&SceneSpec::file(scene_12dof()), RobotConfig::default(), opts).unwrap();
+    let opts = PlantOptions {
+        timestep: Some(0.001),
+        ..Default::default()
+    };
+    let mut p = MujocoPlant::load(
+        &SceneSpec::file(scene_12dof()),
+        RobotConfig::default(),
+        opts,
+    )
+    .unwrap();
     p.step();
     p.step();
     assert!((p.time() - 0.002).abs() < 1e-12);
-    let bad = PlantOptions { timestep: Some(0.0), ..Default::default() };
-    assert!(MujocoPlant::load(&SceneSpec::file(scene_12dof()), RobotConfig::default(), bad).is_err());
+    let bad = PlantOptions {
+        timestep: Some(0.0),
+        ..Default::default()
+    };
+    assert!(
+        MujocoPlant::load(&SceneSpec::file(scene_12dof()), RobotConfig::default(), bad).is_err()
+    );
 }
 
 #[test]
 fn the_29dof_robot_loads_into_the_project_scene_with_the_joint_table_armature() {
-    let cfg = RobotConfig { armature: Armature::JointTable, ..RobotConfig::default() };
+    let cfg = RobotConfig {
+        armature: Armature::JointTable,
+        ..RobotConfig::default()
+    };
     let p = plant_29dof(cfg);
     assert_eq!(p.num_joints_present(), 29);
     let m = p.model();
     for j in JOINTS.iter() {
-        let jid = m.name_to_id(MjtObjBase::mjOBJ_JOINT, j.name).unwrap();
+        // The project scenes attach the robot under the prefix `g1/`.
+        let jid = m
+            .name_to_id(MjtObjBase::mjOBJ_JOINT, &format!("g1/{}", j.name))
+            .unwrap();
         let dof = m.jnt_dofadr()[jid] as usize;
         assert_eq!(m.dof_armature()[dof], j.armature, "{}", j.name);
     }
@@ -130,7 +158,11 @@ fn the_29dof_robot_loads_into_the_project_scene_with_the_joint_table_armature() 
 fn the_scene_object_pose_and_size_are_published() {
     let mut p = plant_29dof(RobotConfig::default());
     let o = p.object_state().expect("the box-bucket scene has a box");
-    assert!((o.pos[0] - 1.0).abs() < 1e-6 && (o.pos[1] + 1.2).abs() < 1e-6, "{:?}", o.pos);
+    assert!(
+        (o.pos[0] - 1.0).abs() < 1e-6 && (o.pos[1] + 1.2).abs() < 1e-6,
+        "{:?}",
+        o.pos
+    );
     assert!((o.half_extents[0] - 0.2355).abs() < 1e-6 && (o.half_extents[2] - 0.204).abs() < 1e-6);
     // The box settles on the floor under gravity (centre at its half height).
     for _ in 0..250 {
@@ -158,9 +190,17 @@ fn the_29dof_imu_comes_from_the_pelvis_imu_site_and_reports_torso_imu() {
         v[5] = 0.7;
     }
     let s = p.state();
-    assert!((s.base_ang_vel[2] - 0.7).abs() < 1e-6, "{:?}", s.base_ang_vel);
+    assert!(
+        (s.base_ang_vel[2] - 0.7).abs() < 1e-6,
+        "{:?}",
+        s.base_ang_vel
+    );
     // Gravity in a frame rolled by +0.1 rad about x: (0, -sin 0.1, -cos 0.1).
-    assert!((s.projected_gravity[1] + 0.1f32.sin()).abs() < 1e-6, "{:?}", s.projected_gravity);
+    assert!(
+        (s.projected_gravity[1] + 0.1f32.sin()).abs() < 1e-6,
+        "{:?}",
+        s.projected_gravity
+    );
     assert!((s.projected_gravity[2] + 0.1f32.cos()).abs() < 1e-6);
     assert_ne!(s.flags & ipc_schemas::state_flags::HAS_TORSO_IMU, 0);
 }
@@ -170,7 +210,11 @@ fn a_robot_config_file_sets_armature_and_hold_gains() {
     let cfg = RobotConfig::from_file(&scenes_dir().join("g1_29dof.toml")).unwrap();
     assert_eq!(cfg.armature, Armature::JointTable);
     for (i, j) in JOINTS.iter().enumerate() {
-        let want_kd = if j.name.starts_with("waist") { 15.0 } else { j.hold_kd };
+        let want_kd = if j.name.starts_with("waist") {
+            15.0
+        } else {
+            j.hold_kd
+        };
         assert_eq!(cfg.hold[i].kd, want_kd, "{}", j.name);
         assert_eq!(cfg.hold[i].kp, j.hold_kp);
     }
@@ -187,5 +231,8 @@ fn a_robot_config_file_sets_armature_and_hold_gains() {
 #[test]
 fn a_missing_robot_model_is_a_typed_error() {
     let scene = SceneSpec::with_robot(scenes_dir().join("g1_flat.xml"), "/nonexistent/g1.xml");
-    assert!(matches!(MujocoPlant::load(&scene, RobotConfig::default(), PlantOptions::default()), Err(kino_sim_mujoco::SimError::Io { .. })));
+    assert!(matches!(
+        MujocoPlant::load(&scene, RobotConfig::default(), PlantOptions::default()),
+        Err(kino_sim_mujoco::SimError::Io { .. })
+    ));
 }

@@ -27,7 +27,7 @@ pub struct BusConfig {
 
 impl Default for BusConfig {
     fn default() -> Self {
-        Self { root: "robot".into(), node_name: "g1_bridge".into() }
+        Self { root: "g1".into(), node_name: "g1_bridge".into() }
     }
 }
 

@@ -57,13 +57,14 @@ pub fn robot_state(
     }
 }
 
-/// The bridge-side view of a bus joint command. `Passive` (motors off) and `Damping` both become the bridge's own
-/// damping command: the G1 is always commanded with motors enabled, and a limp robot falls harder than a damped one.
-/// An unknown mode is treated the same way.
+/// The bridge-side view of a bus joint command. Every mode control sends with gains (damping included: control
+/// chooses its damping gains) is forwarded if it passes the limits; `Passive` (zero gains, motors off) and unknown
+/// modes become the bridge's own damping command instead: the G1 is always commanded with motors enabled, and a limp
+/// robot falls harder than a damped one.
 pub fn joint_targets(c: &JointCommand) -> JointTargets {
     let damping = !matches!(
         ControlMode::from_u32(c.mode),
-        Some(ControlMode::StandUp | ControlMode::HoldPose | ControlMode::Policy)
+        Some(ControlMode::Damping | ControlMode::StandUp | ControlMode::HoldPose | ControlMode::Policy)
     );
     JointTargets {
         seq: c.header.seq,

@@ -164,9 +164,12 @@ fn bridge_forwards_control_commands_and_publishes_the_lowstate_it_receives() {
 fn bridge_sends_damping_within_10_ms_when_control_falls_silent() {
     let d = domain(2);
     let run = start_bridge(test_config(d), Duration::from_secs(20));
-    let peer = Peer::start(d, &["--duration", "4.0", "--discovery", "1.5"]);
-    // Fall silent ~1.5 s into the LowState stream.
-    std::thread::sleep(Duration::from_millis(3000));
+    let peer = Peer::start(d, &["--duration", "5.0"]);
+    // Fall silent once about 1 s of LowState has gone through the bridge.
+    let t0 = std::time::Instant::now();
+    while run.shared.lock().unwrap().states.len() < 500 && t0.elapsed() < Duration::from_secs(15) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
     run.shared.lock().unwrap().silent_after_ns = Some(monotonic_ns());
     let res = peer.finish(Duration::from_secs(30));
     let (r, log, _) = run.finish();

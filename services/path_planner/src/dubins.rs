@@ -8,9 +8,10 @@
 //! Differences from `dubins_paths` (why this module exists; figures in the README):
 //! - sin/cos of α and β come from two `sin_cos` of the headings rotated by the chord direction instead
 //!   of five separate trigonometric calls;
-//! - a word whose middle length p alone already reaches the best length so far is not finished
-//!   (its two `atan2`s are skipped): t, q ≥ 0 so its sum can only be larger, and the words are visited in
-//!   the crate's order with a strict `<`, so the choice (ties included) is the same as evaluating all six;
+//! - every word first gets its middle length p (one `sqrt`/`acos`) and from it a lower bound of its
+//!   length (see [`Normalised::lower_bound`]); words are finished (their `atan2`s) in order of that bound
+//!   and the search stops once the bound exceeds the best length, while ties still go to the earlier word
+//!   of the crate's order, so the choice is the same as evaluating all six;
 //! - no `Result`/iterator plumbing, nothing allocated.
 
 use crate::geom::{mod2pi, Pose2};
@@ -184,125 +185,127 @@ impl Normalised {
 
     /// Normalised (t, p, q) of `word`, or `None` when the word has no solution.
     pub fn word(&self, word: Word) -> Option<[f64; 3]> {
-        self.word_bounded(word, f64::INFINITY)
+        self.middle(word).map(|p| self.ends(word, p))
     }
 
-    /// Like [`Normalised::word`], but gives up (`None`) as soon as the word is known to be at least
-    /// `bound` long.
+    /// The middle length p of `word` (straight length for CSC, middle arc for CCC), or `None` when the
+    /// word has no solution. Needs one `sqrt` or `acos`, no `atan2`.
     #[inline]
-    fn word_bounded(&self, word: Word, bound: f64) -> Option<[f64; 3]> {
-        let Self {
-            alpha,
-            beta,
-            d,
-            sa,
-            ca,
-            sb,
-            cb,
-            c_ab,
-            d_sq,
-        } = *self;
+    fn middle(&self, word: Word) -> Option<f64> {
+        let Self { d, sa, sb, c_ab, d_sq, .. } = *self;
+        let p_sq = match word {
+            Word::Lsl => 2.0 * d * (sa - sb) + 2.0 + d_sq - 2.0 * c_ab,
+            Word::Rsr => 2.0 * d * (sb - sa) + 2.0 + d_sq - 2.0 * c_ab,
+            Word::Lsr => 2.0 * d * (sa + sb) + 2.0 * c_ab - 2.0 + d_sq,
+            Word::Rsl => 2.0 * c_ab - 2.0 + d_sq - 2.0 * d * (sa + sb),
+            Word::Rlr | Word::Lrl => {
+                let diff = if word == Word::Rlr { sa - sb } else { sb - sa };
+                let c = (2.0 * d * diff + 2.0 * c_ab + 6.0 - d_sq) / 8.0;
+                return if c.abs() <= 1.0 { Some(mod2pi(TAU - c.acos())) } else { None };
+            }
+        };
+        if p_sq >= 0.0 {
+            Some(p_sq.sqrt())
+        } else {
+            None
+        }
+    }
+
+    /// A lower bound of t + p + q from p alone. The end arcs satisfy a congruence modulo 2π (the
+    /// heading must turn from α to β): LSL t + q ≡ β − α, RSR ≡ α − β, LRL ≡ β − α + p, RLR ≡ α − β + p;
+    /// since t, q ∈ [0, 2π), t + q is at least that residue. LSR/RSL have no such bound without `atan2`.
+    #[inline]
+    fn lower_bound(&self, word: Word, p: f64) -> f64 {
+        let (a, b) = (self.alpha, self.beta);
+        p + match word {
+            Word::Lsl => mod2pi(b - a),
+            Word::Rsr => mod2pi(a - b),
+            Word::Lsr | Word::Rsl => 0.0,
+            Word::Lrl => mod2pi(b - a + p),
+            Word::Rlr => mod2pi(a - b + p),
+        }
+    }
+
+    /// The end arcs (t, q) of `word` given its middle length p.
+    #[inline]
+    fn ends(&self, word: Word, p: f64) -> [f64; 3] {
+        let Self { alpha, beta, d, sa, ca, sb, cb, .. } = *self;
         match word {
             Word::Lsl => {
-                let p_sq = 2.0 * d * (sa - sb) + 2.0 + d_sq - 2.0 * c_ab;
-                if p_sq < 0.0 {
-                    return None;
-                }
-                let p = p_sq.sqrt();
-                if p >= bound {
-                    return None;
-                }
                 let tmp = (cb - ca).atan2(d + sa - sb);
-                Some([mod2pi(tmp - alpha), p, mod2pi(beta - tmp)])
+                [mod2pi(tmp - alpha), p, mod2pi(beta - tmp)]
             }
             Word::Rsr => {
-                let p_sq = 2.0 * d * (sb - sa) + 2.0 + d_sq - 2.0 * c_ab;
-                if p_sq < 0.0 {
-                    return None;
-                }
-                let p = p_sq.sqrt();
-                if p >= bound {
-                    return None;
-                }
                 let tmp = (ca - cb).atan2(d - sa + sb);
-                Some([mod2pi(alpha - tmp), p, mod2pi(tmp - beta)])
+                [mod2pi(alpha - tmp), p, mod2pi(tmp - beta)]
             }
             Word::Lsr => {
-                let p_sq = 2.0 * d * (sa + sb) + 2.0 * c_ab - 2.0 + d_sq;
-                if p_sq < 0.0 {
-                    return None;
-                }
-                let p = p_sq.sqrt();
-                if p >= bound {
-                    return None;
-                }
                 let tmp = (-ca - cb).atan2(d + sa + sb) - (-2.0f64).atan2(p);
-                Some([mod2pi(tmp - alpha), p, mod2pi(tmp - beta)])
+                [mod2pi(tmp - alpha), p, mod2pi(tmp - beta)]
             }
             Word::Rsl => {
-                let p_sq = 2.0 * c_ab - 2.0 + d_sq - 2.0 * d * (sa + sb);
-                if p_sq < 0.0 {
-                    return None;
-                }
-                let p = p_sq.sqrt();
-                if p >= bound {
-                    return None;
-                }
                 let tmp = (ca + cb).atan2(d - sa - sb) - 2.0f64.atan2(p);
-                Some([mod2pi(alpha - tmp), p, mod2pi(beta - tmp)])
+                [mod2pi(alpha - tmp), p, mod2pi(beta - tmp)]
             }
             Word::Rlr => {
-                let c = (2.0 * d * (sa - sb) + 2.0 * c_ab + 6.0 - d_sq) / 8.0;
-                if c.abs() > 1.0 {
-                    return None;
-                }
-                let p = mod2pi(TAU - c.acos());
-                if p >= bound {
-                    return None;
-                }
                 let phi = (ca - cb).atan2(d - sa + sb);
                 let t = mod2pi(alpha - phi + mod2pi(p / 2.0));
-                Some([t, p, mod2pi(alpha - beta - t + mod2pi(p))])
+                [t, p, mod2pi(alpha - beta - t + mod2pi(p))]
             }
             Word::Lrl => {
-                let c = (2.0 * d * (sb - sa) + 2.0 * c_ab + 6.0 - d_sq) / 8.0;
-                if c.abs() > 1.0 {
-                    return None;
-                }
-                let p = mod2pi(TAU - c.acos());
-                if p >= bound {
-                    return None;
-                }
                 let phi = (ca - cb).atan2(d + sa - sb);
                 let t = mod2pi(-alpha - phi + p / 2.0);
-                Some([t, p, mod2pi(beta - alpha - t + mod2pi(p))])
+                [t, p, mod2pi(beta - alpha - t + mod2pi(p))]
             }
         }
     }
 }
 
+/// Words whose lower bound exceeds the best length by more than this are not finished. The slack
+/// covers rounding between the bound and the computed sum, so no word that could tie is skipped.
+const PRUNE_SLACK: f64 = 1e-9;
+
 /// The shortest path over all six words. `None` only when no word yields a finite solution, which for
 /// finite inputs and ρ > 0 does not happen (LSL and RSR always exist); the caller reports it as an error.
+///
+/// Words are finished in order of their cheap lower bound and the search stops at the first bound
+/// beyond the best length found; equal lengths go to the earlier word of [`Word::ALL`], which is the
+/// choice of evaluating all six in that order with a strict `<` (as `dubins_paths` does).
 #[inline]
 pub fn shortest(q0: &Pose2, q1: &Pose2, rho: f64) -> Option<DubinsPath> {
     let n = Normalised::new(q0, q1, rho);
-    let mut best: Option<(Word, [f64; 3])> = None;
-    let mut best_sum = f64::INFINITY;
-    for word in Word::ALL {
-        if let Some(params) = n.word_bounded(word, best_sum) {
-            let sum = params[0] + params[1] + params[2];
-            if sum < best_sum {
-                best = Some((word, params));
-                best_sum = sum;
-            }
+    let mut p = [0.0f64; 6];
+    let mut lb = [f64::INFINITY; 6];
+    for (i, w) in Word::ALL.into_iter().enumerate() {
+        if let Some(m) = n.middle(w) {
+            p[i] = m;
+            lb[i] = n.lower_bound(w, m);
         }
     }
-    best.map(|(word, params)| DubinsPath {
-        start: *q0,
-        rho,
-        word,
-        params,
-    })
+    // Insertion sort of the six word indices by (bound, index).
+    let mut order = [0usize, 1, 2, 3, 4, 5];
+    for i in 1..6 {
+        let mut j = i;
+        while j > 0 && lb[order[j - 1]] > lb[order[j]] {
+            order.swap(j - 1, j);
+            j -= 1;
+        }
+    }
+    let mut best: Option<(usize, [f64; 3])> = None;
+    let mut best_sum = f64::INFINITY;
+    for &i in &order {
+        if !lb[i].is_finite() || lb[i] > best_sum + PRUNE_SLACK {
+            break;
+        }
+        let params = n.ends(Word::ALL[i], p[i]);
+        let sum = params[0] + params[1] + params[2];
+        let earlier_tie = sum == best_sum && best.is_some_and(|(b, _)| i < b);
+        if sum < best_sum || earlier_tie {
+            best = Some((i, params));
+            best_sum = sum;
+        }
+    }
+    best.map(|(i, params)| DubinsPath { start: *q0, rho, word: Word::ALL[i], params })
 }
 
 /// The path of one given word, if it exists.

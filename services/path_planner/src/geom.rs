@@ -60,6 +60,14 @@ impl Rigid2 {
 /// would round to exactly 2π after the shift, which is folded back to 0 so the range stays half-open.
 #[inline]
 pub fn mod2pi(theta: f64) -> f64 {
+    // Fast paths for the common ranges; they give the same result as the general one (`%` is exact, and
+    // so is θ ± 2π on these ranges by Sterbenz' lemma).
+    if (0.0..TAU).contains(&theta) {
+        return theta;
+    }
+    if (TAU..2.0 * TAU).contains(&theta) {
+        return theta - TAU;
+    }
     let r = theta % TAU;
     if r < 0.0 {
         let s = r + TAU;

@@ -67,7 +67,12 @@ pub struct ReplayReport {
     pub duration_s: f64,
     /// Recorded time span, s.
     pub recorded_s: f64,
+    /// Times the replay fell behind by more than 2 ms and moved its schedule rather than burst.
+    pub slips: u64,
 }
+
+/// Lateness after which the schedule moves.
+const LATE: Duration = Duration::from_millis(2);
 
 struct Port<T: Copy + iceoryx2::prelude::ZeroCopySend + core::fmt::Debug + 'static> {
     service: PubSubService<T>,
@@ -174,7 +179,7 @@ pub fn replay(path: &Path, cfg: &ReplayConfig, stop: &AtomicBool) -> Result<Repl
     }
     let mut published: BTreeMap<String, u64> = BTreeMap::new();
     let (Some(first), Some(last)) = (msgs.first(), msgs.last()) else {
-        return Ok(ReplayReport { published, duration_s: 0.0, recorded_s: 0.0 });
+        return Ok(ReplayReport { published, duration_s: 0.0, recorded_s: 0.0, slips: 0 });
     };
     let t0 = first.log_time;
     let recorded_s = (last.log_time - t0) as f64 / 1e9;
@@ -183,15 +188,23 @@ pub fn replay(path: &Path, cfg: &ReplayConfig, stop: &AtomicBool) -> Result<Repl
         StampMode::Shifted => Some(ipc_schemas::monotonic_ns() as i128 - t0 as i128),
         StampMode::Original => None,
     };
+    let mut slip = Duration::ZERO;
+    let mut slips = 0u64;
     for m in &msgs {
         if stop.load(Ordering::SeqCst) {
             break;
         }
         if let Some(speed) = cfg.speed.filter(|s| *s > 0.0) {
-            let due = Duration::from_secs_f64((m.log_time - t0) as f64 / 1e9 / speed);
+            let due = Duration::from_secs_f64((m.log_time - t0) as f64 / 1e9 / speed) + slip;
             loop {
                 let now = start.elapsed();
                 if now >= due {
+                    // Late (this process was descheduled): move the schedule instead of bursting, so the
+                    // following messages keep their recorded spacing and a latest-value subscriber sees each.
+                    if now - due > LATE {
+                        slip += now - due;
+                        slips += 1;
+                    }
                     break;
                 }
                 // Sleep most of the way, then finish the last 200 µs with short sleeps.
@@ -201,5 +214,5 @@ pub fn replay(path: &Path, cfg: &ReplayConfig, stop: &AtomicBool) -> Result<Repl
         ports.send(&m.sample, shift)?;
         *published.entry(m.sample.topic().name().to_string()).or_default() += 1;
     }
-    Ok(ReplayReport { published, duration_s: start.elapsed().as_secs_f64(), recorded_s })
+    Ok(ReplayReport { published, duration_s: start.elapsed().as_secs_f64(), recorded_s, slips })
 }

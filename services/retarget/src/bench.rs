@@ -65,14 +65,56 @@ pub fn problem(model: &Model) -> (Vec<f64>, Vec<Task>) {
     let up = |fr, d: DVec3| pose(fr).0 + d;
     let tol = Some(1e-3);
     let tasks = vec![
-        Task::position("pelvis", f.pelvis, up(f.pelvis, DVec3::new(0.0, 0.0, -0.10)), DVec3::ONE, tol),
+        Task::position(
+            "pelvis",
+            f.pelvis,
+            up(f.pelvis, DVec3::new(0.0, 0.0, -0.10)),
+            DVec3::ONE,
+            tol,
+        ),
         Task::orientation("pelvis_orientation", f.pelvis, pose(f.pelvis).1, 1.0, None),
-        Task::position("left_foot", f.left_foot, pose(f.left_foot).0, DVec3::ONE, tol),
-        Task::orientation("left_foot_orientation", f.left_foot, pose(f.left_foot).1, 1.0, None),
-        Task::position("right_foot", f.right_foot, pose(f.right_foot).0, DVec3::ONE, tol),
-        Task::orientation("right_foot_orientation", f.right_foot, pose(f.right_foot).1, 1.0, None),
-        Task::position("left_palm", f.left_palm, up(f.left_palm, DVec3::new(0.25, 0.0, 0.10)), DVec3::ONE, tol),
-        Task::position("right_palm", f.right_palm, up(f.right_palm, DVec3::new(0.25, 0.0, 0.10)), DVec3::ONE, tol),
+        Task::position(
+            "left_foot",
+            f.left_foot,
+            pose(f.left_foot).0,
+            DVec3::ONE,
+            tol,
+        ),
+        Task::orientation(
+            "left_foot_orientation",
+            f.left_foot,
+            pose(f.left_foot).1,
+            1.0,
+            None,
+        ),
+        Task::position(
+            "right_foot",
+            f.right_foot,
+            pose(f.right_foot).0,
+            DVec3::ONE,
+            tol,
+        ),
+        Task::orientation(
+            "right_foot_orientation",
+            f.right_foot,
+            pose(f.right_foot).1,
+            1.0,
+            None,
+        ),
+        Task::position(
+            "left_palm",
+            f.left_palm,
+            up(f.left_palm, DVec3::new(0.25, 0.0, 0.10)),
+            DVec3::ONE,
+            tol,
+        ),
+        Task::position(
+            "right_palm",
+            f.right_palm,
+            up(f.right_palm, DVec3::new(0.25, 0.0, 0.10)),
+            DVec3::ONE,
+            tol,
+        ),
     ];
     (q0, tasks)
 }
@@ -83,11 +125,21 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 }
 
 /// Times one method: `trials` solves of exactly `iterations` steps each.
-pub fn time_method(method: Method, trials: usize, iterations: usize) -> Result<(SolverFigures, bool, usize), BenchError> {
+pub fn time_method(
+    method: Method,
+    trials: usize,
+    iterations: usize,
+) -> Result<(SolverFigures, bool, usize), BenchError> {
     let model = Model::g1();
     let (q0, tasks) = problem(&model);
     let mut solver = IkSolver::new(model.clone());
-    let opts = IkOptions { method, max_iter: iterations, stop_early: false, restarts: 0, ..IkOptions::default() };
+    let opts = IkOptions {
+        method,
+        max_iter: iterations,
+        stop_early: false,
+        restarts: 0,
+        ..IkOptions::default()
+    };
     let mut q = q0.clone();
     let mut times = Vec::with_capacity(trials);
     let mut report = None;
@@ -121,16 +173,28 @@ pub fn time_method(method: Method, trials: usize, iterations: usize) -> Result<(
         .filter(|r| !r.name.ends_with("orientation"))
         .map(|r| r.error * 1e3)
         .fold(0.0, f64::max);
-    let within = model.joints.iter().all(|j| q[j.qpos] >= j.lower && q[j.qpos] <= j.upper);
+    let within = model
+        .joints
+        .iter()
+        .all(|j| q[j.qpos] >= j.lower && q[j.qpos] <= j.upper);
     Ok((
-        SolverFigures { p50_ms: percentile(&times, 0.5), p99_ms: percentile(&times, 0.99), max_err_mm },
+        SolverFigures {
+            p50_ms: percentile(&times, 0.5),
+            p99_ms: percentile(&times, 0.99),
+            max_err_mm,
+        },
         within,
         report.qp_solves,
     ))
 }
 
 /// Runs mink on the same problem with the given Python and MJCF.
-pub fn run_mink(python: &Path, mjcf: &Path, trials: usize, iterations: usize) -> Result<(SolverFigures, serde_json::Value), BenchError> {
+pub fn run_mink(
+    python: &Path,
+    mjcf: &Path,
+    trials: usize,
+    iterations: usize,
+) -> Result<(SolverFigures, serde_json::Value), BenchError> {
     if !python.exists() {
         return Err(BenchError::NoPython(python.into()));
     }
@@ -143,7 +207,9 @@ pub fn run_mink(python: &Path, mjcf: &Path, trials: usize, iterations: usize) ->
         .output()
         .map_err(BenchError::Spawn)?;
     if !out.status.success() {
-        return Err(BenchError::Mink(String::from_utf8_lossy(&out.stderr).into_owned()));
+        return Err(BenchError::Mink(
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        ));
     }
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).map_err(BenchError::MinkJson)?;
     let figs: SolverFigures = serde_json::from_value(v.clone()).map_err(BenchError::MinkJson)?;
@@ -151,11 +217,25 @@ pub fn run_mink(python: &Path, mjcf: &Path, trials: usize, iterations: usize) ->
 }
 
 /// The whole benchmark.
-pub fn run(python: &Path, mjcf: &Path, trials: usize, iterations: usize) -> Result<BenchReport, BenchError> {
+pub fn run(
+    python: &Path,
+    mjcf: &Path,
+    trials: usize,
+    iterations: usize,
+) -> Result<BenchReport, BenchError> {
     let (dls, _, _) = time_method(Method::Dls, trials, iterations)?;
     let (qp, qp_within_limits, qp_solves_per_run) = time_method(Method::Qp, trials, iterations)?;
     let (mink, mink_details) = run_mink(python, mjcf, trials, iterations)?;
-    Ok(BenchReport { dls, qp, mink, trials, iterations, mink_details, qp_within_limits, qp_solves_per_run })
+    Ok(BenchReport {
+        dls,
+        qp,
+        mink,
+        trials,
+        iterations,
+        mink_details,
+        qp_within_limits,
+        qp_solves_per_run,
+    })
 }
 
 /// Default locations: env `KINO_PYTHON` or `<workspace>/.venv/bin/python`; env `KINO_SHARED` or the shared

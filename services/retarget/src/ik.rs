@@ -57,11 +57,33 @@ pub struct Task {
 }
 
 impl Task {
-    pub fn position(name: &str, frame: Frame, target: DVec3, weight: DVec3, tol: Option<f64>) -> Task {
-        Task { name: name.into(), frame, kind: TaskKind::Position { target, weight }, tol }
+    pub fn position(
+        name: &str,
+        frame: Frame,
+        target: DVec3,
+        weight: DVec3,
+        tol: Option<f64>,
+    ) -> Task {
+        Task {
+            name: name.into(),
+            frame,
+            kind: TaskKind::Position { target, weight },
+            tol,
+        }
     }
-    pub fn orientation(name: &str, frame: Frame, target: DMat3, weight: f64, tol: Option<f64>) -> Task {
-        Task { name: name.into(), frame, kind: TaskKind::Orientation { target, weight }, tol }
+    pub fn orientation(
+        name: &str,
+        frame: Frame,
+        target: DMat3,
+        weight: f64,
+        tol: Option<f64>,
+    ) -> Task {
+        Task {
+            name: name.into(),
+            frame,
+            kind: TaskKind::Orientation { target, weight },
+            tol,
+        }
     }
 }
 
@@ -132,11 +154,18 @@ pub struct IkReport {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum IkError {
     #[error("targets unreachable within tolerance after {iterations} iterations: {}", fmt_residuals(.residuals))]
-    Unreachable { iterations: usize, residuals: Vec<TaskResidual> },
+    Unreachable {
+        iterations: usize,
+        residuals: Vec<TaskResidual>,
+    },
     #[error("non-finite input: {0}")]
     NonFinite(String),
     #[error("{what}: expected length {expected}, got {got}")]
-    Length { what: &'static str, expected: usize, got: usize },
+    Length {
+        what: &'static str,
+        expected: usize,
+        got: usize,
+    },
     #[error("QP step failed at iteration {iteration}: clarabel status {status}")]
     Qp { iteration: usize, status: String },
 }
@@ -211,11 +240,19 @@ impl IkSolver {
     ) -> Result<IkReport, IkError> {
         let (nq, nj) = (self.model.nq(), self.model.joints.len());
         if qpos.len() != nq {
-            return Err(IkError::Length { what: "qpos", expected: nq, got: qpos.len() });
+            return Err(IkError::Length {
+                what: "qpos",
+                expected: nq,
+                got: qpos.len(),
+            });
         }
         if let Some(p) = posture {
             if p.len() != nj {
-                return Err(IkError::Length { what: "posture", expected: nj, got: p.len() });
+                return Err(IkError::Length {
+                    what: "posture",
+                    expected: nj,
+                    got: p.len(),
+                });
             }
             if p.iter().any(|v| !v.is_finite()) {
                 return Err(IkError::NonFinite("posture".into()));
@@ -227,7 +264,9 @@ impl IkSolver {
         for t in tasks {
             let finite = match t.kind {
                 TaskKind::Position { target, weight } => target.is_finite() && weight.is_finite(),
-                TaskKind::Orientation { target, weight } => target.is_finite() && weight.is_finite(),
+                TaskKind::Orientation { target, weight } => {
+                    target.is_finite() && weight.is_finite()
+                }
             };
             if !finite {
                 return Err(IkError::NonFinite(format!("task {}", t.name)));
@@ -264,7 +303,11 @@ impl IkSolver {
                 tasks
                     .iter()
                     .zip(&self.errors)
-                    .map(|(t, &e)| TaskResidual { name: t.name.clone(), error: e, tol: t.tol })
+                    .map(|(t, &e)| TaskResidual {
+                        name: t.name.clone(),
+                        error: e,
+                        tol: t.tol,
+                    })
                     .collect()
             };
             if done {
@@ -291,9 +334,16 @@ impl IkSolver {
         let residuals = tasks
             .iter()
             .zip(&errors)
-            .map(|(t, &e)| TaskResidual { name: t.name.clone(), error: e, tol: t.tol })
+            .map(|(t, &e)| TaskResidual {
+                name: t.name.clone(),
+                error: e,
+                tol: t.tol,
+            })
             .collect();
-        Err(IkError::Unreachable { iterations: total, residuals })
+        Err(IkError::Unreachable {
+            iterations: total,
+            residuals,
+        })
     }
 
     /// One attempt: iterates until converged (with `stop_early`) or `max_iter`; returns (converged, steps).
@@ -310,7 +360,10 @@ impl IkSolver {
         loop {
             self.model.forward(qpos, &mut self.kin);
             let energy = self.evaluate(tasks);
-            let done = tasks.iter().zip(&self.errors).all(|(t, &e)| t.tol.is_none_or(|tol| e <= tol));
+            let done = tasks
+                .iter()
+                .zip(&self.errors)
+                .all(|(t, &e)| t.tol.is_none_or(|tol| e <= tol));
             if (done && opts.stop_early) || iterations >= opts.max_iter {
                 return Ok((done, iterations));
             }
@@ -324,7 +377,8 @@ impl IkSolver {
                 }
                 Method::Qp => {
                     self.box_bounds(qpos, opts);
-                    let inside = (0..nv).all(|k| self.dv[k] >= self.lo[k] && self.dv[k] <= self.hi[k]);
+                    let inside =
+                        (0..nv).all(|k| self.dv[k] >= self.lo[k] && self.dv[k] <= self.hi[k]);
                     if !inside {
                         self.solve_qp(iterations)?;
                         *qp_solves += 1;
@@ -400,7 +454,14 @@ impl IkSolver {
     }
 
     /// H = Σ Jᵀ W J + posture + λ I and g = Σ Jᵀ W e + posture pull, over each task's kinematic chain only.
-    fn assemble(&mut self, qpos: &[f64], tasks: &[Task], reference: &[f64], opts: &IkOptions, energy: f64) {
+    fn assemble(
+        &mut self,
+        qpos: &[f64],
+        tasks: &[Task],
+        reference: &[f64],
+        opts: &IkOptions,
+        energy: f64,
+    ) {
         self.h.fill(0.0);
         self.g.fill(0.0);
         for t in tasks {
@@ -408,12 +469,18 @@ impl IkSolver {
             let (p, r) = self.model.frame_pose(&self.kin, t.frame);
             let (jac, e, w) = match t.kind {
                 TaskKind::Position { target, weight } => {
-                    self.model.jacobian_point(&self.kin, body, p, &mut self.jp, &mut []);
+                    self.model
+                        .jacobian_point(&self.kin, body, p, &mut self.jp, &mut []);
                     (&self.jp, target - p, weight)
                 }
                 TaskKind::Orientation { target, weight } => {
-                    self.model.jacobian_point(&self.kin, body, p, &mut [], &mut self.jr);
-                    (&self.jr, rot_log(target * r.transpose()), DVec3::splat(weight))
+                    self.model
+                        .jacobian_point(&self.kin, body, p, &mut [], &mut self.jr);
+                    (
+                        &self.jr,
+                        rot_log(target * r.transpose()),
+                        DVec3::splat(weight),
+                    )
                 }
             };
             let chain = self.model.chain(body);
@@ -470,7 +537,11 @@ impl IkSolver {
     fn scale_step(&mut self, opts: &IkOptions) {
         let mut s: f64 = 1.0;
         for k in 0..self.model.nv() {
-            let lim = if k < 6 { opts.max_root_step } else { opts.max_joint_step };
+            let lim = if k < 6 {
+                opts.max_root_step
+            } else {
+                opts.max_joint_step
+            };
             let a = self.dv[k].abs();
             if a > lim {
                 s = s.min(lim / a);
@@ -496,7 +567,9 @@ impl IkSolver {
     /// min ½ Δvᵀ H Δv − gᵀ Δv  s.t.  lo ≤ Δv ≤ hi, with clarabel.
     fn solve_qp(&mut self, iteration: usize) -> Result<(), IkError> {
         use clarabel::algebra::CscMatrix;
-        use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+        use clarabel::solver::{
+            DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+        };
         let nv = self.model.nv();
         // Upper triangle of H in CSC.
         let mut colptr = Vec::with_capacity(nv + 1);
@@ -516,19 +589,42 @@ impl IkSolver {
         let p = CscMatrix::new(nv, nv, colptr, rowval, nzval);
         let q: Vec<f64> = self.g.iter().map(|v| -v).collect();
         // A = [I; −I], b = [hi; −lo]: Δv ≤ hi and −Δv ≤ −lo.
-        let a = CscMatrix::new(2 * nv, nv, (0..=nv).map(|c| 2 * c).collect(), (0..nv).flat_map(|c| [c, nv + c]).collect(), (0..nv).flat_map(|_| [1.0, -1.0]).collect());
-        let b: Vec<f64> = self.hi.iter().copied().chain(self.lo.iter().map(|v| -v)).collect();
+        let a = CscMatrix::new(
+            2 * nv,
+            nv,
+            (0..=nv).map(|c| 2 * c).collect(),
+            (0..nv).flat_map(|c| [c, nv + c]).collect(),
+            (0..nv).flat_map(|_| [1.0, -1.0]).collect(),
+        );
+        let b: Vec<f64> = self
+            .hi
+            .iter()
+            .copied()
+            .chain(self.lo.iter().map(|v| -v))
+            .collect();
         let cones = [SupportedConeT::NonnegativeConeT(2 * nv)];
-        let settings = DefaultSettingsBuilder::default().verbose(false).max_iter(100).build().map_err(|e| IkError::Qp {
-            iteration,
-            status: format!("settings: {e:?}"),
-        })?;
-        let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
-            .map_err(|e| IkError::Qp { iteration, status: format!("setup: {e:?}") })?;
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .max_iter(100)
+            .build()
+            .map_err(|e| IkError::Qp {
+                iteration,
+                status: format!("settings: {e:?}"),
+            })?;
+        let mut solver =
+            DefaultSolver::new(&p, &q, &a, &b, &cones, settings).map_err(|e| IkError::Qp {
+                iteration,
+                status: format!("setup: {e:?}"),
+            })?;
         solver.solve();
         match solver.solution.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-            s => return Err(IkError::Qp { iteration, status: format!("{s:?}") }),
+            s => {
+                return Err(IkError::Qp {
+                    iteration,
+                    status: format!("{s:?}"),
+                })
+            }
         }
         for k in 0..nv {
             // Interior-point solutions sit within ~1e-9 of the box; keep them exactly inside.

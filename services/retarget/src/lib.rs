@@ -24,7 +24,7 @@ pub mod transform;
 pub use glam;
 pub use ik::{IkError, IkOptions, IkReport, IkSolver, Method, Task, TaskKind, TaskResidual};
 pub use retarget::{
-    keyframe_pose, request_input, yaw_of, Keyframe, RetargetError, RetargetInput, RetargetOptions, RetargetOutput, Retargeter,
-    TASK_NAMES,
+    keyframe_pose, request_input, yaw_of, Keyframe, RetargetError, RetargetInput, RetargetOptions,
+    RetargetOutput, Retargeter, TASK_NAMES,
 };
 pub use transform::{BoxError, BoxFrame, BoxTransform};

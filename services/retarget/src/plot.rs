@@ -91,7 +91,10 @@ pub fn plot_retarget(
     target: Option<&BoxFrame>,
     title: &str,
 ) -> Result<(), PlotError> {
-    let err = |m: String| PlotError { path: path.display().to_string(), message: m };
+    let err = |m: String| PlotError {
+        path: path.display().to_string(),
+        message: m,
+    };
     let labelled = ensure_font();
     let sk_before = skeleton(model, before);
     let sk_after = skeleton(model, after);
@@ -101,13 +104,24 @@ pub fn plot_retarget(
         .iter()
         .flat_map(|v| v.iter().flat_map(|&(a, b)| [a, b]))
         .collect();
-    let lo = all.iter().fold(DVec3::splat(f64::INFINITY), |m, p| m.min(*p)) - DVec3::splat(0.1);
-    let hi = all.iter().fold(DVec3::splat(f64::NEG_INFINITY), |m, p| m.max(*p)) + DVec3::splat(0.1);
+    let lo = all
+        .iter()
+        .fold(DVec3::splat(f64::INFINITY), |m, p| m.min(*p))
+        - DVec3::splat(0.1);
+    let hi = all
+        .iter()
+        .fold(DVec3::splat(f64::NEG_INFINITY), |m, p| m.max(*p))
+        + DVec3::splat(0.1);
     let lo = DVec3::new(lo.x, lo.y, lo.z.min(0.0));
 
     let root = BitMapBackend::new(path, (1400, 700)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-    let root = if labelled { root.titled(title, ("sans-serif", 22)).map_err(|e| err(e.to_string()))? } else { root };
+    let root = if labelled {
+        root.titled(title, ("sans-serif", 22))
+            .map_err(|e| err(e.to_string()))?
+    } else {
+        root
+    };
     let panels = root.split_evenly((1, 2));
     const BEFORE: RGBColor = RGBColor(31, 119, 180);
     const AFTER: RGBColor = RGBColor(214, 39, 40);
@@ -115,8 +129,18 @@ pub fn plot_retarget(
     const DST_BOX: RGBColor = RGBColor(230, 140, 60);
     // Side view: x horizontal, z up. Top view: x horizontal, y up. Equal scales so the body is not distorted.
     let views: [(&str, fn(DVec3) -> (f64, f64), (f64, f64), (f64, f64)); 2] = [
-        ("side view (x–z)", |p: DVec3| (p.x, p.z), (lo.x, hi.x), (lo.z, hi.z)),
-        ("top view (x–y)", |p: DVec3| (p.x, p.y), (lo.x, hi.x), (lo.y, hi.y)),
+        (
+            "side view (x–z)",
+            |p: DVec3| (p.x, p.z),
+            (lo.x, hi.x),
+            (lo.z, hi.z),
+        ),
+        (
+            "top view (x–y)",
+            |p: DVec3| (p.x, p.y),
+            (lo.x, hi.x),
+            (lo.y, hi.y),
+        ),
     ];
     for (panel, (caption, proj, xr, yr)) in panels.iter().zip(views) {
         let span = (xr.1 - xr.0).max(yr.1 - yr.0);
@@ -124,10 +148,15 @@ pub fn plot_retarget(
         let mut b = ChartBuilder::on(panel);
         b.margin(15);
         if labelled {
-            b.caption(caption, ("sans-serif", 18)).x_label_area_size(30).y_label_area_size(45);
+            b.caption(caption, ("sans-serif", 18))
+                .x_label_area_size(30)
+                .y_label_area_size(45);
         }
         let mut chart = b
-            .build_cartesian_2d((cx - span / 2.0)..(cx + span / 2.0), (cy - span / 2.0)..(cy + span / 2.0))
+            .build_cartesian_2d(
+                (cx - span / 2.0)..(cx + span / 2.0),
+                (cy - span / 2.0)..(cy + span / 2.0),
+            )
             .map_err(|e| err(e.to_string()))?;
         {
             let mut mesh = chart.configure_mesh();
@@ -137,14 +166,20 @@ pub fn plot_retarget(
             }
             mesh.draw().map_err(|e| err(e.to_string()))?;
         }
-        let mut draw = |segs: &[(DVec3, DVec3)], color: RGBColor, width: u32, label: &str| -> Result<(), PlotError> {
+        let mut draw = |segs: &[(DVec3, DVec3)],
+                        color: RGBColor,
+                        width: u32,
+                        label: &str|
+         -> Result<(), PlotError> {
             let series = chart
-                .draw_series(segs.iter().map(|&(a, b)| PathElement::new(vec![proj(a), proj(b)], color.stroke_width(width))))
+                .draw_series(segs.iter().map(|&(a, b)| {
+                    PathElement::new(vec![proj(a), proj(b)], color.stroke_width(width))
+                }))
                 .map_err(|e| err(e.to_string()))?;
             if labelled && !label.is_empty() {
-                series
-                    .label(label)
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(3)));
+                series.label(label).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(3))
+                });
             }
             Ok(())
         };

@@ -27,7 +27,12 @@ impl Keyframe {
     pub fn qpos(&self) -> Vec<f64> {
         let mut q = Vec::with_capacity(7 + NUM_JOINTS);
         q.extend_from_slice(&self.root_pos.to_array());
-        q.extend_from_slice(&[self.root_quat.w, self.root_quat.x, self.root_quat.y, self.root_quat.z]);
+        q.extend_from_slice(&[
+            self.root_quat.w,
+            self.root_quat.x,
+            self.root_quat.y,
+            self.root_quat.z,
+        ]);
         q.extend_from_slice(&self.q);
         q
     }
@@ -36,7 +41,10 @@ impl Keyframe {
         let fields: [(&'static str, bool); 5] = [
             ("keyframe root position", self.root_pos.is_finite()),
             ("keyframe root quaternion", self.root_quat.is_finite()),
-            ("keyframe joint angles", self.q.iter().all(|v| v.is_finite())),
+            (
+                "keyframe joint angles",
+                self.q.iter().all(|v| v.is_finite()),
+            ),
             ("keyframe object position", self.object_pos.is_finite()),
             ("keyframe object quaternion", self.object_quat.is_finite()),
         ];
@@ -79,7 +87,10 @@ pub enum RetargetError {
     #[error("non-finite input: {0}")]
     NonFinite(&'static str),
     #[error("targets unreachable within tolerance after {iterations} iterations: {}", crate::ik::fmt_residuals(.residuals))]
-    Unreachable { iterations: usize, residuals: Vec<TaskResidual> },
+    Unreachable {
+        iterations: usize,
+        residuals: Vec<TaskResidual>,
+    },
     #[error("IK failed: {0}")]
     Ik(IkError),
 }
@@ -105,7 +116,11 @@ impl Default for RetargetOptions {
         RetargetOptions {
             // QP by default: same speed as DLS while no limit is active, and it slides along limits instead of
             // clamping (see the crate docs for the measurement).
-            ik: IkOptions { method: Method::Qp, max_iter: 200, ..IkOptions::default() },
+            ik: IkOptions {
+                method: Method::Qp,
+                max_iter: 200,
+                ..IkOptions::default()
+            },
             foot_height_weight: 10.0,
             foot_orientation_weight: 0.3,
             pelvis_orientation_weight: 0.05,
@@ -136,7 +151,11 @@ impl Retargeter {
     /// Panics if the model lacks the G1 IK frames (the shipped model has them).
     pub fn new(model: Model, options: RetargetOptions) -> Retargeter {
         let frames = G1Frames::new(&model).expect("model has the G1 IK frames");
-        Retargeter { solver: IkSolver::new(model), frames, options }
+        Retargeter {
+            solver: IkSolver::new(model),
+            frames,
+            options,
+        }
     }
 
     pub fn model(&self) -> &Model {
@@ -153,7 +172,14 @@ impl Retargeter {
         let mut kin = model.kinematics();
         model.forward(&k.qpos(), &mut kin);
         let f = self.frames;
-        [f.left_foot, f.right_foot, f.left_palm, f.right_palm, f.pelvis].map(|fr| model.frame_pose(&kin, fr).0)
+        [
+            f.left_foot,
+            f.right_foot,
+            f.left_palm,
+            f.right_palm,
+            f.pelvis,
+        ]
+        .map(|fr| model.frame_pose(&kin, fr).0)
     }
 
     pub fn retarget(&mut self, input: &RetargetInput) -> Result<RetargetOutput, RetargetError> {
@@ -177,18 +203,30 @@ impl Retargeter {
                 }
                 _ => {
                     // Keep the keyframe's height and tilt; take the robot's position and heading.
-                    let turn = yaw_of(input.current_root_quat.normalize()) * yaw_of(root_quat).inverse();
-                    out.root_pos = DVec3::new(input.current_root_pos.x, input.current_root_pos.y, kf.root_pos.z);
+                    let turn =
+                        yaw_of(input.current_root_quat.normalize()) * yaw_of(root_quat).inverse();
+                    out.root_pos = DVec3::new(
+                        input.current_root_pos.x,
+                        input.current_root_pos.y,
+                        kf.root_pos.z,
+                    );
                     out.root_quat = (turn * root_quat).normalize();
                 }
             }
             out.object_pos = DVec3::ZERO;
             out.object_quat = DQuat::IDENTITY;
             out.has_object = false;
-            return Ok(RetargetOutput { keyframe: out, ik: None });
+            return Ok(RetargetOutput {
+                keyframe: out,
+                ik: None,
+            });
         }
-        let source = input.source_object.ok_or(RetargetError::MissingObject("source"))?;
-        let target = input.target_object.ok_or(RetargetError::MissingObject("target"))?;
+        let source = input
+            .source_object
+            .ok_or(RetargetError::MissingObject("source"))?;
+        let target = input
+            .target_object
+            .ok_or(RetargetError::MissingObject("target"))?;
         let tr = BoxTransform::new(source, target);
         let yaw = tr.yaw();
 
@@ -216,10 +254,34 @@ impl Retargeter {
             Task::position(TASK_NAMES[1], f.right_foot, sole(rf), foot_w, tol),
             Task::position(TASK_NAMES[2], f.left_palm, tr.point(lp), DVec3::ONE, tol),
             Task::position(TASK_NAMES[3], f.right_palm, tr.point(rp), DVec3::ONE, tol),
-            Task::position(TASK_NAMES[4], f.pelvis, tr.root(pelvis), DVec3::ONE, Some(o.root_tol)),
-            Task::orientation("left_sole_orientation", f.left_foot, yaw_m * lf_r, o.foot_orientation_weight, None),
-            Task::orientation("right_sole_orientation", f.right_foot, yaw_m * rf_r, o.foot_orientation_weight, None),
-            Task::orientation("pelvis_orientation", f.pelvis, yaw_m * pelvis_r, o.pelvis_orientation_weight, None),
+            Task::position(
+                TASK_NAMES[4],
+                f.pelvis,
+                tr.root(pelvis),
+                DVec3::ONE,
+                Some(o.root_tol),
+            ),
+            Task::orientation(
+                "left_sole_orientation",
+                f.left_foot,
+                yaw_m * lf_r,
+                o.foot_orientation_weight,
+                None,
+            ),
+            Task::orientation(
+                "right_sole_orientation",
+                f.right_foot,
+                yaw_m * rf_r,
+                o.foot_orientation_weight,
+                None,
+            ),
+            Task::orientation(
+                "pelvis_orientation",
+                f.pelvis,
+                yaw_m * pelvis_r,
+                o.pelvis_orientation_weight,
+                None,
+            ),
         ];
         // Initial guess: the keyframe moved rigidly with its root.
         let root0 = tr.root(kf.root_pos);
@@ -227,10 +289,19 @@ impl Retargeter {
         qpos[0..3].copy_from_slice(&root0.to_array());
         qpos[3..7].copy_from_slice(&[q0.w, q0.x, q0.y, q0.z]);
         let opts = self.options.ik.clone();
-        let report = self.solver.solve(&mut qpos, &tasks, Some(&kf.q), &opts).map_err(|e| match e {
-            IkError::Unreachable { iterations, residuals } => RetargetError::Unreachable { iterations, residuals },
-            other => RetargetError::Ik(other),
-        })?;
+        let report = self
+            .solver
+            .solve(&mut qpos, &tasks, Some(&kf.q), &opts)
+            .map_err(|e| match e {
+                IkError::Unreachable {
+                    iterations,
+                    residuals,
+                } => RetargetError::Unreachable {
+                    iterations,
+                    residuals,
+                },
+                other => RetargetError::Ik(other),
+            })?;
         let mut out = kf;
         out.root_pos = DVec3::new(qpos[0], qpos[1], qpos[2]);
         out.root_quat = quat_wxyz([qpos[3], qpos[4], qpos[5], qpos[6]]).normalize();
@@ -238,13 +309,19 @@ impl Retargeter {
         out.object_pos = target.center;
         out.object_quat = target.rot;
         out.has_object = true;
-        Ok(RetargetOutput { keyframe: out, ik: Some(report) })
+        Ok(RetargetOutput {
+            keyframe: out,
+            ik: Some(report),
+        })
     }
 
     /// The bus service: a [`ipc_schemas::RetargetRequest`] in, a response (status, K*, residuals) out.
     pub fn handle(&mut self, req: &ipc_schemas::RetargetRequest) -> ipc_schemas::RetargetResponse {
         use ipc_schemas::{status, RetargetResponse, Text};
-        let mut resp = RetargetResponse { request_id: req.request_id, ..Default::default() };
+        let mut resp = RetargetResponse {
+            request_id: req.request_id,
+            ..Default::default()
+        };
         resp.header.source = ipc_schemas::source::RETARGET;
         let fail = |resp: &mut RetargetResponse, code: u32, msg: String| {
             resp.status = code;
@@ -280,8 +357,13 @@ impl Retargeter {
             Err(e) => {
                 let code = match &e {
                     RetargetError::NonFinite(_) => status::NON_FINITE_INPUT,
-                    RetargetError::InvalidObject(_) | RetargetError::MissingObject(_) => status::INVALID_INPUT,
-                    RetargetError::Unreachable { iterations, residuals } => {
+                    RetargetError::InvalidObject(_) | RetargetError::MissingObject(_) => {
+                        status::INVALID_INPUT
+                    }
+                    RetargetError::Unreachable {
+                        iterations,
+                        residuals,
+                    } => {
                         resp.iterations = *iterations as u32;
                         for (k, t) in residuals.iter().take(5).enumerate() {
                             resp.residuals_m[k] = t.error as f32;
@@ -319,7 +401,12 @@ fn q4(a: [f32; 4]) -> DQuat {
 fn object_frame(which: &'static str, o: &ipc_schemas::ObjectFrame) -> Result<BoxFrame, BoxError> {
     let f = |a: &[f32]| -> Vec<f64> { a.iter().map(|&v| v as f64).collect() };
     let (p, q, h) = (f(&o.pos), f(&o.quat), f(&o.half_extents));
-    BoxFrame::new(which, [p[0], p[1], p[2]], [q[0], q[1], q[2], q[3]], [h[0], h[1], h[2]])
+    BoxFrame::new(
+        which,
+        [p[0], p[1], p[2]],
+        [q[0], q[1], q[2], q[3]],
+        [h[0], h[1], h[2]],
+    )
 }
 
 /// Converts and checks a bus request.
@@ -340,7 +427,11 @@ pub fn request_input(req: &ipc_schemas::RetargetRequest) -> Result<RetargetInput
     keyframe.check_finite()?;
     let use_object = req.use_object != 0;
     let nonfinite = |o: &ipc_schemas::ObjectFrame| {
-        o.pos.iter().chain(o.quat.iter()).chain(o.half_extents.iter()).any(|v| !v.is_finite())
+        o.pos
+            .iter()
+            .chain(o.quat.iter())
+            .chain(o.half_extents.iter())
+            .any(|v| !v.is_finite())
     };
     if nonfinite(&req.source_object) {
         return Err(RetargetError::NonFinite("source object"));
@@ -350,15 +441,23 @@ pub fn request_input(req: &ipc_schemas::RetargetRequest) -> Result<RetargetInput
     }
     // An all-zero object frame means "none" (the bus has no optional fields).
     let given = |o: &ipc_schemas::ObjectFrame| o.half_extents != [0.0; 3] || o.quat != [0.0; 4];
-    let source = given(&req.source_object).then(|| object_frame("source", &req.source_object)).transpose()?;
-    let target = given(&req.target_object).then(|| object_frame("target", &req.target_object)).transpose()?;
+    let source = given(&req.source_object)
+        .then(|| object_frame("source", &req.source_object))
+        .transpose()?;
+    let target = given(&req.target_object)
+        .then(|| object_frame("target", &req.target_object))
+        .transpose()?;
     if use_object && source.is_none() {
         return Err(RetargetError::MissingObject("source"));
     }
     if use_object && target.is_none() {
         return Err(RetargetError::MissingObject("target"));
     }
-    let current_root_quat = if req.current_root_quat == [0.0; 4] { DQuat::IDENTITY } else { q4(req.current_root_quat) };
+    let current_root_quat = if req.current_root_quat == [0.0; 4] {
+        DQuat::IDENTITY
+    } else {
+        q4(req.current_root_quat)
+    };
     Ok(RetargetInput {
         keyframe,
         source_object: source,
@@ -373,9 +472,19 @@ pub fn request_input(req: &ipc_schemas::RetargetRequest) -> Result<RetargetInput
 pub fn keyframe_pose(k: &Keyframe) -> ipc_schemas::KeyframePose {
     let mut p = ipc_schemas::KeyframePose {
         root_pos: k.root_pos.as_vec3().to_array(),
-        root_quat: [k.root_quat.w as f32, k.root_quat.x as f32, k.root_quat.y as f32, k.root_quat.z as f32],
+        root_quat: [
+            k.root_quat.w as f32,
+            k.root_quat.x as f32,
+            k.root_quat.y as f32,
+            k.root_quat.z as f32,
+        ],
         object_pos: k.object_pos.as_vec3().to_array(),
-        object_quat: [k.object_quat.w as f32, k.object_quat.x as f32, k.object_quat.y as f32, k.object_quat.z as f32],
+        object_quat: [
+            k.object_quat.w as f32,
+            k.object_quat.x as f32,
+            k.object_quat.y as f32,
+            k.object_quat.z as f32,
+        ],
         has_object: k.has_object as u8,
         ..Default::default()
     };

@@ -16,25 +16,46 @@ pub struct BoxFrame {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum BoxError {
     #[error("{which} object: {field} is not finite")]
-    NonFinite { which: &'static str, field: &'static str },
+    NonFinite {
+        which: &'static str,
+        field: &'static str,
+    },
     #[error("{which} object: half-extents {half:?} must all be positive")]
     BadHalfExtents { which: &'static str, half: [f64; 3] },
     #[error("{which} object: quaternion {quat:?} has norm {norm}, not a rotation")]
-    BadQuaternion { which: &'static str, quat: [f64; 4], norm: f64 },
+    BadQuaternion {
+        which: &'static str,
+        quat: [f64; 4],
+        norm: f64,
+    },
 }
 
 impl BoxFrame {
     /// A checked frame from centre, quaternion (w, x, y, z; normalised here if its norm is within 1 % of 1)
     /// and half-extents. `which` names the frame in errors ("source" / "target").
-    pub fn new(which: &'static str, center: [f64; 3], quat: [f64; 4], half: [f64; 3]) -> Result<BoxFrame, BoxError> {
+    pub fn new(
+        which: &'static str,
+        center: [f64; 3],
+        quat: [f64; 4],
+        half: [f64; 3],
+    ) -> Result<BoxFrame, BoxError> {
         if center.iter().any(|v| !v.is_finite()) {
-            return Err(BoxError::NonFinite { which, field: "centre" });
+            return Err(BoxError::NonFinite {
+                which,
+                field: "centre",
+            });
         }
         if quat.iter().any(|v| !v.is_finite()) {
-            return Err(BoxError::NonFinite { which, field: "quaternion" });
+            return Err(BoxError::NonFinite {
+                which,
+                field: "quaternion",
+            });
         }
         if half.iter().any(|v| !v.is_finite()) {
-            return Err(BoxError::NonFinite { which, field: "half-extents" });
+            return Err(BoxError::NonFinite {
+                which,
+                field: "half-extents",
+            });
         }
         if half.iter().any(|&h| h <= 0.0) {
             return Err(BoxError::BadHalfExtents { which, half });
@@ -95,7 +116,11 @@ impl BoxTransform {
         let r = DMat3::from_quat(self.rotation());
         // Heading of the rotated world x axis; falls back to y when x is (nearly) vertical.
         let x = r.x_axis;
-        let yaw = if x.x.hypot(x.y) > 1e-6 { x.y.atan2(x.x) } else { (-r.y_axis.x).atan2(r.y_axis.y) };
+        let yaw = if x.x.hypot(x.y) > 1e-6 {
+            x.y.atan2(x.x)
+        } else {
+            (-r.y_axis.x).atan2(r.y_axis.y)
+        };
         DQuat::from_rotation_z(yaw)
     }
 }

@@ -42,11 +42,14 @@ impl Default for BenchConfig {
     }
 }
 
-/// Order statistics of a set of durations.
+/// Order statistics of a set of durations (written as microseconds in JSON).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct Percentiles {
+    #[serde(with = "crate::wire::us", rename = "p50_us")]
     pub p50: Duration,
+    #[serde(with = "crate::wire::us", rename = "p99_us")]
     pub p99: Duration,
+    #[serde(with = "crate::wire::us", rename = "max_us")]
     pub max: Duration,
 }
 
@@ -280,6 +283,10 @@ mod tests {
             assert!(r.image_encode.p50 <= r.overhead.max);
             assert!(r.overhead.p50 > Duration::ZERO);
             assert!(r.to_string().contains("overhead (build+validate)"));
+            let json = serde_json::to_value(&r).unwrap();
+            assert!(json["overhead"]["p99_us"].as_f64().unwrap() > 0.0);
+            let back: BenchReport = serde_json::from_value(json).unwrap();
+            assert_eq!(back.requests, r.requests);
         }
     }
 }

@@ -1,5 +1,6 @@
 //! The gateway: builds requests, talks to the server with bounded retries, validates answers.
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -10,7 +11,7 @@ use serde_json::Value;
 use thiserror::Error;
 use tokio::time::Instant;
 
-use crate::config::{Backend, ConfigError, GatewayConfig};
+use crate::config::{Backend, ConfigError, GatewayConfig, GenerationOptions};
 use crate::http::{exchange, Endpoint, HttpError, HttpReply};
 use crate::library::{check_library, decision_schema, KeyframeInfo};
 use crate::prompt::{self, PromptError};
@@ -79,15 +80,20 @@ impl GatewayError {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct VlmTiming {
     /// The whole call, retries and back-off included.
+    #[serde(with = "crate::wire::us", rename = "wall_us")]
     pub wall: Duration,
     /// Send to last body byte of the successful attempt (network + server + model).
+    #[serde(with = "crate::wire::us", rename = "round_trip_us")]
     pub round_trip: Duration,
     /// The gateway's own work: request build (prompt, image encoding, JSON) plus reply parsing
     /// and validation. Excludes the network and the model.
+    #[serde(with = "crate::wire::us", rename = "overhead_us")]
     pub overhead: Duration,
     /// Of `overhead`: PNG + base64 encoding.
+    #[serde(with = "crate::wire::us", rename = "image_encode_us")]
     pub image_encode: Duration,
     /// Of `overhead`: envelope parsing + validation.
+    #[serde(with = "crate::wire::us", rename = "validate_us")]
     pub validate: Duration,
     pub request_bytes: usize,
     pub reply_bytes: usize,
@@ -130,6 +136,9 @@ struct Inner {
     names: Vec<String>,
     schema: Value,
     system_prompt: String,
+    /// Set when an Ollama model without the thinking capability refused `think: false`; the
+    /// field is then left out (a model that cannot think needs no switch).
+    omit_think: AtomicBool,
 }
 
 /// The gateway. Cheap to clone; safe to share between tasks.
@@ -175,6 +184,7 @@ impl Gateway {
                 names,
                 schema,
                 system_prompt,
+                omit_think: AtomicBool::new(false),
             }),
         })
     }
@@ -209,6 +219,16 @@ impl Gateway {
         };
         let image_encode = start.elapsed();
         let user = user_text(request);
+        let without_think;
+        let options = if inner.omit_think.load(Ordering::Relaxed) {
+            without_think = GenerationOptions {
+                think: None,
+                ..inner.config.options.clone()
+            };
+            &without_think
+        } else {
+            &inner.config.options
+        };
         let body_with = |image_b64: Option<&str>| match &inner.config.backend {
             Backend::Ollama { model, .. } => wire::ollama_body(
                 model,
@@ -216,7 +236,7 @@ impl Gateway {
                 &user,
                 image_b64,
                 &inner.schema,
-                &inner.config.options,
+                options,
             ),
             Backend::OpenAi { model, extras, .. } => {
                 let uri = image_b64.map(wire::png_data_uri);
@@ -226,7 +246,7 @@ impl Gateway {
                     &user,
                     uri.as_deref(),
                     &inner.schema,
-                    &inner.config.options,
+                    options,
                     extras,
                 )
             }
@@ -260,7 +280,11 @@ impl Gateway {
             Backend::Ollama { .. } => wire::parse_ollama_reply(&reply.body)?,
             Backend::OpenAi { .. } => wire::parse_openai_reply(&reply.body)?,
         };
-        let choice = validate_reply(&answer.content, &self.inner.names)?;
+        let choice = validate_reply(&answer.content, &self.inner.names).inspect_err(|e| {
+            // The typed error says what was wrong; the excerpt shows the operator what the model said.
+            let excerpt: String = answer.content.chars().take(200).collect();
+            tracing::warn!(error = %e, answer = %excerpt, "rejected the model's answer");
+        })?;
         Ok((choice, answer.timing))
     }
 
@@ -270,19 +294,38 @@ impl Gateway {
         &self,
         request: &PlannerRequest,
     ) -> Result<(Choice, VlmTiming), GatewayError> {
+        let started = Instant::now();
         let built = self.build_request(request)?;
-        self.send_with_retries(built, self.inner.config.attempt_timeout, Instant::now())
-            .await
+        let cfg = &self.inner.config;
+        self.send_with_retries(
+            request,
+            built,
+            cfg.attempt_timeout,
+            cfg.total_timeout,
+            started,
+        )
+        .await
+    }
+
+    /// Ollama answers 400 "... does not support thinking" when a model without that capability
+    /// gets a `think` field.
+    fn thinking_unsupported(&self, error: &AttemptError) -> bool {
+        matches!(self.inner.config.backend, Backend::Ollama { .. })
+            && self.inner.config.options.think == Some(false)
+            && !self.inner.omit_think.load(Ordering::Relaxed)
+            && matches!(error, AttemptError::Status { status: 400, message } if message.contains("does not support thinking"))
     }
 
     async fn send_with_retries(
         &self,
-        built: BuiltRequest,
+        request: &PlannerRequest,
+        mut built: BuiltRequest,
         attempt_timeout: Duration,
+        total_timeout: Duration,
         started: Instant,
     ) -> Result<(Choice, VlmTiming), GatewayError> {
         let cfg = &self.inner.config;
-        let total_deadline = started + cfg.total_timeout.max(attempt_timeout);
+        let total_deadline = started + total_timeout;
         let mut backoff = cfg.backoff_initial;
         let mut attempts = 0u32;
         loop {
@@ -324,6 +367,14 @@ impl Gateway {
                 }
                 Err(e) => e,
             };
+            if self.thinking_unsupported(&error) {
+                tracing::warn!(
+                    "the model has no thinking capability; sending requests without `think`"
+                );
+                self.inner.omit_think.store(true, Ordering::Relaxed);
+                built = self.build_request(request)?;
+                continue;
+            }
             let retry = attempts <= cfg.max_retries
                 && (error.is_transient()
                     || (cfg.retry_invalid_replies && matches!(error, AttemptError::Reply(_))));
@@ -378,9 +429,12 @@ impl Gateway {
             })?;
             preloaded = true;
         }
-        let built = self.build_request(&self_test_request())?;
+        let probe = self_test_request();
+        let built = self.build_request(&probe)?;
+        // The model may still be loading: each attempt gets the self-test limit.
+        let total = cfg.self_test_timeout.max(cfg.total_timeout);
         match self
-            .send_with_retries(built, cfg.self_test_timeout, Instant::now())
+            .send_with_retries(&probe, built, cfg.self_test_timeout, total, Instant::now())
             .await
         {
             Ok((choice, timing)) => Ok(SelfTestReport {

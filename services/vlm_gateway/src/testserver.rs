@@ -217,6 +217,9 @@ pub struct MockConfig {
     pub require_thinking_off: bool,
     /// When set, other model names get the server's "model not found" (404).
     pub model: Option<String>,
+    /// Ollama: `false` models a model without the thinking capability, which answers 400
+    /// "does not support thinking" to any `think` field (use with `require_thinking_off: false`).
+    pub thinking_capable: bool,
 }
 
 impl MockConfig {
@@ -226,6 +229,7 @@ impl MockConfig {
             policy,
             require_thinking_off: true,
             model: None,
+            thinking_capable: true,
         }
     }
 }
@@ -463,6 +467,11 @@ async fn handle(
             let msg = format!("model '{model}' not found");
             return Ok(error_response(protocol, StatusCode::NOT_FOUND, &msg));
         }
+    }
+    if protocol == Protocol::Ollama && !st.config.thinking_capable && value.get("think").is_some() {
+        let msg = format!("\"{}\" does not support thinking", observed.model);
+        record(&st, observed);
+        return Ok(error_response(protocol, StatusCode::BAD_REQUEST, &msg));
     }
     if !observed.shape_errors.is_empty() {
         let msg = observed.shape_errors.join("; ");

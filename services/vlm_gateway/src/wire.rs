@@ -16,15 +16,53 @@ use thiserror::Error;
 use crate::config::{GenerationOptions, OpenAiExtras};
 use crate::library::SCHEMA_NAME;
 
-/// Timing and token counts reported by the server (absent fields stay `None`).
+/// Timing and token counts reported by the server (absent fields stay `None`; JSON in µs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct ServerTiming {
+    #[serde(with = "opt_us", rename = "total_us")]
     pub total: Option<Duration>,
+    #[serde(with = "opt_us", rename = "load_us")]
     pub load: Option<Duration>,
+    #[serde(with = "opt_us", rename = "prompt_eval_us")]
     pub prompt_eval: Option<Duration>,
+    #[serde(with = "opt_us", rename = "eval_us")]
     pub eval: Option<Duration>,
     pub prompt_tokens: Option<u64>,
     pub eval_tokens: Option<u64>,
+}
+
+/// Durations as microseconds (f64) in logs and recordings.
+pub(crate) mod us {
+    use std::time::Duration;
+
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(d: &Duration, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_f64(d.as_secs_f64() * 1e6)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Duration, D::Error> {
+        Duration::try_from_secs_f64(f64::deserialize(d)? / 1e6).map_err(serde::de::Error::custom)
+    }
+}
+
+pub(crate) mod opt_us {
+    use std::time::Duration;
+
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(d: &Option<Duration>, s: S) -> Result<S::Ok, S::Error> {
+        match d {
+            Some(d) => s.serialize_some(&(d.as_secs_f64() * 1e6)),
+            None => s.serialize_none(),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Duration>, D::Error> {
+        Option::<f64>::deserialize(d)?
+            .map(|us| Duration::try_from_secs_f64(us / 1e6).map_err(serde::de::Error::custom))
+            .transpose()
+    }
 }
 
 /// The reply envelope is wrong or says there is no usable answer.
@@ -484,6 +522,19 @@ mod tests {
 
     fn schema() -> Value {
         crate::library::decision_schema(&["a".to_string()])
+    }
+
+    #[test]
+    fn timings_are_written_in_microseconds_and_read_back() {
+        let t = ServerTiming {
+            total: Some(Duration::from_micros(1500)),
+            eval_tokens: Some(3),
+            ..Default::default()
+        };
+        let v = serde_json::to_value(t).unwrap();
+        assert_eq!(v["total_us"], 1500.0);
+        assert_eq!(v["load_us"], Value::Null);
+        assert_eq!(serde_json::from_value::<ServerTiming>(v).unwrap(), t);
     }
 
     #[test]

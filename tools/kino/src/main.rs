@@ -6,6 +6,7 @@
 use clap::{Parser, Subcommand};
 
 mod cmd;
+mod supervisor;
 
 #[derive(Parser)]
 #[command(name = "kino", version, about = "KINO-RT: keyframe-driven humanoid runtime for the Unitree G1")]
@@ -45,6 +46,9 @@ enum Command {
     Replay(cmd::record::ReplayArgs),
     /// Plot a numeric field of a recorded topic.
     Plot(cmd::record::PlotArgs),
+    /// A misbehaving bus neighbour for the isolation benchmark and tests (churn, flood, hog).
+    #[command(hide = true)]
+    FaultHelper(cmd::up::FaultHelperArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -62,5 +66,6 @@ fn main() -> anyhow::Result<()> {
         Command::Inspect(a) => cmd::record::inspect(a),
         Command::Replay(a) => cmd::record::replay(a),
         Command::Plot(a) => cmd::record::plot(a),
+        Command::FaultHelper(a) => cmd::up::fault_helper(a),
     }
 }

@@ -8,14 +8,29 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 fn parse_site(s: &str) -> Result<SiteDesc, String> {
-    let (name, rest) = s.split_once('@').ok_or_else(|| format!("site {s:?}: expected NAME@BODY=x,y,z"))?;
-    let (body, xyz) = rest.split_once('=').ok_or_else(|| format!("site {s:?}: expected NAME@BODY=x,y,z"))?;
+    let (name, rest) = s
+        .split_once('@')
+        .ok_or_else(|| format!("site {s:?}: expected NAME@BODY=x,y,z"))?;
+    let (body, xyz) = rest
+        .split_once('=')
+        .ok_or_else(|| format!("site {s:?}: expected NAME@BODY=x,y,z"))?;
     let v: Vec<f64> = xyz
         .split(',')
-        .map(|t| t.trim().parse::<f64>().map_err(|e| format!("site {s:?}: {e}")))
+        .map(|t| {
+            t.trim()
+                .parse::<f64>()
+                .map_err(|e| format!("site {s:?}: {e}"))
+        })
         .collect::<Result<_, _>>()?;
-    let pos: [f64; 3] = v.try_into().map_err(|_| format!("site {s:?}: need three coordinates"))?;
-    Ok(SiteDesc { name: name.into(), body: body.into(), pos, quat: [1.0, 0.0, 0.0, 0.0] })
+    let pos: [f64; 3] = v
+        .try_into()
+        .map_err(|_| format!("site {s:?}: need three coordinates"))?;
+    Ok(SiteDesc {
+        name: name.into(),
+        body: body.into(),
+        pos,
+        quat: [1.0, 0.0, 0.0, 0.0],
+    })
 }
 
 fn run() -> Result<(), String> {

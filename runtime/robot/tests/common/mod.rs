@@ -14,7 +14,11 @@ pub fn python() -> PathBuf {
     let p: PathBuf = std::env::var_os("KINO_PYTHON")
         .map(Into::into)
         .unwrap_or_else(|| concat!(env!("CARGO_MANIFEST_DIR"), "/../../.venv/bin/python").into());
-    assert!(p.exists(), "Python venv not found at {} — run tools/setup", p.display());
+    assert!(
+        p.exists(),
+        "Python venv not found at {} — run tools/setup",
+        p.display()
+    );
     p
 }
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 from cyclonedds._clayer import ddspy_take, ddspy_write
 from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication
-from cyclonedds.core import InstanceState, Listener, Policy, Qos, SampleState, ViewState
+from cyclonedds.core import InstanceState, Policy, Qos, SampleState, ViewState
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl import annotations as annotate
@@ -261,9 +261,11 @@ def main():
     summary = {"commands": 0, "crc_ok": 0, "crc_bad": 0, "field_errors": 0, "first_errors": [],
                "lowstate_sent": 0, "lowstate_bad_crc_sent": 0, "type_names": [], "latency_us": []}
 
-    def on_cmd(reader):
-        now = time.monotonic_ns()
+    def drain():
+        """Takes every pending command. Polled from the main loop: a Listener callback on Cyclone's thread
+        deadlocks against the interpreter at shutdown."""
         ret = ddspy_take(reader._ref, ANY, 64)
+        now = time.monotonic_ns()
         if isinstance(ret, int):
             return
         for data, info in ret:
@@ -301,7 +303,15 @@ def main():
                                 "errors": errs, "damping": damping, "kd": kd, "kp": kp, "q": q, "dq": dq, "tau": tau,
                                 "lat_us": lat})
 
-    reader = DataReader(dp, t_cmd, qos=qos_cmd, listener=Listener(on_data_available=on_cmd))
+    reader = DataReader(dp, t_cmd, qos=qos_cmd)
+
+    def wait_until(deadline_ns):
+        while True:
+            drain()
+            now = time.monotonic_ns()
+            if now >= deadline_ns:
+                return
+            time.sleep(min(0.0001, (deadline_ns - now) / 1e9))
     pubs = BuiltinDataReader(dp, BuiltinTopicDcpsPublication)
 
     t0 = time.monotonic()
@@ -312,15 +322,12 @@ def main():
     i = 0
     stopped_at = None
     while time.monotonic() < end:
-        deadline = start_ns + i * period_ns
-        now = time.monotonic_ns()
-        if deadline > now:
-            time.sleep((deadline - now) / 1e9)
+        wait_until(start_ns + i * period_ns)
         since = (time.monotonic_ns() - start_ns) / 1e9
         if args.stop_lowstate_after is not None and since >= args.stop_lowstate_after:
             if stopped_at is None:
                 stopped_at = time.monotonic_ns()
-            time.sleep(0.01)
+            wait_until(time.monotonic_ns() + 2_000_000)
             continue
         buttons = 0
         for a, b, bits in schedules:
@@ -347,7 +354,7 @@ def main():
     for p in pubs.take(N=32):
         if p.topic_name == "rt/lowcmd" and p.type_name not in summary["type_names"]:
             summary["type_names"].append(p.type_name)
-    time.sleep(0.05)
+    wait_until(time.monotonic_ns() + 50_000_000)
     with lock:
         summary["lowstate_stopped_at"] = stopped_at
         summary["state_start_ns"] = start_ns
@@ -355,7 +362,6 @@ def main():
             for r in records:
                 f.write(json.dumps(r) + "\n")
         print(json.dumps(summary), flush=True)
-    del reader
 
 
 if __name__ == "__main__":

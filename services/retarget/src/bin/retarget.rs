@@ -8,7 +8,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 #[derive(Parser)]
-#[command(name = "retarget", about = "KINO keyframe retargeting service (box-normalised transform + IK)")]
+#[command(
+    name = "retarget",
+    about = "KINO keyframe retargeting service (box-normalised transform + IK)"
+)]
 struct Args {
     /// Bus root: the service is kino/<root>/v<schema>/retarget.
     #[arg(long, default_value = "kino")]
@@ -38,19 +41,24 @@ fn main() -> anyhow::Result<()> {
     }
     let mut retargeter = Retargeter::default();
     retargeter.options.ik.method = args.method;
-    let bus = kino_bus::Bus::new(&args.root, "retarget", source::RETARGET).context("opening the bus")?;
-    let server = bus.server::<RetargetRequest, RetargetResponse>(Topic::Retarget).context("opening the retarget service")?;
+    let bus =
+        kino_bus::Bus::new(&args.root, "retarget", source::RETARGET).context("opening the bus")?;
+    let server = bus
+        .server::<RetargetRequest, RetargetResponse>(Topic::Retarget)
+        .context("opening the retarget service")?;
     eprintln!("retarget: serving {} ({:?})", server.service(), args.method);
     let mut served = 0u64;
     while !STOP.load(Ordering::SeqCst) {
         let n = server
             .serve_pending(|req| {
                 // No input makes the retargeter panic by design; should a bug do it, the client still gets an answer.
-                catch_unwind(AssertUnwindSafe(|| retargeter.handle(req))).unwrap_or_else(|_| RetargetResponse {
-                    request_id: req.request_id,
-                    status: status::INTERNAL,
-                    error: Text::new("retargeter panicked").unwrap_or_default(),
-                    ..Default::default()
+                catch_unwind(AssertUnwindSafe(|| retargeter.handle(req))).unwrap_or_else(|_| {
+                    RetargetResponse {
+                        request_id: req.request_id,
+                        status: status::INTERNAL,
+                        error: Text::new("retargeter panicked").unwrap_or_default(),
+                        ..Default::default()
+                    }
                 })
             })
             .context("serving")?;

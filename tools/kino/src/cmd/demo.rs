@@ -1,13 +1,402 @@
-//! kino demo, kino eval, kino bench planner.
-//! (Placeholder while the area is being built: every entry point refuses with a clear message.)
-use anyhow::bail;
+//! `kino demo` (the project's main job), `kino eval`, `kino bench planner`.
+//!
+//! The demo starts the whole microkernel under the supervisor — the kinematic plant, `control`, `retarget`,
+//! `path_planner`, the `executive` (and the recorder) — runs one instruction, and prints the keyframe sequence as it
+//! happens, the per-stage goal errors, the planner latency, the final object error against the paper's 0.3 m
+//! criterion and the control loop's statistics.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use ipc_schemas::{source, ControlStatus};
+
+use crate::supervisor::{self, LaunchFile, Plan, ProcessSpec, UpOptions};
 
 #[derive(clap::Args)]
-pub struct DemoArgs {}
+pub struct DemoArgs {
+    /// The operator's instruction.
+    #[arg(long, default_value = "Pick up the box and place it at the target.")]
+    pub instruction: String,
+    /// builtin (embedded default), or ollama:URL#MODEL / openai:URL#MODEL through the vlm_gateway process.
+    #[arg(long, default_value = "builtin")]
+    pub planner: String,
+    /// box (two hands) or bucket (one hand).
+    #[arg(long, default_value = "box")]
+    pub object: String,
+    /// Placement target x,y (m).
+    #[arg(long, value_delimiter = ',', default_values_t = [2.5, 1.0])]
+    pub target: Vec<f64>,
+    /// Object start x,y (m).
+    #[arg(long, value_delimiter = ',', default_values_t = [1.5, 0.0])]
+    pub object_at: Vec<f64>,
+    /// Robot backend: kinematic.
+    #[arg(long, default_value = "kinematic")]
+    pub sim: String,
+    /// Task timeout, s.
+    #[arg(long, default_value_t = 180.0)]
+    pub timeout_s: f64,
+    /// Run directory (default: runs/<timestamp>).
+    #[arg(long)]
+    pub run_dir: Option<PathBuf>,
+    /// Do not record the run.
+    #[arg(long)]
+    pub no_record: bool,
+    /// Print one JSON summary object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Object geometry of the two tasks: half-extents (m).
+fn object_half(object: &str) -> Result<[f64; 3]> {
+    match object {
+        "box" => Ok([0.2, 0.15, 0.15]),
+        "bucket" => Ok([0.12, 0.12, 0.15]),
+        other => bail!("unknown object {other:?} (box, bucket)"),
+    }
+}
+
+fn proc(name: &str, kind: &str, args: Vec<String>) -> ProcessSpec {
+    ProcessSpec {
+        name: name.into(),
+        kind: kind.into(),
+        binary: None,
+        args,
+        cpus: vec![],
+        nice: 0,
+        restart: true,
+        pass_root: true,
+    }
+}
+
+pub fn run_demo(a: DemoArgs) -> Result<()> {
+    if a.sim != "kinematic" {
+        bail!("--sim {:?}: the demo runs on the kinematic plant; MuJoCo runs through `kino sim walk`", a.sim);
+    }
+    if a.target.len() != 2 || a.object_at.len() != 2 {
+        bail!("--target and --object-at take x,y");
+    }
+    let half = object_half(&a.object)?;
+    let root = format!("demo-{}", std::process::id());
+    let run_dir = a.run_dir.clone().unwrap_or_else(|| {
+        let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+        PathBuf::from("runs").join(format!("demo-{t}"))
+    });
+    std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
+    let summary_path = run_dir.join("summary.json");
+    let _ = std::fs::remove_file(&summary_path);
+    let ncpu = kino_rt::num_cpus();
+    let mut control = proc("control", "control", vec!["--priority".into(), "80".into()]);
+    if ncpu > 1 {
+        control.args.extend(["--cpu".into(), (ncpu - 1).to_string()]);
+    }
+    let mut processes = vec![
+        proc(
+            "sim",
+            "sim",
+            vec![
+                "--object".into(),
+                format!("{},{},{},0", a.object_at[0], a.object_at[1], half[2]),
+                "--object-half".into(),
+                format!("{},{},{}", half[0], half[1], half[2]),
+            ],
+        ),
+        control,
+        proc("retarget", "retarget", vec![]),
+        proc("path_planner", "path_planner", vec![]),
+    ];
+    let mut planner = "builtin".to_string();
+    if a.planner != "builtin" {
+        processes.push(proc("vlm_gateway", "vlm_gateway", vec!["serve".into(), "--planner".into(), a.planner.clone()]));
+        planner = "vlm".into();
+    }
+    let mut recording = None;
+    if !a.no_record && supervisor::bin_dir().join("recorder").is_file() {
+        let out = run_dir.join("recording.mcap");
+        processes.push(proc("recorder", "recorder", vec!["--out".into(), out.display().to_string()]));
+        recording = Some(out);
+    }
+    let mut exec = proc(
+        "executive",
+        "executive",
+        vec![
+            "--instruction".into(),
+            a.instruction.clone(),
+            "--task".into(),
+            a.object.clone(),
+            "--planner".into(),
+            planner,
+            "--target".into(),
+            format!("{},{}", a.target[0], a.target[1]),
+            "--timeout-s".into(),
+            a.timeout_s.to_string(),
+            "--summary-json".into(),
+            summary_path.display().to_string(),
+        ],
+    );
+    exec.restart = false;
+    processes.push(exec);
+    let file = LaunchFile {
+        root: root.clone(),
+        restart_backoff_ms: 200,
+        restart_budget: 5,
+        sweep_interval_ms: 500,
+        process: processes,
+        bus: Default::default(),
+    };
+    let plan = Plan::validate(file)?;
+    if !a.json {
+        eprintln!("kino demo: run directory {}", run_dir.display());
+        if let Some(r) = &recording {
+            eprintln!("kino demo: recording to {}", r.display());
+        }
+    }
+    // Watch the control loop's statistics from a thread of our own while the supervisor runs the set.
+    let watch_root = root.clone();
+    let (tx, rx) = std::sync::mpsc::channel::<ControlStatus>();
+    let stop_watch = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let sw = stop_watch.clone();
+    let watcher = std::thread::spawn(move || {
+        let Ok(bus) = kino_bus::Bus::new(&watch_root, "demo-watch", source::TEST) else { return };
+        let Ok(mut st) = bus.subscriber::<ControlStatus>() else { return };
+        while !sw.load(std::sync::atomic::Ordering::Relaxed) {
+            if st.poll() {
+                if let Some(s) = st.latest() {
+                    let _ = tx.send(*s);
+                }
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    });
+    let t0 = Instant::now();
+    let opts = UpOptions {
+        seconds: Some(a.timeout_s + 30.0),
+        state_file: None,
+        log_dir: Some(run_dir.join("logs")),
+        inherit_output: if a.json { vec![] } else { vec!["executive".into()] },
+        exit_with: Some("executive".into()),
+    };
+    supervisor::run(&plan, &opts)?;
+    stop_watch.store(true, std::sync::atomic::Ordering::Relaxed);
+    let _ = watcher.join();
+    let last_status = rx.try_iter().last();
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(&summary_path)
+            .with_context(|| format!("the executive wrote no summary ({}); see {}/logs", summary_path.display(), run_dir.display()))?,
+    )?;
+    let keyframes: Vec<serde_json::Value> = summary["keyframes"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default()
+        .into_iter()
+        .map(|k| {
+            serde_json::json!({
+                "name": k["name"], "start_s": k["start_s"], "end_s": k["end_s"], "succeeded": k["succeeded"],
+                "root_err_m": k["root_err_m"], "joint_rmse_rad": k["joint_rmse_rad"], "object_err_m": k["object_err_m"],
+            })
+        })
+        .collect();
+    let control = last_status.map(|s| {
+        serde_json::json!({
+            "ticks": s.ticks, "overruns": s.overruns, "skipped_ticks": s.skipped_ticks,
+            "wake_us": {"p50": s.wake_p50_us, "p99": s.wake_p99_us, "max": s.wake_max_us},
+            "compute_us": {"p50": s.compute_p50_us, "p99": s.compute_p99_us, "max": s.compute_max_us},
+            "loop_allocations": s.loop_allocations, "safety_interventions": s.safety_interventions,
+            "rt_ok": s.rt_ok != 0,
+        })
+    });
+    let out = serde_json::json!({
+        "instruction": a.instruction,
+        "object": a.object,
+        "task_complete": summary["task_complete"],
+        "success": summary["success"],
+        "object_error_m": summary["object_error_m"],
+        "success_radius_m": 0.3,
+        "recording": recording.as_ref().map(|p| p.display().to_string()),
+        "keyframes": keyframes,
+        "planner": {
+            "kind": a.planner,
+            "requests": summary["planner_requests"],
+            "p50_ms": summary["planner_p50_ms"],
+            "max_ms": summary["planner_max_ms"],
+            "invalid_replies": summary["invalid_replies"],
+            "fallback_used": summary["fallback_used"],
+        },
+        "control": control,
+        "wall_s": t0.elapsed().as_secs_f64(),
+        "run_dir": run_dir.display().to_string(),
+    });
+    if a.json {
+        println!("{out}");
+    } else {
+        println!();
+        println!("keyframe                         start    end   ok   root_err  joint_rmse  object_err");
+        for k in &keyframes {
+            let f = |v: &serde_json::Value| v.as_f64().map(|x| format!("{x:.3}")).unwrap_or("-".into());
+            println!(
+                "{:<30} {:>6} {:>6} {:>4} {:>10} {:>11} {:>11}",
+                k["name"].as_str().unwrap_or("?"),
+                f(&k["start_s"]),
+                f(&k["end_s"]),
+                match k["succeeded"].as_bool() {
+                    Some(true) => "yes",
+                    Some(false) => "NO",
+                    None => "-",
+                },
+                f(&k["root_err_m"]),
+                f(&k["joint_rmse_rad"]),
+                f(&k["object_err_m"])
+            );
+        }
+        println!();
+        println!(
+            "task complete: {}   success (object within 0.3 m of the target): {}   object error: {}",
+            out["task_complete"],
+            out["success"],
+            out["object_error_m"].as_f64().map(|d| format!("{d:.3} m")).unwrap_or("-".into())
+        );
+        println!(
+            "planner: {} requests, p50 {:.2} ms, max {:.2} ms, {} invalid replies",
+            out["planner"]["requests"],
+            out["planner"]["p50_ms"].as_f64().unwrap_or(0.0),
+            out["planner"]["max_ms"].as_f64().unwrap_or(0.0),
+            out["planner"]["invalid_replies"]
+        );
+        if let Some(c) = &out["control"].as_object() {
+            println!(
+                "control loop: {} ticks, {} overruns, wake p50/p99/max {}/{}/{} µs, {} allocations in the loop",
+                c["ticks"], c["overruns"], c["wake_us"]["p50"], c["wake_us"]["p99"], c["wake_us"]["max"], c["loop_allocations"]
+            );
+        }
+        if let Some(r) = &recording {
+            println!("recording: {}", r.display());
+        }
+    }
+    Ok(())
+}
+
 #[derive(clap::Args)]
-pub struct EvalArgs {}
+pub struct EvalArgs {
+    /// Number of trials.
+    #[arg(long, default_value_t = 10)]
+    pub trials: usize,
+    /// Random seed of the trial layouts.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[arg(long, default_value = "box")]
+    pub object: String,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// A small deterministic generator for trial layouts (splitmix64).
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.next()
+    }
+}
+
+pub fn run_eval(a: EvalArgs) -> Result<()> {
+    let mut rng = Rng(a.seed);
+    let mut results = Vec::new();
+    let (mut approach, mut pick, mut place, mut e2e) = (0usize, 0usize, 0usize, 0usize);
+    for trial in 0..a.trials {
+        // The paper's ablation ranges: start distance to the box 0.5–2.3 m, target 0.2–2.0 m from the box.
+        let d = rng.range(0.5, 2.3);
+        let dir = rng.range(-0.6, 0.6);
+        let obj = [d * dir.cos(), d * dir.sin()];
+        let td = rng.range(0.2, 2.0);
+        let tdir = rng.range(-std::f64::consts::PI, std::f64::consts::PI);
+        let target = [obj[0] + td * tdir.cos(), obj[1] + td * tdir.sin()];
+        let exe = std::env::current_exe()?;
+        let run_dir = std::env::temp_dir().join(format!("kino-eval-{}-{trial}", std::process::id()));
+        let out = std::process::Command::new(exe)
+            .args(["demo", "--json", "--no-record", "--object", &a.object, "--object-at"])
+            .arg(format!("{},{}", obj[0], obj[1]))
+            .arg("--target")
+            .arg(format!("{},{}", target[0], target[1]))
+            .arg("--run-dir")
+            .arg(&run_dir)
+            .output()
+            .context("running a trial")?;
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
+        let stage_ok = |tag: &str| {
+            v["keyframes"].as_array().map(|ks| {
+                ks.iter().any(|k| k["name"].as_str().map(|n| n.contains(tag)).unwrap_or(false) && k["succeeded"] == true)
+            })
+        };
+        let ap = stage_ok("approach").unwrap_or(false);
+        let pk = stage_ok("lift").unwrap_or(false) || stage_ok("pick").unwrap_or(false);
+        let pl = v["object_error_m"].as_f64().map(|e| e <= 0.3).unwrap_or(false);
+        let ok = v["success"].as_bool().unwrap_or(false);
+        approach += ap as usize;
+        pick += pk as usize;
+        place += pl as usize;
+        e2e += ok as usize;
+        results.push(serde_json::json!({"trial": trial, "object": obj, "target": target, "success": ok, "object_error_m": v["object_error_m"]}));
+        if !a.json {
+            eprintln!("trial {trial}: object ({:.2}, {:.2}) target ({:.2}, {:.2}) → success {ok}", obj[0], obj[1], target[0], target[1]);
+        }
+    }
+    let n = a.trials.max(1) as f64;
+    let out = serde_json::json!({
+        "trials": a.trials,
+        "success": {"approach": approach as f64 / n, "pick": pick as f64 / n, "place": place as f64 / n, "end_to_end": e2e as f64 / n},
+        "results": results,
+        "note": "on the kinematic plant this measures the planning stack, not a policy",
+    });
+    println!("{}", if a.json { out.to_string() } else { serde_json::to_string_pretty(&out)? });
+    Ok(())
+}
+
 #[derive(clap::Args)]
-pub struct BenchPlannerArgs {}
-pub fn run_demo(_: DemoArgs) -> anyhow::Result<()> { bail!("not built yet") }
-pub fn run_eval(_: EvalArgs) -> anyhow::Result<()> { bail!("not built yet") }
-pub fn bench_planner(_: BenchPlannerArgs) -> anyhow::Result<()> { bail!("not built yet") }
+pub struct BenchPlannerArgs {
+    /// Requests per protocol.
+    #[arg(long, default_value_t = 200)]
+    pub requests: usize,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Gateway overhead per request (request build, image encoding, HTTP to a local protocol-faithful server, strict
+/// validation; the model's own time is zero there) for both protocols, and the executive's decision latency with
+/// the built-in planner on a recorded context.
+pub fn bench_planner(a: BenchPlannerArgs) -> Result<()> {
+    use kino_vlm_gateway::bench::{bench_overhead, BenchConfig};
+    use kino_vlm_gateway::testserver::Protocol;
+    let mut out = serde_json::Map::new();
+    for (name, protocol) in [("ollama", Protocol::Ollama), ("openai", Protocol::OpenAi)] {
+        let cfg = BenchConfig { requests: a.requests, protocol, ..Default::default() };
+        let r = bench_overhead(&cfg).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+        out.insert(format!("gateway_{name}"), serde_json::to_value(&r)?);
+    }
+    // Executive decision latency: the built-in planner's choice on the embedded library.
+    let lib = kino_keyframes::library::Library::embedded_g1();
+    let mut p = kino_executive::BuiltinPlanner::new(&lib, kino_keyframes::library::Task::Box)?;
+    let ctx = kino_executive::PlannerContext { previous_succeeded: true, ..Default::default() };
+    let mut t = Vec::with_capacity(10_000);
+    use kino_executive::Planner;
+    for _ in 0..10_000 {
+        let t0 = Instant::now();
+        let c = p.next("pick up the box", &ctx)?;
+        t.push(t0.elapsed().as_secs_f64() * 1e6);
+        std::hint::black_box(c);
+        p.reset();
+    }
+    t.sort_by(|x, y| x.partial_cmp(y).unwrap());
+    out.insert(
+        "executive_decision_us".into(),
+        serde_json::json!({"p50": t[t.len() / 2], "p99": t[t.len() * 99 / 100], "max": t[t.len() - 1]}),
+    );
+    let v = serde_json::Value::Object(out);
+    println!("{}", if a.json { v.to_string() } else { serde_json::to_string_pretty(&v)? });
+    Ok(())
+}

@@ -1,7 +1,7 @@
 //! kino retarget, kino bench retarget. The logic lives in `kino_retarget`; this module parses and prints.
 use anyhow::{bail, Context};
-use kino_retarget::glam::{DQuat, DVec3};
 use kino_retarget::clip::{Clip, KeyframeFile};
+use kino_retarget::glam::{DQuat, DVec3};
 use kino_retarget::{BoxFrame, Keyframe, Method, RetargetInput, Retargeter};
 use std::path::PathBuf;
 
@@ -50,15 +50,21 @@ pub struct BenchArgs {
 }
 
 fn parse_floats(s: &str) -> Result<Vec<f64>, String> {
-    s.split(',').map(|t| t.trim().parse::<f64>().map_err(|e| format!("{t:?}: {e}"))).collect()
+    s.split(',')
+        .map(|t| t.trim().parse::<f64>().map_err(|e| format!("{t:?}: {e}")))
+        .collect()
 }
 
 fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
-    parse_floats(s)?.try_into().map_err(|v: Vec<f64>| format!("need 3 numbers, got {}", v.len()))
+    parse_floats(s)?
+        .try_into()
+        .map_err(|v: Vec<f64>| format!("need 3 numbers, got {}", v.len()))
 }
 
 fn parse_object(s: &str) -> Result<[f64; 7], String> {
-    parse_floats(s)?.try_into().map_err(|v: Vec<f64>| format!("need x,y,z,yaw,hx,hy,hz (7 numbers), got {}", v.len()))
+    parse_floats(s)?
+        .try_into()
+        .map_err(|v: Vec<f64>| format!("need x,y,z,yaw,hx,hy,hz (7 numbers), got {}", v.len()))
 }
 
 /// Default half-extents of the box in the shared box clip (mesh bounding box 0.471 × 0.459 × 0.408 m,
@@ -69,28 +75,37 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let (kf, file_half): (Keyframe, Option<[f64; 3]>) = if let Some(name) = &a.keyframe {
         let lib = kino_keyframes::library::Library::embedded_g1();
         let Some(e) = lib.get(name) else {
-            bail!("no keyframe {name:?} in the G1 library (known: {})", lib.names().collect::<Vec<_>>().join(", "));
+            bail!(
+                "no keyframe {name:?} in the G1 library (known: {})",
+                lib.names().collect::<Vec<_>>().join(", ")
+            );
         };
         let quat = |w: [f64; 4]| DQuat::from_xyzw(w[1], w[2], w[3], w[0]).normalize();
         let k = Keyframe {
             root_pos: DVec3::from(e.pose.root_pos),
             root_quat: quat(e.pose.root_quat),
             q: e.pose.q,
-            object_pos: e.object.as_ref().map_or(DVec3::ZERO, |o| DVec3::from(o.pos)),
+            object_pos: e
+                .object
+                .as_ref()
+                .map_or(DVec3::ZERO, |o| DVec3::from(o.pos)),
             object_quat: e.object.as_ref().map_or(DQuat::IDENTITY, |o| quat(o.quat)),
             has_object: e.object.is_some(),
         };
         (k, e.object.as_ref().map(|o| o.half_extents))
     } else if let Some(p) = &a.keyframe_file {
         let text = std::fs::read_to_string(p).with_context(|| p.display().to_string())?;
-        let f: KeyframeFile = serde_json::from_str(&text).with_context(|| p.display().to_string())?;
+        let f: KeyframeFile =
+            serde_json::from_str(&text).with_context(|| p.display().to_string())?;
         (f.keyframe()?, f.object_half_extents)
     } else if let Some(p) = &a.clip {
         let text = std::fs::read_to_string(p).with_context(|| p.display().to_string())?;
         let clip = Clip::parse(&text).with_context(|| p.display().to_string())?;
         let i = match a.frame {
             Some(i) => i,
-            None => clip.lift_off_frame(0.005).context("the clip's object never leaves the floor; give --frame")?,
+            None => clip
+                .lift_off_frame(0.005)
+                .context("the clip's object never leaves the floor; give --frame")?,
         };
         (clip.frame(i)?, Some(LARGEBOX_HALF))
     } else {
@@ -100,7 +115,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let source = match (kf.has_object, half) {
         (true, Some(h)) => {
             let q = kf.object_quat;
-            Some(BoxFrame::new("source", kf.object_pos.to_array(), [q.w, q.x, q.y, q.z], h)?)
+            Some(BoxFrame::new(
+                "source",
+                kf.object_pos.to_array(),
+                [q.w, q.x, q.y, q.z],
+                h,
+            )?)
         }
         _ => None,
     };
@@ -109,12 +129,20 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             // The target keeps the source's tilt; yaw sets its heading.
             let tilt = kino_retarget::yaw_of(s.rot).inverse() * s.rot;
             let rot = DQuat::from_rotation_z(o[3].to_radians()) * tilt;
-            Some(BoxFrame::new("target", [o[0], o[1], o[2]], [rot.w, rot.x, rot.y, rot.z], [o[4], o[5], o[6]])?)
+            Some(BoxFrame::new(
+                "target",
+                [o[0], o[1], o[2]],
+                [rot.w, rot.x, rot.y, rot.z],
+                [o[4], o[5], o[6]],
+            )?)
         }
         (Some(o), None) => Some(BoxFrame::new(
             "target",
             [o[0], o[1], o[2]],
-            { let q = DQuat::from_rotation_z(o[3].to_radians()); [q.w, q.x, q.y, q.z] },
+            {
+                let q = DQuat::from_rotation_z(o[3].to_radians());
+                [q.w, q.x, q.y, q.z]
+            },
             [o[4], o[5], o[6]],
         )?),
         (None, _) => None,
@@ -123,7 +151,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if use_object && (source.is_none() || target.is_none()) {
         bail!("retargeting to an object needs the keyframe's object (with half-extents) and --object; or pass --no-object");
     }
-    let cur = a.current_root.unwrap_or([kf.root_pos.x, kf.root_pos.y, 0.0]);
+    let cur = a
+        .current_root
+        .unwrap_or([kf.root_pos.x, kf.root_pos.y, 0.0]);
     let input = RetargetInput {
         keyframe: kf,
         source_object: source,
@@ -141,23 +171,49 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         Ok(o) => o,
         Err(e) => {
             if a.json {
-                println!("{}", serde_json::json!({ "ok": false, "error": e.to_string() }));
+                println!(
+                    "{}",
+                    serde_json::json!({ "ok": false, "error": e.to_string() })
+                );
             }
             bail!("retarget: {e}");
         }
     };
     if let Some(p) = &a.plot {
-        kino_retarget::plot::plot_retarget(p, r.model(), &kf, source.as_ref(), &out.keyframe, target.as_ref(), "keyframe retargeting")?;
+        kino_retarget::plot::plot_retarget(
+            p,
+            r.model(),
+            &kf,
+            source.as_ref(),
+            &out.keyframe,
+            target.as_ref(),
+            "keyframe retargeting",
+        )?;
     }
     let file = KeyframeFile::from_keyframe(&out.keyframe, target.map(|t| t.half.to_array()));
     if a.json {
-        println!("{}", serde_json::json!({ "ok": true, "time_ms": ms, "keyframe": file, "ik": out.ik }));
+        println!(
+            "{}",
+            serde_json::json!({ "ok": true, "time_ms": ms, "keyframe": file, "ik": out.ik })
+        );
     } else {
         println!("retargeted in {ms:.2} ms");
-        println!("root  pos {:?}  quat(wxyz) {:?}", file.root_pos, file.root_quat);
-        println!("q     {:?}", file.q.iter().map(|v| (v * 1e4).round() / 1e4).collect::<Vec<_>>());
+        println!(
+            "root  pos {:?}  quat(wxyz) {:?}",
+            file.root_pos, file.root_quat
+        );
+        println!(
+            "q     {:?}",
+            file.q
+                .iter()
+                .map(|v| (v * 1e4).round() / 1e4)
+                .collect::<Vec<_>>()
+        );
         if let Some(ik) = &out.ik {
-            println!("IK    {:?}: {} iterations ({} QP solves)", ik.method, ik.iterations, ik.qp_solves);
+            println!(
+                "IK    {:?}: {} iterations ({} QP solves)",
+                ik.method, ik.iterations, ik.qp_solves
+            );
             for t in &ik.residuals {
                 println!("      {:<24} {:.2e}", t.name, t.error);
             }
@@ -177,9 +233,15 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string(&r)?);
     } else {
         for (name, f) in [("dls", &r.dls), ("qp", &r.qp), ("mink", &r.mink)] {
-            println!("{name:<5} p50 {:.3} ms  p99 {:.3} ms  max error {:.3} mm", f.p50_ms, f.p99_ms, f.max_err_mm);
+            println!(
+                "{name:<5} p50 {:.3} ms  p99 {:.3} ms  max error {:.3} mm",
+                f.p50_ms, f.p99_ms, f.max_err_mm
+            );
         }
-        println!("({} trials × {} iterations; QP within limits: {})", r.trials, r.iterations, r.qp_within_limits);
+        println!(
+            "({} trials × {} iterations; QP within limits: {})",
+            r.trials, r.iterations, r.qp_within_limits
+        );
     }
     Ok(())
 }

@@ -3,7 +3,10 @@
 use anyhow::{bail, Context};
 use kino_policy::{LoadOptions, Policy};
 use kino_sim_mujoco::walk::{run_schedule, Segment, Walker};
-use kino_sim_mujoco::{bench as simbench, camera, Armature, Camera, CameraConfig, Mode, MujocoPlant, PlantOptions, RobotConfig, SceneSpec};
+use kino_sim_mujoco::{
+    bench as simbench, camera, Armature, Camera, CameraConfig, Mode, MujocoPlant, PlantOptions,
+    RobotConfig, SceneSpec,
+};
 use std::path::PathBuf;
 
 #[derive(clap::Subcommand)]
@@ -52,9 +55,16 @@ impl SceneArgs {
         if let Some(h) = &self.hold_gains {
             cfg.apply_hold_spec(h)?;
         }
-        let scene = SceneSpec { scene: self.model.clone(), robot: self.robot.clone() };
-        let opts = PlantOptions { timestep: self.dt, ..PlantOptions::default() };
-        MujocoPlant::load(&scene, cfg, opts).with_context(|| format!("loading {}", self.model.display()))
+        let scene = SceneSpec {
+            scene: self.model.clone(),
+            robot: self.robot.clone(),
+        };
+        let opts = PlantOptions {
+            timestep: self.dt,
+            ..PlantOptions::default()
+        };
+        MujocoPlant::load(&scene, cfg, opts)
+            .with_context(|| format!("loading {}", self.model.display()))
     }
 }
 
@@ -109,7 +119,11 @@ pub fn run(c: SimCmd) -> anyhow::Result<()> {
 }
 
 fn walk(a: WalkArgs) -> anyhow::Result<()> {
-    let [vx, vy, wz]: [f64; 3] = a.command.as_slice().try_into().context("--command takes vx,vy,wz")?;
+    let [vx, vy, wz]: [f64; 3] = a
+        .command
+        .as_slice()
+        .try_into()
+        .context("--command takes vx,vy,wz")?;
     if !(a.seconds.is_finite() && a.seconds > 0.0) {
         bail!("--seconds must be positive");
     }
@@ -117,11 +131,21 @@ fn walk(a: WalkArgs) -> anyhow::Result<()> {
     let policy = Policy::load_with_contract(&a.policy, &a.meta, LoadOptions::default())
         .with_context(|| format!("loading policy {}", a.policy.display()))?;
     let mut walker = Walker::new(plant, policy)?;
-    let mut schedule = vec![Segment { seconds: a.seconds, command: [vx, vy, wz] }];
+    let mut schedule = vec![Segment {
+        seconds: a.seconds,
+        command: [vx, vy, wz],
+    }];
     if let Some(s) = a.then_stop {
-        schedule.push(Segment { seconds: s, command: [0.0; 3] });
+        schedule.push(Segment {
+            seconds: s,
+            command: [0.0; 3],
+        });
     }
-    let mode = if a.lockstep { Mode::Lockstep } else { Mode::RealTime };
+    let mode = if a.lockstep {
+        Mode::Lockstep
+    } else {
+        Mode::RealTime
+    };
     let r = run_schedule(&mut walker, &schedule, mode);
     if a.json {
         println!("{}", serde_json::to_string(&r)?);
@@ -141,7 +165,14 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
     for _ in 0..(a.settle / plant.timestep()).round() as u64 {
         plant.step();
     }
-    let mut cam = Camera::new(&plant, CameraConfig { width: a.width, height: a.height, ..CameraConfig::default() })?;
+    let mut cam = Camera::new(
+        &plant,
+        CameraConfig {
+            width: a.width,
+            height: a.height,
+            ..CameraConfig::default()
+        },
+    )?;
     let mut buf = vec![0u8; cam.frame_bytes()];
     cam.render_rgb(&mut plant, &mut buf)?;
     camera::save_png(&a.out, a.width, a.height, &buf)?;
@@ -183,12 +214,19 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
             },
             simbench::BenchCase {
                 name: "g1_29dof".into(),
-                scene: SceneSpec::with_robot(kino_sim_mujoco::scenes_dir().join("g1_flat.xml"), shared.join("robots/g1/g1_mjlab_nomesh.xml")),
+                scene: SceneSpec::with_robot(
+                    kino_sim_mujoco::scenes_dir().join("g1_flat.xml"),
+                    shared.join("robots/g1/g1_mjlab_nomesh.xml"),
+                ),
                 robot: RobotConfig::default().with_stiff_waist(),
             },
         ],
-        policy: a.policy.unwrap_or_else(|| shared.join("policies/g1_locomotion/g1_motion_lstm.onnx")),
-        meta: a.meta.unwrap_or_else(|| root.join("weights/unitree_g1_walking.json")),
+        policy: a
+            .policy
+            .unwrap_or_else(|| shared.join("policies/g1_locomotion/g1_motion_lstm.onnx")),
+        meta: a
+            .meta
+            .unwrap_or_else(|| root.join("weights/unitree_g1_walking.json")),
         seconds: a.seconds,
     };
     let r = simbench::run(&cfg)?;

@@ -1,0 +1,180 @@
+//! `kino up` under fault injection: a non-control process killed with kill -9 is restarted while the control loop's
+//! tick count keeps rising without a gap; bad launch files are refused naming the problem; shutdown leaves no
+//! shared memory behind.
+
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use ipc_schemas::{source, ControlStatus};
+use kino_bus::Bus;
+use rt_tests::{bin, shm_files_of, unique_root, wait_until};
+
+fn write_launch(dir: &Path, root: &str, extra: &str) -> std::path::PathBuf {
+    let kino = bin("kino");
+    let text = format!(
+        r#"root = "{root}"
+restart_backoff_ms = 50
+
+[[process]]
+name = "sim"
+kind = "sim"
+
+[[process]]
+name = "control"
+kind = "control"
+args = ["--priority", "0", "--no-mlock"]
+
+[[process]]
+name = "churn"
+kind = "custom"
+binary = "{kino}"
+args = ["fault-helper", "--root", "{root}", "churn"]
+pass_root = false
+{extra}"#,
+        kino = kino.display()
+    );
+    let p = dir.join("launch.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn state(path: &Path) -> Option<serde_json::Value> {
+    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
+}
+
+fn pid_of(path: &Path, name: &str) -> Option<u32> {
+    let s = state(path)?;
+    s.as_array()?.iter().find(|p| p["name"] == name)?["pid"].as_u64().map(|p| p as u32)
+}
+
+fn start_up(launch: &Path, state_file: &Path, seconds: u32) -> Child {
+    Command::new(bin("kino"))
+        .args(["up"])
+        .arg(launch)
+        .args(["--seconds", &seconds.to_string(), "--state-file"])
+        .arg(state_file)
+        .stdin(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+fn kill9(pid: u32) {
+    // SAFETY: kill has no memory-safety preconditions.
+    assert_eq!(unsafe { libc::kill(pid as i32, libc::SIGKILL) }, 0);
+}
+
+#[test]
+fn killing_non_control_processes_is_survived_and_the_loop_never_stops_ticking() {
+    let root = unique_root("up-kill");
+    let dir = std::env::temp_dir().join(&root);
+    std::fs::create_dir_all(&dir).unwrap();
+    let launch = write_launch(&dir, &root, "");
+    let state_file = dir.join("state.json");
+    let mut up = start_up(&launch, &state_file, 12);
+
+    let observer = Bus::new(&root, "observer", source::TEST).unwrap();
+    let mut status = observer.subscriber::<ControlStatus>().unwrap();
+    let first = wait_until(Duration::from_secs(10), || {
+        status.poll();
+        status.latest().copied().filter(|s| s.ticks > 0)
+    })
+    .expect("control status never arrived");
+    let mut last_ticks = first.ticks;
+    let mut last_time = Instant::now();
+
+    for victim in ["churn", "sim", "churn"] {
+        let pid = wait_until(Duration::from_secs(5), || pid_of(&state_file, victim)).expect("pid");
+        kill9(pid);
+        // Restarted with a new pid.
+        let new_pid = wait_until(Duration::from_secs(5), || pid_of(&state_file, victim).filter(|p| *p != pid));
+        assert!(new_pid.is_some(), "{victim} was not restarted");
+        // Meanwhile the loop kept ticking at its rate: status ticks rise in step with wall time.
+        for _ in 0..20 {
+            std::thread::sleep(Duration::from_millis(25));
+            status.poll();
+            let s = *status.latest().unwrap();
+            assert!(s.ticks >= last_ticks, "tick count went backwards");
+            let dt = last_time.elapsed().as_secs_f64();
+            let expected = dt * 500.0;
+            // The status is published at 50 Hz (every 10 ticks); allow for that and for host stalls.
+            if dt > 0.2 {
+                assert!((s.ticks - last_ticks) as f64 > 0.5 * expected, "loop stalled: {} ticks in {dt:.3} s", s.ticks - last_ticks);
+                last_ticks = s.ticks;
+                last_time = Instant::now();
+            }
+        }
+    }
+    status.poll();
+    let s = *status.latest().unwrap();
+    assert_eq!(s.loop_allocations, 0);
+    drop(status);
+    drop(observer);
+    let exit = up.wait().unwrap();
+    assert!(exit.success(), "kino up exited with {exit}");
+    let st = state(&state_file).unwrap();
+    let churn = st.as_array().unwrap().iter().find(|p| p["name"] == "churn").unwrap().clone();
+    assert!(churn["restarts"].as_u64().unwrap() >= 2, "{churn}");
+    // Nothing of this run is left in shared memory.
+    std::thread::sleep(Duration::from_millis(200));
+    let leaked = shm_files_of(&root);
+    assert!(leaked.is_empty(), "shared memory of the run left behind: {leaked:?}");
+}
+
+#[test]
+fn a_dead_control_process_is_not_restarted_and_the_backend_is_commanded_to_damping() {
+    let root = unique_root("up-control");
+    let dir = std::env::temp_dir().join(&root);
+    std::fs::create_dir_all(&dir).unwrap();
+    let launch = write_launch(&dir, &root, "");
+    let state_file = dir.join("state.json");
+    let mut up = start_up(&launch, &state_file, 6);
+    let observer = Bus::new(&root, "observer", source::TEST).unwrap();
+    let mut rs = observer.subscriber::<ipc_schemas::RobotState>().unwrap();
+    let mut status = observer.subscriber::<ControlStatus>().unwrap();
+    wait_until(Duration::from_secs(10), || {
+        status.poll();
+        status.latest().filter(|s| s.ticks > 100).copied()
+    })
+    .expect("control never ran");
+    let pid = pid_of(&state_file, "control").unwrap();
+    kill9(pid);
+    let damped = wait_until(Duration::from_secs(3), || {
+        rs.poll();
+        rs.latest().filter(|s| s.flags & ipc_schemas::state_flags::BACKEND_DAMPING != 0).copied()
+    });
+    assert!(damped.is_some(), "the backend did not go to damping after control died");
+    std::thread::sleep(Duration::from_millis(500));
+    assert_eq!(pid_of(&state_file, "control"), None, "control must not be restarted silently");
+    drop(rs);
+    drop(status);
+    drop(observer);
+    up.wait().unwrap();
+}
+
+fn refused(launch_text: &str) -> String {
+    let root = unique_root("up-bad");
+    let dir = std::env::temp_dir().join(&root);
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("bad.toml");
+    std::fs::write(&p, launch_text.replace("ROOT", &root)).unwrap();
+    let out = Command::new(bin("kino")).args(["up", "--check"]).arg(&p).output().unwrap();
+    assert!(!out.status.success(), "a bad launch file was accepted: {launch_text}");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn bad_launch_files_are_refused_at_start_up_naming_the_problem() {
+    let e = refused("root = \"ROOT\"\n[[process]]\nname = \"x\"\nkind = \"teleporter\"\n");
+    assert!(e.contains("unknown kind \"teleporter\""), "{e}");
+    let e = refused("root = \"ROOT\"\n[[process]]\nname = \"x\"\nkind = \"custom\"\nbinary = \"/nonexistent/bin\"\n");
+    assert!(e.contains("/nonexistent/bin does not exist"), "{e}");
+    let e = refused(
+        "root = \"ROOT\"\n[bus.joint_command]\nsafe_overflow = false\nhistory = 1\nbuffer = 1\nmax_publishers = 1\nmax_subscribers = 4\nmax_nodes = 8\n",
+    );
+    assert!(e.contains("joint_command") && e.contains("block the control loop"), "{e}");
+    let e = refused("root = \"ROOT\"\n[bus.teleport]\nsafe_overflow = true\nhistory = 1\nbuffer = 1\nmax_publishers = 1\nmax_subscribers = 4\nmax_nodes = 8\n");
+    assert!(e.contains("unknown topic"), "{e}");
+    let e = refused("root = \"bad root!\"\n");
+    assert!(e.contains("bus root"), "{e}");
+}

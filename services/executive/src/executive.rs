@@ -1,0 +1,538 @@
+//! The executive's decision loop as a pure function of its inputs.
+
+use ipc_schemas::{goal_kind, ControlStatus, Goal, ObjectFrame, ObjectState, RobotState};
+use kino_keyframes::library::Library;
+use serde::Serialize;
+
+use crate::context::{PlannerContext, Pose2};
+use crate::realize::{RealizeError, Realizer};
+use crate::BuiltinPlanner;
+
+/// A validated planner choice.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Choice {
+    pub keyframe: String,
+    pub object_to_manipulate: bool,
+    pub task_complete: bool,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum PlannerError {
+    #[error("planner unreachable: {0}")]
+    Unreachable(String),
+    #[error("planner reply invalid: {0}")]
+    InvalidReply(String),
+    #[error("keyframe library: {0}")]
+    Library(String),
+}
+
+/// Chooses the next keyframe.
+pub trait Planner {
+    fn name(&self) -> &str;
+    fn next(&mut self, instruction: &str, ctx: &PlannerContext) -> Result<Choice, PlannerError>;
+    fn reset(&mut self) {}
+}
+
+/// Thresholds and limits of the loop.
+#[derive(Debug, Clone, Serialize)]
+pub struct ExecutiveConfig {
+    /// Minimum time a goal is held before the next request, s (the paper's minimum goal time).
+    pub min_goal_s: f64,
+    /// A goal not reached within this time failed, s.
+    pub goal_timeout_s: f64,
+    /// The whole task, s.
+    pub task_timeout_s: f64,
+    /// Goal reached: root (m), joint RMSE (rad), object (m).
+    pub root_tol_m: f64,
+    pub joint_tol_rad: f64,
+    pub object_tol_m: f64,
+    /// An intermediate locomotion goal is passed within this distance, m.
+    pub waypoint_tol_m: f64,
+    /// Object stationary: speed below this, m/s.
+    pub object_still_mps: f64,
+    /// Invalid or failed planner replies in a row before falling back to the built-in planner.
+    pub max_planner_failures: u32,
+    /// Failed goals in total before the task is abandoned.
+    pub max_goal_failures: u32,
+    /// Success criterion of the paper: object within this distance of the target, m.
+    pub success_radius_m: f64,
+}
+
+impl Default for ExecutiveConfig {
+    fn default() -> Self {
+        Self {
+            min_goal_s: 1.0,
+            goal_timeout_s: 30.0,
+            task_timeout_s: 300.0,
+            root_tol_m: 0.12,
+            joint_tol_rad: 0.15,
+            object_tol_m: 0.15,
+            waypoint_tol_m: 0.25,
+            object_still_mps: 0.05,
+            max_planner_failures: 3,
+            max_goal_failures: 8,
+            success_radius_m: 0.3,
+        }
+    }
+}
+
+/// What happened to one chosen keyframe.
+#[derive(Debug, Clone, Serialize)]
+pub struct StageRecord {
+    pub name: String,
+    pub start_s: f64,
+    pub end_s: Option<f64>,
+    pub succeeded: Option<bool>,
+    pub goals: usize,
+    pub root_err_m: Option<f64>,
+    pub joint_rmse_rad: Option<f64>,
+    pub object_err_m: Option<f64>,
+    pub planner_ms: f64,
+    pub planner: String,
+    pub note: Option<String>,
+}
+
+/// The task's outcome.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub task_complete: bool,
+    pub success: bool,
+    pub object_error_m: Option<f64>,
+    pub keyframes: Vec<StageRecord>,
+    pub planner_requests: usize,
+    pub planner_p50_ms: f64,
+    pub planner_max_ms: f64,
+    pub invalid_replies: u32,
+    pub fallback_used: bool,
+    pub timed_out: bool,
+    pub abandoned: Option<String>,
+    pub duration_s: f64,
+}
+
+/// One step's inputs (latest samples).
+#[derive(Clone, Copy, Default)]
+pub struct Inputs<'a> {
+    pub now_s: f64,
+    pub state: Option<&'a RobotState>,
+    pub status: Option<&'a ControlStatus>,
+    pub object: Option<&'a ObjectState>,
+}
+
+struct Active {
+    record: usize,
+    goals: Vec<Goal>,
+    index: usize,
+    goal_start_s: f64,
+    started_s: f64,
+}
+
+/// The executive.
+pub struct Executive<R: Realizer> {
+    cfg: ExecutiveConfig,
+    library: Library,
+    planner: Box<dyn Planner>,
+    fallback: Option<BuiltinPlanner>,
+    using_fallback: bool,
+    realizer: R,
+    instruction: String,
+    target: [f64; 4],
+    active: Option<Active>,
+    next_goal_id: u64,
+    ctx: PlannerContext,
+    records: Vec<StageRecord>,
+    latencies_ms: Vec<f64>,
+    invalid_replies: u32,
+    planner_failures: u32,
+    goal_failures: u32,
+    complete: bool,
+    abandoned: Option<String>,
+    start_s: Option<f64>,
+    last_object: Option<(f64, [f64; 3])>,
+    object_speed: f64,
+    done_s: Option<f64>,
+    log: Vec<String>,
+}
+
+fn yaw_of(q: &[f32; 4]) -> f64 {
+    let (w, x, y, z) = (q[0] as f64, q[1] as f64, q[2] as f64, q[3] as f64);
+    (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+}
+
+fn yaw_quat(yaw: f32) -> [f32; 4] {
+    [(yaw / 2.0).cos(), 0.0, 0.0, (yaw / 2.0).sin()]
+}
+
+impl<R: Realizer> Executive<R> {
+    /// `target` is where the object must end: x, y, z (centre height), yaw.
+    pub fn new(
+        cfg: ExecutiveConfig,
+        library: Library,
+        planner: Box<dyn Planner>,
+        fallback: Option<BuiltinPlanner>,
+        realizer: R,
+        instruction: &str,
+        target: [f64; 4],
+    ) -> Self {
+        Self {
+            cfg,
+            library,
+            planner,
+            fallback,
+            using_fallback: false,
+            realizer,
+            instruction: instruction.to_string(),
+            target,
+            active: None,
+            next_goal_id: 1,
+            ctx: PlannerContext { target_object: target, ..Default::default() },
+            records: Vec::new(),
+            latencies_ms: Vec::new(),
+            invalid_replies: 0,
+            planner_failures: 0,
+            goal_failures: 0,
+            complete: false,
+            abandoned: None,
+            start_s: None,
+            last_object: None,
+            object_speed: 0.0,
+            done_s: None,
+            log: Vec::new(),
+        }
+    }
+
+    pub fn is_done(&self) -> bool {
+        self.done_s.is_some()
+    }
+
+    /// Human-readable events since the last call (for the operator's console and the planner log).
+    pub fn take_log(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.log)
+    }
+
+    pub fn records(&self) -> &[StageRecord] {
+        &self.records
+    }
+
+    pub fn context(&self) -> &PlannerContext {
+        &self.ctx
+    }
+
+    fn say(&mut self, msg: String) {
+        self.log.push(msg);
+    }
+
+    fn update_context(&mut self, inp: &Inputs) {
+        if let Some(s) = inp.state {
+            self.ctx.robot_root = Pose2 { x: s.root_pos[0] as f64, y: s.root_pos[1] as f64, yaw: yaw_of(&s.root_quat) };
+            self.ctx.robot_root_z = s.root_pos[2] as f64;
+        }
+        if let Some(o) = inp.object.filter(|o| o.valid != 0) {
+            let p = [o.pos[0] as f64, o.pos[1] as f64, o.pos[2] as f64];
+            self.ctx.object = Some([p[0], p[1], p[2], yaw_of(&o.quat)]);
+            self.ctx.object_held = o.attached != 0;
+            let d = ((p[0] - self.target[0]).powi(2) + (p[1] - self.target[1]).powi(2)).sqrt();
+            self.ctx.object_to_target_m = Some(d);
+            if let Some((t, last)) = self.last_object {
+                let dt = inp.now_s - t;
+                if dt >= 0.1 {
+                    let v = ((p[0] - last[0]).powi(2) + (p[1] - last[1]).powi(2) + (p[2] - last[2]).powi(2)).sqrt() / dt;
+                    self.object_speed = v;
+                    self.last_object = Some((inp.now_s, p));
+                }
+            } else {
+                self.last_object = Some((inp.now_s, p));
+            }
+        }
+    }
+
+    fn goal_errors(&self, status: &ControlStatus) -> [f64; 3] {
+        [status.root_err_m as f64, status.joint_rmse_rad as f64, status.object_err_m as f64]
+    }
+
+    /// One decision step. Returns a goal to publish when a new goal starts.
+    pub fn step(&mut self, inp: &Inputs) -> Option<Goal> {
+        if self.done_s.is_some() {
+            return None;
+        }
+        let start = *self.start_s.get_or_insert(inp.now_s);
+        self.update_context(inp);
+        if inp.now_s - start > self.cfg.task_timeout_s {
+            self.say(format!("task timeout after {:.0} s", self.cfg.task_timeout_s));
+            self.abandoned = Some("task timeout".into());
+            self.done_s = Some(inp.now_s);
+            return None;
+        }
+        let (state, status) = match (inp.state, inp.status) {
+            (Some(s), Some(st)) => (s, st),
+            _ => return None, // nothing to decide on yet
+        };
+        if let Some(act) = self.active.as_mut() {
+            let goal = act.goals[act.index];
+            let is_last = act.index + 1 == act.goals.len();
+            let elapsed = inp.now_s - act.goal_start_s;
+            if !is_last {
+                let d = ((goal.root_pos[0] - state.root_pos[0]).powi(2) + (goal.root_pos[1] - state.root_pos[1]).powi(2))
+                    .sqrt() as f64;
+                if d <= self.cfg.waypoint_tol_m {
+                    act.index += 1;
+                    act.goal_start_s = inp.now_s;
+                    return Some(act.goals[act.index]);
+                }
+                if elapsed > self.cfg.goal_timeout_s {
+                    return self.finish(inp.now_s, false, Some("intermediate goal not reached in time".into()), status);
+                }
+                return None;
+            }
+            // The last goal of the choice: finished when control reports it and everything is still.
+            let ours = status.goal_id == goal.goal_id;
+            let min_time = elapsed >= self.cfg.min_goal_s.max(goal.duration_s as f64);
+            let still = status.stationary != 0 && self.object_speed < self.cfg.object_still_mps;
+            if ours && min_time && still {
+                let e = self.goal_errors(status);
+                let ok = e[0] <= self.cfg.root_tol_m
+                    && e[1] <= self.cfg.joint_tol_rad
+                    && (goal.has_object == 0 || (e[2].is_finite() && e[2] <= self.cfg.object_tol_m));
+                return self.finish(inp.now_s, ok, None, status);
+            }
+            if elapsed > self.cfg.goal_timeout_s {
+                return self.finish(inp.now_s, false, Some("goal not reached in time".into()), status);
+            }
+            return None;
+        }
+        self.request(inp.now_s, state)
+    }
+
+    fn finish(&mut self, now_s: f64, ok: bool, note: Option<String>, status: &ControlStatus) -> Option<Goal> {
+        let act = self.active.take().expect("active goal");
+        let e = self.goal_errors(status);
+        let rec = &mut self.records[act.record];
+        rec.end_s = Some(now_s - self.start_s.unwrap_or(0.0));
+        rec.succeeded = Some(ok);
+        rec.root_err_m = e[0].is_finite().then_some(e[0]);
+        rec.joint_rmse_rad = e[1].is_finite().then_some(e[1]);
+        rec.object_err_m = e[2].is_finite().then_some(e[2]);
+        rec.note = note.clone();
+        let name = rec.name.clone();
+        let _ = act.started_s;
+        self.ctx.previous_finished = true;
+        self.ctx.previous_succeeded = ok;
+        self.ctx.goal_errors = e;
+        if ok {
+            self.ctx.failures_in_a_row = 0;
+        } else {
+            self.ctx.failures_in_a_row += 1;
+            self.goal_failures += 1;
+        }
+        self.say(format!(
+            "{name}: {} (root {:.3} m, joints {:.3} rad, object {}){}",
+            if ok { "reached" } else { "FAILED" },
+            e[0],
+            e[1],
+            if e[2].is_finite() { format!("{:.3} m", e[2]) } else { "-".into() },
+            note.map(|n| format!(" — {n}")).unwrap_or_default()
+        ));
+        if self.goal_failures > self.cfg.max_goal_failures {
+            self.abandoned = Some(format!("{} failed goals", self.goal_failures));
+            self.done_s = Some(now_s);
+        }
+        None
+    }
+
+    fn ask(&mut self) -> Result<(Choice, f64, String), PlannerError> {
+        let t0 = std::time::Instant::now();
+        let use_fallback = self.using_fallback;
+        let res = if use_fallback {
+            match self.fallback.as_mut() {
+                Some(f) => f.next(&self.instruction, &self.ctx),
+                None => Err(PlannerError::Unreachable("no fallback planner".into())),
+            }
+        } else {
+            self.planner.next(&self.instruction, &self.ctx)
+        };
+        let ms = t0.elapsed().as_secs_f64() * 1e3;
+        let who = if use_fallback { "builtin (fallback)".to_string() } else { self.planner.name().to_string() };
+        res.map(|c| (c, ms, who))
+    }
+
+    fn request(&mut self, now_s: f64, state: &RobotState) -> Option<Goal> {
+        let (choice, ms, who) = match self.ask() {
+            Ok(v) => v,
+            Err(e) => {
+                self.planner_failures += 1;
+                if matches!(e, PlannerError::InvalidReply(_)) {
+                    self.invalid_replies += 1;
+                }
+                self.say(format!("planner: {e} (keeping the current goal)"));
+                if self.planner_failures >= self.cfg.max_planner_failures && !self.using_fallback {
+                    if self.fallback.is_some() {
+                        self.using_fallback = true;
+                        self.say("planner failed repeatedly: FALLING BACK to the built-in planner".into());
+                    } else {
+                        self.abandoned = Some(format!("planner failed: {e}"));
+                        self.done_s = Some(now_s);
+                    }
+                }
+                return None;
+            }
+        };
+        self.latencies_ms.push(ms);
+        if self.using_fallback {
+            // The fallback's task graph starts from the context it is given.
+        } else {
+            self.planner_failures = 0;
+        }
+        if choice.task_complete {
+            self.complete = true;
+            self.say(format!("{who}: task complete"));
+            self.done_s = Some(now_s);
+            return None;
+        }
+        let Some(kf) = self.library.get(&choice.keyframe).cloned() else {
+            self.invalid_replies += 1;
+            self.say(format!("{who} chose unknown keyframe {:?}: ignored", choice.keyframe));
+            return None;
+        };
+        let index = self.library.index_of(&kf.name).unwrap_or(u32::MAX as usize) as u32;
+        let at_target = kf.has_tag("carry") || kf.has_tag("place") || kf.has_tag("release");
+        let frame = if at_target {
+            let h = kf.object.as_ref().map(|o| o.half_extents).unwrap_or([0.2, 0.15, 0.15]);
+            let obs_half = self
+                .ctx
+                .object
+                .map(|_| h)
+                .unwrap_or(h);
+            Some(ObjectFrame {
+                pos: [self.target[0] as f32, self.target[1] as f32, self.target[2] as f32],
+                quat: yaw_quat(self.target[3] as f32),
+                half_extents: obs_half.map(|v| v as f32),
+            })
+        } else {
+            self.observed_frame(&kf)
+        };
+        let current = (state.root_pos, state.root_quat);
+        let record = StageRecord {
+            name: kf.name.clone(),
+            start_s: now_s - self.start_s.unwrap_or(now_s),
+            end_s: None,
+            succeeded: None,
+            goals: 0,
+            root_err_m: None,
+            joint_rmse_rad: None,
+            object_err_m: None,
+            planner_ms: ms,
+            planner: who.clone(),
+            note: None,
+        };
+        let pose = match self.realizer.retarget(&kf, frame, choice.object_to_manipulate, current) {
+            Ok(p) => p,
+            Err(e) => return self.realize_failed(now_s, record, e),
+        };
+        let locomotion = kf.has_tag("approach") || kf.has_tag("carry") || kf.has_tag("locomotion");
+        let mut goals = Vec::new();
+        let base = Goal {
+            root_pos: pose.root_pos,
+            root_quat: pose.root_quat,
+            q: pose.q,
+            object_pos: pose.object_pos,
+            object_quat: pose.object_quat,
+            has_object: pose.has_object,
+            library_index: index,
+            kind: goal_kind::KEYFRAME,
+            duration_s: self.cfg.min_goal_s as f32,
+            ..Default::default()
+        };
+        if locomotion {
+            let start = [state.root_pos[0], state.root_pos[1], yaw_of(&state.root_quat) as f32];
+            let end = [pose.root_pos[0], pose.root_pos[1], yaw_of(&pose.root_quat) as f32];
+            let path = match self.realizer.plan(start, end) {
+                Ok(p) => p,
+                Err(e) => return self.realize_failed(now_s, record, e),
+            };
+            for (i, p) in path.iter().enumerate() {
+                let mut g = base;
+                g.kind = goal_kind::LOCOMOTION;
+                g.root_pos = [p[0], p[1], pose.root_pos[2]];
+                g.root_quat = if i + 1 == path.len() { pose.root_quat } else { yaw_quat(p[2]) };
+                goals.push(g);
+            }
+        }
+        if goals.is_empty() {
+            goals.push(base);
+        }
+        for g in goals.iter_mut() {
+            g.goal_id = self.next_goal_id;
+            self.next_goal_id += 1;
+        }
+        self.say(format!(
+            "{who} ({ms:.1} ms): {} (object_to_manipulate: {}) → {} goal(s)",
+            kf.name,
+            choice.object_to_manipulate,
+            goals.len()
+        ));
+        self.ctx.previous_keyframe = Some(kf.name.clone());
+        self.ctx.previous_finished = false;
+        let mut record = record;
+        record.goals = goals.len();
+        self.records.push(record);
+        let first = goals[0];
+        self.active = Some(Active {
+            record: self.records.len() - 1,
+            goals,
+            index: 0,
+            goal_start_s: now_s,
+            started_s: now_s,
+        });
+        Some(first)
+    }
+
+    fn observed_frame(&self, kf: &kino_keyframes::library::Keyframe) -> Option<ObjectFrame> {
+        let o = self.ctx.object?;
+        let h = kf.object.as_ref().map(|o| o.half_extents).unwrap_or([0.2, 0.15, 0.15]);
+        Some(ObjectFrame {
+            pos: [o[0] as f32, o[1] as f32, o[2] as f32],
+            quat: yaw_quat(o[3] as f32),
+            half_extents: h.map(|v| v as f32),
+        })
+    }
+
+    fn realize_failed(&mut self, now_s: f64, mut record: StageRecord, e: RealizeError) -> Option<Goal> {
+        self.say(format!("{}: {e} (keeping the current goal)", record.name));
+        record.end_s = Some(now_s - self.start_s.unwrap_or(now_s));
+        record.succeeded = Some(false);
+        record.note = Some(e.to_string());
+        self.records.push(record);
+        self.ctx.previous_finished = true;
+        self.ctx.previous_succeeded = false;
+        self.ctx.failures_in_a_row += 1;
+        self.goal_failures += 1;
+        if self.goal_failures > self.cfg.max_goal_failures {
+            self.abandoned = Some(format!("{} failed goals", self.goal_failures));
+            self.done_s = Some(now_s);
+        }
+        None
+    }
+
+    /// The outcome so far (final once [`Executive::is_done`]).
+    pub fn summary(&self) -> Summary {
+        let mut l = self.latencies_ms.clone();
+        l.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+        let object_error_m = self.ctx.object_to_target_m;
+        Summary {
+            task_complete: self.complete,
+            success: self.complete && object_error_m.map(|d| d <= self.cfg.success_radius_m).unwrap_or(false),
+            object_error_m,
+            keyframes: self.records.clone(),
+            planner_requests: l.len(),
+            planner_p50_ms: if l.is_empty() { 0.0 } else { l[l.len() / 2] },
+            planner_max_ms: l.last().copied().unwrap_or(0.0),
+            invalid_replies: self.invalid_replies,
+            fallback_used: self.using_fallback,
+            timed_out: self.abandoned.as_deref() == Some("task timeout"),
+            abandoned: self.abandoned.clone(),
+            duration_s: match (self.start_s, self.done_s) {
+                (Some(a), Some(b)) => b - a,
+                _ => 0.0,
+            },
+        }
+    }
+}

@@ -1,0 +1,181 @@
+//! `executive`: runs one task on the bus. Polls robot state, control status and object state at 50 Hz, decides with
+//! [`kino_executive::Executive`], publishes goals to `control` and planner records for the recorder, and writes a
+//! JSON summary at the end.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+use ipc_schemas::{source, status, ControlStatus, Goal, ObjectState, PlannerLog, RobotState, Text, VlmReply, VlmRequest};
+use kino_bus::{Bus, Publisher, Subscriber};
+use kino_executive::executive::Inputs;
+use kino_executive::{
+    BuiltinPlanner, BusRealizer, Choice, Executive, ExecutiveConfig, Planner, PlannerContext, PlannerError,
+};
+use kino_keyframes::library::{Library, Task};
+
+#[derive(Parser, Debug)]
+#[command(name = "executive", about = "KINO-RT executive: the event-driven planning loop")]
+struct Args {
+    #[arg(long, default_value = "g1")]
+    root: String,
+    /// The operator's instruction.
+    #[arg(long, default_value = "Pick up the box and place it at the target.")]
+    instruction: String,
+    /// Task of the built-in planner: box or bucket.
+    #[arg(long, default_value = "box")]
+    task: String,
+    /// Planner: builtin, or vlm (ask the vlm_gateway process over the bus; falls back to builtin).
+    #[arg(long, default_value = "builtin")]
+    planner: String,
+    /// Placement target x,y (m, world).
+    #[arg(long, value_delimiter = ',', default_values_t = [2.5, 1.0])]
+    target: Vec<f64>,
+    /// Keyframe library file (default: the embedded G1 library).
+    #[arg(long)]
+    library: Option<PathBuf>,
+    /// Task timeout, s.
+    #[arg(long, default_value_t = 300.0)]
+    timeout_s: f64,
+    /// Timeout of one VLM request over the bus, s.
+    #[arg(long, default_value_t = 60.0)]
+    vlm_timeout_s: f64,
+    /// Write the summary JSON here.
+    #[arg(long)]
+    summary_json: Option<PathBuf>,
+}
+
+/// Asks the vlm_gateway process over the bus; the executive keeps the current goal while it waits.
+struct VlmBusPlanner {
+    publ: Publisher<VlmRequest>,
+    sub: Subscriber<VlmReply>,
+    timeout: Duration,
+    next_id: u64,
+}
+
+impl Planner for VlmBusPlanner {
+    fn name(&self) -> &str {
+        "vlm"
+    }
+
+    fn next(&mut self, instruction: &str, ctx: &PlannerContext) -> Result<Choice, PlannerError> {
+        self.next_id += 1;
+        let mut req = VlmRequest { request_id: self.next_id, ..Default::default() };
+        req.instruction = Text::new(instruction).map_err(|e| PlannerError::InvalidReply(e.to_string()))?;
+        let ctx_json = serde_json::to_string(ctx).map_err(|e| PlannerError::InvalidReply(e.to_string()))?;
+        req.context_json = Text::new(&ctx_json).map_err(|e| PlannerError::InvalidReply(e.to_string()))?;
+        self.publ.publish(&req).map_err(|e| PlannerError::Unreachable(e.to_string()))?;
+        let id = self.next_id;
+        let reply = self
+            .sub
+            .wait_for(self.timeout, Duration::from_millis(5), |r| r.request_id == id)
+            .ok_or_else(|| PlannerError::Unreachable(format!("no reply from vlm_gateway within {:?}", self.timeout)))?;
+        if reply.status != status::OK {
+            let detail = reply.error.as_str().unwrap_or("<invalid text>").to_string();
+            return Err(if reply.status == status::INVALID_REPLY {
+                PlannerError::InvalidReply(detail)
+            } else {
+                PlannerError::Unreachable(detail)
+            });
+        }
+        let keyframe = reply
+            .keyframe
+            .as_str()
+            .ok_or_else(|| PlannerError::InvalidReply("keyframe name is not valid UTF-8".into()))?
+            .to_string();
+        Ok(Choice {
+            keyframe,
+            object_to_manipulate: reply.object_to_manipulate != 0,
+            task_complete: reply.task_complete != 0,
+        })
+    }
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    let task = match args.task.as_str() {
+        "box" => Task::Box,
+        "bucket" => Task::Bucket,
+        other => bail!("unknown task {other:?} (box, bucket)"),
+    };
+    if args.target.len() != 2 || args.target.iter().any(|v| !v.is_finite()) {
+        bail!("--target takes x,y");
+    }
+    let library = match &args.library {
+        Some(p) => Library::load(p).with_context(|| format!("loading keyframe library {}", p.display()))?,
+        None => Library::embedded_g1(),
+    };
+    let stop = kino_rt::signals::install_stop_handlers();
+    let bus = Bus::new(&args.root, "executive", source::EXECUTIVE)?;
+    let mut goals = bus.publisher::<Goal>()?;
+    let mut log = bus.publisher::<PlannerLog>()?;
+    let mut state = bus.subscriber::<RobotState>()?;
+    let mut status = bus.subscriber::<ControlStatus>()?;
+    let mut object = bus.subscriber::<ObjectState>()?;
+    let realizer = BusRealizer::new(&bus, Duration::from_secs(10))?;
+    let builtin = BuiltinPlanner::new(&library, task).context("building the built-in planner")?;
+    let fallback = BuiltinPlanner::new(&library, task)?;
+    let planner: Box<dyn Planner> = match args.planner.as_str() {
+        "builtin" => Box::new(builtin),
+        "vlm" => Box::new(VlmBusPlanner {
+            publ: bus.publisher()?,
+            sub: bus.subscriber()?,
+            timeout: Duration::from_secs_f64(args.vlm_timeout_s),
+            next_id: 0,
+        }),
+        other => bail!("unknown planner {other:?} (builtin, vlm)"),
+    };
+    // The object's resting height comes from its observed pose once seen.
+    let cfg = ExecutiveConfig { task_timeout_s: args.timeout_s, ..Default::default() };
+    let target_z = 0.15;
+    let mut ex = Executive::new(
+        cfg,
+        library,
+        planner,
+        Some(fallback),
+        realizer,
+        &args.instruction,
+        [args.target[0], args.target[1], target_z, 0.0],
+    );
+    eprintln!("executive[{}]: \"{}\" with the {} planner", args.root, args.instruction, args.planner);
+    let t0 = Instant::now();
+    let mut seq_log = 0u64;
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) && !ex.is_done() {
+        state.poll();
+        status.poll();
+        object.poll();
+        let inp = Inputs {
+            now_s: t0.elapsed().as_secs_f64(),
+            state: state.latest(),
+            status: status.latest(),
+            object: object.latest(),
+        };
+        if let Some(g) = ex.step(&inp) {
+            goals.publish(&g)?;
+        }
+        for line in ex.take_log() {
+            eprintln!("executive[{}] {:7.2} s: {line}", args.root, t0.elapsed().as_secs_f64());
+            seq_log += 1;
+            let mut m = PlannerLog::default();
+            let rec = serde_json::json!({"t_s": t0.elapsed().as_secs_f64(), "seq": seq_log, "event": line});
+            if m.json.set(&rec.to_string()).is_ok() {
+                let _ = log.publish(&m);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let summary = ex.summary();
+    let json = serde_json::to_string_pretty(&summary)?;
+    if let Some(p) = &args.summary_json {
+        std::fs::write(p, &json).with_context(|| format!("writing {}", p.display()))?;
+    }
+    eprintln!(
+        "executive[{}]: task_complete={} success={} object_error={}",
+        args.root,
+        summary.task_complete,
+        summary.success,
+        summary.object_error_m.map(|d| format!("{d:.3} m")).unwrap_or("-".into())
+    );
+    Ok(())
+}
