@@ -13,7 +13,10 @@ use std::path::PathBuf;
 use anyhow::{bail, Context};
 use kino_keyframes::bodies::G1Kinematics;
 use kino_keyframes::clip::{self, Clip, LoadOptions};
-use kino_keyframes::library::{box_distance, new_keyframe, to_toml_block, Hand, Keyframe, Library, ObjectFrame, Pose, Provenance, Task};
+use kino_keyframes::library::{
+    box_distance, new_keyframe, to_toml_block, Hand, Keyframe, Library, ObjectFrame, Pose,
+    Provenance, Task,
+};
 use kino_keyframes::saliency::{self, SaliencyParams};
 use kino_retarget::glam::{DMat3, DVec3};
 use kino_retarget::{IkOptions, IkSolver, Task as IkTask};
@@ -26,7 +29,11 @@ const BOX_HALF: [f64; 3] = [0.2355, 0.2295, 0.204];
 const BUCKET_HALF: [f64; 3] = [0.15, 0.15, 0.17];
 
 fn pose_at(c: &Clip, t: usize) -> Pose {
-    Pose { root_pos: c.root_pos[t], root_quat: c.root_quat[t], q: c.q[t] }
+    Pose {
+        root_pos: c.root_pos[t],
+        root_quat: c.root_quat[t],
+        q: c.q[t],
+    }
 }
 
 fn header(title: &str) -> String {
@@ -41,35 +48,57 @@ fn stand_pose(fk: &mut G1Kinematics, fr: &G1Frames) -> Pose {
     let quat = [1.0, 0.0, 0.0, 0.0];
     let z0 = fk.frame_position(fr.left_foot, [0.0, 0.0, 0.0], quat, &q)[2];
     let z1 = fk.frame_position(fr.right_foot, [0.0, 0.0, 0.0], quat, &q)[2];
-    Pose { root_pos: [0.0, 0.0, -z0.min(z1)], root_quat: quat, q }
+    Pose {
+        root_pos: [0.0, 0.0, -z0.min(z1)],
+        root_quat: quat,
+        q,
+    }
 }
 
 fn box_entries(fk: &mut G1Kinematics, fr: &G1Frames) -> anyhow::Result<Vec<Keyframe>> {
     let path = kino_keyframes::shared_dir().join("motions").join(BOX_CLIP);
-    let c = clip::load(&path, &LoadOptions::default()).with_context(|| path.display().to_string())?;
+    let c =
+        clip::load(&path, &LoadOptions::default()).with_context(|| path.display().to_string())?;
     let e = saliency::extract_clip(&c, fk, &SaliencyParams::default())?;
     let o = e.object.as_ref().context("box clip has an object")?;
     let obj = c.object.as_ref().context("box clip has an object")?;
-    let frame_obj = |t: usize| ObjectFrame { pos: obj.pos[t], quat: obj.quat[t], half_extents: BOX_HALF };
-    println!("box clip: salient {:?}, object events {:?}, T_o {:?}", e.salient, o.events, o.t_o);
+    let frame_obj = |t: usize| ObjectFrame {
+        pos: obj.pos[t],
+        quat: obj.quat[t],
+        half_extents: BOX_HALF,
+    };
+    println!(
+        "box clip: salient {:?}, object events {:?}, T_o {:?}",
+        e.salient, o.events, o.t_o
+    );
     let first_event = *o.events.first().context("object events")?;
     let last_event = *o.events.last().context("object events")?;
     let z = |t: usize| obj.pos[t][2];
     let z_rest = z(0);
     let soles = |fk: &mut G1Kinematics, t: usize| {
         let p = pose_at(&c, t);
-        [fr.left_foot, fr.right_foot].map(|f| fk.frame_position(f, p.root_pos, p.root_quat, &p.q)[2])
+        [fr.left_foot, fr.right_foot]
+            .map(|f| fk.frame_position(f, p.root_pos, p.root_quat, &p.q)[2])
     };
     let palms = |fk: &mut G1Kinematics, t: usize| {
         let p = pose_at(&c, t);
         let ob = frame_obj(t);
-        [fr.left_palm, fr.right_palm].map(|f| box_distance(&ob, fk.frame_position(f, p.root_pos, p.root_quat, &p.q)))
+        [fr.left_palm, fr.right_palm]
+            .map(|f| box_distance(&ob, fk.frame_position(f, p.root_pos, p.root_quat, &p.q)))
     };
 
     // Labelling rules (each picks one frame; the salient ones come from the extraction).
     let approach = e.salient[0];
-    let pick = *e.salient.iter().min_by_key(|&&s| s.abs_diff(first_event)).context("salient")?;
-    let lift = *e.salient.iter().find(|&&s| s > pick && z(s) > z_rest + 0.3).context("no salient frame with the box up")?;
+    let pick = *e
+        .salient
+        .iter()
+        .min_by_key(|&&s| s.abs_diff(first_event))
+        .context("salient")?;
+    let lift = *e
+        .salient
+        .iter()
+        .find(|&&s| s > pick && z(s) > z_rest + 0.3)
+        .context("no salient frame with the box up")?;
     let held: Vec<usize> = (0..c.frames()).filter(|&t| z(t) > z_rest + 0.4).collect();
     let mid = (held[0] + held[held.len() - 1]) / 2;
     let carry = held
@@ -78,12 +107,19 @@ fn box_entries(fk: &mut G1Kinematics, fr: &G1Frames) -> anyhow::Result<Vec<Keyfr
         .filter(|&t| soles(fk, t).iter().all(|&s| s.abs() < 0.01))
         .min_by_key(|&t| t.abs_diff(mid))
         .context("no double-support frame while carrying")?;
-    let place = (last_event..c.frames()).find(|&t| (z(t) - z_rest).abs() < 0.003).context("box never back down")?;
-    let release = (place..c.frames()).find(|&t| palms(fk, t).iter().all(|&d| d > 0.015)).context("hands never leave the box")?;
+    let place = (last_event..c.frames())
+        .find(|&t| (z(t) - z_rest).abs() < 0.003)
+        .context("box never back down")?;
+    let release = (place..c.frames())
+        .find(|&t| palms(fk, t).iter().all(|&d| d > 0.015))
+        .context("hands never leave the box")?;
     println!("labels: approach {approach}, pick {pick}, lift {lift}, carry {carry}, place {place}, release {release}");
 
     let file = "g1/box.toml";
-    let prov = |t: usize| Provenance::Clip { clip: BOX_CLIP.into(), frame: t };
+    let prov = |t: usize| Provenance::Clip {
+        clip: BOX_CLIP.into(),
+        frame: t,
+    };
     let both = [Hand::Left, Hand::Right];
     Ok(vec![
         new_keyframe(
@@ -121,7 +157,10 @@ fn box_entries(fk: &mut G1Kinematics, fr: &G1Frames) -> anyhow::Result<Vec<Keyfr
 
 /// Constraint text in the form the library test re-checks: "<frame> at [x, y, z] tol T".
 fn at(frame: &str, p: [f64; 3], tol: f64) -> String {
-    format!("{frame} at [{:.3}, {:.3}, {:.3}] tol {tol:.3}", p[0], p[1], p[2])
+    format!(
+        "{frame} at [{:.3}, {:.3}, {:.3}] tol {tol:.3}",
+        p[0], p[1], p[2]
+    )
 }
 
 struct BucketPose<'a> {
@@ -206,7 +245,10 @@ fn bucket_entries(fk: &mut G1Kinematics, fr: &G1Frames) -> anyhow::Result<Vec<Ke
         },
         file,
     )];
-    let opts = IkOptions { max_iter: 300, ..IkOptions::default() };
+    let opts = IkOptions {
+        max_iter: 300,
+        ..IkOptions::default()
+    };
     for s in &specs {
         let mut qpos = model.qpos_zero();
         qpos[..3].copy_from_slice(&stand.root_pos);
@@ -214,21 +256,48 @@ fn bucket_entries(fk: &mut G1Kinematics, fr: &G1Frames) -> anyhow::Result<Vec<Ke
         qpos[7..].copy_from_slice(&stand.q);
         let flat = DMat3::IDENTITY;
         let tasks = vec![
-            IkTask::position("right_palm", fr.right_palm, DVec3::from_array(s.right_palm), DVec3::ONE, Some(0.01)),
-            IkTask::position("left_foot", fr.left_foot, DVec3::from_array(lf), DVec3::splat(10.0), Some(0.005)),
-            IkTask::position("right_foot", fr.right_foot, DVec3::from_array(rf), DVec3::splat(10.0), Some(0.005)),
+            IkTask::position(
+                "right_palm",
+                fr.right_palm,
+                DVec3::from_array(s.right_palm),
+                DVec3::ONE,
+                Some(0.01),
+            ),
+            IkTask::position(
+                "left_foot",
+                fr.left_foot,
+                DVec3::from_array(lf),
+                DVec3::splat(10.0),
+                Some(0.005),
+            ),
+            IkTask::position(
+                "right_foot",
+                fr.right_foot,
+                DVec3::from_array(rf),
+                DVec3::splat(10.0),
+                Some(0.005),
+            ),
             IkTask::orientation("left_foot_flat", fr.left_foot, flat, 5.0, Some(0.05)),
             IkTask::orientation("right_foot_flat", fr.right_foot, flat, 5.0, Some(0.05)),
             // Keep the trunk facing forward (soft).
             IkTask::orientation("pelvis_upright", fr.pelvis, flat, 0.3, None),
         ];
-        let report = ik.solve(&mut qpos, &tasks, Some(&stand.q), &opts).with_context(|| format!("IK for {}", s.name))?;
-        println!("{}: IK converged {} in {} iterations: {:?}", s.name, report.converged, report.iterations, report.residuals);
+        let report = ik
+            .solve(&mut qpos, &tasks, Some(&stand.q), &opts)
+            .with_context(|| format!("IK for {}", s.name))?;
+        println!(
+            "{}: IK converged {} in {} iterations: {:?}",
+            s.name, report.converged, report.iterations, report.residuals
+        );
         if !report.converged {
             bail!("IK for {} did not converge", s.name);
         }
         let q: [f64; NUM_JOINTS] = qpos[7..].try_into()?;
-        let pose = Pose { root_pos: [qpos[0], qpos[1], qpos[2]], root_quat: [qpos[3], qpos[4], qpos[5], qpos[6]], q };
+        let pose = Pose {
+            root_pos: [qpos[0], qpos[1], qpos[2]],
+            root_quat: [qpos[3], qpos[4], qpos[5], qpos[6]],
+            q,
+        };
         let constraints = vec![
             at("right_palm", s.right_palm, 0.01),
             at("left_foot", lf, 0.005),
@@ -245,7 +314,11 @@ fn bucket_entries(fk: &mut G1Kinematics, fr: &G1Frames) -> anyhow::Result<Vec<Ke
             s.tags,
             hands,
             pose,
-            Some(ObjectFrame { pos: s.bucket_centre, quat: [1.0, 0.0, 0.0, 0.0], half_extents: BUCKET_HALF }),
+            Some(ObjectFrame {
+                pos: s.bucket_centre,
+                quat: [1.0, 0.0, 0.0, 0.0],
+                half_extents: BUCKET_HALF,
+            }),
             Provenance::Ik { constraints },
             file,
         ));
@@ -277,13 +350,28 @@ fn locomotion_entries(fk: &mut G1Kinematics, fr: &G1Frames) -> Vec<Keyframe> {
 }
 
 fn main() -> anyhow::Result<()> {
-    let out = std::env::args().nth(1).map(PathBuf::from).unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/g1")));
+    let out = std::env::args()
+        .nth(1)
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/g1")));
     let mut fk = G1Kinematics::new();
     let fr = G1Frames::new(fk.model())?;
     let files = [
-        ("locomotion.toml", "locomotion (task-independent)", locomotion_entries(&mut fk, &fr)),
-        ("box.toml", "two-handed box pick, carry and place", box_entries(&mut fk, &fr)?),
-        ("bucket.toml", "one-handed (right) bucket pick, carry and place", bucket_entries(&mut fk, &fr)?),
+        (
+            "locomotion.toml",
+            "locomotion (task-independent)",
+            locomotion_entries(&mut fk, &fr),
+        ),
+        (
+            "box.toml",
+            "two-handed box pick, carry and place",
+            box_entries(&mut fk, &fr)?,
+        ),
+        (
+            "bucket.toml",
+            "one-handed (right) bucket pick, carry and place",
+            bucket_entries(&mut fk, &fr)?,
+        ),
     ];
     std::fs::create_dir_all(&out)?;
     let mut texts = Vec::new();

@@ -27,9 +27,17 @@ pub const DEFAULT_BODIES: [&str; 14] = [
 ];
 
 /// Default left-leg bodies of the periodic-leg filter (a subset of [`DEFAULT_BODIES`]).
-pub const DEFAULT_LEFT_LEG: [&str; 3] = ["left_hip_roll_link", "left_knee_link", "left_ankle_roll_link"];
+pub const DEFAULT_LEFT_LEG: [&str; 3] = [
+    "left_hip_roll_link",
+    "left_knee_link",
+    "left_ankle_roll_link",
+];
 /// Default right-leg bodies of the periodic-leg filter.
-pub const DEFAULT_RIGHT_LEG: [&str; 3] = ["right_hip_roll_link", "right_knee_link", "right_ankle_roll_link"];
+pub const DEFAULT_RIGHT_LEG: [&str; 3] = [
+    "right_hip_roll_link",
+    "right_knee_link",
+    "right_ankle_roll_link",
+];
 
 /// World positions of named bodies, frame-major: `pos[t * bodies.len() + j]`.
 #[derive(Debug, Clone, PartialEq)]
@@ -41,7 +49,11 @@ pub struct BodyTracks {
 
 impl BodyTracks {
     pub fn new(bodies: Vec<String>) -> BodyTracks {
-        BodyTracks { bodies, frames: 0, pos: Vec::new() }
+        BodyTracks {
+            bodies,
+            frames: 0,
+            pos: Vec::new(),
+        }
     }
 
     /// Positions of every body at frame `t`.
@@ -72,7 +84,14 @@ pub trait BodyKinematics {
     /// Resolve body names once; the returned handle is passed to [`BodyKinematics::positions`].
     fn select(&self, bodies: &[String]) -> Result<Vec<usize>, BodiesError>;
     /// World positions of the selected bodies for one pose (root position, root quaternion w,x,y,z, joints).
-    fn positions(&mut self, root_pos: [f64; 3], root_quat: [f64; 4], q: &[f64; NUM_JOINTS], sel: &[usize], out: &mut [[f64; 3]]);
+    fn positions(
+        &mut self,
+        root_pos: [f64; 3],
+        root_quat: [f64; 4],
+        q: &[f64; NUM_JOINTS],
+        sel: &[usize],
+        out: &mut [[f64; 3]],
+    );
 }
 
 /// Forward kinematics of the project's G1 model.
@@ -98,7 +117,12 @@ impl G1Kinematics {
     }
 
     /// Run FK for a pose and return the workspace (for callers needing sites, e.g. soles).
-    pub fn forward(&mut self, root_pos: [f64; 3], root_quat: [f64; 4], q: &[f64; NUM_JOINTS]) -> &Kinematics {
+    pub fn forward(
+        &mut self,
+        root_pos: [f64; 3],
+        root_quat: [f64; 4],
+        q: &[f64; NUM_JOINTS],
+    ) -> &Kinematics {
         self.qpos[..3].copy_from_slice(&root_pos);
         self.qpos[3..7].copy_from_slice(&root_quat);
         self.qpos[7..7 + NUM_JOINTS].copy_from_slice(q);
@@ -130,11 +154,22 @@ impl BodyKinematics for G1Kinematics {
     fn select(&self, bodies: &[String]) -> Result<Vec<usize>, BodiesError> {
         bodies
             .iter()
-            .map(|b| self.model.body(b).ok_or_else(|| BodiesError::UnknownBody(b.clone())))
+            .map(|b| {
+                self.model
+                    .body(b)
+                    .ok_or_else(|| BodiesError::UnknownBody(b.clone()))
+            })
             .collect()
     }
 
-    fn positions(&mut self, root_pos: [f64; 3], root_quat: [f64; 4], q: &[f64; NUM_JOINTS], sel: &[usize], out: &mut [[f64; 3]]) {
+    fn positions(
+        &mut self,
+        root_pos: [f64; 3],
+        root_quat: [f64; 4],
+        q: &[f64; NUM_JOINTS],
+        sel: &[usize],
+        out: &mut [[f64; 3]],
+    ) {
         self.forward(root_pos, root_quat, q);
         for (o, &b) in out.iter_mut().zip(sel) {
             let p = self.kin.body_pos[b];
@@ -144,13 +179,23 @@ impl BodyKinematics for G1Kinematics {
 }
 
 /// Body positions of a whole clip.
-pub fn tracks_from_clip<K: BodyKinematics>(clip: &Clip, fk: &mut K, bodies: &[String]) -> Result<BodyTracks, BodiesError> {
+pub fn tracks_from_clip<K: BodyKinematics>(
+    clip: &Clip,
+    fk: &mut K,
+    bodies: &[String],
+) -> Result<BodyTracks, BodiesError> {
     let sel = fk.select(bodies)?;
     let mut tracks = BodyTracks::new(bodies.to_vec());
     tracks.pos.reserve(clip.frames() * bodies.len());
     let mut buf = vec![[0.0; 3]; bodies.len()];
     for t in 0..clip.frames() {
-        fk.positions(clip.root_pos[t], clip.root_quat[t], &clip.q[t], &sel, &mut buf);
+        fk.positions(
+            clip.root_pos[t],
+            clip.root_quat[t],
+            &clip.q[t],
+            &sel,
+            &mut buf,
+        );
         tracks.push_frame(&buf);
     }
     Ok(tracks)

@@ -124,13 +124,23 @@ impl Default for LoadOptions {
 
 /// Detect the layout of `path` (extension, then the first line of a CSV).
 pub fn detect_format(path: &Path) -> Result<ClipFormat, ClipError> {
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     if ext == "npz" {
         return Ok(ClipFormat::Npz);
     }
     let mut head = [0u8; 64];
-    let mut f = File::open(path).map_err(|source| ClipError::Io { path: path.into(), source })?;
-    let n = f.read(&mut head).map_err(|source| ClipError::Io { path: path.into(), source })?;
+    let mut f = File::open(path).map_err(|source| ClipError::Io {
+        path: path.into(),
+        source,
+    })?;
+    let n = f.read(&mut head).map_err(|source| ClipError::Io {
+        path: path.into(),
+        source,
+    })?;
     let first = String::from_utf8_lossy(&head[..n]);
     if first.trim_start().starts_with("time_s") {
         Ok(ClipFormat::Csv)
@@ -145,17 +155,28 @@ pub fn load(path: impl AsRef<Path>, opts: &LoadOptions) -> Result<Clip, ClipErro
     match detect_format(path)? {
         ClipFormat::Npz => load_npz(path, opts),
         ClipFormat::Csv => {
-            let text = std::fs::read_to_string(path).map_err(|source| ClipError::Io { path: path.into(), source })?;
+            let text = std::fs::read_to_string(path).map_err(|source| ClipError::Io {
+                path: path.into(),
+                source,
+            })?;
             parse_csv(path, &text, opts)
         }
         ClipFormat::Lafan => {
-            let text = std::fs::read_to_string(path).map_err(|source| ClipError::Io { path: path.into(), source })?;
+            let text = std::fs::read_to_string(path).map_err(|source| ClipError::Io {
+                path: path.into(),
+                source,
+            })?;
             parse_lafan(path, &text, opts)
         }
     }
 }
 
-fn invalid(path: &Path, at: Position, column: impl Into<String>, problem: impl Into<String>) -> ClipError {
+fn invalid(
+    path: &Path,
+    at: Position,
+    column: impl Into<String>,
+    problem: impl Into<String>,
+) -> ClipError {
     ClipError::Invalid {
         path: path.into(),
         at,
@@ -175,7 +196,12 @@ impl FrameChecker<'_> {
         if v.is_finite() {
             Ok(v)
         } else {
-            Err(invalid(self.path, at, column, format!("value {v} is not finite")))
+            Err(invalid(
+                self.path,
+                at,
+                column,
+                format!("value {v} is not finite"),
+            ))
         }
     }
 
@@ -186,7 +212,10 @@ impl FrameChecker<'_> {
                 self.path,
                 at,
                 column,
-                format!("quaternion norm {n:.6} is not 1 (tolerance {})", self.opts.quat_norm_tolerance),
+                format!(
+                    "quaternion norm {n:.6} is not 1 (tolerance {})",
+                    self.opts.quat_norm_tolerance
+                ),
             ));
         }
         Ok(q.map(|x| x / n))
@@ -214,7 +243,12 @@ fn check_fps(path: &Path, at: Position, column: &str, fps: f64) -> Result<f64, C
     if fps.is_finite() && fps > 0.0 {
         Ok(fps)
     } else {
-        Err(invalid(path, at, column, format!("frame rate {fps} must be finite and > 0")))
+        Err(invalid(
+            path,
+            at,
+            column,
+            format!("frame rate {fps} must be finite and > 0"),
+        ))
     }
 }
 
@@ -238,7 +272,12 @@ fn parse_fields<'a>(
         .zip(names)
         .map(|(f, name)| {
             f.parse::<f64>().map_err(|_| {
-                invalid(path, Position::Line(line_no), name.as_str(), format!("cannot parse {f:?} as a number"))
+                invalid(
+                    path,
+                    Position::Line(line_no),
+                    name.as_str(),
+                    format!("cannot parse {f:?} as a number"),
+                )
             })
         })
         .collect()
@@ -247,13 +286,18 @@ fn parse_fields<'a>(
 /// Parse the header CSV of `shared/motions/README.md`.
 pub fn parse_csv(path: &Path, text: &str, opts: &LoadOptions) -> Result<Clip, ClipError> {
     let chk = FrameChecker { path, opts };
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
     let (_, header) = lines
         .next()
         .ok_or_else(|| invalid(path, Position::Line(1), "time_s", "empty file"))?;
     let names: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
     let col = |n: &str| names.iter().position(|h| h == n);
-    let need = |n: &str| col(n).ok_or_else(|| invalid(path, Position::Line(1), n, "missing column in header"));
+    let need = |n: &str| {
+        col(n).ok_or_else(|| invalid(path, Position::Line(1), n, "missing column in header"))
+    };
     let t_col = need("time_s")?;
     let root_cols = ["root_x", "root_y", "root_z"].map(&need);
     let root_q_cols = ["root_qw", "root_qx", "root_qy", "root_qz"].map(&need);
@@ -265,7 +309,9 @@ pub fn parse_csv(path: &Path, text: &str, opts: &LoadOptions) -> Result<Clip, Cl
     for (j, jt) in JOINTS.iter().enumerate() {
         joint_cols[j] = need(jt.name)?;
     }
-    let obj_names = ["obj_x", "obj_y", "obj_z", "obj_qw", "obj_qx", "obj_qy", "obj_qz"];
+    let obj_names = [
+        "obj_x", "obj_y", "obj_z", "obj_qw", "obj_qx", "obj_qy", "obj_qz",
+    ];
     let obj_cols: Vec<Option<usize>> = obj_names.iter().map(|n| col(n)).collect();
     let has_obj = obj_cols.iter().all(Option::is_some);
     if !has_obj {
@@ -286,7 +332,12 @@ pub fn parse_csv(path: &Path, text: &str, opts: &LoadOptions) -> Result<Clip, Cl
             || joint_cols.contains(&k)
             || obj_cols.contains(&Some(k));
         if !known {
-            return Err(invalid(path, Position::Line(1), n.as_str(), "unknown column"));
+            return Err(invalid(
+                path,
+                Position::Line(1),
+                n.as_str(),
+                "unknown column",
+            ));
         }
     }
 
@@ -301,7 +352,8 @@ pub fn parse_csv(path: &Path, text: &str, opts: &LoadOptions) -> Result<Clip, Cl
         }
         times.push((ln, v[t_col]));
         clip.root_pos.push(root_cols.map(|c| v[c]));
-        clip.root_quat.push(chk.unit_quat(at, "root_qw", root_q_cols.map(|c| v[c]))?);
+        clip.root_quat
+            .push(chk.unit_quat(at, "root_qw", root_q_cols.map(|c| v[c]))?);
         let mut q = [0.0; NUM_JOINTS];
         for j in 0..NUM_JOINTS {
             q[j] = chk.joint(at, JOINTS[j].name, j, v[joint_cols[j]])?;
@@ -310,11 +362,17 @@ pub fn parse_csv(path: &Path, text: &str, opts: &LoadOptions) -> Result<Clip, Cl
         if let Some(o) = clip.object.as_mut() {
             let c: Vec<usize> = obj_cols.iter().map(|c| c.unwrap_or_default()).collect();
             o.pos.push([v[c[0]], v[c[1]], v[c[2]]]);
-            o.quat.push(chk.unit_quat(at, "obj_qw", [v[c[3]], v[c[4]], v[c[5]], v[c[6]]])?);
+            o.quat
+                .push(chk.unit_quat(at, "obj_qw", [v[c[3]], v[c[4]], v[c[5]], v[c[6]]])?);
         }
     }
     if clip.q.len() < 3 {
-        return Err(invalid(path, Position::File, "time_s", format!("{} frames; need at least 3", clip.q.len())));
+        return Err(invalid(
+            path,
+            Position::File,
+            "time_s",
+            format!("{} frames; need at least 3", clip.q.len()),
+        ));
     }
     clip.fps = match opts.fps {
         Some(f) => check_fps(path, Position::File, "--fps", f)?,
@@ -328,8 +386,13 @@ fn fps_from_times(path: &Path, times: &[(usize, f64)]) -> Result<f64, ClipError>
     let (l0, t0) = times[0];
     let (_, tn) = times[times.len() - 1];
     let dt = (tn - t0) / (times.len() - 1) as f64;
-    if !(dt > 0.0) {
-        return Err(invalid(path, Position::Line(l0), "time_s", format!("time does not increase (step {dt})")));
+    if dt.is_nan() || dt <= 0.0 {
+        return Err(invalid(
+            path,
+            Position::Line(l0),
+            "time_s",
+            format!("time does not increase (step {dt})"),
+        ));
     }
     for w in times.windows(2) {
         let step = w[1].1 - w[0].1;
@@ -348,10 +411,18 @@ fn fps_from_times(path: &Path, times: &[(usize, f64)]) -> Result<f64, ClipError>
 /// Parse a LAFAN1-style G1 CSV: no header, x y z qx qy qz qw + 29 joints (SDK order).
 pub fn parse_lafan(path: &Path, text: &str, opts: &LoadOptions) -> Result<Clip, ClipError> {
     let chk = FrameChecker { path, opts };
-    let mut names: Vec<String> = ["x", "y", "z", "qx", "qy", "qz", "qw"].iter().map(|s| s.to_string()).collect();
+    let mut names: Vec<String> = ["x", "y", "z", "qx", "qy", "qz", "qw"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
     names.extend(JOINTS.iter().map(|j| j.name.to_string()));
     let mut clip = empty_clip(path, ClipFormat::Lafan, false);
-    clip.fps = check_fps(path, Position::File, "--fps", opts.fps.unwrap_or(LAFAN_DEFAULT_FPS))?;
+    clip.fps = check_fps(
+        path,
+        Position::File,
+        "--fps",
+        opts.fps.unwrap_or(LAFAN_DEFAULT_FPS),
+    )?;
     for (i, line) in text.lines().enumerate() {
         if line.trim().is_empty() {
             continue;
@@ -364,7 +435,8 @@ pub fn parse_lafan(path: &Path, text: &str, opts: &LoadOptions) -> Result<Clip, 
         }
         clip.root_pos.push([v[0], v[1], v[2]]);
         // LAFAN stores x, y, z, w; we keep w first.
-        clip.root_quat.push(chk.unit_quat(at, "qx", [v[6], v[3], v[4], v[5]])?);
+        clip.root_quat
+            .push(chk.unit_quat(at, "qx", [v[6], v[3], v[4], v[5]])?);
         let mut q = [0.0; NUM_JOINTS];
         for j in 0..NUM_JOINTS {
             q[j] = chk.joint(at, JOINTS[j].name, j, v[7 + j])?;
@@ -372,7 +444,12 @@ pub fn parse_lafan(path: &Path, text: &str, opts: &LoadOptions) -> Result<Clip, 
         clip.q.push(q);
     }
     if clip.q.len() < 3 {
-        return Err(invalid(path, Position::File, "x", format!("{} frames; need at least 3", clip.q.len())));
+        return Err(invalid(
+            path,
+            Position::File,
+            "x",
+            format!("{} frames; need at least 3", clip.q.len()),
+        ));
     }
     Ok(clip)
 }
@@ -385,7 +462,10 @@ fn empty_clip(path: &Path, format: ClipFormat, object: bool) -> Clip {
         root_pos: Vec::new(),
         root_quat: Vec::new(),
         q: Vec::new(),
-        object: object.then(|| ObjectTrack { pos: Vec::new(), quat: Vec::new() }),
+        object: object.then(|| ObjectTrack {
+            pos: Vec::new(),
+            quat: Vec::new(),
+        }),
     }
 }
 
@@ -404,18 +484,41 @@ fn read_member<T: npyz::Deserialize, R: Read + Seek>(
     let member = match zip.by_name(&file_name) {
         Ok(m) => m,
         Err(zip::result::ZipError::FileNotFound) => return Ok(None),
-        Err(e) => return Err(invalid(path, Position::File, name, format!("cannot read member: {e}"))),
+        Err(e) => {
+            return Err(invalid(
+                path,
+                Position::File,
+                name,
+                format!("cannot read member: {e}"),
+            ))
+        }
     };
-    let npy = npyz::NpyFile::new(member)
-        .map_err(|e| invalid(path, Position::File, name, format!("not an .npy array: {e}")))?;
+    let npy = npyz::NpyFile::new(member).map_err(|e| {
+        invalid(
+            path,
+            Position::File,
+            name,
+            format!("not an .npy array: {e}"),
+        )
+    })?;
     if npy.order() != npyz::Order::C {
-        return Err(invalid(path, Position::File, name, "Fortran-order arrays are not supported"));
+        return Err(invalid(
+            path,
+            Position::File,
+            name,
+            "Fortran-order arrays are not supported",
+        ));
     }
     let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
     let dtype = npy.dtype().descr();
-    let data = npy
-        .into_vec::<T>()
-        .map_err(|e| invalid(path, Position::File, name, format!("unexpected dtype {dtype}: {e}")))?;
+    let data = npy.into_vec::<T>().map_err(|e| {
+        invalid(
+            path,
+            Position::File,
+            name,
+            format!("unexpected dtype {dtype}: {e}"),
+        )
+    })?;
     Ok(Some(Array { shape, data }))
 }
 
@@ -423,28 +526,56 @@ fn require<T>(path: &Path, name: &str, a: Option<Array<T>>) -> Result<Array<T>, 
     a.ok_or_else(|| invalid(path, Position::File, name, "array missing from the archive"))
 }
 
-fn check_shape(path: &Path, name: &str, shape: &[usize], frames: usize, width: &[usize]) -> Result<(), ClipError> {
+fn check_shape(
+    path: &Path,
+    name: &str,
+    shape: &[usize],
+    frames: usize,
+    width: &[usize],
+) -> Result<(), ClipError> {
     let ok = shape.len() == 1 + width.len() && shape[0] == frames && shape[1..] == *width;
     if ok {
         Ok(())
     } else {
-        Err(invalid(path, Position::File, name, format!("shape {shape:?}, expected [{frames}, {width:?}]")))
+        Err(invalid(
+            path,
+            Position::File,
+            name,
+            format!("shape {shape:?}, expected [{frames}, {width:?}]"),
+        ))
     }
 }
 
 /// Load a BeyondMimic / holosoma NPZ.
 pub fn load_npz(path: &Path, opts: &LoadOptions) -> Result<Clip, ClipError> {
-    let file = File::open(path).map_err(|source| ClipError::Io { path: path.into(), source })?;
-    let mut zip = zip::ZipArchive::new(BufReader::new(file))
-        .map_err(|e| invalid(path, Position::File, "archive", format!("not a zip/npz archive: {e}")))?;
+    let file = File::open(path).map_err(|source| ClipError::Io {
+        path: path.into(),
+        source,
+    })?;
+    let mut zip = zip::ZipArchive::new(BufReader::new(file)).map_err(|e| {
+        invalid(
+            path,
+            Position::File,
+            "archive",
+            format!("not a zip/npz archive: {e}"),
+        )
+    })?;
     parse_npz(path, &mut zip, opts)
 }
 
-fn read_f64<R: Read + Seek>(path: &Path, zip: &mut zip::ZipArchive<R>, name: &str) -> Result<Option<Array<f64>>, ClipError> {
+fn read_f64<R: Read + Seek>(
+    path: &Path,
+    zip: &mut zip::ZipArchive<R>,
+    name: &str,
+) -> Result<Option<Array<f64>>, ClipError> {
     read_member::<f64, R>(path, zip, name)
 }
 
-fn parse_npz<R: Read + Seek>(path: &Path, zip: &mut zip::ZipArchive<R>, opts: &LoadOptions) -> Result<Clip, ClipError> {
+fn parse_npz<R: Read + Seek>(
+    path: &Path,
+    zip: &mut zip::ZipArchive<R>,
+    opts: &LoadOptions,
+) -> Result<Clip, ClipError> {
     let chk = FrameChecker { path, opts };
     // fps is int64 in BeyondMimic files; accept float too.
     let fps_file = match read_member::<i64, R>(path, zip, "fps") {
@@ -455,15 +586,32 @@ fn parse_npz<R: Read + Seek>(path: &Path, zip: &mut zip::ZipArchive<R>, opts: &L
     let fps = match (opts.fps, fps_file) {
         (Some(f), _) => check_fps(path, Position::File, "--fps", f)?,
         (None, Some(f)) => check_fps(path, Position::File, "fps", f)?,
-        (None, None) => return Err(invalid(path, Position::File, "fps", "array missing and no --fps given")),
+        (None, None) => {
+            return Err(invalid(
+                path,
+                Position::File,
+                "fps",
+                "array missing and no --fps given",
+            ))
+        }
     };
     let jp = require(path, "joint_pos", read_f64(path, zip, "joint_pos")?)?;
     if jp.shape.len() != 2 || !(jp.shape[1] == 36 || jp.shape[1] == NUM_JOINTS) {
-        return Err(invalid(path, Position::File, "joint_pos", format!("shape {:?}, expected [T, 36] or [T, 29]", jp.shape)));
+        return Err(invalid(
+            path,
+            Position::File,
+            "joint_pos",
+            format!("shape {:?}, expected [T, 36] or [T, 29]", jp.shape),
+        ));
     }
     let frames = jp.shape[0];
     if frames < 3 {
-        return Err(invalid(path, Position::File, "joint_pos", format!("{frames} frames; need at least 3")));
+        return Err(invalid(
+            path,
+            Position::File,
+            "joint_pos",
+            format!("{frames} frames; need at least 3"),
+        ));
     }
     let width = jp.shape[1];
     let joint_off = width - NUM_JOINTS;
@@ -472,11 +620,22 @@ fn parse_npz<R: Read + Seek>(path: &Path, zip: &mut zip::ZipArchive<R>, opts: &L
     let mut file_col_of_sdk: [usize; NUM_JOINTS] = std::array::from_fn(|j| j);
     if let Some(names) = read_member::<String, R>(path, zip, "joint_names")? {
         if names.data.len() != NUM_JOINTS {
-            return Err(invalid(path, Position::File, "joint_names", format!("{} names, expected 29", names.data.len())));
+            return Err(invalid(
+                path,
+                Position::File,
+                "joint_names",
+                format!("{} names, expected 29", names.data.len()),
+            ));
         }
         for (k, n) in names.data.iter().enumerate() {
-            let j = joint_index(n)
-                .ok_or_else(|| invalid(path, Position::File, format!("joint_names[{k}]"), format!("unknown joint {n:?}")))?;
+            let j = joint_index(n).ok_or_else(|| {
+                invalid(
+                    path,
+                    Position::File,
+                    format!("joint_names[{k}]"),
+                    format!("unknown joint {n:?}"),
+                )
+            })?;
             file_col_of_sdk[j] = k;
         }
     }
@@ -489,11 +648,9 @@ fn parse_npz<R: Read + Seek>(path: &Path, zip: &mut zip::ZipArchive<R>, opts: &L
         check_shape(path, "body_pos_w", &bp.shape, frames, &[nb, 3])?;
         check_shape(path, "body_quat_w", &bq.shape, frames, &[nb, 4])?;
         let idx = match read_member::<String, R>(path, zip, "body_names")? {
-            Some(n) => n
-                .data
-                .iter()
-                .position(|b| b == "pelvis")
-                .ok_or_else(|| invalid(path, Position::File, "body_names", "no body named pelvis"))?,
+            Some(n) => n.data.iter().position(|b| b == "pelvis").ok_or_else(|| {
+                invalid(path, Position::File, "body_names", "no body named pelvis")
+            })?,
             None => 0,
         };
         Some((bp, bq, idx))
@@ -510,8 +667,22 @@ fn parse_npz<R: Read + Seek>(path: &Path, zip: &mut zip::ZipArchive<R>, opts: &L
             Some((p, q))
         }
         (None, None) => None,
-        (Some(_), None) => return Err(invalid(path, Position::File, "object_quat_w", "object_pos_w without object_quat_w")),
-        (None, Some(_)) => return Err(invalid(path, Position::File, "object_pos_w", "object_quat_w without object_pos_w")),
+        (Some(_), None) => {
+            return Err(invalid(
+                path,
+                Position::File,
+                "object_quat_w",
+                "object_pos_w without object_quat_w",
+            ))
+        }
+        (None, Some(_)) => {
+            return Err(invalid(
+                path,
+                Position::File,
+                "object_pos_w",
+                "object_quat_w without object_pos_w",
+            ))
+        }
     };
 
     let mut clip = empty_clip(path, ClipFormat::Npz, object.is_some());
@@ -523,15 +694,29 @@ fn parse_npz<R: Read + Seek>(path: &Path, zip: &mut zip::ZipArchive<R>, opts: &L
             chk.finite(at, &format!("joint_pos[{k}]"), v)?;
         }
         let (pos, quat) = match &root {
-            None => ([row[0], row[1], row[2]], chk.unit_quat(at, "joint_pos[3]", [row[3], row[4], row[5], row[6]])?),
+            None => (
+                [row[0], row[1], row[2]],
+                chk.unit_quat(at, "joint_pos[3]", [row[3], row[4], row[5], row[6]])?,
+            ),
             Some((bp, bq, b)) => {
                 let nb = bp.shape[1];
                 let p = &bp.data[(t * nb + b) * 3..(t * nb + b) * 3 + 3];
                 let q = &bq.data[(t * nb + b) * 4..(t * nb + b) * 4 + 4];
                 for (k, &v) in p.iter().chain(q).enumerate() {
-                    chk.finite(at, &format!("body_{}_w[{b}][{}]", if k < 3 { "pos" } else { "quat" }, k % 3), v)?;
+                    chk.finite(
+                        at,
+                        &format!(
+                            "body_{}_w[{b}][{}]",
+                            if k < 3 { "pos" } else { "quat" },
+                            k % 3
+                        ),
+                        v,
+                    )?;
                 }
-                ([p[0], p[1], p[2]], chk.unit_quat(at, &format!("body_quat_w[{b}]"), [q[0], q[1], q[2], q[3]])?)
+                (
+                    [p[0], p[1], p[2]],
+                    chk.unit_quat(at, &format!("body_quat_w[{b}]"), [q[0], q[1], q[2], q[3]])?,
+                )
             }
         };
         clip.root_pos.push(pos);
@@ -547,7 +732,12 @@ fn parse_npz<R: Read + Seek>(path: &Path, zip: &mut zip::ZipArchive<R>, opts: &L
             for (k, v) in pp.iter().enumerate() {
                 chk.finite(at, &format!("object_pos_w[{k}]"), *v)?;
             }
-            let oq = [qq.data[4 * t], qq.data[4 * t + 1], qq.data[4 * t + 2], qq.data[4 * t + 3]];
+            let oq = [
+                qq.data[4 * t],
+                qq.data[4 * t + 1],
+                qq.data[4 * t + 2],
+                qq.data[4 * t + 3],
+            ];
             for (k, v) in oq.iter().enumerate() {
                 chk.finite(at, &format!("object_quat_w[{k}]"), *v)?;
             }

@@ -34,8 +34,8 @@ pub mod bodies;
 pub mod clip;
 pub mod library;
 pub mod plot;
-pub mod sampler;
 pub mod saliency;
+pub mod sampler;
 pub mod signal;
 
 /// Progress bars for the CLI (re-exported so the `kino` binary needs no extra dependency).
@@ -47,8 +47,8 @@ use serde::Serialize;
 
 use crate::bodies::BodyKinematics;
 use crate::clip::{Clip, LoadOptions};
-use crate::sampler::{SamplerParams, SamplingTable};
 use crate::saliency::{Extraction, SaliencyParams};
+use crate::sampler::{SamplerParams, SamplingTable};
 
 /// Everything [`process_clip`] needs.
 #[derive(Debug, Clone, Default)]
@@ -111,14 +111,38 @@ impl ClipResult {
 }
 
 /// Load a clip, run FK and the saliency extraction, build its sampling table.
-pub fn process_clip<K: BodyKinematics>(path: &Path, opts: &ExtractOptions, fk: &mut K) -> Result<ClipResult, KeyframesError> {
+pub fn process_clip<K: BodyKinematics>(
+    path: &Path,
+    opts: &ExtractOptions,
+    fk: &mut K,
+) -> Result<ClipResult, KeyframesError> {
     let clip = clip::load(path, &opts.load)?;
-    let extraction = saliency::extract_clip(&clip, fk, &opts.saliency)
-        .map_err(|source| KeyframesError::Saliency { path: path.into(), source })?;
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let table = SamplingTable::build(&name, clip.fps, clip.frames(), &extraction.salient, &opts.sampler)
-        .map_err(|source| KeyframesError::Sampler { path: path.into(), source })?;
-    Ok(ClipResult { clip, extraction, table })
+    let extraction = saliency::extract_clip(&clip, fk, &opts.saliency).map_err(|source| {
+        KeyframesError::Saliency {
+            path: path.into(),
+            source,
+        }
+    })?;
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let table = SamplingTable::build(
+        &name,
+        clip.fps,
+        clip.frames(),
+        &extraction.salient,
+        &opts.sampler,
+    )
+    .map_err(|source| KeyframesError::Sampler {
+        path: path.into(),
+        source,
+    })?;
+    Ok(ClipResult {
+        clip,
+        extraction,
+        table,
+    })
 }
 
 /// The reference-data folder for tests and benchmarks: `$KINO_SHARED`, else `shared/` beside the workspace.

@@ -41,7 +41,17 @@ use toml::Spanned;
 use crate::bodies::G1Kinematics;
 
 /// Stage tags a keyframe may carry.
-pub const STAGE_TAGS: [&str; 9] = ["stand", "locomotion", "approach", "reach", "pick", "lift", "carry", "place", "release"];
+pub const STAGE_TAGS: [&str; 9] = [
+    "stand",
+    "locomotion",
+    "approach",
+    "reach",
+    "pick",
+    "lift",
+    "carry",
+    "place",
+    "release",
+];
 
 /// Soles may sit this far below z = 0 (m) and still count as "on the ground" (clip retargeting leaves a few
 /// millimetres of penetration).
@@ -169,7 +179,11 @@ impl std::fmt::Display for Issue {
         if self.name.is_empty() {
             write!(f, "{}:{}: {}", self.file, self.line, self.message)
         } else {
-            write!(f, "{}:{}: keyframe {:?}: {}", self.file, self.line, self.name, self.message)
+            write!(
+                f,
+                "{}:{}: keyframe {:?}: {}",
+                self.file, self.line, self.name, self.message
+            )
         }
     }
 }
@@ -183,7 +197,11 @@ pub enum LibraryError {
         source: std::io::Error,
     },
     #[error("{file}:{line}: {message}")]
-    Parse { file: String, line: usize, message: String },
+    Parse {
+        file: String,
+        line: usize,
+        message: String,
+    },
     #[error("{path}: no .toml files")]
     Empty { path: PathBuf },
     #[error("{} problem(s):\n{}", issues.len(), issues.iter().map(|i| format!("  {i}")).collect::<Vec<_>>().join("\n"))]
@@ -220,14 +238,19 @@ struct RawPose {
 }
 
 fn line_of(text: &str, offset: usize) -> usize {
-    text.as_bytes()[..offset.min(text.len())].iter().filter(|&&b| b == b'\n').count() + 1
+    text.as_bytes()[..offset.min(text.len())]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
 }
 
 /// The embedded G1 library files (file name, text).
+/// In file-name order, the order `Library::load` gives a directory, so library indices agree.
 pub const G1_FILES: [(&str, &str); 3] = [
-    ("g1/locomotion.toml", include_str!("../g1/locomotion.toml")),
     ("g1/box.toml", include_str!("../g1/box.toml")),
     ("g1/bucket.toml", include_str!("../g1/bucket.toml")),
+    ("g1/locomotion.toml", include_str!("../g1/locomotion.toml")),
 ];
 
 /// A loaded library.
@@ -251,7 +274,10 @@ impl Library {
     /// Load without checking (parse errors only): for tools that report every issue.
     pub fn load_unchecked(path: impl AsRef<Path>) -> Result<Library, LibraryError> {
         let path = path.as_ref();
-        let io = |source| LibraryError::Io { path: path.into(), source };
+        let io = |source| LibraryError::Io {
+            path: path.into(),
+            source,
+        };
         let files: Vec<PathBuf> = if path.is_dir() {
             let mut v: Vec<PathBuf> = std::fs::read_dir(path)
                 .map_err(io)?
@@ -268,14 +294,19 @@ impl Library {
         };
         let mut texts = Vec::new();
         for f in files {
-            let text = std::fs::read_to_string(&f).map_err(|source| LibraryError::Io { path: f.clone(), source })?;
+            let text = std::fs::read_to_string(&f).map_err(|source| LibraryError::Io {
+                path: f.clone(),
+                source,
+            })?;
             texts.push((f.display().to_string(), text));
         }
         Library::parse_files(texts.iter().map(|(f, t)| (f.as_str(), t.as_str())))
     }
 
     /// Parse `(file label, TOML text)` pairs into one library, unchecked.
-    pub fn parse_files<'a>(files: impl IntoIterator<Item = (&'a str, &'a str)>) -> Result<Library, LibraryError> {
+    pub fn parse_files<'a>(
+        files: impl IntoIterator<Item = (&'a str, &'a str)>,
+    ) -> Result<Library, LibraryError> {
         let mut entries = Vec::new();
         for (file, text) in files {
             entries.extend(parse_one(file, text)?);
@@ -303,7 +334,9 @@ impl Library {
 
     /// Entries of one task plus the task-independent ones.
     pub fn for_task(&self, task: Task) -> impl Iterator<Item = &Keyframe> {
-        self.entries.iter().filter(move |e| e.task == task || e.task == Task::Any)
+        self.entries
+            .iter()
+            .filter(move |e| e.task == task || e.task == Task::Any)
     }
 
     /// Every problem of the library (empty when it is valid).
@@ -314,14 +347,25 @@ impl Library {
         let frames = G1Frames::new(fk.model()).ok();
         for e in &self.entries {
             let mut issue = |line: usize, message: String| {
-                issues.push(Issue { file: e.location.file.clone(), line, name: e.name.clone(), message })
+                issues.push(Issue {
+                    file: e.location.file.clone(),
+                    line,
+                    name: e.name.clone(),
+                    message,
+                })
             };
             let l = &e.lines;
             if !is_snake_case(&e.name) {
                 issue(l.name, "name must be snake_case ([a-z][a-z0-9_]*)".into());
             }
             if let Some(first) = seen.get(e.name.as_str()) {
-                issue(l.name, format!("duplicate name (first defined at {}:{})", first.file, first.line));
+                issue(
+                    l.name,
+                    format!(
+                        "duplicate name (first defined at {}:{})",
+                        first.file, first.line
+                    ),
+                );
             } else {
                 seen.insert(&e.name, &e.location);
             }
@@ -333,11 +377,19 @@ impl Library {
             }
             for t in &e.tags {
                 if !STAGE_TAGS.contains(&t.as_str()) {
-                    issue(l.tags, format!("unknown tag {t:?} (known: {})", STAGE_TAGS.join(", ")));
+                    issue(
+                        l.tags,
+                        format!("unknown tag {t:?} (known: {})", STAGE_TAGS.join(", ")),
+                    );
                 }
             }
             let p = &e.pose;
-            if p.root_pos.iter().chain(&p.root_quat).chain(&p.q).any(|v| !v.is_finite()) {
+            if p.root_pos
+                .iter()
+                .chain(&p.root_quat)
+                .chain(&p.q)
+                .any(|v| !v.is_finite())
+            {
                 issue(l.root_pos, "pose has a non-finite value".into());
                 continue;
             }
@@ -347,7 +399,13 @@ impl Library {
             }
             for (j, (&v, jt)) in p.q.iter().zip(JOINTS.iter()).enumerate() {
                 if v < jt.lower - JOINT_LIMIT_TOLERANCE || v > jt.upper + JOINT_LIMIT_TOLERANCE {
-                    issue(l.q, format!("q[{j}] {} = {v} outside [{}, {}]", jt.name, jt.lower, jt.upper));
+                    issue(
+                        l.q,
+                        format!(
+                            "q[{j}] {} = {v} outside [{}, {}]",
+                            jt.name, jt.lower, jt.upper
+                        ),
+                    );
                 }
             }
             if let Some(fr) = frames {
@@ -355,11 +413,17 @@ impl Library {
                 for (side, f) in [("left", fr.left_foot), ("right", fr.right_foot)] {
                     let z = fk.frame_position(f, p.root_pos, quat, &p.q)[2];
                     if z < -SOLE_GROUND_TOLERANCE_M {
-                        issue(l.root_pos, format!("{side} sole is {:.3} m below the ground", -z));
+                        issue(
+                            l.root_pos,
+                            format!("{side} sole is {:.3} m below the ground", -z),
+                        );
                     }
                 }
             } else {
-                issue(l.root_pos, "the robot model has no sole/palm sites; cannot check the pose".into());
+                issue(
+                    l.root_pos,
+                    "the robot model has no sole/palm sites; cannot check the pose".into(),
+                );
             }
             // Object fields against the flags.
             if e.object_held && e.hands.is_empty() {
@@ -369,7 +433,10 @@ impl Library {
                 issue(l.hands, "hands listed but object_held = false".into());
             }
             if e.object_held && e.task == Task::Any {
-                issue(l.hands, "task \"any\" keyframes cannot hold an object".into());
+                issue(
+                    l.hands,
+                    "task \"any\" keyframes cannot hold an object".into(),
+                );
             }
             let mut dup_hands = e.hands.clone();
             dup_hands.dedup();
@@ -377,10 +444,18 @@ impl Library {
                 issue(l.hands, "a hand is listed twice".into());
             }
             match &e.object {
-                None if e.object_held => issue(l.hands, "object_held = true but no [keyframe.object] frame".into()),
+                None if e.object_held => issue(
+                    l.hands,
+                    "object_held = true but no [keyframe.object] frame".into(),
+                ),
                 None => {}
                 Some(o) => {
-                    if o.pos.iter().chain(&o.quat).chain(&o.half_extents).any(|v| !v.is_finite()) {
+                    if o.pos
+                        .iter()
+                        .chain(&o.quat)
+                        .chain(&o.half_extents)
+                        .any(|v| !v.is_finite())
+                    {
                         issue(l.object, "object has a non-finite value".into());
                         continue;
                     }
@@ -389,10 +464,16 @@ impl Library {
                         issue(l.object, format!("object quat norm {on:.6} is not 1"));
                     }
                     if o.half_extents.iter().any(|&h| h <= 0.0) {
-                        issue(l.object, format!("object half_extents {:?} must be > 0", o.half_extents));
+                        issue(
+                            l.object,
+                            format!("object half_extents {:?} must be > 0", o.half_extents),
+                        );
                     }
                     if e.task == Task::Any {
-                        issue(l.object, "task \"any\" keyframes have no object frame".into());
+                        issue(
+                            l.object,
+                            "task \"any\" keyframes have no object frame".into(),
+                        );
                     }
                     if let (Some(fr), true) = (frames, e.object_held) {
                         let quat = p.root_quat.map(|v| v / n.max(1e-12));
@@ -421,7 +502,10 @@ fn norm4(q: [f64; 4]) -> f64 {
 
 fn is_snake_case(s: &str) -> bool {
     let mut c = s.chars();
-    matches!(c.next(), Some('a'..='z')) && c.all(|c| matches!(c, 'a'..='z' | '0'..='9' | '_')) && !s.ends_with('_') && !s.contains("__")
+    matches!(c.next(), Some('a'..='z'))
+        && c.all(|c| matches!(c, 'a'..='z' | '0'..='9' | '_'))
+        && !s.ends_with('_')
+        && !s.contains("__")
 }
 
 /// Distance from a world point to an oriented box (0 inside).
@@ -432,8 +516,8 @@ pub fn box_distance(o: &ObjectFrame, p: [f64; 3]) -> f64 {
     // R^T d via the conjugate quaternion.
     let local = rotate([w, -x, -y, -z], d);
     let mut s = 0.0;
-    for k in 0..3 {
-        let e = (local[k].abs() - o.half_extents[k]).max(0.0);
+    for (l, h) in local.iter().zip(&o.half_extents) {
+        let e = (l.abs() - h).max(0.0);
         s += e * e;
     }
     s.sqrt()
@@ -443,7 +527,11 @@ pub fn box_distance(o: &ObjectFrame, p: [f64; 3]) -> f64 {
 pub fn rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
     let [w, x, y, z] = q;
     // t = 2 (u × v); v' = v + w t + u × t
-    let t = [2.0 * (y * v[2] - z * v[1]), 2.0 * (z * v[0] - x * v[2]), 2.0 * (x * v[1] - y * v[0])];
+    let t = [
+        2.0 * (y * v[2] - z * v[1]),
+        2.0 * (z * v[0] - x * v[2]),
+        2.0 * (x * v[1] - y * v[0]),
+    ];
     [
         v[0] + w * t[0] + (y * t[2] - z * t[1]),
         v[1] + w * t[1] + (z * t[0] - x * t[2]),
@@ -467,28 +555,43 @@ fn parse_one(file: &str, text: &str) -> Result<Vec<Keyframe>, LibraryError> {
         let q: [f64; NUM_JOINTS] = qv.as_slice().try_into().map_err(|_| LibraryError::Parse {
             file: file.into(),
             line: q_line,
-            message: format!("keyframe {:?}: q has {} values, expected {NUM_JOINTS}", r.name.get_ref(), qv.len()),
+            message: format!(
+                "keyframe {:?}: q has {} values, expected {NUM_JOINTS}",
+                r.name.get_ref(),
+                qv.len()
+            ),
         })?;
         let lines_name = line(r.name.span());
         let lines = FieldLines {
             name: line(r.name.span()),
             description: line(r.description.span()),
             tags: line(r.tags.span()),
-            hands: r.hands.as_ref().map(|h| line(h.span())).unwrap_or(lines_name),
+            hands: r
+                .hands
+                .as_ref()
+                .map(|h| line(h.span()))
+                .unwrap_or(lines_name),
             root_pos: line(r.pose.root_pos.span()),
             root_quat: line(r.pose.root_quat.span()),
             q: q_line,
             object: r.object.as_ref().map(|o| line(o.span())).unwrap_or(0),
         };
         out.push(Keyframe {
-            location: SourceLocation { file: file.into(), line: lines.name },
+            location: SourceLocation {
+                file: file.into(),
+                line: lines.name,
+            },
             name: r.name.into_inner(),
             description: r.description.into_inner(),
             task: r.task,
             tags: r.tags.into_inner(),
             object_held: r.object_held,
             hands: r.hands.map(Spanned::into_inner).unwrap_or_default(),
-            pose: Pose { root_pos: *r.pose.root_pos.get_ref(), root_quat: *r.pose.root_quat.get_ref(), q },
+            pose: Pose {
+                root_pos: *r.pose.root_pos.get_ref(),
+                root_quat: *r.pose.root_quat.get_ref(),
+                q,
+            },
             object: r.object.map(Spanned::into_inner),
             provenance: r.provenance,
             lines,
@@ -501,8 +604,18 @@ fn parse_one(file: &str, text: &str) -> Result<Vec<Keyframe>, LibraryError> {
 /// author library files.
 pub fn to_toml_block(k: &Keyframe) -> String {
     use std::fmt::Write;
-    let f = |v: &[f64]| v.iter().map(|x| format!("{x:.6}")).collect::<Vec<_>>().join(", ");
-    let strs = |v: &[String]| v.iter().map(|s| format!("{s:?}")).collect::<Vec<_>>().join(", ");
+    let f = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:.6}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let strs = |v: &[String]| {
+        v.iter()
+            .map(|s| format!("{s:?}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     let mut s = String::new();
     let _ = writeln!(s, "[[keyframe]]");
     let _ = writeln!(s, "name = {:?}", k.name);
@@ -510,7 +623,11 @@ pub fn to_toml_block(k: &Keyframe) -> String {
     let _ = writeln!(s, "task = {:?}", k.task.as_str());
     let _ = writeln!(s, "tags = [{}]", strs(&k.tags));
     let _ = writeln!(s, "object_held = {}", k.object_held);
-    let hands: Vec<String> = k.hands.iter().map(|h| format!("{h:?}").to_lowercase()).collect();
+    let hands: Vec<String> = k
+        .hands
+        .iter()
+        .map(|h| format!("{h:?}").to_lowercase())
+        .collect();
     let _ = writeln!(s, "hands = [{}]", strs(&hands));
     let _ = writeln!(s, "\n[keyframe.pose]");
     let _ = writeln!(s, "root_pos = [{}]", f(&k.pose.root_pos));
@@ -528,10 +645,24 @@ pub fn to_toml_block(k: &Keyframe) -> String {
             let _ = writeln!(s, "source = \"clip\"\nclip = {clip:?}\nframe = {frame}");
         }
         Provenance::Ik { constraints } => {
-            let _ = writeln!(s, "source = \"ik\"\nconstraints = [\n{}]", constraints.iter().map(|c| format!("  {c:?},\n")).collect::<String>());
+            let _ = writeln!(
+                s,
+                "source = \"ik\"\nconstraints = [\n{}]",
+                constraints
+                    .iter()
+                    .map(|c| format!("  {c:?},\n"))
+                    .collect::<String>()
+            );
         }
         Provenance::JointSpace { constraints } => {
-            let _ = writeln!(s, "source = \"joint_space\"\nconstraints = [\n{}]", constraints.iter().map(|c| format!("  {c:?},\n")).collect::<String>());
+            let _ = writeln!(
+                s,
+                "source = \"joint_space\"\nconstraints = [\n{}]",
+                constraints
+                    .iter()
+                    .map(|c| format!("  {c:?},\n"))
+                    .collect::<String>()
+            );
         }
     }
     s
@@ -560,7 +691,10 @@ pub fn new_keyframe(
         pose,
         object,
         provenance,
-        location: SourceLocation { file: file.into(), line: 0 },
+        location: SourceLocation {
+            file: file.into(),
+            line: 0,
+        },
         lines: FieldLines::default(),
     }
 }

@@ -30,7 +30,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::bodies::{tracks_from_clip, BodiesError, BodyKinematics, BodyTracks, DEFAULT_BODIES, DEFAULT_LEFT_LEG, DEFAULT_RIGHT_LEG};
+use crate::bodies::{
+    tracks_from_clip, BodiesError, BodyKinematics, BodyTracks, DEFAULT_BODIES, DEFAULT_LEFT_LEG,
+    DEFAULT_RIGHT_LEG,
+};
 use crate::clip::Clip;
 use crate::signal::{lagged_correlation, local_maxima, lowpass_zero_phase, second_difference};
 
@@ -164,29 +167,49 @@ pub struct Extraction {
 }
 
 impl SaliencyParams {
-    fn validate(&self, fps: f64) -> Result<(), SaliencyError> {
+    fn validate(&self) -> Result<(), SaliencyError> {
         let pos = |name: &'static str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(SaliencyError::Param { name, why: format!("{v} must be > 0") })
+                Err(SaliencyError::Param {
+                    name,
+                    why: format!("{v} must be > 0"),
+                })
             }
         };
         pos("lpf_cutoff_hz", self.lpf_cutoff_hz)?;
         pos("object_lpf_cutoff_hz", self.object_lpf_cutoff_hz)?;
         pos("leg_window_s", self.leg_window_s)?;
-        if !(self.neighbourhood_s >= 0.0 && self.object_neighbourhood_s >= 0.0 && self.delta_s >= 0.0) {
-            return Err(SaliencyError::Param { name: "neighbourhood_s/delta_s", why: "must be ≥ 0".into() });
+        let non_negative = [
+            self.neighbourhood_s,
+            self.object_neighbourhood_s,
+            self.delta_s,
+            self.min_peak_fraction,
+        ];
+        if non_negative.iter().any(|v| v.is_nan() || *v < 0.0) {
+            return Err(SaliencyError::Param {
+                name: "neighbourhood_s/object_neighbourhood_s/delta_s/min_peak_fraction",
+                why: "must be ≥ 0".into(),
+            });
         }
-        for (name, r) in [("stride_period_s", self.stride_period_s), ("step_lag_s", self.step_lag_s)] {
-            if !(r[0] > 0.0 && r[1] >= r[0]) {
-                return Err(SaliencyError::Param { name, why: format!("{r:?} must be 0 < lo ≤ hi") });
+        for (name, r) in [
+            ("stride_period_s", self.stride_period_s),
+            ("step_lag_s", self.step_lag_s),
+        ] {
+            if r[0].is_nan() || r[0] <= 0.0 || r[1].is_nan() || r[1] < r[0] {
+                return Err(SaliencyError::Param {
+                    name,
+                    why: format!("{r:?} must be 0 < lo ≤ hi"),
+                });
             }
         }
         if self.bodies.is_empty() {
-            return Err(SaliencyError::Param { name: "bodies", why: "empty".into() });
+            return Err(SaliencyError::Param {
+                name: "bodies",
+                why: "empty".into(),
+            });
         }
-        let _ = fps;
         Ok(())
     }
 }
@@ -204,11 +227,20 @@ fn acceleration_profile(tracks: &BodyTracks, sel: &[usize], fps: f64) -> Vec<f64
         return out;
     }
     let k = fps * fps;
+    #[allow(clippy::needless_range_loop)] // t indexes three neighbouring frames of `tracks` as well
     for t in 1..n - 1 {
         let mut s = 0.0;
         for &j in sel {
-            let (a, b, c) = (tracks.pos[(t - 1) * nb + j], tracks.pos[t * nb + j], tracks.pos[(t + 1) * nb + j]);
-            let d = [a[0] - 2.0 * b[0] + c[0], a[1] - 2.0 * b[1] + c[1], a[2] - 2.0 * b[2] + c[2]];
+            let (a, b, c) = (
+                tracks.pos[(t - 1) * nb + j],
+                tracks.pos[t * nb + j],
+                tracks.pos[(t + 1) * nb + j],
+            );
+            let d = [
+                a[0] - 2.0 * b[0] + c[0],
+                a[1] - 2.0 * b[1] + c[1],
+                a[2] - 2.0 * b[2] + c[2],
+            ];
             s += (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() * k;
         }
         out[t] = s;
@@ -219,7 +251,14 @@ fn acceleration_profile(tracks: &BodyTracks, sel: &[usize], fps: f64) -> Vec<f64
 }
 
 /// Max over lags in `[lo, hi]` frames (both signs when `both_signs`) of r(x, y, τ).
-fn max_lagged(x: &[f64], y: &[f64], lo: usize, hi: usize, both_signs: bool, min_overlap: usize) -> f64 {
+fn max_lagged(
+    x: &[f64],
+    y: &[f64],
+    lo: usize,
+    hi: usize,
+    both_signs: bool,
+    min_overlap: usize,
+) -> f64 {
     let mut best = f64::NEG_INFINITY;
     let n = x.len();
     for lag in lo.max(1)..=hi {
@@ -245,12 +284,22 @@ pub fn extract_tracks(
     object_pos: Option<&[[f64; 3]]>,
     p: &SaliencyParams,
 ) -> Result<Extraction, SaliencyError> {
-    p.validate(fps)?;
+    p.validate()?;
+    if !fps.is_finite() || fps <= 0.0 {
+        return Err(SaliencyError::Param {
+            name: "fps",
+            why: format!("{fps} must be > 0"),
+        });
+    }
     let n = tracks.frames;
     if n < 3 {
         return Err(SaliencyError::TooShort(n));
     }
-    let idx = |name: &String| tracks.index(name).ok_or_else(|| SaliencyError::LegBodyNotTracked(name.clone()));
+    let idx = |name: &String| {
+        tracks
+            .index(name)
+            .ok_or_else(|| SaliencyError::LegBodyNotTracked(name.clone()))
+    };
     let all: Vec<usize> = p.bodies.iter().map(idx).collect::<Result<_, _>>()?;
     let left: Vec<usize> = p.left_leg.iter().map(idx).collect::<Result<_, _>>()?;
     let right: Vec<usize> = p.right_leg.iter().map(idx).collect::<Result<_, _>>()?;
@@ -258,15 +307,37 @@ pub fn extract_tracks(
     // 1–3: Γ, LPF, local maxima.
     let gamma_raw = acceleration_profile(tracks, &all, fps);
     let mut gamma_filtered = Vec::new();
-    lowpass_zero_phase(&gamma_raw, p.lpf_cutoff_hz, fps, p.lpf_order, &mut gamma_filtered);
+    lowpass_zero_phase(
+        &gamma_raw,
+        p.lpf_cutoff_hz,
+        fps,
+        p.lpf_order,
+        &mut gamma_filtered,
+    );
     let gmax = gamma_filtered.iter().fold(0.0, |m: f64, &v| m.max(v));
-    let candidates = local_maxima(&gamma_filtered, frames_of(p.neighbourhood_s, fps), p.min_peak_fraction * gmax);
+    let candidates = local_maxima(
+        &gamma_filtered,
+        frames_of(p.neighbourhood_s, fps),
+        p.min_peak_fraction * gmax,
+    );
 
     // 4: periodic-leg filter.
     let mut leg_left = Vec::new();
     let mut leg_right = Vec::new();
-    lowpass_zero_phase(&acceleration_profile(tracks, &left, fps), p.lpf_cutoff_hz, fps, p.lpf_order, &mut leg_left);
-    lowpass_zero_phase(&acceleration_profile(tracks, &right, fps), p.lpf_cutoff_hz, fps, p.lpf_order, &mut leg_right);
+    lowpass_zero_phase(
+        &acceleration_profile(tracks, &left, fps),
+        p.lpf_cutoff_hz,
+        fps,
+        p.lpf_order,
+        &mut leg_left,
+    );
+    lowpass_zero_phase(
+        &acceleration_profile(tracks, &right, fps),
+        p.lpf_cutoff_hz,
+        fps,
+        p.lpf_order,
+        &mut leg_right,
+    );
     let w = frames_of(p.leg_window_s, fps);
     let [per_lo, per_hi] = p.stride_period_s.map(|s| frames_of(s, fps));
     let [lag_lo, lag_hi] = p.step_lag_s.map(|s| frames_of(s, fps));
@@ -285,16 +356,28 @@ pub fn extract_tracks(
         }
         let (l, r) = (&leg_left[lo..=hi], &leg_right[lo..=hi]);
         let periodicity = 0.5
-            * (max_lagged(l, l, per_lo, per_hi, false, min_overlap) + max_lagged(r, r, per_lo, per_hi, false, min_overlap));
+            * (max_lagged(l, l, per_lo, per_hi, false, min_overlap)
+                + max_lagged(r, r, per_lo, per_hi, false, min_overlap));
         let phase_similarity = max_lagged(l, r, lag_lo, lag_hi, true, min_overlap);
         let in_phase_similarity = lagged_correlation(l, r, 0);
         let g = gamma_filtered[t];
-        let leg_share = if g > 0.0 { ((leg_left[t] + leg_right[t]) / g).clamp(0.0, 1.0) } else { 0.0 };
+        let leg_share = if g > 0.0 {
+            ((leg_left[t] + leg_right[t]) / g).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         let removed = periodicity >= p.periodicity_min
             && phase_similarity >= p.phase_similarity_min
             && phase_similarity > in_phase_similarity
             && leg_share >= p.leg_share_min;
-        leg_scores.push(LegScores { frame: t, periodicity, phase_similarity, in_phase_similarity, leg_share, removed });
+        leg_scores.push(LegScores {
+            frame: t,
+            periodicity,
+            phase_similarity,
+            in_phase_similarity,
+            leg_share,
+            removed,
+        });
         if !removed {
             after_leg_filter.push(t);
         }
@@ -318,7 +401,11 @@ pub fn extract_tracks(
             Some(to) => t <= to || events.iter().any(|&s| near(t, s)),
         })
         .collect();
-    let object_new: Vec<usize> = events.iter().copied().filter(|&s| retained.iter().all(|&t| !near(s, t))).collect();
+    let object_new: Vec<usize> = events
+        .iter()
+        .copied()
+        .filter(|&s| retained.iter().all(|&t| !near(s, t)))
+        .collect();
     let mut salient = vec![0, n - 1];
     salient.extend_from_slice(&retained);
     salient.extend_from_slice(&object_new);
@@ -347,21 +434,48 @@ fn object_stages(op: &[[f64; 3]], fps: f64, p: &SaliencyParams) -> ObjectStages 
     let mut acc = Vec::new();
     second_difference(&height, fps, &mut acc);
     let mut accel_filtered = Vec::new();
-    lowpass_zero_phase(&acc, p.object_lpf_cutoff_hz, fps, p.lpf_order, &mut accel_filtered);
+    lowpass_zero_phase(
+        &acc,
+        p.object_lpf_cutoff_hz,
+        fps,
+        p.lpf_order,
+        &mut accel_filtered,
+    );
     let magnitude: Vec<f64> = accel_filtered.iter().map(|a| a.abs()).collect();
-    let peaks = local_maxima(&magnitude, frames_of(p.object_neighbourhood_s, fps), p.object_accel_min);
+    let peaks = local_maxima(
+        &magnitude,
+        frames_of(p.object_neighbourhood_s, fps),
+        p.object_accel_min,
+    );
     let largest = peaks.iter().map(|&t| magnitude[t]).fold(0.0, f64::max);
-    let events = peaks.into_iter().filter(|&t| magnitude[t] >= p.object_accel_rel_min * largest).collect();
+    let events = peaks
+        .into_iter()
+        .filter(|&t| magnitude[t] >= p.object_accel_rel_min * largest)
+        .collect();
     let start = op.first().copied().unwrap_or([0.0; 3]);
     let t_o = op.iter().position(|v| {
         let d = [v[0] - start[0], v[1] - start[1], v[2] - start[2]];
         (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() > p.object_move_threshold_m
     });
-    ObjectStages { height, accel_filtered, events, t_o }
+    ObjectStages {
+        height,
+        accel_filtered,
+        events,
+        t_o,
+    }
 }
 
 /// Load-independent entry point: FK of the clip's bodies, then [`extract_tracks`].
-pub fn extract_clip<K: BodyKinematics>(clip: &Clip, fk: &mut K, p: &SaliencyParams) -> Result<Extraction, SaliencyError> {
+pub fn extract_clip<K: BodyKinematics>(
+    clip: &Clip,
+    fk: &mut K,
+    p: &SaliencyParams,
+) -> Result<Extraction, SaliencyError> {
     let tracks = tracks_from_clip(clip, fk, &p.bodies)?;
-    extract_tracks(&tracks, clip.fps, clip.object.as_ref().map(|o| o.pos.as_slice()), p)
+    extract_tracks(
+        &tracks,
+        clip.fps,
+        clip.object.as_ref().map(|o| o.pos.as_slice()),
+        p,
+    )
 }

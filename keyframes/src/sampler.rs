@@ -30,7 +30,13 @@ pub struct SamplerParams {
 
 impl Default for SamplerParams {
     fn default() -> Self {
-        SamplerParams { salient_ratio: 0.5, horizon_s: 3.0, baseline_interval_s: 1.5, draws: 1024, seed: 0 }
+        SamplerParams {
+            salient_ratio: 0.5,
+            horizon_s: 3.0,
+            baseline_interval_s: 1.5,
+            draws: 1024,
+            seed: 0,
+        }
     }
 }
 
@@ -106,15 +112,30 @@ pub fn uniform_baseline(frames: usize, fps: f64, interval_s: f64) -> Vec<usize> 
 }
 
 impl SamplingTable {
-    pub fn build(clip: &str, fps: f64, frames: usize, salient: &[usize], p: &SamplerParams) -> Result<SamplingTable, SamplerError> {
+    pub fn build(
+        clip: &str,
+        fps: f64,
+        frames: usize,
+        salient: &[usize],
+        p: &SamplerParams,
+    ) -> Result<SamplingTable, SamplerError> {
         if frames < 2 {
             return Err(SamplerError::TooShort);
         }
         if !(0.0..=1.0).contains(&p.salient_ratio) {
-            return Err(SamplerError::Param { name: "salient_ratio", why: format!("{} not in [0, 1]", p.salient_ratio) });
+            return Err(SamplerError::Param {
+                name: "salient_ratio",
+                why: format!("{} not in [0, 1]", p.salient_ratio),
+            });
         }
-        if !(p.horizon_s > 0.0 && p.baseline_interval_s > 0.0 && fps > 0.0) {
-            return Err(SamplerError::Param { name: "horizon_s/baseline_interval_s", why: "must be > 0".into() });
+        if [p.horizon_s, p.baseline_interval_s, fps]
+            .iter()
+            .any(|v| v.is_nan() || *v <= 0.0)
+        {
+            return Err(SamplerError::Param {
+                name: "horizon_s/baseline_interval_s",
+                why: "must be > 0".into(),
+            });
         }
         let last = frames - 1;
         let mut sal: Vec<usize> = salient.iter().copied().filter(|&s| s < frames).collect();
@@ -123,7 +144,9 @@ impl SamplingTable {
         let horizon_frames = ((p.horizon_s * fps).round() as usize).max(1);
         let next_salient: Vec<usize> = (0..frames).map(|t| next_after(&sal, t, last)).collect();
         let baseline = uniform_baseline(frames, fps, p.baseline_interval_s);
-        let next_baseline: Vec<usize> = (0..frames).map(|t| next_after(&baseline, t, last)).collect();
+        let next_baseline: Vec<usize> = (0..frames)
+            .map(|t| next_after(&baseline, t, last))
+            .collect();
         let mut rng = SplitMix(p.seed ^ 0x6B69_6E6F); // "kino": different streams for seed 0 of other tools
         let mut draws = Vec::with_capacity(p.draws);
         for _ in 0..p.draws {
@@ -136,7 +159,11 @@ impl SamplingTable {
                 let ahead = horizon_frames.min(last - frame);
                 frame + 1 + rng.below(ahead)
             };
-            draws.push(Draw { frame, goal, salient });
+            draws.push(Draw {
+                frame,
+                goal,
+                salient,
+            });
         }
         Ok(SamplingTable {
             clip: clip.into(),
@@ -159,33 +186,60 @@ impl SamplingTable {
     /// NPZ with int64 arrays `salient`, `next_salient`, `baseline`, `next_baseline`, `draw_frame`, `draw_goal`,
     /// `draw_salient` (0/1) and float64 scalars-as-[1] `fps`, `salient_ratio`, `horizon_frames`.
     pub fn write_npz(&self, path: &Path) -> Result<(), SamplerError> {
-        let io = |source| SamplerError::Io { path: path.into(), source };
+        let io = |source| SamplerError::Io {
+            path: path.into(),
+            source,
+        };
         let file = std::fs::File::create(path).map_err(io)?;
         self.write_npz_to(std::io::BufWriter::new(file)).map_err(io)
     }
 
     pub fn write_npz_to<W: Write + Seek>(&self, w: W) -> std::io::Result<()> {
         let mut zip = zip::ZipWriter::new(w);
-        let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+        let opts = zip::write::SimpleFileOptions::default()
+            .compression_method(zip::CompressionMethod::Stored);
         let ints = |v: &[usize]| v.iter().map(|&x| x as i64).collect::<Vec<i64>>();
         let int_arrays: [(&str, Vec<i64>); 7] = [
             ("salient", ints(&self.salient)),
             ("next_salient", ints(&self.next_salient)),
             ("baseline", ints(&self.baseline)),
             ("next_baseline", ints(&self.next_baseline)),
-            ("draw_frame", self.draws.iter().map(|d| d.frame as i64).collect()),
-            ("draw_goal", self.draws.iter().map(|d| d.goal as i64).collect()),
-            ("draw_salient", self.draws.iter().map(|d| d.salient as i64).collect()),
+            (
+                "draw_frame",
+                self.draws.iter().map(|d| d.frame as i64).collect(),
+            ),
+            (
+                "draw_goal",
+                self.draws.iter().map(|d| d.goal as i64).collect(),
+            ),
+            (
+                "draw_salient",
+                self.draws.iter().map(|d| d.salient as i64).collect(),
+            ),
         ];
         for (name, data) in int_arrays {
-            zip.start_file(npyz::npz::file_name_from_array_name(name), opts).map_err(std::io::Error::other)?;
-            let mut wr = npyz::WriteOptions::new().default_dtype().shape(&[data.len() as u64]).writer(&mut zip).begin_nd()?;
+            zip.start_file(npyz::npz::file_name_from_array_name(name), opts)
+                .map_err(std::io::Error::other)?;
+            let mut wr = npyz::WriteOptions::new()
+                .default_dtype()
+                .shape(&[data.len() as u64])
+                .writer(&mut zip)
+                .begin_nd()?;
             wr.extend(data)?;
             wr.finish()?;
         }
-        for (name, v) in [("fps", self.fps), ("salient_ratio", self.salient_ratio), ("horizon_frames", self.horizon_frames as f64)] {
-            zip.start_file(npyz::npz::file_name_from_array_name(name), opts).map_err(std::io::Error::other)?;
-            let mut wr = npyz::WriteOptions::new().default_dtype().shape(&[1]).writer(&mut zip).begin_nd()?;
+        for (name, v) in [
+            ("fps", self.fps),
+            ("salient_ratio", self.salient_ratio),
+            ("horizon_frames", self.horizon_frames as f64),
+        ] {
+            zip.start_file(npyz::npz::file_name_from_array_name(name), opts)
+                .map_err(std::io::Error::other)?;
+            let mut wr = npyz::WriteOptions::new()
+                .default_dtype()
+                .shape(&[1])
+                .writer(&mut zip)
+                .begin_nd()?;
             wr.push(&v)?;
             wr.finish()?;
         }

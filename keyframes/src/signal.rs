@@ -30,7 +30,7 @@ pub struct Biquad {
 impl Biquad {
     /// Butterworth low-pass at `cutoff_hz` for sampling rate `fps`. `None` when the cutoff is not below Nyquist.
     pub fn butterworth_lowpass(cutoff_hz: f64, fps: f64) -> Option<Biquad> {
-        if !(cutoff_hz > 0.0 && cutoff_hz < 0.5 * fps) {
+        if cutoff_hz.is_nan() || cutoff_hz <= 0.0 || cutoff_hz >= 0.5 * fps {
             return None;
         }
         let k = (std::f64::consts::PI * cutoff_hz / fps).tan();
@@ -181,7 +181,8 @@ mod tests {
         let mut y = Vec::new();
         lowpass_zero_phase(&x, 2.0, fps, 2, &mut y);
         assert_eq!(y.len(), x.len());
-        for v in &y[20..480] {
+        // Away from the ends, where the start-up transient of the padded edges has died out.
+        for v in &y[50..450] {
             assert!((v - 2.0).abs() < 0.02, "{v}");
         }
     }
@@ -189,10 +190,16 @@ mod tests {
     #[test]
     fn lowpass_is_zero_phase_so_a_symmetric_bump_keeps_its_peak_time() {
         let fps = 50.0;
-        let x: Vec<f64> = (0..201).map(|i| (-((i as f64 - 80.0) / 6.0).powi(2)).exp()).collect();
+        let x: Vec<f64> = (0..201)
+            .map(|i| (-((i as f64 - 80.0) / 6.0).powi(2)).exp())
+            .collect();
         let mut y = Vec::new();
         lowpass_zero_phase(&x, 3.0, fps, 4, &mut y);
-        let arg = y.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i);
+        let arg = y
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .map(|(i, _)| i);
         assert_eq!(arg, Some(80));
     }
 

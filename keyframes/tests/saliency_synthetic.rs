@@ -16,7 +16,12 @@ fn a_pure_alternating_gait_gives_no_salient_frames_beyond_the_first_and_last() {
     // The steps do make acceleration peaks …
     assert!(e.candidates.len() >= 8, "candidates {:?}", e.candidates);
     // … and the leg filter removes every one of them.
-    assert!(e.after_leg_filter.is_empty(), "kept {:?}; scores {:#?}", secs(&e.after_leg_filter), e.leg_scores);
+    assert!(
+        e.after_leg_filter.is_empty(),
+        "kept {:?}; scores {:#?}",
+        secs(&e.after_leg_filter),
+        e.leg_scores
+    );
     assert_eq!(e.salient, vec![0, n - 1]);
 }
 
@@ -47,11 +52,19 @@ fn an_arm_spike_during_walking_survives_the_leg_filter_while_the_steps_around_it
         f
     });
     let e = extract_tracks(&tr, FPS, None, &SaliencyParams::default()).unwrap();
-    let spike = e.leg_scores.iter().find(|l| l.frame.abs_diff(205) <= 3).expect("spike is a candidate");
+    let spike = e
+        .leg_scores
+        .iter()
+        .find(|l| l.frame.abs_diff(205) <= 3)
+        .expect("spike is a candidate");
     assert!(!spike.removed, "{spike:?}");
     assert!(spike.leg_share < 0.5, "{spike:?}");
     let removed = e.leg_scores.iter().filter(|l| l.removed).count();
-    assert!(removed >= e.candidates.len() - 2, "scores {:#?}", e.leg_scores);
+    assert!(
+        removed >= e.candidates.len() - 2,
+        "scores {:#?}",
+        e.leg_scores
+    );
     assert!(e.salient.iter().any(|&f| f.abs_diff(205) <= 3));
 }
 
@@ -77,7 +90,10 @@ fn periodic_squats_with_both_legs_in_phase_are_not_taken_for_walking() {
     let e = extract_tracks(&tr, FPS, None, &SaliencyParams::default()).unwrap();
     assert!(e.candidates.len() >= 4, "{:?}", e.candidates);
     for l in &e.leg_scores {
-        assert!(l.in_phase_similarity > l.phase_similarity - 1e-9 || !l.removed, "{l:?}");
+        assert!(
+            l.in_phase_similarity > l.phase_similarity - 1e-9 || !l.removed,
+            "{l:?}"
+        );
         assert!(!l.removed, "{l:?}");
     }
     assert_eq!(e.after_leg_filter, e.candidates);
@@ -93,7 +109,9 @@ fn object_height(s: f64) -> f64 {
 fn object_events_are_the_vertical_acceleration_peaks_and_t_o_is_when_it_starts_to_move() {
     let n = 450;
     let tr = tracks(n, |_| stand_frame());
-    let obj: Vec<[f64; 3]> = (0..n).map(|i| [1.0, 0.0, object_height(i as f64 / FPS)]).collect();
+    let obj: Vec<[f64; 3]> = (0..n)
+        .map(|i| [1.0, 0.0, object_height(i as f64 / FPS)])
+        .collect();
     let e = extract_tracks(&tr, FPS, Some(&obj), &SaliencyParams::default()).unwrap();
     let o = e.object.as_ref().unwrap();
     // The ramps' acceleration jumps at 2, 3, 6 and 7 s; the 3 Hz low-pass moves each |z̈| peak ≈ 0.1 s into
@@ -126,13 +144,27 @@ fn after_t_o_only_robot_events_near_an_object_event_are_kept_and_lonely_object_e
         f[wrist][2] += bump(s, 1.0, 0.08, 0.1) + bump(s, 4.5, 0.08, 0.1) + bump(s, 6.1, 0.08, 0.1);
         f
     });
-    let obj: Vec<[f64; 3]> = (0..n).map(|i| [1.0, 0.0, object_height(i as f64 / FPS)]).collect();
+    let obj: Vec<[f64; 3]> = (0..n)
+        .map(|i| [1.0, 0.0, object_height(i as f64 / FPS)])
+        .collect();
     let e = extract_tracks(&tr, FPS, Some(&obj), &SaliencyParams::default()).unwrap();
     let near = |v: &[usize], f: usize| v.iter().any(|&x| x.abs_diff(f) <= 2);
     assert_eq!(e.after_leg_filter.len(), 3, "{:?}", e.after_leg_filter);
-    assert!(near(&e.retained, 50), "before T_o is kept: {:?}", e.retained);
-    assert!(!near(&e.retained, 225), "no object event near 4.5 s: {:?}", e.retained);
-    assert!(near(&e.retained, 305), "within δ of the 6.0 s event: {:?}", e.retained);
+    assert!(
+        near(&e.retained, 50),
+        "before T_o is kept: {:?}",
+        e.retained
+    );
+    assert!(
+        !near(&e.retained, 225),
+        "no object event near 4.5 s: {:?}",
+        e.retained
+    );
+    assert!(
+        near(&e.retained, 305),
+        "within δ of the 6.0 s event: {:?}",
+        e.retained
+    );
     // Object events at 2, 3, 7 s are new; the 6 s one coincides with the retained robot event.
     assert_eq!(e.object_new.len(), 3, "{:?}", e.object_new);
     assert!(!near(&e.object_new, 300));
@@ -143,9 +175,15 @@ fn after_t_o_only_robot_events_near_an_object_event_are_kept_and_lonely_object_e
 #[test]
 fn parameters_are_validated() {
     let tr = tracks(100, |_| stand_frame());
-    let p = SaliencyParams { lpf_cutoff_hz: 0.0, ..SaliencyParams::default() };
+    let p = SaliencyParams {
+        lpf_cutoff_hz: 0.0,
+        ..SaliencyParams::default()
+    };
     assert!(extract_tracks(&tr, FPS, None, &p).is_err());
-    let p = SaliencyParams { left_leg: vec!["tail_link".into()], ..SaliencyParams::default() };
+    let p = SaliencyParams {
+        left_leg: vec!["tail_link".into()],
+        ..SaliencyParams::default()
+    };
     let err = extract_tracks(&tr, FPS, None, &p).unwrap_err().to_string();
     assert!(err.contains("tail_link"), "{err}");
 }

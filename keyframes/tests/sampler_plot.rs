@@ -9,7 +9,11 @@ use kino_keyframes::{plot, process_clip, ExtractOptions};
 #[test]
 fn the_table_mixes_salient_and_uniform_future_goals_at_the_configured_ratio() {
     let salient = [0, 40, 90, 149];
-    let p = SamplerParams { salient_ratio: 0.3, draws: 4000, ..SamplerParams::default() };
+    let p = SamplerParams {
+        salient_ratio: 0.3,
+        draws: 4000,
+        ..SamplerParams::default()
+    };
     let t = SamplingTable::build("synthetic", 50.0, 150, &salient, &p).unwrap();
     assert_eq!(t.next_salient[0], 40);
     assert_eq!(t.next_salient[40], 90);
@@ -27,22 +31,53 @@ fn the_table_mixes_salient_and_uniform_future_goals_at_the_configured_ratio() {
         }
     }
     // Reproducible from the seed.
-    assert_eq!(SamplingTable::build("synthetic", 50.0, 150, &salient, &p).unwrap(), t);
-    let other = SamplingTable::build("synthetic", 50.0, 150, &salient, &SamplerParams { seed: 1, ..p.clone() }).unwrap();
+    assert_eq!(
+        SamplingTable::build("synthetic", 50.0, 150, &salient, &p).unwrap(),
+        t
+    );
+    let other = SamplingTable::build(
+        "synthetic",
+        50.0,
+        150,
+        &salient,
+        &SamplerParams {
+            seed: 1,
+            ..p.clone()
+        },
+    )
+    .unwrap();
     assert_ne!(other.draws, t.draws);
-    assert!(SamplingTable::build("x", 50.0, 150, &salient, &SamplerParams { salient_ratio: 1.5, ..p }).is_err());
+    assert!(SamplingTable::build(
+        "x",
+        50.0,
+        150,
+        &salient,
+        &SamplerParams {
+            salient_ratio: 1.5,
+            ..p
+        }
+    )
+    .is_err());
 }
 
 #[test]
 fn the_uniform_baseline_places_a_keyframe_every_one_and_a_half_seconds() {
-    assert_eq!(uniform_baseline(325, 50.0, 1.5), vec![0, 75, 150, 225, 300, 324]);
+    assert_eq!(
+        uniform_baseline(325, 50.0, 1.5),
+        vec![0, 75, 150, 225, 300, 324]
+    );
     assert_eq!(uniform_baseline(301, 50.0, 1.5), vec![0, 75, 150, 225, 300]);
 }
 
 #[test]
 fn the_box_clip_table_is_written_as_json_and_npz_with_the_same_content() {
     let dir = temp_dir("table");
-    let r = process_clip(&motion("g1_omomo_sub3_largebox_003_w_obj.npz"), &ExtractOptions::default(), &mut G1Kinematics::new()).unwrap();
+    let r = process_clip(
+        &motion("g1_omomo_sub3_largebox_003_w_obj.npz"),
+        &ExtractOptions::default(),
+        &mut G1Kinematics::new(),
+    )
+    .unwrap();
     let t = &r.table;
     assert_eq!(t.salient, r.extraction.salient);
     let back: SamplingTable = serde_json::from_str(&t.to_json()).unwrap();
@@ -51,14 +86,23 @@ fn the_box_clip_table_is_written_as_json_and_npz_with_the_same_content() {
     t.write_npz(&p).unwrap();
     let mut zip = zip::ZipArchive::new(std::fs::File::open(&p).unwrap()).unwrap();
     let read = |zip: &mut zip::ZipArchive<std::fs::File>, n: &str| -> Vec<i64> {
-        npyz::NpyFile::new(zip.by_name(&format!("{n}.npy")).unwrap()).unwrap().into_vec().unwrap()
+        npyz::NpyFile::new(zip.by_name(&format!("{n}.npy")).unwrap())
+            .unwrap()
+            .into_vec()
+            .unwrap()
     };
     let as_i64 = |v: &[usize]| v.iter().map(|&x| x as i64).collect::<Vec<_>>();
     assert_eq!(read(&mut zip, "salient"), as_i64(&t.salient));
     assert_eq!(read(&mut zip, "next_salient"), as_i64(&t.next_salient));
     assert_eq!(read(&mut zip, "baseline"), as_i64(&t.baseline));
-    assert_eq!(read(&mut zip, "draw_goal"), t.draws.iter().map(|d| d.goal as i64).collect::<Vec<_>>());
-    let fps: Vec<f64> = npyz::NpyFile::new(zip.by_name("fps.npy").unwrap()).unwrap().into_vec().unwrap();
+    assert_eq!(
+        read(&mut zip, "draw_goal"),
+        t.draws.iter().map(|d| d.goal as i64).collect::<Vec<_>>()
+    );
+    let fps: Vec<f64> = npyz::NpyFile::new(zip.by_name("fps.npy").unwrap())
+        .unwrap()
+        .into_vec()
+        .unwrap();
     assert_eq!(fps, vec![50.0]);
 }
 
@@ -73,18 +117,29 @@ fn ink(path: &std::path::Path) -> (f64, usize) {
             n += 1;
         }
     }
-    (n as f64 / (img.width() * img.height()) as f64, colours.len())
+    (
+        n as f64 / (img.width() * img.height()) as f64,
+        colours.len(),
+    )
 }
 
 #[test]
 fn the_selection_figure_renders_with_and_without_text() {
     let dir = temp_dir("plot");
-    let r = process_clip(&motion("g1_omomo_sub3_largebox_003_w_obj.csv"), &ExtractOptions::default(), &mut G1Kinematics::new()).unwrap();
+    let r = process_clip(
+        &motion("g1_omomo_sub3_largebox_003_w_obj.csv"),
+        &ExtractOptions::default(),
+        &mut G1Kinematics::new(),
+    )
+    .unwrap();
     let bare = dir.join("bare.png");
     let rep = plot::plot_extraction(&bare, &r.extraction, "box", false).unwrap();
     assert!(!rep.labelled);
     let (ink_bare, colours) = ink(&bare);
-    assert!(ink_bare > 0.01 && colours > 4, "ink {ink_bare}, colours {colours}");
+    assert!(
+        ink_bare > 0.01 && colours > 4,
+        "ink {ink_bare}, colours {colours}"
+    );
     let full = dir.join("full.png");
     let rep = plot::plot_extraction(&full, &r.extraction, "box", true).unwrap();
     assert_eq!(rep.labelled, plot::ensure_font());

@@ -84,7 +84,10 @@ pub fn gait_frame(s: f64, stride: f64) -> Vec<[f64; 3]> {
 
 /// A standing robot (all bodies still).
 pub fn stand_frame() -> Vec<[f64; 3]> {
-    gait_frame(0.0, 1.0).iter().map(|p| [p[0], p[1], p[2]]).collect()
+    gait_frame(0.0, 1.0)
+        .iter()
+        .map(|p| [p[0], p[1], p[2]])
+        .collect()
 }
 
 pub fn tracks(frames: usize, f: impl Fn(usize) -> Vec<[f64; 3]>) -> BodyTracks {

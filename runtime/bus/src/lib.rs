@@ -537,11 +537,14 @@ impl<T: Message + Default> Blackboard<T> {
     }
 }
 
+// One value per port, built at start-up: boxing the larger variant would only add an indirection per publish.
+#[allow(clippy::large_enum_variant)]
 enum PubImpl<T: Message> {
     Queue(IoxPublisher<Ipc, T, ()>),
     Latest { entry: EntryHandleMut<Ipc, u64, T>, _writer: iceoryx2::port::writer::Writer<Ipc, u64> },
 }
 
+#[allow(clippy::large_enum_variant)]
 enum SubImpl<T: Message> {
     Queue(IoxSubscriber<Ipc, T, ()>),
     Latest { entry: EntryHandle<Ipc, u64, T>, _reader: iceoryx2::port::reader::Reader<Ipc, u64> },
@@ -717,6 +720,8 @@ impl<T: Message> Subscriber<T> {
 
     /// Receives the next sample in order (for event streams where every message matters). On a latest-value
     /// topic it returns the newest value when it changed (intermediate values may be skipped: see [`Subscriber::gaps`]).
+    // Not an Iterator: receiving is fallible and "nothing yet" is not the end of the stream.
+    #[allow(clippy::should_implement_trait)]
     pub fn next(&mut self) -> Result<Option<T>, BusError> {
         if let SubImpl::Latest { .. } = self.inner {
             return Ok(self.poll_latest());

@@ -29,7 +29,12 @@ pub struct ActionOutput {
 
 impl Default for ActionOutput {
     fn default() -> Self {
-        ActionOutput { q_target: [0.0; NUM_JOINTS], kp: [0.0; NUM_JOINTS], kd: [DAMPING_KD; NUM_JOINTS], status: SafetyStatus::Ok }
+        ActionOutput {
+            q_target: [0.0; NUM_JOINTS],
+            kp: [0.0; NUM_JOINTS],
+            kd: [DAMPING_KD; NUM_JOINTS],
+            status: SafetyStatus::Ok,
+        }
     }
 }
 
@@ -58,7 +63,13 @@ impl ActionMap {
             base.kp[h.sdk] = h.kp;
             base.kd[h.sdk] = h.kd;
         }
-        ActionMap { sdk: c.joint_sdk.clone(), default_q: c.default_q.clone(), scale: c.action_scale.clone(), clip: c.action_clip, base }
+        ActionMap {
+            sdk: c.joint_sdk.clone(),
+            default_q: c.default_q.clone(),
+            scale: c.action_scale.clone(),
+            clip: c.action_clip,
+            base,
+        }
     }
 
     /// Targets before the first policy step: default pose for driven joints, hold targets for the rest.
@@ -91,6 +102,10 @@ impl ActionMap {
                 clamped += 1;
             }
         }
-        out.status = if clamped > 0 { SafetyStatus::Clamped(clamped) } else { SafetyStatus::Ok };
+        out.status = if clamped > 0 {
+            SafetyStatus::Clamped(clamped)
+        } else {
+            SafetyStatus::Ok
+        };
     }
 }

@@ -89,7 +89,12 @@ fn pin(cpu: Option<usize>) {
 fn percentiles(mut t: Vec<f64>) -> Latency {
     t.sort_by(|a, b| a.total_cmp(b));
     let at = |q: f64| t[((t.len() - 1) as f64 * q).round() as usize];
-    Latency { p50_us: at(0.5), p99_us: at(0.99), max_us: *t.last().unwrap_or(&0.0), min_us: t[0] }
+    Latency {
+        p50_us: at(0.5),
+        p99_us: at(0.99),
+        max_us: *t.last().unwrap_or(&0.0),
+        min_us: t[0],
+    }
 }
 
 /// Deterministic pseudo-random observations (xorshift), roughly unit scale.
@@ -156,19 +161,38 @@ fn actions_of(p: &mut Policy, obs: &[Vec<f32>]) -> Vec<Vec<f32>> {
         .collect()
 }
 
-fn model_report(name: &str, path: &Path, open: &dyn Fn(WeightPrecision) -> Result<Policy, PolicyError>, precisions: &[WeightPrecision], cfg: &BenchConfig, bw: &dyn Fn(usize) -> f64) -> Result<ModelReport, PolicyError> {
-    let ort = if cfg.skip_ort { None } else { Some(ort_bench(path, cfg.iters, cfg.warmup, cfg.cpu)?) };
+fn model_report(
+    name: &str,
+    path: &Path,
+    open: &dyn Fn(WeightPrecision) -> Result<Policy, PolicyError>,
+    precisions: &[WeightPrecision],
+    cfg: &BenchConfig,
+    bw: &dyn Fn(usize) -> f64,
+) -> Result<ModelReport, PolicyError> {
+    let ort = if cfg.skip_ort {
+        None
+    } else {
+        Some(ort_bench(path, cfg.iters, cfg.warmup, cfg.cpu)?)
+    };
     let mut exact = open(WeightPrecision::F32)?;
     let obs = observations(200, exact.obs_dim());
     let reference = actions_of(&mut exact, &obs);
-    let (lo, hi) = reference.iter().flatten().fold((f32::MAX, f32::MIN), |(l, h), &v| (l.min(v), h.max(v)));
+    let (lo, hi) = reference
+        .iter()
+        .flatten()
+        .fold((f32::MAX, f32::MIN), |(l, h), &v| (l.min(v), h.max(v)));
     let range = (hi - lo) as f64;
     let mut variants = Vec::new();
     let summary = exact.executor().summary().clone();
     for &prec in precisions {
         let mut p = open(prec)?;
         let acts = actions_of(&mut p, &obs);
-        let err = acts.iter().flatten().zip(reference.iter().flatten()).map(|(a, b)| (a - b).abs() as f64).fold(0.0, f64::max);
+        let err = acts
+            .iter()
+            .flatten()
+            .zip(reference.iter().flatten())
+            .map(|(a, b)| (a - b).abs() as f64)
+            .fold(0.0, f64::max);
         p.reset();
         let latency = time_policy(&mut p, &obs, cfg.iters, cfg.warmup);
         let bytes = p.executor().summary().weight_bytes;
@@ -212,7 +236,16 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, PolicyError> {
     let walking = model_report(
         "unitree_g1_walking_lstm",
         &cfg.walking_onnx,
-        &|prec| Policy::load_with_contract(&cfg.walking_onnx, &cfg.walking_contract, LoadOptions { precision: Some(prec), isa: None }),
+        &|prec| {
+            Policy::load_with_contract(
+                &cfg.walking_onnx,
+                &cfg.walking_contract,
+                LoadOptions {
+                    precision: Some(prec),
+                    isa: None,
+                },
+            )
+        },
         &[WeightPrecision::F32],
         cfg,
         &bw,
@@ -220,8 +253,20 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, PolicyError> {
     let kino = model_report(
         "kino_layout_mlp_UNTRAINED",
         &kino_path,
-        &|prec| Policy::load_with(&kino_path, LoadOptions { precision: Some(prec), isa: None }),
-        &[WeightPrecision::F32, WeightPrecision::F16, WeightPrecision::Bf16],
+        &|prec| {
+            Policy::load_with(
+                &kino_path,
+                LoadOptions {
+                    precision: Some(prec),
+                    isa: None,
+                },
+            )
+        },
+        &[
+            WeightPrecision::F32,
+            WeightPrecision::F16,
+            WeightPrecision::Bf16,
+        ],
         cfg,
         &bw,
     )?;

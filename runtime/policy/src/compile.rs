@@ -2,7 +2,10 @@
 //! dense layers, the LSTM op into one fused cell, and refusal of everything else with the node's name.
 use std::collections::HashMap;
 
-use crate::exec::{BinOp, BlockSrc, Broadcast, ExecSummary, Executor, LstmStep, Operand, Port, Region, StateSrc, Step};
+use crate::exec::{
+    BinOp, BlockSrc, Broadcast, ExecSummary, Executor, LstmStep, Operand, Port, Region, StateSrc,
+    Step,
+};
 use crate::kernels::{Act, DenseWeights, Isa, WeightPrecision};
 use crate::onnx::{AttrValue, ConstData, ConstTensor, Dim, Node, OnnxModel};
 use crate::PolicyError;
@@ -17,14 +20,36 @@ pub struct CompileOptions {
 
 impl Default for CompileOptions {
     fn default() -> Self {
-        CompileOptions { precision: WeightPrecision::F32, isa: Isa::detect() }
+        CompileOptions {
+            precision: WeightPrecision::F32,
+            isa: Isa::detect(),
+        }
     }
 }
 
 /// The ops the executor accepts (everything else is refused by name).
 pub const SUPPORTED_OPS: &[&str] = &[
-    "Gemm", "MatMul", "Add", "Sub", "Mul", "Div", "Relu", "Elu", "Tanh", "Sigmoid", "Clip", "Identity", "Dropout", "Reshape",
-    "Flatten", "Squeeze", "Unsqueeze", "Concat", "Slice", "Constant", "LSTM",
+    "Gemm",
+    "MatMul",
+    "Add",
+    "Sub",
+    "Mul",
+    "Div",
+    "Relu",
+    "Elu",
+    "Tanh",
+    "Sigmoid",
+    "Clip",
+    "Identity",
+    "Dropout",
+    "Reshape",
+    "Flatten",
+    "Squeeze",
+    "Unsqueeze",
+    "Concat",
+    "Slice",
+    "Constant",
+    "LSTM",
 ];
 
 #[derive(Debug, Clone)]
@@ -83,8 +108,16 @@ fn broadcast_shape(a: &[usize], b: &[usize]) -> Option<Vec<usize>> {
     let r = a.len().max(b.len());
     let mut out = vec![0; r];
     for i in 0..r {
-        let da = if i + a.len() >= r { a[i + a.len() - r] } else { 1 };
-        let db = if i + b.len() >= r { b[i + b.len() - r] } else { 1 };
+        let da = if i + a.len() >= r {
+            a[i + a.len() - r]
+        } else {
+            1
+        };
+        let db = if i + b.len() >= r {
+            b[i + b.len() - r]
+        } else {
+            1
+        };
         out[i] = if da == db || db == 1 {
             da
         } else if da == 1 {
@@ -102,7 +135,9 @@ fn broadcast_map(s: &[usize], out: &[usize]) -> Broadcast {
         return Broadcast::Scalar;
     }
     let r = out.len();
-    let padded: Vec<usize> = std::iter::repeat_n(1, r - s.len()).chain(s.iter().copied()).collect();
+    let padded: Vec<usize> = std::iter::repeat_n(1, r - s.len())
+        .chain(s.iter().copied())
+        .collect();
     if padded == out {
         return Broadcast::Direct;
     }
@@ -116,7 +151,13 @@ fn broadcast_map(s: &[usize], out: &[usize]) -> Broadcast {
     let mut idx = Vec::with_capacity(total);
     let mut coord = vec![0usize; r];
     for _ in 0..total {
-        idx.push(coord.iter().zip(&strides).map(|(c, s)| c * s).sum::<usize>() as u32);
+        idx.push(
+            coord
+                .iter()
+                .zip(&strides)
+                .map(|(c, s)| c * s)
+                .sum::<usize>() as u32,
+        );
         for d in (0..r).rev() {
             coord[d] += 1;
             if coord[d] < out[d] {
@@ -131,20 +172,32 @@ fn broadcast_map(s: &[usize], out: &[usize]) -> Broadcast {
 fn norm_axis(node: &Node, axis: i64, rank: usize) -> Result<usize, PolicyError> {
     let a = if axis < 0 { axis + rank as i64 } else { axis };
     if a < 0 || a as usize >= rank.max(1) {
-        return Err(PolicyError::shape(&node.name, &node.op, format!("axis {axis} out of range for rank {rank}")));
+        return Err(PolicyError::shape(
+            &node.name,
+            &node.op,
+            format!("axis {axis} out of range for rank {rank}"),
+        ));
     }
     Ok(a as usize)
 }
 
 impl<'m> Compiler<'m> {
     fn alloc(&mut self, len: usize) -> Region {
-        let r = Region { off: self.arena_len, len };
+        let r = Region {
+            off: self.arena_len,
+            len,
+        };
         self.arena_len += len;
         r
     }
 
     fn get(&self, node: &Node, name: &str) -> Result<&Val, PolicyError> {
-        self.vals.get(name).ok_or_else(|| PolicyError::UnknownValue { node: node.name.clone(), value: name.to_string() })
+        self.vals
+            .get(name)
+            .ok_or_else(|| PolicyError::UnknownValue {
+                node: node.name.clone(),
+                value: name.to_string(),
+            })
     }
 
     fn input(&self, node: &Node, k: usize) -> Result<Option<&Val>, PolicyError> {
@@ -155,10 +208,17 @@ impl<'m> Compiler<'m> {
     }
 
     fn required(&self, node: &Node, k: usize) -> Result<&Val, PolicyError> {
-        self.input(node, k)?.ok_or_else(|| PolicyError::shape(&node.name, &node.op, format!("input {k} is required")))
+        self.input(node, k)?.ok_or_else(|| {
+            PolicyError::shape(&node.name, &node.op, format!("input {k} is required"))
+        })
     }
 
-    fn const_f32(&self, node: &Node, k: usize, what: &str) -> Result<(Vec<usize>, Vec<f32>), PolicyError> {
+    fn const_f32(
+        &self,
+        node: &Node,
+        k: usize,
+        what: &str,
+    ) -> Result<(Vec<usize>, Vec<f32>), PolicyError> {
         match self.required(node, k)? {
             Val::Const { shape, data: ConstData::F32(d) } => Ok((shape.clone(), d.clone())),
             Val::Const { .. } => Err(PolicyError::config(&node.name, &node.op, format!("{what} must be float32"))),
@@ -170,11 +230,23 @@ impl<'m> Compiler<'m> {
         }
     }
 
-    fn const_ints(&self, node: &Node, k: usize, what: &str) -> Result<Option<Vec<i64>>, PolicyError> {
+    fn const_ints(
+        &self,
+        node: &Node,
+        k: usize,
+        what: &str,
+    ) -> Result<Option<Vec<i64>>, PolicyError> {
         match self.input(node, k)? {
             None => Ok(None),
-            Some(Val::Const { data: ConstData::I64(v), .. }) => Ok(Some(v.clone())),
-            Some(_) => Err(PolicyError::config(&node.name, &node.op, format!("{what} must be a constant int64 tensor"))),
+            Some(Val::Const {
+                data: ConstData::I64(v),
+                ..
+            }) => Ok(Some(v.clone())),
+            Some(_) => Err(PolicyError::config(
+                &node.name,
+                &node.op,
+                format!("{what} must be a constant int64 tensor"),
+            )),
         }
     }
 
@@ -189,24 +261,58 @@ impl<'m> Compiler<'m> {
     }
 
     fn node(&mut self, node: &'m Node) -> Result<(), PolicyError> {
-        if !(node.domain.is_empty() || node.domain == "ai.onnx") || !SUPPORTED_OPS.contains(&node.op.as_str()) {
-            return Err(PolicyError::UnsupportedOp { node: node.name.clone(), op: node.op.clone(), domain: node.domain.clone() });
+        if !(node.domain.is_empty() || node.domain == "ai.onnx")
+            || !SUPPORTED_OPS.contains(&node.op.as_str())
+        {
+            return Err(PolicyError::UnsupportedOp {
+                node: node.name.clone(),
+                op: node.op.clone(),
+                domain: node.domain.clone(),
+            });
         }
         let out0 = node.outputs.first().cloned().unwrap_or_default();
         match node.op.as_str() {
             "Constant" => {
                 let t = match node.attrs.first() {
                     Some((_, AttrValue::Tensor(t))) => t.clone(),
-                    Some((k, AttrValue::Float(f))) if k == "value_float" => ConstTensor { name: out0.clone(), shape: vec![], data: ConstData::F32(vec![*f]) },
-                    Some((k, AttrValue::Floats(f))) if k == "value_floats" => ConstTensor { name: out0.clone(), shape: vec![f.len()], data: ConstData::F32(f.clone()) },
-                    Some((k, AttrValue::Int(i))) if k == "value_int" => ConstTensor { name: out0.clone(), shape: vec![], data: ConstData::I64(vec![*i]) },
-                    Some((k, AttrValue::Ints(i))) if k == "value_ints" => ConstTensor { name: out0.clone(), shape: vec![i.len()], data: ConstData::I64(i.clone()) },
-                    other => return Err(PolicyError::config(&node.name, "Constant", format!("unsupported value attribute {other:?}"))),
+                    Some((k, AttrValue::Float(f))) if k == "value_float" => ConstTensor {
+                        name: out0.clone(),
+                        shape: vec![],
+                        data: ConstData::F32(vec![*f]),
+                    },
+                    Some((k, AttrValue::Floats(f))) if k == "value_floats" => ConstTensor {
+                        name: out0.clone(),
+                        shape: vec![f.len()],
+                        data: ConstData::F32(f.clone()),
+                    },
+                    Some((k, AttrValue::Int(i))) if k == "value_int" => ConstTensor {
+                        name: out0.clone(),
+                        shape: vec![],
+                        data: ConstData::I64(vec![*i]),
+                    },
+                    Some((k, AttrValue::Ints(i))) if k == "value_ints" => ConstTensor {
+                        name: out0.clone(),
+                        shape: vec![i.len()],
+                        data: ConstData::I64(i.clone()),
+                    },
+                    other => {
+                        return Err(PolicyError::config(
+                            &node.name,
+                            "Constant",
+                            format!("unsupported value attribute {other:?}"),
+                        ))
+                    }
                 };
                 if let ConstData::F32(d) = &t.data {
                     check_finite(&out0, d)?;
                 }
-                self.set(&out0, Val::Const { shape: t.shape, data: t.data });
+                self.set(
+                    &out0,
+                    Val::Const {
+                        shape: t.shape,
+                        data: t.data,
+                    },
+                );
                 self.folded += 1;
             }
             "Identity" | "Dropout" => {
@@ -219,9 +325,9 @@ impl<'m> Compiler<'m> {
                 let s = v.shape().to_vec();
                 let new = match node.op.as_str() {
                     "Reshape" => {
-                        let spec = self
-                            .const_ints(node, 1, "shape")?
-                            .ok_or_else(|| PolicyError::shape(&node.name, "Reshape", "missing shape input"))?;
+                        let spec = self.const_ints(node, 1, "shape")?.ok_or_else(|| {
+                            PolicyError::shape(&node.name, "Reshape", "missing shape input")
+                        })?;
                         reshape(node, &s, &spec)?
                     }
                     "Flatten" => {
@@ -236,29 +342,57 @@ impl<'m> Compiler<'m> {
                         match axes {
                             None => s.iter().copied().filter(|&d| d != 1).collect(),
                             Some(axes) => {
-                                let axes: Vec<usize> = axes.iter().map(|&a| norm_axis(node, a, s.len())).collect::<Result<_, _>>()?;
+                                let axes: Vec<usize> = axes
+                                    .iter()
+                                    .map(|&a| norm_axis(node, a, s.len()))
+                                    .collect::<Result<_, _>>()?;
                                 for &a in &axes {
                                     if s[a] != 1 {
-                                        return Err(PolicyError::shape(&node.name, "Squeeze", format!("axis {a} of {s:?} is not 1")));
+                                        return Err(PolicyError::shape(
+                                            &node.name,
+                                            "Squeeze",
+                                            format!("axis {a} of {s:?} is not 1"),
+                                        ));
                                     }
                                 }
-                                s.iter().enumerate().filter(|(i, _)| !axes.contains(i)).map(|(_, &d)| d).collect()
+                                s.iter()
+                                    .enumerate()
+                                    .filter(|(i, _)| !axes.contains(i))
+                                    .map(|(_, &d)| d)
+                                    .collect()
                             }
                         }
                     }
                     _ => {
                         let axes = match self.const_ints(node, 1, "axes")? {
                             Some(a) => a,
-                            None => attr_ints(node, "axes").ok_or_else(|| PolicyError::shape(&node.name, "Unsqueeze", "missing axes"))?,
+                            None => attr_ints(node, "axes").ok_or_else(|| {
+                                PolicyError::shape(&node.name, "Unsqueeze", "missing axes")
+                            })?,
                         };
                         let r = s.len() + axes.len();
-                        let axes: Vec<usize> = axes.iter().map(|&a| norm_axis(node, a, r)).collect::<Result<_, _>>()?;
+                        let axes: Vec<usize> = axes
+                            .iter()
+                            .map(|&a| norm_axis(node, a, r))
+                            .collect::<Result<_, _>>()?;
                         let mut it = s.iter();
-                        (0..r).map(|i| if axes.contains(&i) { 1 } else { *it.next().unwrap_or(&1) }).collect()
+                        (0..r)
+                            .map(|i| {
+                                if axes.contains(&i) {
+                                    1
+                                } else {
+                                    *it.next().unwrap_or(&1)
+                                }
+                            })
+                            .collect()
                     }
                 };
                 if numel(&new) != numel(&s) {
-                    return Err(PolicyError::shape(&node.name, &node.op, format!("cannot reshape {s:?} to {new:?}")));
+                    return Err(PolicyError::shape(
+                        &node.name,
+                        &node.op,
+                        format!("cannot reshape {s:?} to {new:?}"),
+                    ));
                 }
                 let v = match v {
                     Val::Const { data, .. } => Val::Const { shape: new, data },
@@ -279,40 +413,102 @@ impl<'m> Compiler<'m> {
         Ok(())
     }
 
-    fn push_dense(&mut self, node: &Node, x: Region, m: usize, n: usize, k: usize, w: Vec<f32>, bias: Option<Vec<f32>>, out_shape: Vec<usize>) -> Result<(), PolicyError> {
-        let weights = DenseWeights::new(n, k, w, self.opts.precision, self.opts.isa).map_err(|i| PolicyError::Tensor {
-            tensor: node.inputs[1].clone(),
-            detail: format!("weight at flat index {i} does not fit in f16; use f32 or bf16"),
-        })?;
+    fn push_dense(
+        &mut self,
+        node: &Node,
+        x: Region,
+        (m, n, k): (usize, usize, usize),
+        w: Vec<f32>,
+        bias: Option<Vec<f32>>,
+        out_shape: Vec<usize>,
+    ) -> Result<(), PolicyError> {
+        let weights =
+            DenseWeights::new(n, k, w, self.opts.precision, self.opts.isa).map_err(|i| {
+                PolicyError::Tensor {
+                    tensor: node.inputs[1].clone(),
+                    detail: format!(
+                        "weight at flat index {i} does not fit in f16; use f32 or bf16"
+                    ),
+                }
+            })?;
         self.weight_bytes += weights.bytes();
         self.macs += m * n * k;
         let y = self.alloc(m * n);
-        self.dense_out.insert(node.outputs[0].clone(), self.steps.len());
-        self.lines.push(format!("dense {k} -> {n} ({}, from '{}')", self.opts.precision.name(), node.name));
-        self.steps.push(Step::Dense { x, y, m, w: weights, bias, act: Act::Identity });
-        self.set(&node.outputs[0], Val::Dyn { shape: out_shape, region: y });
+        self.dense_out
+            .insert(node.outputs[0].clone(), self.steps.len());
+        self.lines.push(format!(
+            "dense {k} -> {n} ({}, from '{}')",
+            self.opts.precision.name(),
+            node.name
+        ));
+        self.steps.push(Step::Dense {
+            x,
+            y,
+            m,
+            w: weights,
+            bias,
+            act: Act::Identity,
+        });
+        self.set(
+            &node.outputs[0],
+            Val::Dyn {
+                shape: out_shape,
+                region: y,
+            },
+        );
         Ok(())
     }
 
     fn gemm(&mut self, node: &Node) -> Result<(), PolicyError> {
-        let Val::Dyn { shape: a_shape, region: a } = self.required(node, 0)?.clone() else {
-            return Err(PolicyError::config(&node.name, "Gemm", "input A must be computed at run time (constant A is not supported)"));
+        let Val::Dyn {
+            shape: a_shape,
+            region: a,
+        } = self.required(node, 0)?.clone()
+        else {
+            return Err(PolicyError::config(
+                &node.name,
+                "Gemm",
+                "input A must be computed at run time (constant A is not supported)",
+            ));
         };
         if attr_i(node, "transA").unwrap_or(0) != 0 {
-            return Err(PolicyError::config(&node.name, "Gemm", "transA = 1 is not supported"));
+            return Err(PolicyError::config(
+                &node.name,
+                "Gemm",
+                "transA = 1 is not supported",
+            ));
         }
         if a_shape.len() != 2 {
-            return Err(PolicyError::shape(&node.name, "Gemm", format!("A must be 2-D, got {a_shape:?}")));
+            return Err(PolicyError::shape(
+                &node.name,
+                "Gemm",
+                format!("A must be 2-D, got {a_shape:?}"),
+            ));
         }
         let (b_shape, b) = self.const_f32(node, 1, "B")?;
         if b_shape.len() != 2 {
-            return Err(PolicyError::shape(&node.name, "Gemm", format!("B must be 2-D, got {b_shape:?}")));
+            return Err(PolicyError::shape(
+                &node.name,
+                "Gemm",
+                format!("B must be 2-D, got {b_shape:?}"),
+            ));
         }
         let trans_b = attr_i(node, "transB").unwrap_or(0) != 0;
         let (m, k) = (a_shape[0], a_shape[1]);
-        let (kb, n) = if trans_b { (b_shape[1], b_shape[0]) } else { (b_shape[0], b_shape[1]) };
+        let (kb, n) = if trans_b {
+            (b_shape[1], b_shape[0])
+        } else {
+            (b_shape[0], b_shape[1])
+        };
         if kb != k {
-            return Err(PolicyError::shape(&node.name, "Gemm", format!("A is {a_shape:?} but B{} is {b_shape:?}", if trans_b { "ᵀ" } else { "" })));
+            return Err(PolicyError::shape(
+                &node.name,
+                "Gemm",
+                format!(
+                    "A is {a_shape:?} but B{} is {b_shape:?}",
+                    if trans_b { "ᵀ" } else { "" }
+                ),
+            ));
         }
         let alpha = attr_f(node, "alpha").unwrap_or(1.0);
         let beta = attr_f(node, "beta").unwrap_or(1.0);
@@ -327,26 +523,42 @@ impl<'m> Compiler<'m> {
                 Some(bias_vector(node, &c_shape, &c, n, beta)?)
             }
         };
-        self.push_dense(node, a, m, n, k, w, bias, vec![m, n])
+        self.push_dense(node, a, (m, n, k), w, bias, vec![m, n])
     }
 
     fn matmul(&mut self, node: &Node) -> Result<(), PolicyError> {
-        let Val::Dyn { shape: a_shape, region: a } = self.required(node, 0)?.clone() else {
-            return Err(PolicyError::config(&node.name, "MatMul", "the first operand must be computed at run time"));
+        let Val::Dyn {
+            shape: a_shape,
+            region: a,
+        } = self.required(node, 0)?.clone()
+        else {
+            return Err(PolicyError::config(
+                &node.name,
+                "MatMul",
+                "the first operand must be computed at run time",
+            ));
         };
         let (b_shape, b) = self.const_f32(node, 1, "B")?;
         if b_shape.len() != 2 || a_shape.is_empty() {
-            return Err(PolicyError::shape(&node.name, "MatMul", format!("need A [..., K] and constant B [K, N], got {a_shape:?} x {b_shape:?}")));
+            return Err(PolicyError::shape(
+                &node.name,
+                "MatMul",
+                format!("need A [..., K] and constant B [K, N], got {a_shape:?} x {b_shape:?}"),
+            ));
         }
         let k = *a_shape.last().expect("non-empty");
         if b_shape[0] != k {
-            return Err(PolicyError::shape(&node.name, "MatMul", format!("A is {a_shape:?} but B is {b_shape:?}")));
+            return Err(PolicyError::shape(
+                &node.name,
+                "MatMul",
+                format!("A is {a_shape:?} but B is {b_shape:?}"),
+            ));
         }
         let n = b_shape[1];
         let m = numel(&a_shape[..a_shape.len() - 1]);
         let mut out = a_shape.clone();
         *out.last_mut().expect("non-empty") = n;
-        self.push_dense(node, a, m, n, k, transpose(&b, k, n), None, out)
+        self.push_dense(node, a, (m, n, k), transpose(&b, k, n), None, out)
     }
 
     fn binary(&mut self, node: &Node) -> Result<(), PolicyError> {
@@ -358,13 +570,36 @@ impl<'m> Compiler<'m> {
         };
         let a = self.required(node, 0)?.clone();
         let b = self.required(node, 1)?.clone();
-        let out = broadcast_shape(a.shape(), b.shape())
-            .ok_or_else(|| PolicyError::shape(&node.name, &node.op, format!("cannot broadcast {:?} with {:?}", a.shape(), b.shape())))?;
+        let out = broadcast_shape(a.shape(), b.shape()).ok_or_else(|| {
+            PolicyError::shape(
+                &node.name,
+                &node.op,
+                format!("cannot broadcast {:?} with {:?}", a.shape(), b.shape()),
+            )
+        })?;
         // Constant folding.
-        if let (Val::Const { shape: sa, data: ConstData::F32(da) }, Val::Const { shape: sb, data: ConstData::F32(db) }) = (&a, &b) {
+        if let (
+            Val::Const {
+                shape: sa,
+                data: ConstData::F32(da),
+            },
+            Val::Const {
+                shape: sb,
+                data: ConstData::F32(db),
+            },
+        ) = (&a, &b)
+        {
             let (ma, mb) = (broadcast_map(sa, &out), broadcast_map(sb, &out));
-            let data = (0..numel(&out)).map(|i| op.eval(at(&ma, da, i), at(&mb, db, i))).collect();
-            self.set(&node.outputs[0], Val::Const { shape: out, data: ConstData::F32(data) });
+            let data = (0..numel(&out))
+                .map(|i| op.eval(at(&ma, da, i), at(&mb, db, i)))
+                .collect();
+            self.set(
+                &node.outputs[0],
+                Val::Const {
+                    shape: out,
+                    data: ConstData::F32(data),
+                },
+            );
             self.folded += 1;
             return Ok(());
         }
@@ -374,12 +609,31 @@ impl<'m> Compiler<'m> {
                 if op == BinOp::Sub && !dyn_first {
                     continue;
                 }
-                if let (Val::Dyn { shape: ds, region }, Val::Const { shape: cs, data: ConstData::F32(cd) }) = (dyn_v, const_v) {
+                if let (
+                    Val::Dyn { shape: ds, region },
+                    Val::Const {
+                        shape: cs,
+                        data: ConstData::F32(cd),
+                    },
+                ) = (dyn_v, const_v)
+                {
                     let src_name = &node.inputs[if dyn_first { 0 } else { 1 }];
                     let n = *ds.last().unwrap_or(&0);
-                    let is_vec = numel(cs) == n && cs.iter().rev().skip(1).all(|&d| d == 1) && cs.last() == Some(&n) && out == *ds;
-                    if let (Some(&si), true, true) = (self.dense_out.get(src_name.as_str()), is_vec, self.single_use(src_name)) {
-                        if let Step::Dense { bias, act: Act::Identity, .. } = &mut self.steps[si] {
+                    let is_vec = numel(cs) == n
+                        && cs.iter().rev().skip(1).all(|&d| d == 1)
+                        && cs.last() == Some(&n)
+                        && out == *ds;
+                    if let (Some(&si), true, true) = (
+                        self.dense_out.get(src_name.as_str()),
+                        is_vec,
+                        self.single_use(src_name),
+                    ) {
+                        if let Step::Dense {
+                            bias,
+                            act: Act::Identity,
+                            ..
+                        } = &mut self.steps[si]
+                        {
                             let b = bias.get_or_insert_with(|| vec![0.0; n]);
                             for (bv, &c) in b.iter_mut().zip(cd) {
                                 *bv = if op == BinOp::Add { *bv + c } else { *bv - c };
@@ -398,16 +652,45 @@ impl<'m> Compiler<'m> {
         let operand = |v: &Val| -> Result<Operand, PolicyError> {
             let map = broadcast_map(v.shape(), &out);
             match v {
-                Val::Dyn { region, .. } => Ok(Operand::Dyn { region: *region, map }),
-                Val::Const { data: ConstData::F32(d), .. } => Ok(Operand::Const { data: d.clone(), map }),
-                Val::Const { .. } => Err(PolicyError::config(&node.name, &node.op, "integer operands are not supported")),
+                Val::Dyn { region, .. } => Ok(Operand::Dyn {
+                    region: *region,
+                    map,
+                }),
+                Val::Const {
+                    data: ConstData::F32(d),
+                    ..
+                } => Ok(Operand::Const {
+                    data: d.clone(),
+                    map,
+                }),
+                Val::Const { .. } => Err(PolicyError::config(
+                    &node.name,
+                    &node.op,
+                    "integer operands are not supported",
+                )),
             }
         };
         let (oa, ob) = (operand(&a)?, operand(&b)?);
         let y = self.alloc(numel(&out));
-        self.lines.push(format!("{} {:?} ('{}')", node.op.to_lowercase(), out, node.name));
-        self.steps.push(Step::Binary { op, a: oa, b: ob, y });
-        self.set(&node.outputs[0], Val::Dyn { shape: out, region: y });
+        self.lines.push(format!(
+            "{} {:?} ('{}')",
+            node.op.to_lowercase(),
+            out,
+            node.name
+        ));
+        self.steps.push(Step::Binary {
+            op,
+            a: oa,
+            b: ob,
+            y,
+        });
+        self.set(
+            &node.outputs[0],
+            Val::Dyn {
+                shape: out,
+                region: y,
+            },
+        );
         Ok(())
     }
 
@@ -420,21 +703,39 @@ impl<'m> Compiler<'m> {
             _ => {
                 let bound = |k: usize, attr: &str, dflt: f32| -> Result<f32, PolicyError> {
                     match self.input(node, k)? {
-                        Some(Val::Const { data: ConstData::F32(d), .. }) if d.len() == 1 => Ok(d[0]),
-                        Some(_) => Err(PolicyError::config(&node.name, "Clip", "bounds must be constant scalars")),
+                        Some(Val::Const {
+                            data: ConstData::F32(d),
+                            ..
+                        }) if d.len() == 1 => Ok(d[0]),
+                        Some(_) => Err(PolicyError::config(
+                            &node.name,
+                            "Clip",
+                            "bounds must be constant scalars",
+                        )),
                         None => Ok(attr_f(node, attr).unwrap_or(dflt)),
                     }
                 };
-                Act::Clip(bound(1, "min", f32::NEG_INFINITY)?, bound(2, "max", f32::INFINITY)?)
+                Act::Clip(
+                    bound(1, "min", f32::NEG_INFINITY)?,
+                    bound(2, "max", f32::INFINITY)?,
+                )
             }
         };
         let x = self.required(node, 0)?.clone();
         let Val::Dyn { shape, region } = x else {
-            return Err(PolicyError::config(&node.name, &node.op, "activation of a constant is not supported"));
+            return Err(PolicyError::config(
+                &node.name,
+                &node.op,
+                "activation of a constant is not supported",
+            ));
         };
         let src = &node.inputs[0];
         if let (Some(&si), true) = (self.dense_out.get(src.as_str()), self.single_use(src)) {
-            if let Step::Dense { act: a @ Act::Identity, .. } = &mut self.steps[si] {
+            if let Step::Dense {
+                act: a @ Act::Identity,
+                ..
+            } = &mut self.steps[si]
+            {
                 *a = act;
                 self.lines[si].push_str(&format!(" + {}", act.name()));
                 self.set(&node.outputs[0], Val::Dyn { shape, region });
@@ -443,22 +744,37 @@ impl<'m> Compiler<'m> {
             }
         }
         let y = self.alloc(region.len);
-        self.lines.push(format!("{} {:?} ('{}')", act.name(), shape, node.name));
+        self.lines
+            .push(format!("{} {:?} ('{}')", act.name(), shape, node.name));
         self.steps.push(Step::Unary { act, x: region, y });
         self.set(&node.outputs[0], Val::Dyn { shape, region: y });
         Ok(())
     }
 
     fn concat(&mut self, node: &Node) -> Result<(), PolicyError> {
-        let parts: Vec<Val> = (0..node.inputs.len()).map(|k| self.required(node, k).cloned()).collect::<Result<_, _>>()?;
-        let first = parts.first().ok_or_else(|| PolicyError::shape(&node.name, "Concat", "no inputs"))?.shape().to_vec();
+        let parts: Vec<Val> = (0..node.inputs.len())
+            .map(|k| self.required(node, k).cloned())
+            .collect::<Result<_, _>>()?;
+        let first = parts
+            .first()
+            .ok_or_else(|| PolicyError::shape(&node.name, "Concat", "no inputs"))?
+            .shape()
+            .to_vec();
         let axis = norm_axis(node, attr_i(node, "axis").unwrap_or(0), first.len())?;
         let mut out = first.clone();
         out[axis] = 0;
         for p in &parts {
             let s = p.shape();
-            if s.len() != first.len() || s.iter().enumerate().any(|(i, &d)| i != axis && d != first[i]) {
-                return Err(PolicyError::shape(&node.name, "Concat", format!("inputs {first:?} and {s:?} differ off axis {axis}")));
+            if s.len() != first.len()
+                || s.iter()
+                    .enumerate()
+                    .any(|(i, &d)| i != axis && d != first[i])
+            {
+                return Err(PolicyError::shape(
+                    &node.name,
+                    "Concat",
+                    format!("inputs {first:?} and {s:?} differ off axis {axis}"),
+                ));
             }
             out[axis] += s[axis];
         }
@@ -474,11 +790,20 @@ impl<'m> Compiler<'m> {
                     all_const = false;
                     srcs.push(BlockSrc::Arena(region.off));
                 }
-                Val::Const { data: ConstData::F32(d), .. } => {
+                Val::Const {
+                    data: ConstData::F32(d),
+                    ..
+                } => {
                     srcs.push(BlockSrc::Const(consts.len()));
                     consts.push(d.clone());
                 }
-                Val::Const { .. } => return Err(PolicyError::config(&node.name, "Concat", "integer tensors are not supported")),
+                Val::Const { .. } => {
+                    return Err(PolicyError::config(
+                        &node.name,
+                        "Concat",
+                        "integer tensors are not supported",
+                    ))
+                }
             }
         }
         let row: usize = out[axis] * inner;
@@ -497,14 +822,27 @@ impl<'m> Compiler<'m> {
                     data[d..d + len].copy_from_slice(&consts[k][so..so + len]);
                 }
             }
-            self.set(&node.outputs[0], Val::Const { shape: out, data: ConstData::F32(data) });
+            self.set(
+                &node.outputs[0],
+                Val::Const {
+                    shape: out,
+                    data: ConstData::F32(data),
+                },
+            );
             self.folded += 1;
             return Ok(());
         }
         let y = self.alloc(numel(&out));
-        self.lines.push(format!("concat {:?} ('{}')", out, node.name));
+        self.lines
+            .push(format!("concat {:?} ('{}')", out, node.name));
         self.steps.push(Step::Blocks { blocks, consts, y });
-        self.set(&node.outputs[0], Val::Dyn { shape: out, region: y });
+        self.set(
+            &node.outputs[0],
+            Val::Dyn {
+                shape: out,
+                region: y,
+            },
+        );
         Ok(())
     }
 
@@ -519,10 +857,19 @@ impl<'m> Compiler<'m> {
                 self.const_ints(node, 4, "steps")?,
             )
         } else {
-            (attr_ints(node, "starts").unwrap_or_default(), attr_ints(node, "ends").unwrap_or_default(), attr_ints(node, "axes"), None)
+            (
+                attr_ints(node, "starts").unwrap_or_default(),
+                attr_ints(node, "ends").unwrap_or_default(),
+                attr_ints(node, "axes"),
+                None,
+            )
         };
         if starts.len() != ends.len() {
-            return Err(PolicyError::shape(&node.name, "Slice", "starts and ends differ in length"));
+            return Err(PolicyError::shape(
+                &node.name,
+                "Slice",
+                "starts and ends differ in length",
+            ));
         }
         let axes: Vec<i64> = axes.unwrap_or_else(|| (0..starts.len() as i64).collect());
         let steps = steps.unwrap_or_else(|| vec![1; starts.len()]);
@@ -558,7 +905,11 @@ impl<'m> Compiler<'m> {
         let mut idx = Vec::with_capacity(total);
         let mut coord = vec![0usize; out.len()];
         for _ in 0..total {
-            let flat: i64 = coord.iter().enumerate().map(|(i, &c)| (spec[i].0 + c as i64 * spec[i].1) * strides[i] as i64).sum();
+            let flat: i64 = coord
+                .iter()
+                .enumerate()
+                .map(|(i, &c)| (spec[i].0 + c as i64 * spec[i].1) * strides[i] as i64)
+                .sum();
             idx.push(flat as u32);
             for d in (0..out.len()).rev() {
                 coord[d] += 1;
@@ -571,17 +922,32 @@ impl<'m> Compiler<'m> {
         match x {
             Val::Const { data, .. } => {
                 let data = match data {
-                    ConstData::F32(d) => ConstData::F32(idx.iter().map(|&i| d[i as usize]).collect()),
-                    ConstData::I64(d) => ConstData::I64(idx.iter().map(|&i| d[i as usize]).collect()),
+                    ConstData::F32(d) => {
+                        ConstData::F32(idx.iter().map(|&i| d[i as usize]).collect())
+                    }
+                    ConstData::I64(d) => {
+                        ConstData::I64(idx.iter().map(|&i| d[i as usize]).collect())
+                    }
                 };
                 self.set(&node.outputs[0], Val::Const { shape: out, data });
                 self.folded += 1;
             }
             Val::Dyn { region, .. } => {
                 let y = self.alloc(total);
-                self.lines.push(format!("slice {s:?} -> {out:?} ('{}')", node.name));
-                self.steps.push(Step::Gather { src: region, idx, y });
-                self.set(&node.outputs[0], Val::Dyn { shape: out, region: y });
+                self.lines
+                    .push(format!("slice {s:?} -> {out:?} ('{}')", node.name));
+                self.steps.push(Step::Gather {
+                    src: region,
+                    idx,
+                    y,
+                });
+                self.set(
+                    &node.outputs[0],
+                    Val::Dyn {
+                        shape: out,
+                        region: y,
+                    },
+                );
             }
         }
         Ok(())
@@ -597,7 +963,9 @@ impl<'m> Compiler<'m> {
         }
         if let Some(AttrValue::Strings(a)) = node.attr("activations") {
             if a.iter().map(|s| s.as_str()).ne(["Sigmoid", "Tanh", "Tanh"]) {
-                return Err(cfg(&format!("activations {a:?} (only the default Sigmoid, Tanh, Tanh)")));
+                return Err(cfg(&format!(
+                    "activations {a:?} (only the default Sigmoid, Tanh, Tanh)"
+                )));
             }
         }
         if node.attr("clip").is_some() {
@@ -615,32 +983,56 @@ impl<'m> Compiler<'m> {
         if self.input(node, 7)?.is_some() {
             return Err(cfg("peephole weights P"));
         }
-        let Val::Dyn { shape: xs, region: x } = self.required(node, 0)?.clone() else {
+        let Val::Dyn {
+            shape: xs,
+            region: x,
+        } = self.required(node, 0)?.clone()
+        else {
             return Err(cfg("X must be computed at run time"));
         };
         if xs.len() != 3 || xs[0] != 1 || xs[1] != 1 {
-            return Err(PolicyError::shape(n, "LSTM", format!("X must be [1, 1, input] (one step, batch 1), got {xs:?}")));
+            return Err(PolicyError::shape(
+                n,
+                "LSTM",
+                format!("X must be [1, 1, input] (one step, batch 1), got {xs:?}"),
+            ));
         }
         let i_sz = xs[2];
         let (ws, w) = self.const_f32(node, 1, "W")?;
         let (rs, r) = self.const_f32(node, 2, "R")?;
         if ws.len() != 3 || ws[0] != 1 || ws[2] != i_sz || ws[1] % 4 != 0 {
-            return Err(PolicyError::shape(n, "LSTM", format!("W is {ws:?}, expected [1, 4H, {i_sz}]")));
+            return Err(PolicyError::shape(
+                n,
+                "LSTM",
+                format!("W is {ws:?}, expected [1, 4H, {i_sz}]"),
+            ));
         }
         let h_sz = ws[1] / 4;
         if let Some(hs) = attr_i(node, "hidden_size") {
             if hs as usize != h_sz {
-                return Err(PolicyError::shape(n, "LSTM", format!("hidden_size {hs} but W has 4H = {}", ws[1])));
+                return Err(PolicyError::shape(
+                    n,
+                    "LSTM",
+                    format!("hidden_size {hs} but W has 4H = {}", ws[1]),
+                ));
             }
         }
         if rs != [1, 4 * h_sz, h_sz] {
-            return Err(PolicyError::shape(n, "LSTM", format!("R is {rs:?}, expected [1, {}, {h_sz}]", 4 * h_sz)));
+            return Err(PolicyError::shape(
+                n,
+                "LSTM",
+                format!("R is {rs:?}, expected [1, {}, {h_sz}]", 4 * h_sz),
+            ));
         }
         let mut bias = vec![0.0f32; 4 * h_sz];
         if self.input(node, 3)?.is_some() {
             let (bs, b) = self.const_f32(node, 3, "B")?;
             if bs != [1, 8 * h_sz] {
-                return Err(PolicyError::shape(n, "LSTM", format!("B is {bs:?}, expected [1, {}]", 8 * h_sz)));
+                return Err(PolicyError::shape(
+                    n,
+                    "LSTM",
+                    format!("B is {bs:?}, expected [1, {}]", 8 * h_sz),
+                ));
             }
             for j in 0..4 * h_sz {
                 bias[j] = b[j] + b[4 * h_sz + j];
@@ -651,12 +1043,23 @@ impl<'m> Compiler<'m> {
                 None => Ok(StateSrc::Zero),
                 Some(v) => {
                     if numel(v.shape()) != h_sz {
-                        return Err(PolicyError::shape(n, "LSTM", format!("{what} is {:?}, expected [1, 1, {h_sz}]", v.shape())));
+                        return Err(PolicyError::shape(
+                            n,
+                            "LSTM",
+                            format!("{what} is {:?}, expected [1, 1, {h_sz}]", v.shape()),
+                        ));
                     }
                     match v {
                         Val::Dyn { region, .. } => Ok(StateSrc::Dyn(*region)),
-                        Val::Const { data: ConstData::F32(d), .. } => Ok(StateSrc::Const(d.clone())),
-                        Val::Const { .. } => Err(PolicyError::config(n, "LSTM", format!("{what} must be float32"))),
+                        Val::Const {
+                            data: ConstData::F32(d),
+                            ..
+                        } => Ok(StateSrc::Const(d.clone())),
+                        Val::Const { .. } => Err(PolicyError::config(
+                            n,
+                            "LSTM",
+                            format!("{what} must be float32"),
+                        )),
                     }
                 }
             }
@@ -667,15 +1070,23 @@ impl<'m> Compiler<'m> {
         let mut wc = vec![0.0f32; 4 * h_sz * cols];
         for row in 0..4 * h_sz {
             wc[row * cols..row * cols + i_sz].copy_from_slice(&w[row * i_sz..(row + 1) * i_sz]);
-            wc[row * cols + i_sz..row * cols + i_sz + h_sz].copy_from_slice(&r[row * h_sz..(row + 1) * h_sz]);
+            wc[row * cols + i_sz..row * cols + i_sz + h_sz]
+                .copy_from_slice(&r[row * h_sz..(row + 1) * h_sz]);
         }
         let wd = DenseWeights::new(4 * h_sz, cols, wc, self.opts.precision, self.opts.isa)
-            .map_err(|i| PolicyError::Tensor { tensor: node.inputs[1].clone(), detail: format!("weight {i} does not fit in f16") })?;
+            .map_err(|i| PolicyError::Tensor {
+                tensor: node.inputs[1].clone(),
+                detail: format!("weight {i} does not fit in f16"),
+            })?;
         self.weight_bytes += wd.bytes();
         self.macs += 4 * h_sz * (i_sz + h_sz);
         let h = self.alloc(h_sz);
         let c = self.alloc(h_sz);
-        self.lines.push(format!("lstm {i_sz} -> {h_sz} (fused [W|R] {}x{cols}, {}, from '{n}')", 4 * h_sz, self.opts.precision.name()));
+        self.lines.push(format!(
+            "lstm {i_sz} -> {h_sz} (fused [W|R] {}x{cols}, {}, from '{n}')",
+            4 * h_sz,
+            self.opts.precision.name()
+        ));
         self.steps.push(Step::Lstm(Box::new(LstmStep {
             x,
             h0,
@@ -691,10 +1102,30 @@ impl<'m> Compiler<'m> {
             hbuf: vec![0.0; h_sz],
             cbuf: vec![0.0; h_sz],
         })));
-        let names: Vec<String> = (0..3).map(|k| node.outputs.get(k).cloned().unwrap_or_default()).collect();
-        self.set(&names[0], Val::Dyn { shape: vec![1, 1, 1, h_sz], region: h });
-        self.set(&names[1], Val::Dyn { shape: vec![1, 1, h_sz], region: h });
-        self.set(&names[2], Val::Dyn { shape: vec![1, 1, h_sz], region: c });
+        let names: Vec<String> = (0..3)
+            .map(|k| node.outputs.get(k).cloned().unwrap_or_default())
+            .collect();
+        self.set(
+            &names[0],
+            Val::Dyn {
+                shape: vec![1, 1, 1, h_sz],
+                region: h,
+            },
+        );
+        self.set(
+            &names[1],
+            Val::Dyn {
+                shape: vec![1, 1, h_sz],
+                region: h,
+            },
+        );
+        self.set(
+            &names[2],
+            Val::Dyn {
+                shape: vec![1, 1, h_sz],
+                region: c,
+            },
+        );
         Ok(())
     }
 }
@@ -717,13 +1148,23 @@ fn transpose(b: &[f32], k: usize, n: usize) -> Vec<f32> {
     w
 }
 
-fn bias_vector(node: &Node, shape: &[usize], c: &[f32], n: usize, beta: f32) -> Result<Vec<f32>, PolicyError> {
+fn bias_vector(
+    node: &Node,
+    shape: &[usize],
+    c: &[f32],
+    n: usize,
+    beta: f32,
+) -> Result<Vec<f32>, PolicyError> {
     let v: Vec<f32> = if c.len() == 1 {
         vec![c[0]; n]
     } else if c.len() == n && shape.last() == Some(&n) {
         c.to_vec()
     } else {
-        return Err(PolicyError::shape(&node.name, &node.op, format!("bias C is {shape:?}, expected [{n}] or a scalar")));
+        return Err(PolicyError::shape(
+            &node.name,
+            &node.op,
+            format!("bias C is {shape:?}, expected [{n}] or a scalar"),
+        ));
     };
     Ok(v.into_iter().map(|x| x * beta).collect())
 }
@@ -733,19 +1174,31 @@ fn reshape(node: &Node, s: &[usize], spec: &[i64]) -> Result<Vec<usize>, PolicyE
     let mut infer = None;
     for (i, &d) in spec.iter().enumerate() {
         match d {
-            0 => out.push(*s.get(i).ok_or_else(|| PolicyError::shape(&node.name, "Reshape", "0 refers past the input rank"))?),
+            0 => out.push(*s.get(i).ok_or_else(|| {
+                PolicyError::shape(&node.name, "Reshape", "0 refers past the input rank")
+            })?),
             -1 if infer.is_none() => {
                 infer = Some(i);
                 out.push(1);
             }
             d if d > 0 => out.push(d as usize),
-            _ => return Err(PolicyError::shape(&node.name, "Reshape", format!("bad target shape {spec:?}"))),
+            _ => {
+                return Err(PolicyError::shape(
+                    &node.name,
+                    "Reshape",
+                    format!("bad target shape {spec:?}"),
+                ))
+            }
         }
     }
     if let Some(i) = infer {
         let known = numel(&out);
-        if known == 0 || numel(s) % known != 0 {
-            return Err(PolicyError::shape(&node.name, "Reshape", format!("cannot reshape {s:?} to {spec:?}")));
+        if known == 0 || !numel(s).is_multiple_of(known) {
+            return Err(PolicyError::shape(
+                &node.name,
+                "Reshape",
+                format!("cannot reshape {s:?} to {spec:?}"),
+            ));
         }
         out[i] = numel(s) / known;
     }
@@ -754,7 +1207,11 @@ fn reshape(node: &Node, s: &[usize], spec: &[i64]) -> Result<Vec<usize>, PolicyE
 
 fn check_finite(name: &str, d: &[f32]) -> Result<(), PolicyError> {
     if let Some((index, &value)) = d.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-        return Err(PolicyError::NonFiniteWeight { tensor: name.to_string(), index, value });
+        return Err(PolicyError::NonFiniteWeight {
+            tensor: name.to_string(),
+            index,
+            value,
+        });
     }
     Ok(())
 }
@@ -786,13 +1243,25 @@ pub fn compile(model: &OnnxModel, opts: CompileOptions) -> Result<Executor, Poli
         if let ConstData::F32(d) = &t.data {
             check_finite(&t.name, d)?;
         }
-        c.vals.insert(t.name.clone(), Val::Const { shape: t.shape.clone(), data: t.data.clone() });
+        c.vals.insert(
+            t.name.clone(),
+            Val::Const {
+                shape: t.shape.clone(),
+                data: t.data.clone(),
+            },
+        );
     }
     let mut bound_dims = Vec::new();
     let mut inputs = Vec::new();
     for i in &model.inputs {
         if i.elem_type != 1 {
-            return Err(PolicyError::Tensor { tensor: i.name.clone(), detail: format!("graph input has element type {} (only float32)", i.elem_type) });
+            return Err(PolicyError::Tensor {
+                tensor: i.name.clone(),
+                detail: format!(
+                    "graph input has element type {} (only float32)",
+                    i.elem_type
+                ),
+            });
         }
         for (k, d) in i.dims.iter().enumerate() {
             if let Dim::Symbolic(s) = d {
@@ -801,8 +1270,18 @@ pub fn compile(model: &OnnxModel, opts: CompileOptions) -> Result<Executor, Poli
         }
         let shape = i.bound_shape();
         let region = c.alloc(numel(&shape));
-        c.vals.insert(i.name.clone(), Val::Dyn { shape: shape.clone(), region });
-        inputs.push(Port { name: i.name.clone(), shape, region });
+        c.vals.insert(
+            i.name.clone(),
+            Val::Dyn {
+                shape: shape.clone(),
+                region,
+            },
+        );
+        inputs.push(Port {
+            name: i.name.clone(),
+            shape,
+            region,
+        });
     }
     for n in &model.nodes {
         c.node(n)?;
@@ -810,21 +1289,40 @@ pub fn compile(model: &OnnxModel, opts: CompileOptions) -> Result<Executor, Poli
     let mut const_outputs = Vec::new();
     let mut outputs = Vec::new();
     for o in &model.outputs {
-        let v = c.vals.get(&o.name).ok_or_else(|| PolicyError::MissingOutput(o.name.clone()))?.clone();
+        let v = c
+            .vals
+            .get(&o.name)
+            .ok_or_else(|| PolicyError::MissingOutput(o.name.clone()))?
+            .clone();
         let (shape, region) = match v {
             Val::Dyn { shape, region } => (shape, region),
-            Val::Const { shape, data: ConstData::F32(d) } => {
+            Val::Const {
+                shape,
+                data: ConstData::F32(d),
+            } => {
                 let r = c.alloc(d.len());
                 const_outputs.push((r, d));
                 (shape, r)
             }
-            Val::Const { .. } => return Err(PolicyError::Tensor { tensor: o.name.clone(), detail: "integer graph outputs are not supported".into() }),
+            Val::Const { .. } => {
+                return Err(PolicyError::Tensor {
+                    tensor: o.name.clone(),
+                    detail: "integer graph outputs are not supported".into(),
+                })
+            }
         };
         let declared = o.bound_shape();
         if !o.dims.is_empty() && numel(&declared) != numel(&shape) {
-            return Err(PolicyError::Tensor { tensor: o.name.clone(), detail: format!("graph declares shape {declared:?}, the nodes compute {shape:?}") });
+            return Err(PolicyError::Tensor {
+                tensor: o.name.clone(),
+                detail: format!("graph declares shape {declared:?}, the nodes compute {shape:?}"),
+            });
         }
-        outputs.push(Port { name: o.name.clone(), shape, region });
+        outputs.push(Port {
+            name: o.name.clone(),
+            shape,
+            region,
+        });
     }
     let mut arena = vec![0.0f32; c.arena_len];
     for (r, d) in const_outputs {
@@ -839,5 +1337,11 @@ pub fn compile(model: &OnnxModel, opts: CompileOptions) -> Result<Executor, Poli
         isa: opts.isa.name(),
         bound_dims,
     };
-    Ok(Executor { arena, steps: c.steps, inputs, outputs, summary })
+    Ok(Executor {
+        arena,
+        steps: c.steps,
+        inputs,
+        outputs,
+        summary,
+    })
 }

@@ -95,7 +95,11 @@ impl TermKind {
     /// Number of floats one sample of the term takes, for a policy driving `n` joints.
     pub fn dim(&self, n: usize) -> usize {
         match self {
-            TermKind::JointPos | TermKind::JointPosRel | TermKind::JointVel | TermKind::LastAction | TermKind::GoalJointPos => n,
+            TermKind::JointPos
+            | TermKind::JointPosRel
+            | TermKind::JointVel
+            | TermKind::LastAction
+            | TermKind::GoalJointPos => n,
             TermKind::ObjectQuatB | TermKind::GoalRootQuatB | TermKind::GoalObjectQuatB => 4,
             TermKind::GaitPhase { .. } => 2,
             _ => 3,
@@ -172,13 +176,20 @@ impl PolicyContract {
         if metadata.is_empty() {
             return Err(PolicyError::MissingKey {
                 key: "joint_names".into(),
-                source_desc: format!("no sidecar {} and no ONNX metadata_props", sidecar.display()),
+                source_desc: format!(
+                    "no sidecar {} and no ONNX metadata_props",
+                    sidecar.display()
+                ),
             });
         }
         if let Some((_, json)) = metadata.iter().find(|(k, _)| k == "kino_policy") {
-            let v: Value = serde_json::from_str(json).map_err(|e| PolicyError::bad_key("kino_policy", format!("not valid JSON: {e}")))?;
+            let v: Value = serde_json::from_str(json)
+                .map_err(|e| PolicyError::bad_key("kino_policy", format!("not valid JSON: {e}")))?;
             let Value::Object(m) = v else {
-                return Err(PolicyError::bad_key("kino_policy", "must hold a JSON object"));
+                return Err(PolicyError::bad_key(
+                    "kino_policy",
+                    "must hold a JSON object",
+                ));
             };
             return Self::from_map(&m, "ONNX metadata_props 'kino_policy'");
         }
@@ -191,10 +202,21 @@ impl PolicyContract {
     }
 
     fn from_file_as(path: &Path, what: &str) -> Result<Self, PolicyError> {
-        let text = std::fs::read_to_string(path).map_err(|source| PolicyError::Io { path: path.to_path_buf(), source })?;
-        let v: Value = serde_json::from_str(&text).map_err(|e| PolicyError::bad_key("<contract file>", format!("{} is not valid JSON: {e}", path.display())))?;
+        let text = std::fs::read_to_string(path).map_err(|source| PolicyError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let v: Value = serde_json::from_str(&text).map_err(|e| {
+            PolicyError::bad_key(
+                "<contract file>",
+                format!("{} is not valid JSON: {e}", path.display()),
+            )
+        })?;
         let Value::Object(m) = v else {
-            return Err(PolicyError::bad_key("<contract file>", format!("{}: top level must be a JSON object", path.display())));
+            return Err(PolicyError::bad_key(
+                "<contract file>",
+                format!("{}: top level must be a JSON object", path.display()),
+            ));
         };
         Self::from_map(&m, &format!("{what} {}", path.display()))
     }
@@ -210,9 +232,18 @@ impl PolicyContract {
         let mut joint_sdk = Vec::with_capacity(n);
         for (i, name) in joint_names.iter().enumerate() {
             if let Some(first) = joint_names[..i].iter().position(|x| x == name) {
-                return Err(PolicyError::DuplicateJoint { key: "joint_names".into(), name: name.clone(), first, second: i });
+                return Err(PolicyError::DuplicateJoint {
+                    key: "joint_names".into(),
+                    name: name.clone(),
+                    first,
+                    second: i,
+                });
             }
-            let sdk = kino_robot::joint_index(name).ok_or_else(|| PolicyError::UnknownJoint { key: "joint_names".into(), name: name.clone(), index: i })?;
+            let sdk = kino_robot::joint_index(name).ok_or_else(|| PolicyError::UnknownJoint {
+                key: "joint_names".into(),
+                name: name.clone(),
+                index: i,
+            })?;
             joint_sdk.push(sdk);
         }
         let default_q = p.floats_n("default_joint_pos", n)?;
@@ -220,7 +251,10 @@ impl PolicyContract {
         let kd = p.floats_n("joint_damping", n)?;
         for (key, v) in [("joint_stiffness", &kp), ("joint_damping", &kd)] {
             if let Some(i) = v.iter().position(|&x| x < 0.0) {
-                return Err(PolicyError::bad_key(key, format!("negative gain {} for joint '{}'", v[i], joint_names[i])));
+                return Err(PolicyError::bad_key(
+                    key,
+                    format!("negative gain {} for joint '{}'", v[i], joint_names[i]),
+                ));
             }
         }
         let action_scale = p.scalar_or_n("action_scale", n)?;
@@ -229,7 +263,10 @@ impl PolicyContract {
             Some(_) => {
                 let c = p.float("action_clip")?;
                 if c <= 0.0 {
-                    return Err(PolicyError::bad_key("action_clip", "must be positive or null"));
+                    return Err(PolicyError::bad_key(
+                        "action_clip",
+                        "must be positive or null",
+                    ));
                 }
                 Some(c as f32)
             }
@@ -240,13 +277,19 @@ impl PolicyContract {
         }
         let decimation = p.float("decimation")?;
         if decimation < 1.0 || decimation.fract() != 0.0 {
-            return Err(PolicyError::bad_key("decimation", format!("{decimation} is not a positive integer")));
+            return Err(PolicyError::bad_key(
+                "decimation",
+                format!("{decimation} is not a positive integer"),
+            ));
         }
         let decimation = decimation as u32;
         if (decimation as f64 * CONTROL_DT - policy_dt).abs() > 1e-9 {
             return Err(PolicyError::bad_key(
                 "decimation",
-                format!("{decimation} ticks of the 500 Hz loop is {} s, but policy_dt is {policy_dt} s", decimation as f64 * CONTROL_DT),
+                format!(
+                    "{decimation} ticks of the 500 Hz loop is {} s, but policy_dt is {policy_dt} s",
+                    decimation as f64 * CONTROL_DT
+                ),
             ));
         }
         let obs_input = p.string("observation_input")?;
@@ -257,22 +300,37 @@ impl PolicyContract {
                 .enumerate()
                 .map(|(i, e)| {
                     let get = |k: &str| {
-                        e.get(k).and_then(|v| v.as_str()).map(str::to_string).ok_or_else(|| PolicyError::bad_key(&format!("recurrent[{i}].{k}"), "missing or not a string"))
+                        e.get(k)
+                            .and_then(|v| v.as_str())
+                            .map(str::to_string)
+                            .ok_or_else(|| {
+                                PolicyError::bad_key(
+                                    &format!("recurrent[{i}].{k}"),
+                                    "missing or not a string",
+                                )
+                            })
                     };
                     Ok((get("input")?, get("output")?))
                 })
                 .collect::<Result<Vec<_>, PolicyError>>()?,
-            Some(_) => return Err(PolicyError::bad_key("recurrent", "must be a list of {input, output} (empty for feed-forward policies)")),
+            Some(_) => {
+                return Err(PolicyError::bad_key(
+                    "recurrent",
+                    "must be a list of {input, output} (empty for feed-forward policies)",
+                ))
+            }
             None => return Err(p.missing("recurrent")),
         };
         let terms = parse_terms(&p, n)?;
         let held = parse_held(&p, &joint_sdk)?;
         let weight_precision = match p.m.get("weight_precision") {
             None => WeightPrecision::F32,
-            Some(v) => v
-                .as_str()
-                .and_then(WeightPrecision::parse)
-                .ok_or_else(|| PolicyError::bad_key("weight_precision", format!("{v} is not one of \"f32\", \"bf16\", \"f16\"")))?,
+            Some(v) => v.as_str().and_then(WeightPrecision::parse).ok_or_else(|| {
+                PolicyError::bad_key(
+                    "weight_precision",
+                    format!("{v} is not one of \"f32\", \"bf16\", \"f16\""),
+                )
+            })?,
         };
         let untrained = match p.m.get("untrained") {
             None => false,
@@ -313,27 +371,39 @@ struct Parser<'a> {
 
 impl Parser<'_> {
     fn missing(&self, key: &str) -> PolicyError {
-        PolicyError::MissingKey { key: key.into(), source_desc: self.source.into() }
+        PolicyError::MissingKey {
+            key: key.into(),
+            source_desc: self.source.into(),
+        }
     }
     fn get(&self, key: &str) -> Result<&Value, PolicyError> {
         self.m.get(key).ok_or_else(|| self.missing(key))
     }
     fn string(&self, key: &str) -> Result<String, PolicyError> {
-        self.get(key)?.as_str().map(str::to_string).ok_or_else(|| PolicyError::bad_key(key, "must be a string"))
+        self.get(key)?
+            .as_str()
+            .map(str::to_string)
+            .ok_or_else(|| PolicyError::bad_key(key, "must be a string"))
     }
     fn strings(&self, key: &str) -> Result<Vec<String>, PolicyError> {
         match self.get(key)? {
             Value::Array(a) => a
                 .iter()
                 .enumerate()
-                .map(|(i, v)| v.as_str().map(str::to_string).ok_or_else(|| PolicyError::bad_key(key, format!("element {i} is not a string"))))
+                .map(|(i, v)| {
+                    v.as_str().map(str::to_string).ok_or_else(|| {
+                        PolicyError::bad_key(key, format!("element {i} is not a string"))
+                    })
+                })
                 .collect(),
             _ => Err(PolicyError::bad_key(key, "must be a list of strings")),
         }
     }
     fn float(&self, key: &str) -> Result<f64, PolicyError> {
         let v = self.get(key)?;
-        let f = v.as_f64().ok_or_else(|| PolicyError::bad_key(key, format!("{v} is not a number")))?;
+        let f = v
+            .as_f64()
+            .ok_or_else(|| PolicyError::bad_key(key, format!("{v} is not a number")))?;
         if !f.is_finite() {
             return Err(PolicyError::bad_key(key, "is not finite"));
         }
@@ -356,14 +426,20 @@ fn floats_of(key: &str, v: &Value, n: Option<usize>) -> Result<Vec<f32>, PolicyE
     };
     if let Some(n) = n {
         if a.len() != n {
-            return Err(PolicyError::bad_key(key, format!("has {} values, joint_names has {n}", a.len())));
+            return Err(PolicyError::bad_key(
+                key,
+                format!("has {} values, joint_names has {n}", a.len()),
+            ));
         }
     }
     a.iter()
         .enumerate()
         .map(|(i, x)| match x.as_f64() {
             Some(f) if f.is_finite() => Ok(f as f32),
-            _ => Err(PolicyError::bad_key(key, format!("element {i} ({x}) is not a finite number"))),
+            _ => Err(PolicyError::bad_key(
+                key,
+                format!("element {i} ({x}) is not a finite number"),
+            )),
         })
         .collect()
 }
@@ -371,16 +447,27 @@ fn floats_of(key: &str, v: &Value, n: Option<usize>) -> Result<Vec<f32>, PolicyE
 fn parse_terms(p: &Parser, n: usize) -> Result<Vec<TermSpec>, PolicyError> {
     let obs = p.get("observation")?;
     let Value::Object(o) = obs else {
-        return Err(PolicyError::bad_key("observation", "must be an object {history_length, terms}"));
+        return Err(PolicyError::bad_key(
+            "observation",
+            "must be an object {history_length, terms}",
+        ));
     };
     let hist = o
         .get("history_length")
-        .ok_or_else(|| PolicyError::MissingKey { key: "observation.history_length".into(), source_desc: p.source.into() })?
+        .ok_or_else(|| PolicyError::MissingKey {
+            key: "observation.history_length".into(),
+            source_desc: p.source.into(),
+        })?
         .as_u64()
         .filter(|&h| h >= 1)
-        .ok_or_else(|| PolicyError::bad_key("observation.history_length", "must be an integer ≥ 1"))? as usize;
+        .ok_or_else(|| {
+            PolicyError::bad_key("observation.history_length", "must be an integer ≥ 1")
+        })? as usize;
     let Some(Value::Array(terms)) = o.get("terms") else {
-        return Err(PolicyError::MissingKey { key: "observation.terms".into(), source_desc: p.source.into() });
+        return Err(PolicyError::MissingKey {
+            key: "observation.terms".into(),
+            source_desc: p.source.into(),
+        });
     };
     if terms.is_empty() {
         return Err(PolicyError::bad_key("observation.terms", "is empty"));
@@ -388,7 +475,10 @@ fn parse_terms(p: &Parser, n: usize) -> Result<Vec<TermSpec>, PolicyError> {
     let mut out = Vec::with_capacity(terms.len());
     for (i, t) in terms.iter().enumerate() {
         let key = |k: &str| format!("observation.terms[{i}].{k}");
-        let name = t.get("name").and_then(|v| v.as_str()).ok_or_else(|| PolicyError::bad_key(&key("name"), "missing or not a string"))?;
+        let name = t
+            .get("name")
+            .and_then(|v| v.as_str())
+            .ok_or_else(|| PolicyError::bad_key(&key("name"), "missing or not a string"))?;
         let kind = match name {
             "base_lin_vel" => TermKind::BaseLinVel,
             "base_ang_vel" => TermKind::BaseAngVel,
@@ -406,7 +496,16 @@ fn parse_terms(p: &Parser, n: usize) -> Result<Vec<TermSpec>, PolicyError> {
             "goal_object_quat_b" => TermKind::GoalObjectQuatB,
             "velocity_command" => TermKind::VelocityCommand,
             "gait_phase" => {
-                let period = t.get("period").and_then(|v| v.as_f64()).filter(|&x| x > 0.0).ok_or_else(|| PolicyError::bad_key(&key("period"), "gait_phase needs a positive period (s)"))?;
+                let period = t
+                    .get("period")
+                    .and_then(|v| v.as_f64())
+                    .filter(|&x| x > 0.0)
+                    .ok_or_else(|| {
+                        PolicyError::bad_key(
+                            &key("period"),
+                            "gait_phase needs a positive period (s)",
+                        )
+                    })?;
                 TermKind::GaitPhase { period }
             }
             other => return Err(PolicyError::UnknownTerm(other.to_string())),
@@ -415,7 +514,12 @@ fn parse_terms(p: &Parser, n: usize) -> Result<Vec<TermSpec>, PolicyError> {
         let scale = match t.get("scale") {
             None => vec![1.0; dim],
             Some(Value::Number(x)) => vec![x.as_f64().unwrap_or(f64::NAN) as f32; dim],
-            Some(v) => floats_of(&key("scale"), v, Some(dim)).map_err(|_| PolicyError::bad_key(&key("scale"), format!("must be a number or {dim} numbers for '{name}'")))?,
+            Some(v) => floats_of(&key("scale"), v, Some(dim)).map_err(|_| {
+                PolicyError::bad_key(
+                    &key("scale"),
+                    format!("must be a number or {dim} numbers for '{name}'"),
+                )
+            })?,
         };
         if scale.iter().any(|s| !s.is_finite()) {
             return Err(PolicyError::bad_key(&key("scale"), "is not finite"));
@@ -432,50 +536,101 @@ fn parse_terms(p: &Parser, n: usize) -> Result<Vec<TermSpec>, PolicyError> {
             Some(v) => {
                 let c = floats_of(&key("clip"), v, Some(2))?;
                 if c[0] >= c[1] {
-                    return Err(PolicyError::bad_key(&key("clip"), "lower bound must be below the upper bound"));
+                    return Err(PolicyError::bad_key(
+                        &key("clip"),
+                        "lower bound must be below the upper bound",
+                    ));
                 }
                 Some((c[0], c[1]))
             }
         };
         let history = match t.get("history_length") {
             None => hist,
-            Some(v) => v.as_u64().filter(|&h| h >= 1).ok_or_else(|| PolicyError::bad_key(&key("history_length"), "must be an integer ≥ 1"))? as usize,
+            Some(v) => v.as_u64().filter(|&h| h >= 1).ok_or_else(|| {
+                PolicyError::bad_key(&key("history_length"), "must be an integer ≥ 1")
+            })? as usize,
         };
-        out.push(TermSpec { kind, scale, clip, history, dim });
+        out.push(TermSpec {
+            kind,
+            scale,
+            clip,
+            history,
+            dim,
+        });
     }
     Ok(out)
 }
 
 fn parse_held(p: &Parser, driven: &[usize]) -> Result<Vec<HeldJoint>, PolicyError> {
-    let undriven: Vec<usize> = (0..kino_robot::NUM_JOINTS).filter(|j| !driven.contains(j)).collect();
+    let undriven: Vec<usize> = (0..kino_robot::NUM_JOINTS)
+        .filter(|j| !driven.contains(j))
+        .collect();
     let list = match p.m.get("held_joints") {
         Some(Value::Array(a)) => a.as_slice(),
-        Some(_) => return Err(PolicyError::bad_key("held_joints", "must be a list of {name, q, kp, kd}")),
+        Some(_) => {
+            return Err(PolicyError::bad_key(
+                "held_joints",
+                "must be a list of {name, q, kp, kd}",
+            ))
+        }
         None if undriven.is_empty() => &[],
         None => return Err(p.missing("held_joints")),
     };
     let mut held = Vec::with_capacity(list.len());
     for (i, e) in list.iter().enumerate() {
         let key = |k: &str| format!("held_joints[{i}].{k}");
-        let name = e.get("name").and_then(|v| v.as_str()).ok_or_else(|| PolicyError::bad_key(&key("name"), "missing or not a string"))?;
-        let sdk = kino_robot::joint_index(name).ok_or_else(|| PolicyError::UnknownJoint { key: "held_joints".into(), name: name.into(), index: i })?;
+        let name = e
+            .get("name")
+            .and_then(|v| v.as_str())
+            .ok_or_else(|| PolicyError::bad_key(&key("name"), "missing or not a string"))?;
+        let sdk = kino_robot::joint_index(name).ok_or_else(|| PolicyError::UnknownJoint {
+            key: "held_joints".into(),
+            name: name.into(),
+            index: i,
+        })?;
         if driven.contains(&sdk) {
-            return Err(PolicyError::bad_key(&key("name"), format!("'{name}' is driven by the policy and cannot also be held")));
+            return Err(PolicyError::bad_key(
+                &key("name"),
+                format!("'{name}' is driven by the policy and cannot also be held"),
+            ));
         }
         if let Some(first) = held.iter().position(|h: &HeldJoint| h.sdk == sdk) {
-            return Err(PolicyError::DuplicateJoint { key: "held_joints".into(), name: name.into(), first, second: i });
+            return Err(PolicyError::DuplicateJoint {
+                key: "held_joints".into(),
+                name: name.into(),
+                first,
+                second: i,
+            });
         }
         let num = |k: &str| -> Result<f32, PolicyError> {
-            e.get(k).and_then(|v| v.as_f64()).filter(|x| x.is_finite()).map(|x| x as f32).ok_or_else(|| PolicyError::bad_key(&key(k), "missing or not a finite number"))
+            e.get(k)
+                .and_then(|v| v.as_f64())
+                .filter(|x| x.is_finite())
+                .map(|x| x as f32)
+                .ok_or_else(|| PolicyError::bad_key(&key(k), "missing or not a finite number"))
         };
-        let h = HeldJoint { sdk, q: num("q")?, kp: num("kp")?, kd: num("kd")? };
+        let h = HeldJoint {
+            sdk,
+            q: num("q")?,
+            kp: num("kp")?,
+            kd: num("kd")?,
+        };
         if h.kp < 0.0 || h.kd < 0.0 {
-            return Err(PolicyError::bad_key(&key("kp"), "gains must be non-negative"));
+            return Err(PolicyError::bad_key(
+                &key("kp"),
+                "gains must be non-negative",
+            ));
         }
         held.push(h);
     }
     if let Some(&j) = undriven.iter().find(|j| !held.iter().any(|h| h.sdk == **j)) {
-        return Err(PolicyError::bad_key("held_joints", format!("joint '{}' is neither driven by the policy nor held", kino_robot::JOINTS[j].name)));
+        return Err(PolicyError::bad_key(
+            "held_joints",
+            format!(
+                "joint '{}' is neither driven by the policy nor held",
+                kino_robot::JOINTS[j].name
+            ),
+        ));
     }
     Ok(held)
 }
@@ -484,14 +639,32 @@ fn parse_held(p: &Parser, driven: &[usize]) -> Result<Vec<HeldJoint>, PolicyErro
 /// JSON; otherwise comma-separated lists become lists of numbers (when every item is one) or strings.
 /// Key aliases: `kp`/`joint_stiffness`, `kd`/`joint_damping`, `dof_names`/`joint_names`; observation terms from
 /// `observation_names` with `observation_history_lengths` / `observation_terms_scale` / `observation_terms_clip`.
+/// Integral values become JSON integers so that counts (history lengths) read as integers.
+fn number(f: f64) -> Value {
+    if f.fract() == 0.0 && f.abs() < 1e15 {
+        Value::from(f as i64)
+    } else {
+        Value::from(f)
+    }
+}
+
 fn flat_metadata(md: &[(String, String)]) -> Result<Map<String, Value>, PolicyError> {
     let parse = |s: &str| -> Value {
         if let Ok(v) = serde_json::from_str::<Value>(s) {
             return v;
         }
-        let items: Vec<&str> = s.split(',').map(str::trim).filter(|x| !x.is_empty()).collect();
+        let items: Vec<&str> = s
+            .split(',')
+            .map(str::trim)
+            .filter(|x| !x.is_empty())
+            .collect();
         if items.iter().all(|x| x.parse::<f64>().is_ok()) {
-            Value::Array(items.iter().map(|x| serde_json::json!(x.parse::<f64>().expect("checked"))).collect())
+            Value::Array(
+                items
+                    .iter()
+                    .map(|x| number(x.parse::<f64>().expect("checked")))
+                    .collect(),
+            )
         } else {
             Value::Array(items.iter().map(|x| Value::String(x.to_string())).collect())
         }
@@ -505,21 +678,42 @@ fn flat_metadata(md: &[(String, String)]) -> Result<Map<String, Value>, PolicyEr
             other => other,
         };
         let val = match key {
-            "observation_input" | "action_output" | "name" | "weight_precision" => Value::String(v.clone()),
+            "observation_input" | "action_output" | "name" | "weight_precision" => {
+                Value::String(v.clone())
+            }
             _ => parse(v),
         };
         m.insert(key.to_string(), val);
     }
     if let Some(Value::Array(names)) = m.get("observation_names").cloned() {
-        let at = |key: &str, i: usize| m.get(key).and_then(|v| v.as_array()).and_then(|a| a.get(i)).cloned();
-        let hist = m.get("observation_history_length").cloned().unwrap_or(serde_json::json!(1));
+        let at = |key: &str, i: usize| {
+            m.get(key)
+                .and_then(|v| v.as_array())
+                .and_then(|a| a.get(i))
+                .cloned()
+        };
+        // The group length is only implied when every term carries its own; otherwise it must be given.
+        let per_term = m
+            .get("observation_history_lengths")
+            .and_then(|v| v.as_array())
+            .map(|a| a.len())
+            == Some(names.len());
+        let hist = match m.get("observation_history_length") {
+            Some(h) => Some(h.clone()),
+            None if per_term => Some(serde_json::json!(1)),
+            None => None,
+        };
         let terms: Vec<Value> = names
             .iter()
             .enumerate()
             .map(|(i, name)| {
                 let mut t = Map::new();
                 t.insert("name".into(), name.clone());
-                for (src, dst) in [("observation_history_lengths", "history_length"), ("observation_terms_scale", "scale"), ("observation_terms_clip", "clip")] {
+                for (src, dst) in [
+                    ("observation_history_lengths", "history_length"),
+                    ("observation_terms_scale", "scale"),
+                    ("observation_terms_clip", "clip"),
+                ] {
                     if let Some(v) = at(src, i) {
                         t.insert(dst.into(), v);
                     }
@@ -527,7 +721,88 @@ fn flat_metadata(md: &[(String, String)]) -> Result<Map<String, Value>, PolicyEr
                 Value::Object(t)
             })
             .collect();
-        m.insert("observation".into(), serde_json::json!({ "history_length": hist, "terms": terms }));
+        let mut obs = serde_json::json!({ "terms": terms });
+        if let Some(h) = hist {
+            obs["history_length"] = h;
+        }
+        m.insert("observation".into(), obs);
     }
     Ok(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn flat(extra: &[(&str, &str)]) -> Vec<(String, String)> {
+        let base = [
+            ("joint_names", "right_hip_pitch_joint,left_hip_pitch_joint"),
+            ("joint_stiffness", "40.179,40.179"),
+            ("kd", "2.558,2.558"),
+            ("default_joint_pos", "-0.312,-0.312"),
+            ("action_scale", "0.548"),
+            ("policy_dt", "0.02"),
+            ("decimation", "10"),
+            ("observation_input", "obs"),
+            ("action_output", "actions"),
+            ("recurrent", "[]"),
+            (
+                "observation_names",
+                "base_ang_vel,joint_pos_rel,last_action",
+            ),
+            ("observation_history_lengths", "5,5,1"),
+            ("observation_terms_scale", "0.25,1.0,1.0"),
+        ];
+        base.iter()
+            .chain(extra)
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect()
+    }
+
+    #[test]
+    fn flat_beyondmimic_style_metadata_props_become_the_same_contract() {
+        let held: Vec<String> = kino_robot::JOINTS
+            .iter()
+            .filter(|j| j.name != "left_hip_pitch_joint" && j.name != "right_hip_pitch_joint")
+            .map(|j| format!(r#"{{"name":"{}","q":0,"kp":50,"kd":1}}"#, j.name))
+            .collect();
+        let held = format!("[{}]", held.join(","));
+        let c = PolicyContract::locate(
+            Path::new("/nonexistent/p.onnx"),
+            &flat(&[("held_joints", &held)]),
+        )
+        .unwrap();
+        assert_eq!(c.joint_sdk, vec![6, 0]);
+        assert_eq!(c.action_scale, vec![0.548, 0.548]);
+        assert_eq!(c.kd, vec![2.558, 2.558]);
+        assert_eq!(c.terms.len(), 3);
+        assert_eq!((c.terms[0].history, c.terms[0].scale[0]), (5, 0.25));
+        assert_eq!(c.obs_dim(), 3 * 5 + 2 * 5 + 2);
+        assert_eq!(c.held.len(), 27);
+        assert!(c.source.contains("flat"));
+    }
+
+    #[test]
+    fn a_policy_driving_only_some_joints_must_say_how_the_others_are_held() {
+        let err = PolicyContract::locate(Path::new("/nonexistent/p.onnx"), &flat(&[])).unwrap_err();
+        assert!(
+            matches!(err, PolicyError::MissingKey { ref key, .. } if key == "held_joints"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn an_unknown_observation_term_is_refused_by_name() {
+        let mut md = flat(&[]);
+        md.retain(|(k, _)| k != "observation_names");
+        md.push((
+            "observation_names".into(),
+            "command,joint_pos_rel,last_action".into(),
+        ));
+        let err = PolicyContract::locate(Path::new("/nonexistent/p.onnx"), &md).unwrap_err();
+        assert!(
+            matches!(err, PolicyError::UnknownTerm(ref t) if t == "command"),
+            "{err}"
+        );
+    }
 }

@@ -58,7 +58,9 @@ impl PolicyController {
     /// Returns true when the policy ran on this tick.
     pub fn step(&mut self, input: &ObservationInput, out: &mut ActionOutput) -> bool {
         self.ticks += 1;
-        let ran = self.ticks % self.policy.contract().decimation as u64 == 0;
+        let ran = self
+            .ticks
+            .is_multiple_of(self.policy.contract().decimation as u64);
         if ran {
             self.obs.build(input, &self.last_action, &mut self.obs_buf);
             self.policy.step(&self.obs_buf, &mut self.action);

@@ -117,14 +117,38 @@ pub(crate) struct LstmStep {
 #[derive(Debug, Clone)]
 pub(crate) enum Step {
     /// y[i] = act(W x[i] + b) for each of `m` rows.
-    Dense { x: Region, y: Region, m: usize, w: DenseWeights, bias: Option<Vec<f32>>, act: Act },
+    Dense {
+        x: Region,
+        y: Region,
+        m: usize,
+        w: DenseWeights,
+        bias: Option<Vec<f32>>,
+        act: Act,
+    },
     Lstm(Box<LstmStep>),
-    Binary { op: BinOp, a: Operand, b: Operand, y: Region },
-    Unary { act: Act, x: Region, y: Region },
+    Binary {
+        op: BinOp,
+        a: Operand,
+        b: Operand,
+        y: Region,
+    },
+    Unary {
+        act: Act,
+        x: Region,
+        y: Region,
+    },
     /// y[i] = src[idx[i]] (Slice).
-    Gather { src: Region, idx: Vec<u32>, y: Region },
+    Gather {
+        src: Region,
+        idx: Vec<u32>,
+        y: Region,
+    },
     /// Block copies (Concat): (source, source offset, destination offset within y, length).
-    Blocks { blocks: Vec<(BlockSrc, usize, usize, usize)>, consts: Vec<Vec<f32>>, y: Region },
+    Blocks {
+        blocks: Vec<(BlockSrc, usize, usize, usize)>,
+        consts: Vec<Vec<f32>>,
+        y: Region,
+    },
 }
 
 /// Read access to every part of the arena except the one being written.
@@ -140,7 +164,10 @@ impl Reader<'_> {
         if r.off + r.len <= self.left.len() {
             &self.left[r.range()]
         } else {
-            assert!(r.off >= self.right_off, "executor region overlaps the step's output");
+            assert!(
+                r.off >= self.right_off,
+                "executor region overlaps the step's output"
+            );
             &self.right[r.off - self.right_off..r.off - self.right_off + r.len]
         }
     }
@@ -149,7 +176,14 @@ impl Reader<'_> {
 fn split_out(arena: &mut [f32], y: Region) -> (Reader<'_>, &mut [f32]) {
     let (left, rest) = arena.split_at_mut(y.off);
     let (mid, right) = rest.split_at_mut(y.len);
-    (Reader { left, right, right_off: y.off + y.len }, mid)
+    (
+        Reader {
+            left,
+            right,
+            right_off: y.off + y.len,
+        },
+        mid,
+    )
 }
 
 fn read_state<'a>(arena: &'a [f32], s: &'a StateSrc) -> Option<&'a [f32]> {
@@ -164,7 +198,14 @@ impl Step {
     #[inline]
     pub(crate) fn run(&mut self, arena: &mut [f32]) {
         match self {
-            Step::Dense { x, y, m, w, bias, act } => {
+            Step::Dense {
+                x,
+                y,
+                m,
+                w,
+                bias,
+                act,
+            } => {
                 let (rd, out) = split_out(arena, *y);
                 let xs = rd.get(*x);
                 let (k, n) = (w.cols(), w.rows());

@@ -54,7 +54,10 @@ impl Isa {
     pub fn detect() -> Isa {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") && std::is_x86_feature_detected!("f16c") {
+            if std::is_x86_feature_detected!("avx2")
+                && std::is_x86_feature_detected!("fma")
+                && std::is_x86_feature_detected!("f16c")
+            {
                 return Isa::Avx2Fma;
             }
         }
@@ -160,7 +163,13 @@ pub struct DenseWeights {
 
 impl DenseWeights {
     /// Builds from row-major f32 weights; `Err(index)` names the first weight f16 cannot represent.
-    pub fn new(rows: usize, cols: usize, w: Vec<f32>, precision: WeightPrecision, isa: Isa) -> Result<Self, usize> {
+    pub fn new(
+        rows: usize,
+        cols: usize,
+        w: Vec<f32>,
+        precision: WeightPrecision,
+        isa: Isa,
+    ) -> Result<Self, usize> {
         debug_assert_eq!(w.len(), rows * cols);
         let store = match precision {
             WeightPrecision::F32 => Store::F32(w),
@@ -173,7 +182,12 @@ impl DenseWeights {
                 Store::F16(v)
             }
         };
-        Ok(DenseWeights { rows, cols, store, isa })
+        Ok(DenseWeights {
+            rows,
+            cols,
+            store,
+            isa,
+        })
     }
     pub fn rows(&self) -> usize {
         self.rows
@@ -204,14 +218,24 @@ impl DenseWeights {
             Store::Bf16(w) => dispatch(self.isa, w, self.rows, self.cols, x, bias, y),
             #[cfg(target_arch = "x86_64")]
             // SAFETY: `Isa::Avx2Fma` is only produced by `Isa::detect` after the CPU reported AVX2, FMA and F16C.
-            Store::F16(w) if self.isa == Isa::Avx2Fma => unsafe { gemv_f16_f16c(w, self.rows, self.cols, x, bias, y) },
+            Store::F16(w) if self.isa == Isa::Avx2Fma => unsafe {
+                gemv_f16_f16c(w, self.rows, self.cols, x, bias, y)
+            },
             Store::F16(w) => dispatch(self.isa, w, self.rows, self.cols, x, bias, y),
         }
     }
 }
 
 #[inline(always)]
-fn dispatch<T: Elem>(isa: Isa, w: &[T], rows: usize, cols: usize, x: &[f32], bias: Option<&[f32]>, y: &mut [f32]) {
+fn dispatch<T: Elem>(
+    isa: Isa,
+    w: &[T],
+    rows: usize,
+    cols: usize,
+    x: &[f32],
+    bias: Option<&[f32]>,
+    y: &mut [f32],
+) {
     match isa {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Isa::Avx2Fma` is only produced by `Isa::detect` after the CPU reported AVX2 and FMA.
@@ -222,14 +246,28 @@ fn dispatch<T: Elem>(isa: Isa, w: &[T], rows: usize, cols: usize, x: &[f32], bia
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn gemv_avx2<T: Elem>(w: &[T], rows: usize, cols: usize, x: &[f32], bias: Option<&[f32]>, y: &mut [f32]) {
+unsafe fn gemv_avx2<T: Elem>(
+    w: &[T],
+    rows: usize,
+    cols: usize,
+    x: &[f32],
+    bias: Option<&[f32]>,
+    y: &mut [f32],
+) {
     gemv_core::<T, true>(w, rows, cols, x, bias, y)
 }
 
 /// binary16 weights with the hardware conversion (`vcvtph2ps`), which LLVM does not derive from portable code.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma,f16c")]
-unsafe fn gemv_f16_f16c(w: &[F16], rows: usize, cols: usize, x: &[f32], bias: Option<&[f32]>, y: &mut [f32]) {
+unsafe fn gemv_f16_f16c(
+    w: &[F16],
+    rows: usize,
+    cols: usize,
+    x: &[f32],
+    bias: Option<&[f32]>,
+    y: &mut [f32],
+) {
     use std::arch::x86_64::*;
     let full = cols / 8 * 8;
     let x = &x[..cols];
@@ -249,9 +287,9 @@ unsafe fn gemv_f16_f16c(w: &[F16], rows: usize, cols: usize, x: &[f32], bias: Op
             // SAFETY: c + 8 <= cols, so the 8 floats of x and the 8 halves of each row r + j (< rows) are in bounds.
             unsafe {
                 let xv = _mm256_loadu_ps(x.as_ptr().add(c));
-                for j in 0..nr {
+                for (j, a) in acc.iter_mut().enumerate().take(nr) {
                     let h = _mm_loadu_si128(w.as_ptr().add((r + j) * cols + c) as *const __m128i);
-                    acc[j] = _mm256_fmadd_ps(_mm256_cvtph_ps(h), xv, acc[j]);
+                    *a = _mm256_fmadd_ps(_mm256_cvtph_ps(h), xv, *a);
                 }
             }
             c += 8;
@@ -292,7 +330,14 @@ fn hsum(a: &[f32; L]) -> f32 {
 /// Four output rows at a time share each load of `x`; lanes accumulate independently so the compiler keeps
 /// them in vector registers.
 #[inline(always)]
-fn gemv_core<T: Elem, const FMA: bool>(w: &[T], rows: usize, cols: usize, x: &[f32], bias: Option<&[f32]>, y: &mut [f32]) {
+fn gemv_core<T: Elem, const FMA: bool>(
+    w: &[T],
+    rows: usize,
+    cols: usize,
+    x: &[f32],
+    bias: Option<&[f32]>,
+    y: &mut [f32],
+) {
     let full = cols / L * L;
     let x = &x[..cols];
     let mut r = 0;
@@ -361,7 +406,10 @@ pub fn exp_f32(x: f32) -> f32 {
     let r = (x - n * LN2_HI) - n * LN2_LO;
     let p = 1.0
         + r * (1.0
-            + r * (0.5 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))))));
+            + r * (0.5
+                + r * (1.0 / 6.0
+                    + r * (1.0 / 24.0
+                        + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))))));
     let scale = f32::from_bits(((n as i32 + 127) as u32) << 23);
     p * scale
 }
@@ -442,7 +490,10 @@ mod tests {
     fn tanh_and_sigmoid_stay_within_1e7_of_the_exact_values() {
         let mut x = -12.0f32;
         while x < 12.0 {
-            assert!((tanh_f32(x) as f64 - (x as f64).tanh()).abs() < 2e-7, "tanh({x})");
+            assert!(
+                (tanh_f32(x) as f64 - (x as f64).tanh()).abs() < 2e-7,
+                "tanh({x})"
+            );
             let s = 1.0 / (1.0 + (-(x as f64)).exp());
             assert!((sigmoid_f32(x) as f64 - s).abs() < 2e-7, "sigmoid({x})");
             x += 0.0031;
@@ -451,7 +502,9 @@ mod tests {
 
     #[test]
     fn f16_and_bf16_round_trip_matches_the_nearest_representable_value() {
-        for &v in &[0.0f32, -0.0, 1.0, -2.5, 0.1, 1e-5, 3.0e-7, 65504.0, -1234.567] {
+        for &v in &[
+            0.0f32, -0.0, 1.0, -2.5, 0.1, 1e-5, 3.0e-7, 65504.0, -1234.567,
+        ] {
             let h = to_f16(v).unwrap().f();
             assert!((h - v).abs() <= v.abs() * 4.9e-4 + 6e-8, "f16 {v} -> {h}");
             let b = to_bf16(v).f();
@@ -465,19 +518,37 @@ mod tests {
     #[test]
     fn gemv_variants_agree_with_a_naive_f64_product() {
         let (rows, cols) = (37, 103);
-        let w: Vec<f32> = (0..rows * cols).map(|i| ((i * 7919 % 1000) as f32 / 500.0 - 1.0) * 0.1).collect();
-        let x: Vec<f32> = (0..cols).map(|i| ((i * 31 % 17) as f32 - 8.0) / 8.0).collect();
+        let w: Vec<f32> = (0..rows * cols)
+            .map(|i| ((i * 7919 % 1000) as f32 / 500.0 - 1.0) * 0.1)
+            .collect();
+        let x: Vec<f32> = (0..cols)
+            .map(|i| ((i * 31 % 17) as f32 - 8.0) / 8.0)
+            .collect();
         let b: Vec<f32> = (0..rows).map(|i| i as f32 * 0.01).collect();
         let exact: Vec<f64> = (0..rows)
-            .map(|r| (0..cols).map(|c| w[r * cols + c] as f64 * x[c] as f64).sum::<f64>() + b[r] as f64)
+            .map(|r| {
+                (0..cols)
+                    .map(|c| w[r * cols + c] as f64 * x[c] as f64)
+                    .sum::<f64>()
+                    + b[r] as f64
+            })
             .collect();
         for isa in [Isa::Portable, Isa::detect()] {
-            for (p, tol) in [(WeightPrecision::F32, 1e-5), (WeightPrecision::F16, 2e-3), (WeightPrecision::Bf16, 1.5e-2)] {
+            for (p, tol) in [
+                (WeightPrecision::F32, 1e-5),
+                (WeightPrecision::F16, 2e-3),
+                (WeightPrecision::Bf16, 1.5e-2),
+            ] {
                 let d = DenseWeights::new(rows, cols, w.clone(), p, isa).unwrap();
                 let mut y = vec![0.0; rows];
                 d.gemv(&x, Some(&b), &mut y);
                 for r in 0..rows {
-                    assert!((y[r] as f64 - exact[r]).abs() < tol, "{isa:?} {p:?} row {r}: {} vs {}", y[r], exact[r]);
+                    assert!(
+                        (y[r] as f64 - exact[r]).abs() < tol,
+                        "{isa:?} {p:?} row {r}: {} vs {}",
+                        y[r],
+                        exact[r]
+                    );
                 }
             }
         }

@@ -19,7 +19,14 @@ pub struct GoalInput {
 
 impl Default for GoalInput {
     fn default() -> Self {
-        GoalInput { root_pos: [0.0; 3], root_quat: [1.0, 0.0, 0.0, 0.0], q: [0.0; NUM_JOINTS], object_pos: [0.0; 3], object_quat: [1.0, 0.0, 0.0, 0.0], has_object: false }
+        GoalInput {
+            root_pos: [0.0; 3],
+            root_quat: [1.0, 0.0, 0.0, 0.0],
+            q: [0.0; NUM_JOINTS],
+            object_pos: [0.0; 3],
+            object_quat: [1.0, 0.0, 0.0, 0.0],
+            has_object: false,
+        }
     }
 }
 
@@ -76,7 +83,11 @@ impl Default for ObservationInput {
 /// `(2(wy − zx), −2(zy + wx), 1 − 2(w² + z²))`, i.e. R(q)ᵀ·(0, 0, −1).
 pub fn projected_gravity(q: [f32; 4]) -> [f32; 3] {
     let [w, x, y, z] = q.map(f64::from);
-    [(2.0 * (w * y - z * x)) as f32, (-2.0 * (z * y + w * x)) as f32, (1.0 - 2.0 * (w * w + z * z)) as f32]
+    [
+        (2.0 * (w * y - z * x)) as f32,
+        (-2.0 * (z * y + w * x)) as f32,
+        (1.0 - 2.0 * (w * w + z * z)) as f32,
+    ]
 }
 
 fn qconj(q: [f64; 4]) -> [f64; 4] {
@@ -144,9 +155,20 @@ impl ObservationBuilder {
         let terms = c
             .terms
             .iter()
-            .map(|t| TermState { spec: t.clone(), ring: vec![0.0; t.dim * t.history], head: 0, filled: false, sample: vec![0.0; t.dim] })
+            .map(|t| TermState {
+                spec: t.clone(),
+                ring: vec![0.0; t.dim * t.history],
+                head: 0,
+                filled: false,
+                sample: vec![0.0; t.dim],
+            })
             .collect();
-        ObservationBuilder { terms, sdk: c.joint_sdk.clone(), default_q: c.default_q.clone(), dim: c.obs_dim() }
+        ObservationBuilder {
+            terms,
+            sdk: c.joint_sdk.clone(),
+            default_q: c.default_q.clone(),
+            dim: c.obs_dim(),
+        }
     }
 
     pub fn dim(&self) -> usize {
@@ -168,7 +190,14 @@ impl ObservationBuilder {
         assert_eq!(out.len(), self.dim, "observation buffer length");
         let mut off = 0;
         for t in &mut self.terms {
-            sample(&t.spec.kind, input, last_action, &self.sdk, &self.default_q, &mut t.sample);
+            sample(
+                &t.spec.kind,
+                input,
+                last_action,
+                &self.sdk,
+                &self.default_q,
+                &mut t.sample,
+            );
             for (k, v) in t.sample.iter_mut().enumerate() {
                 *v *= t.spec.scale[k];
                 if let Some((lo, hi)) = t.spec.clip {
@@ -189,14 +218,22 @@ impl ObservationBuilder {
             // After a write at slot `head - 1`, the oldest sample sits at `head`.
             for h in 0..hist {
                 let slot = (t.head + h) % hist;
-                out[off + h * dim..off + (h + 1) * dim].copy_from_slice(&t.ring[slot * dim..(slot + 1) * dim]);
+                out[off + h * dim..off + (h + 1) * dim]
+                    .copy_from_slice(&t.ring[slot * dim..(slot + 1) * dim]);
             }
             off += dim * hist;
         }
     }
 }
 
-fn sample(kind: &TermKind, i: &ObservationInput, last_action: &[f32], sdk: &[usize], default_q: &[f32], s: &mut [f32]) {
+fn sample(
+    kind: &TermKind,
+    i: &ObservationInput,
+    last_action: &[f32],
+    sdk: &[usize],
+    default_q: &[f32],
+    s: &mut [f32],
+) {
     let copy3 = |s: &mut [f32], v: [f32; 3]| s.copy_from_slice(&v);
     match *kind {
         TermKind::BaseLinVel => copy3(s, i.base_lin_vel),
@@ -208,7 +245,10 @@ fn sample(kind: &TermKind, i: &ObservationInput, last_action: &[f32], sdk: &[usi
                 *v = (i.q[j] as f64 - default_q[k] as f64) as f32;
             }
         }
-        TermKind::JointVel => sdk.iter().zip(s.iter_mut()).for_each(|(&j, v)| *v = i.dq[j]),
+        TermKind::JointVel => sdk
+            .iter()
+            .zip(s.iter_mut())
+            .for_each(|(&j, v)| *v = i.dq[j]),
         TermKind::ObjectPosB => {
             if i.object_valid {
                 copy3(s, to_base_pos(i.root_pos, i.root_quat, i.object_pos))
@@ -226,7 +266,10 @@ fn sample(kind: &TermKind, i: &ObservationInput, last_action: &[f32], sdk: &[usi
         TermKind::LastAction => s.copy_from_slice(last_action),
         TermKind::GoalRootPosB => copy3(s, to_base_pos(i.root_pos, i.root_quat, i.goal.root_pos)),
         TermKind::GoalRootQuatB => s.copy_from_slice(&to_base_quat(i.root_quat, i.goal.root_quat)),
-        TermKind::GoalJointPos => sdk.iter().zip(s.iter_mut()).for_each(|(&j, v)| *v = i.goal.q[j]),
+        TermKind::GoalJointPos => sdk
+            .iter()
+            .zip(s.iter_mut())
+            .for_each(|(&j, v)| *v = i.goal.q[j]),
         TermKind::GoalObjectPosB => {
             if i.goal.has_object {
                 copy3(s, to_base_pos(i.root_pos, i.root_quat, i.goal.object_pos))

@@ -4,7 +4,10 @@
 //! this module only converts the generated messages into plain Rust data and checks tensor payloads.
 use std::path::Path;
 
-use onnx_protobuf::{attribute_proto::AttributeType, tensor_shape_proto::dimension, type_proto, Message, ModelProto, TensorProto};
+use onnx_protobuf::{
+    attribute_proto::AttributeType, tensor_shape_proto::dimension, type_proto, Message, ModelProto,
+    TensorProto,
+};
 
 use crate::PolicyError;
 
@@ -28,7 +31,10 @@ pub struct ValueDecl {
 impl ValueDecl {
     /// Shape with symbolic dimensions bound to 1.
     pub fn bound_shape(&self) -> Vec<usize> {
-        self.dims.iter().map(|d| if let Dim::Fixed(n) = d { *n } else { 1 }).collect()
+        self.dims
+            .iter()
+            .map(|d| if let Dim::Fixed(n) = d { *n } else { 1 })
+            .collect()
     }
 }
 
@@ -98,23 +104,46 @@ pub struct OnnxModel {
 impl OnnxModel {
     /// Reads and decodes an ONNX file.
     pub fn load(path: &Path) -> Result<Self, PolicyError> {
-        let bytes = std::fs::read(path).map_err(|source| PolicyError::Io { path: path.to_path_buf(), source })?;
+        let bytes = std::fs::read(path).map_err(|source| PolicyError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
         Self::from_bytes(&bytes).map_err(|e| match e {
-            PolicyError::Protobuf { detail, .. } => PolicyError::Protobuf { path: path.to_path_buf(), detail },
+            PolicyError::Protobuf { detail, .. } => PolicyError::Protobuf {
+                path: path.to_path_buf(),
+                detail,
+            },
             other => other,
         })
     }
 
     /// Decodes an ONNX model from memory.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, PolicyError> {
-        let model = ModelProto::parse_from_bytes(bytes)
-            .map_err(|e| PolicyError::Protobuf { path: "<memory>".into(), detail: e.to_string() })?;
+        let model = ModelProto::parse_from_bytes(bytes).map_err(|e| PolicyError::Protobuf {
+            path: "<memory>".into(),
+            detail: e.to_string(),
+        })?;
         let graph = model.graph.as_ref().ok_or(PolicyError::NoGraph)?;
-        let opset = model.opset_import.iter().filter(|o| o.domain.is_empty() || o.domain == "ai.onnx").map(|o| o.version).max().unwrap_or(0);
-        let metadata = model.metadata_props.iter().map(|p| (p.key.clone(), p.value.clone())).collect();
+        let opset = model
+            .opset_import
+            .iter()
+            .filter(|o| o.domain.is_empty() || o.domain == "ai.onnx")
+            .map(|o| o.version)
+            .max()
+            .unwrap_or(0);
+        let metadata = model
+            .metadata_props
+            .iter()
+            .map(|p| (p.key.clone(), p.value.clone()))
+            .collect();
         let decl = |v: &onnx_protobuf::ValueInfoProto| -> Result<ValueDecl, PolicyError> {
-            let Some(type_proto::Value::TensorType(t)) = v.type_.as_ref().and_then(|t| t.value.as_ref()) else {
-                return Err(PolicyError::Tensor { tensor: v.name.clone(), detail: "graph input/output is not a tensor".into() });
+            let Some(type_proto::Value::TensorType(t)) =
+                v.type_.as_ref().and_then(|t| t.value.as_ref())
+            else {
+                return Err(PolicyError::Tensor {
+                    tensor: v.name.clone(),
+                    detail: "graph input/output is not a tensor".into(),
+                });
             };
             let dims = match t.shape.as_ref() {
                 Some(s) => s
@@ -126,11 +155,24 @@ impl OnnxModel {
                         _ => Dim::Symbolic("?".into()),
                     })
                     .collect(),
-                None => return Err(PolicyError::Tensor { tensor: v.name.clone(), detail: "graph input/output declares no shape".into() }),
+                None => {
+                    return Err(PolicyError::Tensor {
+                        tensor: v.name.clone(),
+                        detail: "graph input/output declares no shape".into(),
+                    })
+                }
             };
-            Ok(ValueDecl { name: v.name.clone(), elem_type: t.elem_type, dims })
+            Ok(ValueDecl {
+                name: v.name.clone(),
+                elem_type: t.elem_type,
+                dims,
+            })
         };
-        let initializers: Vec<ConstTensor> = graph.initializer.iter().map(decode_tensor).collect::<Result<_, _>>()?;
+        let initializers: Vec<ConstTensor> = graph
+            .initializer
+            .iter()
+            .map(decode_tensor)
+            .collect::<Result<_, _>>()?;
         let inputs = graph
             .input
             .iter()
@@ -140,7 +182,11 @@ impl OnnxModel {
         let outputs = graph.output.iter().map(decl).collect::<Result<_, _>>()?;
         let mut nodes = Vec::with_capacity(graph.node.len());
         for (k, n) in graph.node.iter().enumerate() {
-            let name = if n.name.is_empty() { format!("#{k}") } else { n.name.clone() };
+            let name = if n.name.is_empty() {
+                format!("#{k}")
+            } else {
+                n.name.clone()
+            };
             let mut attrs = Vec::with_capacity(n.attribute.len());
             for a in &n.attribute {
                 attrs.push((a.name.clone(), decode_attr(&name, a)?));
@@ -154,7 +200,15 @@ impl OnnxModel {
                 attrs,
             });
         }
-        Ok(OnnxModel { opset, producer: model.producer_name.clone(), metadata, inputs, outputs, initializers, nodes })
+        Ok(OnnxModel {
+            opset,
+            producer: model.producer_name.clone(),
+            metadata,
+            inputs,
+            outputs,
+            initializers,
+            nodes,
+        })
     }
 }
 
@@ -166,11 +220,16 @@ fn decode_attr(node: &str, a: &onnx_protobuf::AttributeProto) -> Result<AttrValu
         Ok(AttributeType::FLOATS) => AttrValue::Floats(a.floats.clone()),
         Ok(AttributeType::INTS) => AttrValue::Ints(a.ints.clone()),
         Ok(AttributeType::STRING) => AttrValue::String(utf8(&a.s)),
-        Ok(AttributeType::STRINGS) => AttrValue::Strings(a.strings.iter().map(|s| utf8(s)).collect()),
+        Ok(AttributeType::STRINGS) => {
+            AttrValue::Strings(a.strings.iter().map(|s| utf8(s)).collect())
+        }
         Ok(AttributeType::TENSOR) => match a.t.as_ref() {
             Some(t) => AttrValue::Tensor(decode_tensor(t)?),
             None => {
-                return Err(PolicyError::Tensor { tensor: format!("{node}.{}", a.name), detail: "tensor attribute without a tensor".into() })
+                return Err(PolicyError::Tensor {
+                    tensor: format!("{node}.{}", a.name),
+                    detail: "tensor attribute without a tensor".into(),
+                })
             }
         },
         Ok(other) => AttrValue::Other(format!("{other:?}")),
@@ -184,7 +243,10 @@ const INT32: i32 = 6;
 const INT64: i32 = 7;
 
 fn decode_tensor(t: &TensorProto) -> Result<ConstTensor, PolicyError> {
-    let err = |detail: String| PolicyError::Tensor { tensor: t.name.clone(), detail };
+    let err = |detail: String| PolicyError::Tensor {
+        tensor: t.name.clone(),
+        detail,
+    };
     if !t.external_data.is_empty() || t.data_location.value() != 0 {
         return Err(err("weights stored in an external data file are not supported; export with the weights embedded".into()));
     }
@@ -241,5 +303,9 @@ fn decode_tensor(t: &TensorProto) -> Result<ConstTensor, PolicyError> {
         }
         other => return Err(err(format!("element type {other} is not supported (float32 weights, int32/int64 shape constants only)"))),
     };
-    Ok(ConstTensor { name: t.name.clone(), shape, data })
+    Ok(ConstTensor {
+        name: t.name.clone(),
+        shape,
+        data,
+    })
 }

@@ -42,25 +42,49 @@ impl Policy {
         let model = OnnxModel::load(path)?;
         let contract = PolicyContract::locate(path, &model.metadata)?;
         let precision = opts.precision.unwrap_or(contract.weight_precision);
-        let exec = compile(&model, CompileOptions { precision, isa: opts.isa.unwrap_or_else(Isa::detect) })?;
+        let exec = compile(
+            &model,
+            CompileOptions {
+                precision,
+                isa: opts.isa.unwrap_or_else(Isa::detect),
+            },
+        )?;
         Self::bind(path.to_path_buf(), contract, exec, precision)
     }
 
     /// Loads an ONNX file with its contract from an explicit JSON file (for policy files that live in read-only
     /// places, e.g. the released walking policy with `weights/unitree_g1_walking.json`).
-    pub fn load_with_contract(onnx: impl AsRef<Path>, contract_json: impl AsRef<Path>, opts: LoadOptions) -> Result<Self, PolicyError> {
+    pub fn load_with_contract(
+        onnx: impl AsRef<Path>,
+        contract_json: impl AsRef<Path>,
+        opts: LoadOptions,
+    ) -> Result<Self, PolicyError> {
         let (path, cpath) = (onnx.as_ref(), contract_json.as_ref());
         let model = OnnxModel::load(path)?;
         let contract = PolicyContract::from_file(cpath)?;
         let precision = opts.precision.unwrap_or(contract.weight_precision);
-        let exec = compile(&model, CompileOptions { precision, isa: opts.isa.unwrap_or_else(Isa::detect) })?;
+        let exec = compile(
+            &model,
+            CompileOptions {
+                precision,
+                isa: opts.isa.unwrap_or_else(Isa::detect),
+            },
+        )?;
         Self::bind(path.to_path_buf(), contract, exec, precision)
     }
 
-    fn bind(path: PathBuf, contract: PolicyContract, exec: Executor, precision: WeightPrecision) -> Result<Self, PolicyError> {
-        let obs_in = exec
-            .input_index(&contract.obs_input)
-            .ok_or_else(|| PolicyError::Binding(format!("observation_input '{}' is not a graph input", contract.obs_input)))?;
+    fn bind(
+        path: PathBuf,
+        contract: PolicyContract,
+        exec: Executor,
+        precision: WeightPrecision,
+    ) -> Result<Self, PolicyError> {
+        let obs_in = exec.input_index(&contract.obs_input).ok_or_else(|| {
+            PolicyError::Binding(format!(
+                "observation_input '{}' is not a graph input",
+                contract.obs_input
+            ))
+        })?;
         let obs_len = exec.inputs()[obs_in].len();
         if obs_len != contract.obs_dim() {
             return Err(PolicyError::Binding(format!(
@@ -69,9 +93,12 @@ impl Policy {
                 contract.obs_dim()
             )));
         }
-        let act_out = exec
-            .output_index(&contract.action_output)
-            .ok_or_else(|| PolicyError::Binding(format!("action_output '{}' is not a graph output", contract.action_output)))?;
+        let act_out = exec.output_index(&contract.action_output).ok_or_else(|| {
+            PolicyError::Binding(format!(
+                "action_output '{}' is not a graph output",
+                contract.action_output
+            ))
+        })?;
         let act_len = exec.outputs()[act_out].len();
         if act_len != contract.num_joints() {
             return Err(PolicyError::Binding(format!(
@@ -82,8 +109,12 @@ impl Policy {
         }
         let mut recurrent = Vec::new();
         for (i_name, o_name) in &contract.recurrent {
-            let i = exec.input_index(i_name).ok_or_else(|| PolicyError::Binding(format!("recurrent input '{i_name}' is not a graph input")))?;
-            let o = exec.output_index(o_name).ok_or_else(|| PolicyError::Binding(format!("recurrent output '{o_name}' is not a graph output")))?;
+            let i = exec.input_index(i_name).ok_or_else(|| {
+                PolicyError::Binding(format!("recurrent input '{i_name}' is not a graph input"))
+            })?;
+            let o = exec.output_index(o_name).ok_or_else(|| {
+                PolicyError::Binding(format!("recurrent output '{o_name}' is not a graph output"))
+            })?;
             if exec.inputs()[i].len() != exec.outputs()[o].len() {
                 return Err(PolicyError::Binding(format!(
                     "recurrent pair '{i_name}' ({} floats) / '{o_name}' ({} floats) differ in size",
@@ -95,10 +126,21 @@ impl Policy {
         }
         for (k, p) in exec.inputs().iter().enumerate() {
             if k != obs_in && !recurrent.iter().any(|&(_, i)| i == k) {
-                return Err(PolicyError::Binding(format!("graph input '{}' is neither the observation nor a recurrent input", p.name)));
+                return Err(PolicyError::Binding(format!(
+                    "graph input '{}' is neither the observation nor a recurrent input",
+                    p.name
+                )));
             }
         }
-        let mut p = Policy { path, contract, exec, obs_in, act_out, recurrent, precision };
+        let mut p = Policy {
+            path,
+            contract,
+            exec,
+            obs_in,
+            act_out,
+            recurrent,
+            precision,
+        };
         p.reset();
         Ok(p)
     }

@@ -24,22 +24,37 @@ pub fn python() -> Result<PathBuf, PolicyError> {
     if p.is_file() {
         Ok(p)
     } else {
-        Err(PolicyError::Reference(format!("no Python venv at {} (run tools/setup, or set KINO_PYTHON)", p.display())))
+        Err(PolicyError::Reference(format!(
+            "no Python venv at {} (run tools/setup, or set KINO_PYTHON)",
+            p.display()
+        )))
     }
 }
 
 fn script_path() -> Result<PathBuf, PolicyError> {
     let dir = std::env::temp_dir().join(format!("kino_policy_py_{}", std::process::id()));
-    std::fs::create_dir_all(&dir).map_err(|source| PolicyError::Io { path: dir.clone(), source })?;
+    std::fs::create_dir_all(&dir).map_err(|source| PolicyError::Io {
+        path: dir.clone(),
+        source,
+    })?;
     let p = dir.join("ort_reference.py");
-    std::fs::write(&p, ORT_SCRIPT).map_err(|source| PolicyError::Io { path: p.clone(), source })?;
+    std::fs::write(&p, ORT_SCRIPT).map_err(|source| PolicyError::Io {
+        path: p.clone(),
+        source,
+    })?;
     Ok(p)
 }
 
 /// Runs a Python command and returns its stdout.
 pub fn run_python(args: &[&std::ffi::OsStr]) -> Result<String, PolicyError> {
     let py = python()?;
-    let out = Command::new(&py).args(args).output().map_err(|source| PolicyError::Io { path: py.clone(), source })?;
+    let out = Command::new(&py)
+        .args(args)
+        .output()
+        .map_err(|source| PolicyError::Io {
+            path: py.clone(),
+            source,
+        })?;
     if !out.status.success() {
         return Err(PolicyError::Reference(format!(
             "{} {:?} failed: {}",
@@ -54,7 +69,16 @@ pub fn run_python(args: &[&std::ffi::OsStr]) -> Result<String, PolicyError> {
 /// onnxruntime on a CSV of input rows (the `kino policy run --raw` convention); writes `out_csv`.
 pub fn ort_run(model: &Path, in_csv: &Path, out_csv: &Path) -> Result<(), PolicyError> {
     let s = script_path()?;
-    run_python(&[s.as_os_str(), "run".as_ref(), "--model".as_ref(), model.as_os_str(), "--in".as_ref(), in_csv.as_os_str(), "--out".as_ref(), out_csv.as_os_str()])?;
+    run_python(&[
+        s.as_os_str(),
+        "run".as_ref(),
+        "--model".as_ref(),
+        model.as_os_str(),
+        "--in".as_ref(),
+        in_csv.as_os_str(),
+        "--out".as_ref(),
+        out_csv.as_os_str(),
+    ])?;
     Ok(())
 }
 
@@ -69,17 +93,32 @@ pub struct OrtTiming {
     pub min_us: f64,
 }
 
-pub fn ort_bench(model: &Path, iters: usize, warmup: usize, cpu: Option<usize>) -> Result<OrtTiming, PolicyError> {
+pub fn ort_bench(
+    model: &Path,
+    iters: usize,
+    warmup: usize,
+    cpu: Option<usize>,
+) -> Result<OrtTiming, PolicyError> {
     let s = script_path()?;
     let (it, wu) = (iters.to_string(), warmup.to_string());
-    let mut args: Vec<&std::ffi::OsStr> = vec![s.as_os_str(), "bench".as_ref(), "--model".as_ref(), model.as_os_str(), "--iters".as_ref(), it.as_ref(), "--warmup".as_ref(), wu.as_ref()];
+    let mut args: Vec<&std::ffi::OsStr> = vec![
+        s.as_os_str(),
+        "bench".as_ref(),
+        "--model".as_ref(),
+        model.as_os_str(),
+        "--iters".as_ref(),
+        it.as_ref(),
+        "--warmup".as_ref(),
+        wu.as_ref(),
+    ];
     let c = cpu.map(|c| c.to_string());
     if let Some(c) = &c {
         args.push("--cpu".as_ref());
         args.push(c.as_ref());
     }
     let out = run_python(&args)?;
-    serde_json::from_str(out.trim()).map_err(|e| PolicyError::Reference(format!("unexpected bench output {out:?}: {e}")))
+    serde_json::from_str(out.trim())
+        .map_err(|e| PolicyError::Reference(format!("unexpected bench output {out:?}: {e}")))
 }
 
 /// Path of the untrained-policy generator script.

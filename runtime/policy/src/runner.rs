@@ -7,9 +7,15 @@ use crate::onnx::OnnxModel;
 use crate::policy::Policy;
 use crate::PolicyError;
 
+/// An optional header row and the numeric rows of a CSV.
+pub type CsvTable = (Option<Vec<String>>, Vec<Vec<f32>>);
+
 /// Rows of floats from a CSV; a first row that is not all numbers is returned as the header.
-pub fn read_csv(path: &Path) -> Result<(Option<Vec<String>>, Vec<Vec<f32>>), PolicyError> {
-    let text = std::fs::read_to_string(path).map_err(|source| PolicyError::Io { path: path.to_path_buf(), source })?;
+pub fn read_csv(path: &Path) -> Result<CsvTable, PolicyError> {
+    let text = std::fs::read_to_string(path).map_err(|source| PolicyError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     let mut header = None;
     let mut rows = Vec::new();
     for (k, line) in text.lines().enumerate() {
@@ -18,10 +24,22 @@ pub fn read_csv(path: &Path) -> Result<(Option<Vec<String>>, Vec<Vec<f32>>), Pol
             continue;
         }
         let cells: Vec<&str> = line.split(',').map(str::trim).collect();
-        match cells.iter().map(|c| c.parse::<f32>()).collect::<Result<Vec<f32>, _>>() {
+        match cells
+            .iter()
+            .map(|c| c.parse::<f32>())
+            .collect::<Result<Vec<f32>, _>>()
+        {
             Ok(v) => rows.push(v),
-            Err(_) if header.is_none() && rows.is_empty() => header = Some(cells.iter().map(|c| c.to_string()).collect()),
-            Err(e) => return Err(PolicyError::Input(format!("{} line {}: {e}", path.display(), k + 1))),
+            Err(_) if header.is_none() && rows.is_empty() => {
+                header = Some(cells.iter().map(|c| c.to_string()).collect())
+            }
+            Err(e) => {
+                return Err(PolicyError::Input(format!(
+                    "{} line {}: {e}",
+                    path.display(),
+                    k + 1
+                )))
+            }
         }
     }
     Ok((header, rows))
@@ -36,15 +54,23 @@ pub fn write_csv(path: &Path, header: &[String], rows: &[Vec<f32>]) -> Result<()
         s.push_str(&cells.join(","));
         s.push('\n');
     }
-    std::fs::write(path, s).map_err(|source| PolicyError::Io { path: path.to_path_buf(), source })
+    std::fs::write(path, s).map_err(|source| PolicyError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 fn output_header(ex: &Executor) -> Vec<String> {
-    ex.outputs().iter().flat_map(|o| (0..o.len()).map(move |k| format!("{}{k}", o.name))).collect()
+    ex.outputs()
+        .iter()
+        .flat_map(|o| (0..o.len()).map(move |k| format!("{}{k}", o.name)))
+        .collect()
 }
 
 fn collect_outputs(ex: &Executor) -> Vec<f32> {
-    (0..ex.outputs().len()).flat_map(|k| ex.output(k).iter().copied()).collect()
+    (0..ex.outputs().len())
+        .flat_map(|k| ex.output(k).iter().copied())
+        .collect()
 }
 
 /// An ONNX file without metadata, run with the rsl_rl convention: each input `X_in` is fed from output
@@ -63,7 +89,10 @@ impl RawRunner {
         let mut feeds = Vec::new();
         let mut free = Vec::new();
         for (i, p) in exec.inputs().iter().enumerate() {
-            let pair = p.name.strip_suffix("_in").and_then(|stem| exec.output_index(&format!("{stem}_out")));
+            let pair = p
+                .name
+                .strip_suffix("_in")
+                .and_then(|stem| exec.output_index(&format!("{stem}_out")));
             match pair {
                 Some(o) if exec.outputs()[o].len() == p.len() => feeds.push((o, i)),
                 Some(o) => {
@@ -100,8 +129,23 @@ impl RawRunner {
         let mut out = Vec::with_capacity(rows.len());
         for (k, row) in rows.iter().enumerate() {
             if row.len() != want {
-                let names: Vec<String> = self.free.iter().map(|&i| format!("{} {:?}", self.exec.inputs()[i].name, self.exec.inputs()[i].shape)).collect();
-                return Err(PolicyError::Input(format!("row {} has {} values, inputs {} take {want}", k + 1, row.len(), names.join(", "))));
+                let names: Vec<String> = self
+                    .free
+                    .iter()
+                    .map(|&i| {
+                        format!(
+                            "{} {:?}",
+                            self.exec.inputs()[i].name,
+                            self.exec.inputs()[i].shape
+                        )
+                    })
+                    .collect();
+                return Err(PolicyError::Input(format!(
+                    "row {} has {} values, inputs {} take {want}",
+                    k + 1,
+                    row.len(),
+                    names.join(", ")
+                )));
             }
             let mut off = 0;
             for &i in &self.free {
@@ -120,13 +164,21 @@ impl RawRunner {
 }
 
 /// A policy with its contract on observation rows: one step per row, every graph output per row.
-pub fn run_policy_rows(policy: &mut Policy, rows: &[Vec<f32>]) -> Result<(Vec<String>, Vec<Vec<f32>>), PolicyError> {
+pub fn run_policy_rows(
+    policy: &mut Policy,
+    rows: &[Vec<f32>],
+) -> Result<(Vec<String>, Vec<Vec<f32>>), PolicyError> {
     policy.reset();
     let mut action = vec![0.0; policy.action_dim()];
     let mut out = Vec::with_capacity(rows.len());
     for (k, row) in rows.iter().enumerate() {
         if row.len() != policy.obs_dim() {
-            return Err(PolicyError::Input(format!("row {} has {} values, the observation has {}", k + 1, row.len(), policy.obs_dim())));
+            return Err(PolicyError::Input(format!(
+                "row {} has {} values, the observation has {}",
+                k + 1,
+                row.len(),
+                policy.obs_dim()
+            )));
         }
         policy.step(row, &mut action);
         out.push(collect_outputs(policy.executor()));

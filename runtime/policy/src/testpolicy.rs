@@ -83,12 +83,21 @@ pub struct KinoTestPolicySpec {
 impl Default for KinoTestPolicySpec {
     /// rsl_rl-sized actor: 1460 → 512 → 256 → 128 → 29, ELU, 10-step history, Isaac Lab order.
     fn default() -> Self {
-        KinoTestPolicySpec { hidden: vec![512, 256, 128], history: 10, seed: 0, order: JointOrder::IsaacLab, precision: WeightPrecision::F32 }
+        KinoTestPolicySpec {
+            hidden: vec![512, 256, 128],
+            history: 10,
+            seed: 0,
+            order: JointOrder::IsaacLab,
+            precision: WeightPrecision::F32,
+        }
     }
 }
 
 fn is_joint_term(t: &str) -> bool {
-    matches!(t, "joint_pos_rel" | "joint_pos" | "joint_vel" | "last_action" | "goal_joint_pos")
+    matches!(
+        t,
+        "joint_pos_rel" | "joint_pos" | "joint_vel" | "last_action" | "goal_joint_pos"
+    )
 }
 
 fn term_dim(t: &str) -> usize {
@@ -119,7 +128,13 @@ impl KinoTestPolicySpec {
             JointOrder::Sdk => "sdk",
             JointOrder::IsaacLab => "isaac",
         };
-        format!("kino_test_policy_UNTRAINED_{order}_h{}_{}_s{}_{}", self.history, sizes.join("-"), self.seed, self.precision.name())
+        format!(
+            "kino_test_policy_UNTRAINED_{order}_h{}_{}_s{}_{}",
+            self.history,
+            sizes.join("-"),
+            self.seed,
+            self.precision.name()
+        )
     }
 
     /// The contract, built from the robot table: BeyondMimic/mjlab gains, default pose and action scale
@@ -127,7 +142,10 @@ impl KinoTestPolicySpec {
     pub fn contract_json(&self) -> serde_json::Value {
         let names = self.joint_names();
         let j = |n: &str| &kino_robot::JOINTS[kino_robot::joint_index(n).expect("table joint")];
-        let terms: Vec<_> = KINO_TERMS.iter().map(|(t, s)| json!({"name": t, "scale": s})).collect();
+        let terms: Vec<_> = KINO_TERMS
+            .iter()
+            .map(|(t, s)| json!({"name": t, "scale": s}))
+            .collect();
         json!({
             "name": self.file_stem(),
             "untrained": true,
@@ -150,11 +168,17 @@ impl KinoTestPolicySpec {
 
     /// Writes `<stem>.onnx` (generated once per spec) and `<stem>.json` into `dir`; returns the ONNX path.
     pub fn ensure(&self, dir: &Path) -> Result<PathBuf, PolicyError> {
-        std::fs::create_dir_all(dir).map_err(|source| PolicyError::Io { path: dir.to_path_buf(), source })?;
+        std::fs::create_dir_all(dir).map_err(|source| PolicyError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
         let stem = self.file_stem();
         let onnx = dir.join(format!("{stem}.onnx"));
         // Weights do not depend on precision: generate once per (order, sizes, seed) and share the file.
-        let weights_stem = stem.rsplit_once('_').map(|(a, _)| a.to_string()).unwrap_or(stem.clone());
+        let weights_stem = stem
+            .rsplit_once('_')
+            .map(|(a, _)| a.to_string())
+            .unwrap_or(stem.clone());
         let weights = dir.join(format!("{weights_stem}.weights.onnx"));
         if !weights.is_file() {
             let mut sizes = vec![self.obs_dim()];
@@ -165,24 +189,52 @@ impl KinoTestPolicySpec {
             let script = generator_script();
             let seed = self.seed.to_string();
             let sizes = sizes.join(",");
-            let mut args: Vec<std::ffi::OsString> =
-                vec![script.into(), "mlp".into(), "--out".into(), tmp.clone().into(), "--sizes".into(), sizes.into(), "--seed".into(), seed.into()];
+            let mut args: Vec<std::ffi::OsString> = vec![
+                script.into(),
+                "mlp".into(),
+                "--out".into(),
+                tmp.clone().into(),
+                "--sizes".into(),
+                sizes.into(),
+                "--seed".into(),
+                seed.into(),
+            ];
             if self.order == JointOrder::IsaacLab {
                 // The base network is defined in SDK order; the Isaac Lab export permutes it.
-                let layout: Vec<_> = KINO_TERMS.iter().map(|(t, _)| json!([term_dim(t), self.history, is_joint_term(t)])).collect();
-                let perm: Vec<usize> = ISAAC_LAB_ORDER.iter().map(|n| kino_robot::joint_index(n).expect("table joint")).collect();
-                args.extend(["--layout".into(), json!(layout).to_string().into(), "--perm".into(), json!(perm).to_string().into()]);
+                let layout: Vec<_> = KINO_TERMS
+                    .iter()
+                    .map(|(t, _)| json!([term_dim(t), self.history, is_joint_term(t)]))
+                    .collect();
+                let perm: Vec<usize> = ISAAC_LAB_ORDER
+                    .iter()
+                    .map(|n| kino_robot::joint_index(n).expect("table joint"))
+                    .collect();
+                args.extend([
+                    "--layout".into(),
+                    json!(layout).to_string().into(),
+                    "--perm".into(),
+                    json!(perm).to_string().into(),
+                ]);
             }
             let refs: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
             run_python(&refs)?;
-            std::fs::rename(&tmp, &weights).map_err(|source| PolicyError::Io { path: weights.clone(), source })?;
+            std::fs::rename(&tmp, &weights).map_err(|source| PolicyError::Io {
+                path: weights.clone(),
+                source,
+            })?;
         }
         if !onnx.is_file() {
-            std::fs::copy(&weights, &onnx).map_err(|source| PolicyError::Io { path: onnx.clone(), source })?;
+            std::fs::copy(&weights, &onnx).map_err(|source| PolicyError::Io {
+                path: onnx.clone(),
+                source,
+            })?;
         }
         let json_path = dir.join(format!("{stem}.json"));
         let text = serde_json::to_string_pretty(&self.contract_json()).expect("json");
-        std::fs::write(&json_path, text).map_err(|source| PolicyError::Io { path: json_path, source })?;
+        std::fs::write(&json_path, text).map_err(|source| PolicyError::Io {
+            path: json_path,
+            source,
+        })?;
         Ok(onnx)
     }
 }

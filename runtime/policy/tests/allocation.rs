@@ -5,7 +5,9 @@ use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use kino_policy::testpolicy::KinoTestPolicySpec;
-use kino_policy::{ActionOutput, LoadOptions, ObservationInput, Policy, PolicyController, WeightPrecision};
+use kino_policy::{
+    ActionOutput, LoadOptions, ObservationInput, Policy, PolicyController, WeightPrecision,
+};
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
@@ -53,26 +55,51 @@ fn policy_steps_and_controller_ticks_allocate_nothing() {
 
     let walking = Policy::load_with_contract(
         common::walking_dir().join("g1_motion_lstm.onnx"),
-        concat!(env!("CARGO_MANIFEST_DIR"), "/../../weights/unitree_g1_walking.json"),
+        concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../weights/unitree_g1_walking.json"
+        ),
         LoadOptions::default(),
     )
     .expect("walking policy");
-    let spec = KinoTestPolicySpec { hidden: vec![128, 64], ..KinoTestPolicySpec::default() };
-    let path = spec.ensure(&common::cache_dir("alloc")).expect("generate (run tools/setup)");
+    let spec = KinoTestPolicySpec {
+        hidden: vec![128, 64],
+        ..KinoTestPolicySpec::default()
+    };
+    let path = spec
+        .ensure(&common::cache_dir("alloc"))
+        .expect("generate (run tools/setup)");
     let kino = Policy::load(&path).expect("kino test policy");
-    let kino_f16 = Policy::load_with(&path, LoadOptions { precision: Some(WeightPrecision::F16), isa: None }).unwrap();
+    let kino_f16 = Policy::load_with(
+        &path,
+        LoadOptions {
+            precision: Some(WeightPrecision::F16),
+            isa: None,
+        },
+    )
+    .unwrap();
 
     let mut raw = walking.clone();
     let obs = vec![0.1f32; raw.obs_dim()];
     let mut act = vec![0.0f32; raw.action_dim()];
     raw.step(&obs, &mut act);
-    assert_eq!(count(|| (0..1000).for_each(|_| raw.step(&obs, &mut act))), 0, "Policy::step");
+    assert_eq!(
+        count(|| (0..1000).for_each(|_| raw.step(&obs, &mut act))),
+        0,
+        "Policy::step"
+    );
 
     for p in [walking, kino, kino_f16] {
         let mut ctl = PolicyController::new(p);
-        let mut input = ObservationInput::default();
-        input.object_valid = true;
-        input.goal.has_object = true;
+        let goal = kino_policy::GoalInput {
+            has_object: true,
+            ..Default::default()
+        };
+        let mut input = ObservationInput {
+            object_valid: true,
+            goal,
+            ..Default::default()
+        };
         let mut out = ActionOutput::default();
         ctl.step(&input, &mut out);
         let n = count(|| {
@@ -83,6 +110,10 @@ fn policy_steps_and_controller_ticks_allocate_nothing() {
         });
         assert_eq!(n, 0, "PolicyController::step allocated");
         assert_eq!(ctl.policy_steps(), 300, "the policy ran every 10th tick");
-        assert_eq!(count(|| ctl.reset()), 0, "PolicyController::reset allocated");
+        assert_eq!(
+            count(|| ctl.reset()),
+            0,
+            "PolicyController::reset allocated"
+        );
     }
 }

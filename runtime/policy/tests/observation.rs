@@ -3,10 +3,16 @@
 //! joints) reproducing the trace's targets.
 mod common;
 use kino_policy::contract::PolicyContract;
-use kino_policy::{projected_gravity, ActionOutput, LoadOptions, ObservationBuilder, ObservationInput, Policy, PolicyController, SafetyStatus};
+use kino_policy::{
+    projected_gravity, ActionOutput, LoadOptions, ObservationBuilder, ObservationInput, Policy,
+    PolicyController, SafetyStatus,
+};
 
 fn walking_contract_path() -> std::path::PathBuf {
-    std::path::PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../weights/unitree_g1_walking.json"))
+    std::path::PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../weights/unitree_g1_walking.json"
+    ))
 }
 
 struct Trace {
@@ -47,7 +53,11 @@ fn input_at(tr: &Trace, k: usize) -> ObservationInput {
         i.q[j] = qp[7 + j] as f32;
         i.dq[j] = qv[6 + j] as f32;
     }
-    i.velocity_command = [tr.cmd[k * 3] as f32, tr.cmd[k * 3 + 1] as f32, tr.cmd[k * 3 + 2] as f32];
+    i.velocity_command = [
+        tr.cmd[k * 3] as f32,
+        tr.cmd[k * 3 + 1] as f32,
+        tr.cmd[k * 3 + 2] as f32,
+    ];
     i.time_s = tr.t[k];
     i
 }
@@ -61,7 +71,11 @@ fn the_builder_reproduces_the_47_walking_observations_from_the_mujoco_state_with
     let mut out = vec![0.0f32; 47];
     let mut worst = (0.0f32, 0, 0);
     for k in 0..200 {
-        let last: Vec<f32> = if k == 0 { vec![0.0; 12] } else { tr.action[(k - 1) * 12..k * 12].to_vec() };
+        let last: Vec<f32> = if k == 0 {
+            vec![0.0; 12]
+        } else {
+            tr.action[(k - 1) * 12..k * 12].to_vec()
+        };
         b.build(&input_at(&tr, k), &last, &mut out);
         for (e, (a, r)) in out.iter().zip(&tr.obs[k * 47..(k + 1) * 47]).enumerate() {
             if (a - r).abs() > worst.0 {
@@ -69,14 +83,21 @@ fn the_builder_reproduces_the_47_walking_observations_from_the_mujoco_state_with
             }
         }
     }
-    assert!(worst.0 <= 1e-6, "max error {} at step {} element {}", worst.0, worst.1, worst.2);
+    assert!(
+        worst.0 <= 1e-6,
+        "max error {} at step {} element {}",
+        worst.0,
+        worst.1,
+        worst.2
+    );
 }
 
 #[test]
 fn the_controller_runs_the_walking_policy_every_tenth_tick_and_reproduces_the_trace_targets() {
     let tr = trace();
     let onnx = common::walking_dir().join("g1_motion_lstm.onnx");
-    let p = Policy::load_with_contract(&onnx, walking_contract_path(), LoadOptions::default()).expect("load walking policy");
+    let p = Policy::load_with_contract(&onnx, walking_contract_path(), LoadOptions::default())
+        .expect("load walking policy");
     let mut ctl = PolicyController::new(p);
     let mut out = ActionOutput::default();
     let (mut worst_t, mut worst_o) = (0.0f32, 0.0f32);
@@ -88,25 +109,43 @@ fn the_controller_runs_the_walking_policy_every_tenth_tick_and_reproduces_the_tr
             assert_eq!(ran, tick == 10, "policy ran on tick {tick} of period {k}");
             if k == 0 && tick < 10 {
                 for j in 0..12 {
-                    assert_eq!(out.q_target[j], ctl.policy().contract().default_q[j], "default pose before the first policy step");
+                    assert_eq!(
+                        out.q_target[j],
+                        ctl.policy().contract().default_q[j],
+                        "default pose before the first policy step"
+                    );
                 }
             }
         }
-        for (a, r) in ctl.last_observation().iter().zip(&tr.obs[k * 47..(k + 1) * 47]) {
+        for (a, r) in ctl
+            .last_observation()
+            .iter()
+            .zip(&tr.obs[k * 47..(k + 1) * 47])
+        {
             worst_o = worst_o.max((a - r).abs());
         }
         // The safety layer clamps targets to the joint limits (the trace exceeds left ankle roll by 4.5e-4 rad
         // once); otherwise the targets are the reference's.
         let mut beyond = 0u8;
         for j in 0..12 {
-            let (lo, hi) = (kino_robot::JOINTS[j].lower as f32, kino_robot::JOINTS[j].upper as f32);
+            let (lo, hi) = (
+                kino_robot::JOINTS[j].lower as f32,
+                kino_robot::JOINTS[j].upper as f32,
+            );
             let r = tr.target[k * 12 + j];
             beyond += u8::from(r < lo || r > hi);
             worst_t = worst_t.max((out.q_target[j] - r.clamp(lo, hi)).abs());
         }
-        let expected = if beyond == 0 { SafetyStatus::Ok } else { SafetyStatus::Clamped(beyond) };
+        let expected = if beyond == 0 {
+            SafetyStatus::Ok
+        } else {
+            SafetyStatus::Clamped(beyond)
+        };
         // Waist and arms are held at 0 with the deploy_real gains.
-        assert_eq!((out.q_target[12], out.kp[12], out.kd[12]), (0.0, 300.0, 3.0));
+        assert_eq!(
+            (out.q_target[12], out.kp[12], out.kd[12]),
+            (0.0, 300.0, 3.0)
+        );
         assert_eq!((out.q_target[18], out.kp[18], out.kd[18]), (0.0, 50.0, 2.0));
         assert_eq!((out.kp[3], out.kd[3]), (150.0, 4.0));
         assert_eq!(out.status, expected, "policy step {k}");
@@ -120,7 +159,8 @@ fn the_controller_runs_the_walking_policy_every_tenth_tick_and_reproduces_the_tr
 fn reset_clears_recurrent_state_so_a_rerun_gives_identical_actions() {
     let tr = trace();
     let onnx = common::walking_dir().join("g1_motion_lstm_cell.onnx");
-    let p = Policy::load_with_contract(&onnx, walking_contract_path(), LoadOptions::default()).unwrap();
+    let p =
+        Policy::load_with_contract(&onnx, walking_contract_path(), LoadOptions::default()).unwrap();
     let mut ctl = PolicyController::new(p);
     let mut out = ActionOutput::default();
     let mut first = Vec::new();
@@ -137,7 +177,10 @@ fn reset_clears_recurrent_state_so_a_rerun_gives_identical_actions() {
             }
         }
     }
-    assert!(ctl.policy().state(0).iter().any(|&h| h != 0.0), "state is carried between steps");
+    assert!(
+        ctl.policy().state(0).iter().any(|&h| h != 0.0),
+        "state is carried between steps"
+    );
 }
 
 #[test]
@@ -147,8 +190,14 @@ fn world_frame_goals_and_objects_are_expressed_in_the_current_base_frame() {
     let s = std::f32::consts::FRAC_1_SQRT_2;
     let yaw90 = [s, 0.0, 0.0, s];
     let p = to_base_pos([1.0, 2.0, 0.8], yaw90, [1.0, 3.0, 0.8]);
-    assert!((p[0] - 1.0).abs() < 1e-6 && p[1].abs() < 1e-6 && p[2].abs() < 1e-6, "{p:?}");
+    assert!(
+        (p[0] - 1.0).abs() < 1e-6 && p[1].abs() < 1e-6 && p[2].abs() < 1e-6,
+        "{p:?}"
+    );
     // A goal with the base's own orientation is the identity; the sign is canonical (w ≥ 0).
     let q = to_base_quat(yaw90, [-s, 0.0, 0.0, -s]);
-    assert!((q[0] - 1.0).abs() < 1e-6 && q[1..].iter().all(|v| v.abs() < 1e-6), "{q:?}");
+    assert!(
+        (q[0] - 1.0).abs() < 1e-6 && q[1..].iter().all(|v| v.abs() < 1e-6),
+        "{q:?}"
+    );
 }

@@ -11,11 +11,20 @@ fn run_trace(file: &str) -> (f32, f32) {
     let (_, act) = common::npz_f32(&npz, "action");
     let (_, h_out) = common::npz_f32(&npz, "h_out");
     let (_, c_out) = common::npz_f32(&npz, "c_out");
-    let (i_obs, i_h, i_c) = (ex.input_index("obs").unwrap(), ex.input_index("h_in").unwrap(), ex.input_index("c_in").unwrap());
-    let (o_a, o_h, o_c) = (ex.output_index("action").unwrap(), ex.output_index("h_out").unwrap(), ex.output_index("c_out").unwrap());
+    let (i_obs, i_h, i_c) = (
+        ex.input_index("obs").unwrap(),
+        ex.input_index("h_in").unwrap(),
+        ex.input_index("c_in").unwrap(),
+    );
+    let (o_a, o_h, o_c) = (
+        ex.output_index("action").unwrap(),
+        ex.output_index("h_out").unwrap(),
+        ex.output_index("c_out").unwrap(),
+    );
     let (mut worst_a, mut worst_s) = (0.0f32, 0.0f32);
     for k in 0..200 {
-        ex.input_mut(i_obs).copy_from_slice(&obs[k * 47..(k + 1) * 47]);
+        ex.input_mut(i_obs)
+            .copy_from_slice(&obs[k * 47..(k + 1) * 47]);
         ex.run();
         for (a, b) in ex.output(o_a).iter().zip(&act[k * 12..(k + 1) * 12]) {
             worst_a = worst_a.max((a - b).abs());

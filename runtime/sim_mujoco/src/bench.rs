@@ -34,6 +34,9 @@ pub struct BenchResult {
     pub steps_per_s: f64,
     /// Simulated seconds per wall-clock second with the policy in the loop.
     pub realtime_factor: f64,
+    /// Simulated seconds per second of this thread's CPU time: the one-core figure, independent of other
+    /// load on the machine (the shared 2-core build machine makes wall-clock figures noisy).
+    pub realtime_factor_cpu: f64,
     /// Physics alone (PD + mj_step, no state or policy), steps per second.
     pub physics_only_steps_per_s: f64,
     pub steps: u64,
@@ -66,6 +69,7 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, SimError> {
             plant.model().ffi().nv as usize,
         );
         let mut walker = Walker::new(plant, policy)?;
+        let cpu0 = thread_cpu_s();
         let rep = run_schedule(
             &mut walker,
             &[Segment {
@@ -75,6 +79,7 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, SimError> {
             Mode::Lockstep,
         );
 
+        let cpu = thread_cpu_s() - cpu0;
         // Physics alone from the same start: hold command, PD + mj_step.
         let plant = walker.plant_mut();
         plant.reset();
@@ -92,6 +97,7 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, SimError> {
             nv,
             steps_per_s: rep.steps as f64 / rep.wall_seconds,
             realtime_factor: rep.realtime_factor,
+            realtime_factor_cpu: rep.sim_seconds / cpu.max(1e-9),
             physics_only_steps_per_s: phys,
             steps: rep.steps,
             policy_steps: rep.policy_steps,
@@ -105,4 +111,15 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, SimError> {
         goal_realtime_factor: 10.0,
         results,
     })
+}
+
+/// CPU time of the calling thread, s.
+fn thread_cpu_s() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes into the timespec we own; CLOCK_THREAD_CPUTIME_ID exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
 }

@@ -101,9 +101,8 @@ impl MujocoPlant {
             let vis = model.vis_mut();
             vis.quality.shadowsize = 0;
             vis.quality.offsamples = 0;
-            // SAFETY: writing plain numbers into the model's material table, whose length is nmat.
-            let nmat = model.ffi().nmat as usize;
-            for r in model.mat_reflectance_mut().iter_mut().take(nmat) {
+            // Floor reflections cost a second render pass.
+            for r in model.mat_reflectance_mut().iter_mut() {
                 *r = 0.0;
             }
         }
@@ -399,9 +398,9 @@ impl MujocoPlant {
                 bodyid[con.geom[1] as usize] as usize,
             ];
             let robot = [rootid[b[0]] == robot_root, rootid[b[1]] == robot_root];
-            for k in 0..2 {
+            for body in b {
                 for (f, foot) in self.feet.iter().enumerate() {
-                    if Some(b[k]) == *foot {
+                    if Some(body) == *foot {
                         c.feet[f] = true;
                     }
                 }

@@ -28,7 +28,15 @@ pub struct BuiltinPlanner {
     names: Vec<(String, bool)>,
     stage: usize,
     started: bool,
+    /// Failed attempts of the current stage.
+    retries: u32,
+    success_radius_m: f64,
 }
+
+/// Stage indices used by the recovery rules.
+const APPROACH: usize = 0;
+const CARRY: usize = 3;
+const STAND: usize = 6;
 
 impl BuiltinPlanner {
     pub fn new(library: &Library, task: Task) -> Result<Self, PlannerError> {
@@ -37,11 +45,10 @@ impl BuiltinPlanner {
             let k = library
                 .for_task(task)
                 .find(|k| k.has_tag(tag))
-                .or_else(|| library.for_task(Task::Any).find(|k| k.has_tag(tag)))
                 .ok_or_else(|| PlannerError::Library(format!("no {} keyframe tagged {tag:?}", task.as_str())))?;
             names.push((k.name.clone(), object));
         }
-        Ok(Self { task, names, stage: 0, started: false })
+        Ok(Self { task, names, stage: 0, started: false, retries: 0, success_radius_m: 0.3 })
     }
 
     pub fn task(&self) -> Task {
@@ -57,6 +64,41 @@ impl BuiltinPlanner {
         let (name, object) = &self.names[self.stage];
         Choice { keyframe: name.clone(), object_to_manipulate: *object, task_complete: complete }
     }
+
+    fn placed(&self, ctx: &PlannerContext) -> bool {
+        !ctx.object_held && ctx.object_to_target_m.is_some_and(|d| d <= self.success_radius_m)
+    }
+
+    /// Where the task stands when nothing better is known: the stage whose precondition the context shows.
+    fn recovery_stage(&self, ctx: &PlannerContext) -> usize {
+        if ctx.object_held {
+            CARRY // carry again from wherever the robot is
+        } else if self.placed(ctx) {
+            STAND // already placed: stand up
+        } else {
+            APPROACH // approach the object again
+        }
+    }
+
+    /// The first decision: continue from the context (the fallback may take over a task a VLM started).
+    fn resume_stage(&self, ctx: &PlannerContext) -> usize {
+        if let Some(prev) = ctx.previous_keyframe.as_deref() {
+            if let Some(i) = self.names.iter().position(|(n, _)| n == prev) {
+                return match (ctx.previous_finished, ctx.previous_succeeded) {
+                    (true, true) => (i + 1).min(self.names.len() - 1),
+                    _ => i,
+                };
+            }
+        }
+        self.recovery_stage(ctx)
+    }
+
+    fn set_stage(&mut self, stage: usize) {
+        if stage != self.stage {
+            self.retries = 0;
+        }
+        self.stage = stage;
+    }
 }
 
 impl Planner for BuiltinPlanner {
@@ -67,34 +109,40 @@ impl Planner for BuiltinPlanner {
     fn next(&mut self, _instruction: &str, ctx: &PlannerContext) -> Result<Choice, PlannerError> {
         if !self.started {
             self.started = true;
-            self.stage = 0;
+            self.retries = 0;
+            self.stage = self.resume_stage(ctx);
             return Ok(self.choice(false));
         }
         if ctx.previous_succeeded {
             if self.stage + 1 >= self.names.len() {
-                // The last stage succeeded: complete when the object is where it should be.
-                let placed = ctx.object_to_target_m.map(|d| d <= 0.3).unwrap_or(false);
-                return Ok(Choice { task_complete: placed, ..self.choice(placed) });
+                // The last stage succeeded: complete when the object is where it should be, else start over from
+                // the stage the scene calls for.
+                if self.placed(ctx) {
+                    return Ok(self.choice(true));
+                }
+                let s = self.recovery_stage(ctx);
+                self.set_stage(if s == STAND { APPROACH } else { s });
+                return Ok(self.choice(false));
             }
-            self.stage += 1;
+            self.set_stage(self.stage + 1);
             return Ok(self.choice(false));
         }
-        // The previous goal failed: retry it, then recover from the last stage whose precondition holds.
-        if ctx.failures_in_a_row <= MAX_RETRIES {
+        // The previous goal failed: retry it, then recover from the stage whose precondition holds.
+        self.retries += 1;
+        if self.retries <= MAX_RETRIES {
             return Ok(self.choice(false));
         }
-        self.stage = if ctx.object_held {
-            3 // carry again from wherever the robot is
-        } else if ctx.object_to_target_m.map(|d| d <= 0.3).unwrap_or(false) {
-            6 // already placed: stand up
-        } else {
-            0 // approach the object again
-        };
+        let s = self.recovery_stage(ctx);
+        // Recovering into the stage that just failed would only retry it again: the retry budget starts over so
+        // the executive's goal-failure limit ends a task that cannot make progress.
+        self.retries = 0;
+        self.stage = s;
         Ok(self.choice(false))
     }
 
     fn reset(&mut self) {
         self.stage = 0;
         self.started = false;
+        self.retries = 0;
     }
 }

@@ -4,7 +4,7 @@ use ipc_schemas::{goal_kind, ControlStatus, Goal, ObjectFrame, ObjectState, Robo
 use kino_keyframes::library::Library;
 use serde::Serialize;
 
-use crate::context::{PlannerContext, Pose2};
+use crate::context::{GoalErrors, PlannerContext, Pose2};
 use crate::realize::{RealizeError, Realizer};
 use crate::BuiltinPlanner;
 
@@ -52,6 +52,9 @@ pub struct ExecutiveConfig {
     pub object_still_mps: f64,
     /// Invalid or failed planner replies in a row before falling back to the built-in planner.
     pub max_planner_failures: u32,
+    /// Wait after a failed planner request before asking again, s (a planner that fails at once is not hammered
+    /// at the loop rate).
+    pub planner_retry_s: f64,
     /// Failed goals in total before the task is abandoned.
     pub max_goal_failures: u32,
     /// Success criterion of the paper: object within this distance of the target, m.
@@ -70,6 +73,7 @@ impl Default for ExecutiveConfig {
             waypoint_tol_m: 0.25,
             object_still_mps: 0.05,
             max_planner_failures: 3,
+            planner_retry_s: 1.0,
             max_goal_failures: 8,
             success_radius_m: 0.3,
         }
@@ -123,7 +127,6 @@ struct Active {
     goals: Vec<Goal>,
     index: usize,
     goal_start_s: f64,
-    started_s: f64,
 }
 
 /// The executive.
@@ -149,6 +152,11 @@ pub struct Executive<R: Realizer> {
     start_s: Option<f64>,
     last_object: Option<(f64, [f64; 3])>,
     object_speed: f64,
+    /// Half extents of the object as last observed (the retargeter scales keyframes with them).
+    object_half: Option<[f32; 3]>,
+    /// No planner request before this time (back-off after a failed request).
+    retry_after_s: f64,
+    last_now_s: f64,
     done_s: Option<f64>,
     log: Vec<String>,
 }
@@ -158,12 +166,24 @@ fn yaw_of(q: &[f32; 4]) -> f64 {
     (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
 }
 
+/// Control's errors as context: non-finite values (no object, no measurement) are absent, not NaN.
+/// A root or joint error control could not measure makes the errors unknown (never zero: that would read as
+/// "reached").
+fn finite_errors(e: [f64; 3]) -> Option<GoalErrors> {
+    (e[0].is_finite() && e[1].is_finite()).then(|| GoalErrors {
+        root_m: e[0],
+        joint_rmse_rad: e[1],
+        object_m: e[2].is_finite().then_some(e[2]),
+    })
+}
+
 fn yaw_quat(yaw: f32) -> [f32; 4] {
     [(yaw / 2.0).cos(), 0.0, 0.0, (yaw / 2.0).sin()]
 }
 
 impl<R: Realizer> Executive<R> {
-    /// `target` is where the object must end: x, y, z (centre height), yaw.
+    /// `target` is where the object must end: x, y, z (centre height), yaw. A non-finite z means "at the height the
+    /// object rests at": it is taken from the first observation of the object while it is not held.
     pub fn new(
         cfg: ExecutiveConfig,
         library: Library,
@@ -184,7 +204,10 @@ impl<R: Realizer> Executive<R> {
             target,
             active: None,
             next_goal_id: 1,
-            ctx: PlannerContext { target_object: target, ..Default::default() },
+            ctx: PlannerContext {
+                target_object: target.iter().all(|v| v.is_finite()).then_some(target),
+                ..Default::default()
+            },
             records: Vec::new(),
             latencies_ms: Vec::new(),
             invalid_replies: 0,
@@ -195,6 +218,9 @@ impl<R: Realizer> Executive<R> {
             start_s: None,
             last_object: None,
             object_speed: 0.0,
+            object_half: None,
+            retry_after_s: f64::NEG_INFINITY,
+            last_now_s: 0.0,
             done_s: None,
             log: Vec::new(),
         }
@@ -223,26 +249,56 @@ impl<R: Realizer> Executive<R> {
 
     fn update_context(&mut self, inp: &Inputs) {
         if let Some(s) = inp.state {
-            self.ctx.robot_root = Pose2 { x: s.root_pos[0] as f64, y: s.root_pos[1] as f64, yaw: yaw_of(&s.root_quat) };
-            self.ctx.robot_root_z = s.root_pos[2] as f64;
+            let finite = s.root_pos.iter().chain(&s.root_quat).all(|v| v.is_finite());
+            if finite {
+                self.ctx.robot_root =
+                    Pose2 { x: s.root_pos[0] as f64, y: s.root_pos[1] as f64, yaw: yaw_of(&s.root_quat) };
+                self.ctx.robot_root_z = s.root_pos[2] as f64;
+                self.ctx.robot_root_quat = s.root_quat.map(|v| v as f64);
+            }
         }
-        if let Some(o) = inp.object.filter(|o| o.valid != 0) {
-            let p = [o.pos[0] as f64, o.pos[1] as f64, o.pos[2] as f64];
-            self.ctx.object = Some([p[0], p[1], p[2], yaw_of(&o.quat)]);
-            self.ctx.object_held = o.attached != 0;
-            let d = ((p[0] - self.target[0]).powi(2) + (p[1] - self.target[1]).powi(2)).sqrt();
-            self.ctx.object_to_target_m = Some(d);
-            if let Some((t, last)) = self.last_object {
+        let observed = inp
+            .object
+            .filter(|o| o.valid != 0 && o.pos.iter().chain(&o.quat).all(|v| v.is_finite()));
+        let Some(o) = observed else {
+            // Not observed: no pose to report, and no speed estimate (an old one would block or free the
+            // readiness rule on stale data).
+            self.ctx.object = None;
+            self.ctx.object_to_target_m = None;
+            self.last_object = None;
+            self.object_speed = 0.0;
+            return;
+        };
+        let p = [o.pos[0] as f64, o.pos[1] as f64, o.pos[2] as f64];
+        self.ctx.object = Some([p[0], p[1], p[2], yaw_of(&o.quat)]);
+        self.ctx.object_held = o.attached != 0;
+        if o.half_extents.iter().all(|h| h.is_finite() && *h > 0.0) {
+            self.object_half = Some(o.half_extents);
+        }
+        if !self.target[2].is_finite() && o.attached == 0 {
+            self.target[2] = p[2];
+            self.ctx.target_object = self.target.iter().all(|v| v.is_finite()).then_some(self.target);
+        }
+        let d = ((p[0] - self.target[0]).powi(2) + (p[1] - self.target[1]).powi(2)).sqrt();
+        self.ctx.object_to_target_m = Some(d);
+        match self.last_object {
+            Some((t, last)) => {
+                // Speed over at least 0.1 s: per-step differences of a noisy pose would never read "still".
                 let dt = inp.now_s - t;
                 if dt >= 0.1 {
-                    let v = ((p[0] - last[0]).powi(2) + (p[1] - last[1]).powi(2) + (p[2] - last[2]).powi(2)).sqrt() / dt;
+                    let v = ((p[0] - last[0]).powi(2) + (p[1] - last[1]).powi(2) + (p[2] - last[2]).powi(2)).sqrt()
+                        / dt;
                     self.object_speed = v;
                     self.last_object = Some((inp.now_s, p));
                 }
-            } else {
-                self.last_object = Some((inp.now_s, p));
             }
+            None => self.last_object = Some((inp.now_s, p)),
         }
+    }
+
+    /// The readiness rule of the paper: control reports the robot stationary and the object is still.
+    fn at_rest(&self, status: &ControlStatus) -> bool {
+        status.stationary != 0 && self.object_speed < self.cfg.object_still_mps
     }
 
     fn goal_errors(&self, status: &ControlStatus) -> [f64; 3] {
@@ -255,6 +311,7 @@ impl<R: Realizer> Executive<R> {
             return None;
         }
         let start = *self.start_s.get_or_insert(inp.now_s);
+        self.last_now_s = inp.now_s;
         self.update_context(inp);
         if inp.now_s - start > self.cfg.task_timeout_s {
             self.say(format!("task timeout after {:.0} s", self.cfg.task_timeout_s));
@@ -286,8 +343,7 @@ impl<R: Realizer> Executive<R> {
             // The last goal of the choice: finished when control reports it and everything is still.
             let ours = status.goal_id == goal.goal_id;
             let min_time = elapsed >= self.cfg.min_goal_s.max(goal.duration_s as f64);
-            let still = status.stationary != 0 && self.object_speed < self.cfg.object_still_mps;
-            if ours && min_time && still {
+            if ours && min_time && self.at_rest(status) {
                 let e = self.goal_errors(status);
                 let ok = e[0] <= self.cfg.root_tol_m
                     && e[1] <= self.cfg.joint_tol_rad
@@ -297,6 +353,11 @@ impl<R: Realizer> Executive<R> {
             if elapsed > self.cfg.goal_timeout_s {
                 return self.finish(inp.now_s, false, Some("goal not reached in time".into()), status);
             }
+            return None;
+        }
+        // No goal is active: ask only when everything is at rest (a goal that timed out may have left the robot
+        // moving) and not while backing off from a failed request.
+        if !self.at_rest(status) || inp.now_s < self.retry_after_s {
             return None;
         }
         self.request(inp.now_s, state)
@@ -313,10 +374,9 @@ impl<R: Realizer> Executive<R> {
         rec.object_err_m = e[2].is_finite().then_some(e[2]);
         rec.note = note.clone();
         let name = rec.name.clone();
-        let _ = act.started_s;
         self.ctx.previous_finished = true;
         self.ctx.previous_succeeded = ok;
-        self.ctx.goal_errors = e;
+        self.ctx.goal_errors = finite_errors(e);
         if ok {
             self.ctx.failures_in_a_row = 0;
         } else {
@@ -354,57 +414,68 @@ impl<R: Realizer> Executive<R> {
         res.map(|c| (c, ms, who))
     }
 
+    /// A failed or invalid planner answer: keep the current goal, back off, and fall back (or give up) when the
+    /// planner keeps failing.
+    fn planner_failed(&mut self, now_s: f64, e: PlannerError) -> Option<Goal> {
+        self.planner_failures += 1;
+        if matches!(e, PlannerError::InvalidReply(_)) {
+            self.invalid_replies += 1;
+        }
+        self.retry_after_s = now_s + self.cfg.planner_retry_s;
+        self.say(format!("planner: {e} (keeping the current goal)"));
+        if self.planner_failures >= self.cfg.max_planner_failures {
+            if !self.using_fallback && self.fallback.is_some() {
+                self.using_fallback = true;
+                self.planner_failures = 0;
+                // The fallback decides at once: the task is not delayed by the back-off of the failed planner.
+                self.retry_after_s = f64::NEG_INFINITY;
+                self.say(format!(
+                    "planner {} failed {} times in a row: FALLING BACK to the built-in planner",
+                    self.planner.name(),
+                    self.cfg.max_planner_failures
+                ));
+            } else {
+                self.abandoned = Some(format!("planner failed: {e}"));
+                self.done_s = Some(now_s);
+            }
+        }
+        None
+    }
+
     fn request(&mut self, now_s: f64, state: &RobotState) -> Option<Goal> {
+        let request_started = std::time::Instant::now();
         let (choice, ms, who) = match self.ask() {
             Ok(v) => v,
-            Err(e) => {
-                self.planner_failures += 1;
-                if matches!(e, PlannerError::InvalidReply(_)) {
-                    self.invalid_replies += 1;
-                }
-                self.say(format!("planner: {e} (keeping the current goal)"));
-                if self.planner_failures >= self.cfg.max_planner_failures && !self.using_fallback {
-                    if self.fallback.is_some() {
-                        self.using_fallback = true;
-                        self.say("planner failed repeatedly: FALLING BACK to the built-in planner".into());
-                    } else {
-                        self.abandoned = Some(format!("planner failed: {e}"));
-                        self.done_s = Some(now_s);
-                    }
-                }
-                return None;
-            }
+            Err(e) => return self.planner_failed(now_s, e),
         };
         self.latencies_ms.push(ms);
-        if self.using_fallback {
-            // The fallback's task graph starts from the context it is given.
-        } else {
-            self.planner_failures = 0;
-        }
         if choice.task_complete {
+            self.planner_failures = 0;
             self.complete = true;
             self.say(format!("{who}: task complete"));
             self.done_s = Some(now_s);
             return None;
         }
         let Some(kf) = self.library.get(&choice.keyframe).cloned() else {
-            self.invalid_replies += 1;
-            self.say(format!("{who} chose unknown keyframe {:?}: ignored", choice.keyframe));
-            return None;
+            // The gateway validates names against its library; a different library here is still an invalid
+            // answer, never a goal.
+            let e = PlannerError::InvalidReply(format!("{who} chose {:?}, which is not in the library", choice.keyframe));
+            return self.planner_failed(now_s, e);
         };
+        self.planner_failures = 0;
         let index = self.library.index_of(&kf.name).unwrap_or(u32::MAX as usize) as u32;
         let at_target = kf.has_tag("carry") || kf.has_tag("place") || kf.has_tag("release");
         let frame = if at_target {
-            let h = kf.object.as_ref().map(|o| o.half_extents).unwrap_or([0.2, 0.15, 0.15]);
-            let obs_half = self
-                .ctx
-                .object
-                .map(|_| h)
-                .unwrap_or(h);
+            // Where the object goes: the target, with the object's own size (as observed, else the keyframe's).
+            let z = if self.target[2].is_finite() {
+                self.target[2]
+            } else {
+                kf.object.as_ref().map(|o| o.half_extents[2]).unwrap_or(0.15)
+            };
             Some(ObjectFrame {
-                pos: [self.target[0] as f32, self.target[1] as f32, self.target[2] as f32],
+                pos: [self.target[0] as f32, self.target[1] as f32, z as f32],
                 quat: yaw_quat(self.target[3] as f32),
-                half_extents: obs_half.map(|v| v as f32),
+                half_extents: self.half_extents(&kf),
             })
         } else {
             self.observed_frame(&kf)
@@ -475,32 +546,39 @@ impl<R: Realizer> Executive<R> {
         record.goals = goals.len();
         self.records.push(record);
         let first = goals[0];
-        self.active = Some(Active {
-            record: self.records.len() - 1,
-            goals,
-            index: 0,
-            goal_start_s: now_s,
-            started_s: now_s,
-        });
+        // The goal starts when it is published, after the planner and the realiser returned: their time does
+        // not count towards the goal's minimum time.
+        let published_s = now_s + request_started.elapsed().as_secs_f64();
+        self.active = Some(Active { record: self.records.len() - 1, goals, index: 0, goal_start_s: published_s });
         Some(first)
+    }
+
+    /// The object's half extents: as observed, else the keyframe's source object, else a nominal box.
+    fn half_extents(&self, kf: &kino_keyframes::library::Keyframe) -> [f32; 3] {
+        self.object_half
+            .or_else(|| kf.object.as_ref().map(|o| o.half_extents.map(|v| v as f32)))
+            .unwrap_or([0.2, 0.15, 0.15])
     }
 
     fn observed_frame(&self, kf: &kino_keyframes::library::Keyframe) -> Option<ObjectFrame> {
         let o = self.ctx.object?;
-        let h = kf.object.as_ref().map(|o| o.half_extents).unwrap_or([0.2, 0.15, 0.15]);
         Some(ObjectFrame {
             pos: [o[0] as f32, o[1] as f32, o[2] as f32],
             quat: yaw_quat(o[3] as f32),
-            half_extents: h.map(|v| v as f32),
+            half_extents: self.half_extents(kf),
         })
     }
 
     fn realize_failed(&mut self, now_s: f64, mut record: StageRecord, e: RealizeError) -> Option<Goal> {
         self.say(format!("{}: {e} (keeping the current goal)", record.name));
+        let kf_name = record.name.clone();
+        // A retarget or path service that is down would otherwise be asked again at the loop rate.
+        self.retry_after_s = now_s + self.cfg.planner_retry_s;
         record.end_s = Some(now_s - self.start_s.unwrap_or(now_s));
         record.succeeded = Some(false);
         record.note = Some(e.to_string());
         self.records.push(record);
+        self.ctx.previous_keyframe = Some(kf_name);
         self.ctx.previous_finished = true;
         self.ctx.previous_succeeded = false;
         self.ctx.failures_in_a_row += 1;
@@ -529,9 +607,9 @@ impl<R: Realizer> Executive<R> {
             fallback_used: self.using_fallback,
             timed_out: self.abandoned.as_deref() == Some("task timeout"),
             abandoned: self.abandoned.clone(),
-            duration_s: match (self.start_s, self.done_s) {
-                (Some(a), Some(b)) => b - a,
-                _ => 0.0,
+            duration_s: match self.start_s {
+                Some(a) => self.done_s.unwrap_or(self.last_now_s) - a,
+                None => 0.0,
             },
         }
     }

@@ -15,8 +15,10 @@ pub mod builtin;
 pub mod context;
 pub mod executive;
 pub mod realize;
+pub mod vlm;
 
 pub use builtin::BuiltinPlanner;
-pub use context::{PlannerContext, Pose2};
-pub use executive::{Choice, Executive, ExecutiveConfig, Planner, PlannerError, StageRecord, Summary};
-pub use realize::{BusRealizer, Realizer, RealizeError};
+pub use context::{GoalErrors, PlannerContext, Pose2};
+pub use executive::{Choice, Executive, ExecutiveConfig, Inputs, Planner, PlannerError, StageRecord, Summary};
+pub use realize::{BusRealizer, RealizeError, Realizer};
+pub use vlm::VlmBusPlanner;

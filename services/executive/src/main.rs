@@ -7,12 +7,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
-use ipc_schemas::{source, status, ControlStatus, Goal, ObjectState, PlannerLog, RobotState, Text, VlmReply, VlmRequest};
-use kino_bus::{Bus, Publisher, Subscriber};
-use kino_executive::executive::Inputs;
-use kino_executive::{
-    BuiltinPlanner, BusRealizer, Choice, Executive, ExecutiveConfig, Planner, PlannerContext, PlannerError,
-};
+use ipc_schemas::{source, ControlStatus, Goal, ObjectState, PlannerLog, RobotState};
+use kino_bus::Bus;
+use kino_executive::{BuiltinPlanner, BusRealizer, Executive, ExecutiveConfig, Inputs, Planner, VlmBusPlanner};
 use kino_keyframes::library::{Library, Task};
 
 #[derive(Parser, Debug)]
@@ -29,7 +26,8 @@ struct Args {
     /// Planner: builtin, or vlm (ask the vlm_gateway process over the bus; falls back to builtin).
     #[arg(long, default_value = "builtin")]
     planner: String,
-    /// Placement target x,y (m, world).
+    /// Placement target x,y[,z[,yaw]] (m, rad, world). Without z the object is placed at the height it rests at
+    /// when first seen.
     #[arg(long, value_delimiter = ',', default_values_t = [2.5, 1.0])]
     target: Vec<f64>,
     /// Keyframe library file (default: the embedded G1 library).
@@ -46,52 +44,6 @@ struct Args {
     summary_json: Option<PathBuf>,
 }
 
-/// Asks the vlm_gateway process over the bus; the executive keeps the current goal while it waits.
-struct VlmBusPlanner {
-    publ: Publisher<VlmRequest>,
-    sub: Subscriber<VlmReply>,
-    timeout: Duration,
-    next_id: u64,
-}
-
-impl Planner for VlmBusPlanner {
-    fn name(&self) -> &str {
-        "vlm"
-    }
-
-    fn next(&mut self, instruction: &str, ctx: &PlannerContext) -> Result<Choice, PlannerError> {
-        self.next_id += 1;
-        let mut req = VlmRequest { request_id: self.next_id, ..Default::default() };
-        req.instruction = Text::new(instruction).map_err(|e| PlannerError::InvalidReply(e.to_string()))?;
-        let ctx_json = serde_json::to_string(ctx).map_err(|e| PlannerError::InvalidReply(e.to_string()))?;
-        req.context_json = Text::new(&ctx_json).map_err(|e| PlannerError::InvalidReply(e.to_string()))?;
-        self.publ.publish(&req).map_err(|e| PlannerError::Unreachable(e.to_string()))?;
-        let id = self.next_id;
-        let reply = self
-            .sub
-            .wait_for(self.timeout, Duration::from_millis(5), |r| r.request_id == id)
-            .ok_or_else(|| PlannerError::Unreachable(format!("no reply from vlm_gateway within {:?}", self.timeout)))?;
-        if reply.status != status::OK {
-            let detail = reply.error.as_str().unwrap_or("<invalid text>").to_string();
-            return Err(if reply.status == status::INVALID_REPLY {
-                PlannerError::InvalidReply(detail)
-            } else {
-                PlannerError::Unreachable(detail)
-            });
-        }
-        let keyframe = reply
-            .keyframe
-            .as_str()
-            .ok_or_else(|| PlannerError::InvalidReply("keyframe name is not valid UTF-8".into()))?
-            .to_string();
-        Ok(Choice {
-            keyframe,
-            object_to_manipulate: reply.object_to_manipulate != 0,
-            task_complete: reply.task_complete != 0,
-        })
-    }
-}
-
 fn main() -> Result<()> {
     let args = Args::parse();
     let task = match args.task.as_str() {
@@ -99,9 +51,10 @@ fn main() -> Result<()> {
         "bucket" => Task::Bucket,
         other => bail!("unknown task {other:?} (box, bucket)"),
     };
-    if args.target.len() != 2 || args.target.iter().any(|v| !v.is_finite()) {
-        bail!("--target takes x,y");
+    if !(2..=4).contains(&args.target.len()) || args.target.iter().any(|v| !v.is_finite()) {
+        bail!("--target takes x,y[,z[,yaw]] (finite numbers)");
     }
+    let target = [args.target[0], args.target[1], *args.target.get(2).unwrap_or(&f64::NAN), *args.target.get(3).unwrap_or(&0.0)];
     let library = match &args.library {
         Some(p) => Library::load(p).with_context(|| format!("loading keyframe library {}", p.display()))?,
         None => Library::embedded_g1(),
@@ -118,17 +71,10 @@ fn main() -> Result<()> {
     let fallback = BuiltinPlanner::new(&library, task)?;
     let planner: Box<dyn Planner> = match args.planner.as_str() {
         "builtin" => Box::new(builtin),
-        "vlm" => Box::new(VlmBusPlanner {
-            publ: bus.publisher()?,
-            sub: bus.subscriber()?,
-            timeout: Duration::from_secs_f64(args.vlm_timeout_s),
-            next_id: 0,
-        }),
+        "vlm" => Box::new(VlmBusPlanner::new(&bus, Duration::from_secs_f64(args.vlm_timeout_s))?),
         other => bail!("unknown planner {other:?} (builtin, vlm)"),
     };
-    // The object's resting height comes from its observed pose once seen.
     let cfg = ExecutiveConfig { task_timeout_s: args.timeout_s, ..Default::default() };
-    let target_z = 0.15;
     let mut ex = Executive::new(
         cfg,
         library,
@@ -136,7 +82,7 @@ fn main() -> Result<()> {
         Some(fallback),
         realizer,
         &args.instruction,
-        [args.target[0], args.target[1], target_z, 0.0],
+        target,
     );
     eprintln!("executive[{}]: \"{}\" with the {} planner", args.root, args.instruction, args.planner);
     let t0 = Instant::now();

@@ -54,7 +54,10 @@ fn python() -> Result<PathBuf, BenchError> {
     if p.exists() {
         Ok(p)
     } else {
-        Err(BenchError::Setup(format!("Python with cyclonedds not found at {}: run tools/setup", p.display())))
+        Err(BenchError::Setup(format!(
+            "Python with cyclonedds not found at {}: run tools/setup",
+            p.display()
+        )))
     }
 }
 
@@ -63,7 +66,10 @@ fn peer_script() -> Result<PathBuf, BenchError> {
     if p.exists() {
         Ok(p)
     } else {
-        Err(BenchError::Setup(format!("peer script missing at {}", p.display())))
+        Err(BenchError::Setup(format!(
+            "peer script missing at {}",
+            p.display()
+        )))
     }
 }
 
@@ -72,7 +78,10 @@ fn control_bin(opt: &Option<PathBuf>) -> Result<PathBuf, BenchError> {
         Some(p) => p.clone(),
         None => match std::env::var_os("KINO_CONTROL_BIN") {
             Some(p) => PathBuf::from(p),
-            None => std::env::current_exe()?.parent().map(|d| d.join("control")).unwrap_or_default(),
+            None => std::env::current_exe()?
+                .parent()
+                .map(|d| d.join("control"))
+                .unwrap_or_default(),
         },
     };
     if p.exists() {
@@ -94,7 +103,13 @@ fn start_peer(domain: u32, seconds: f64, tmp: &Path) -> Result<PeerRun, BenchErr
     let log = tmp.join(format!("bench_peer_{domain}.jsonl"));
     let child = Command::new(python()?)
         .arg(peer_script()?)
-        .args(["--domain", &domain.to_string(), "--duration", &(seconds + 1.5).to_string(), "--log"])
+        .args([
+            "--domain",
+            &domain.to_string(),
+            "--duration",
+            &(seconds + 1.5).to_string(),
+            "--log",
+        ])
         .arg(&log)
         .env("CYCLONEDDS_URI", cyclone_config_xml("lo"))
         .stdout(Stdio::piped())
@@ -107,10 +122,13 @@ fn finish_peer(p: PeerRun) -> Result<Value, BenchError> {
     let out = p.child.wait_with_output()?;
     let _ = std::fs::remove_file(&p.log);
     if !out.status.success() {
-        return Err(BenchError::Peer(String::from_utf8_lossy(&out.stderr).to_string()));
+        return Err(BenchError::Peer(
+            String::from_utf8_lossy(&out.stderr).to_string(),
+        ));
     }
     let text = String::from_utf8_lossy(&out.stdout);
-    serde_json::from_str(text.lines().last().unwrap_or("")).map_err(|e| BenchError::Peer(format!("{e}: {text}")))
+    serde_json::from_str(text.lines().last().unwrap_or(""))
+        .map_err(|e| BenchError::Peer(format!("{e}: {text}")))
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -122,8 +140,10 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 }
 
 fn latency_stats(summary: &Value) -> Value {
-    let mut v: Vec<f64> =
-        summary["latency_us"].as_array().map(|a| a.iter().filter_map(|x| x.as_f64()).collect()).unwrap_or_default();
+    let mut v: Vec<f64> = summary["latency_us"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
+        .unwrap_or_default();
     v.sort_by(|a, b| a.total_cmp(b));
     let r1 = |x: f64| (x * 10.0).round() / 10.0;
     json!({
@@ -136,7 +156,10 @@ fn latency_stats(summary: &Value) -> Value {
 }
 
 fn domain_for(phase: u32) -> u32 {
-    1 + (std::process::id().wrapping_mul(7).wrapping_add(100 + phase * 53)) % 230
+    1 + (std::process::id()
+        .wrapping_mul(7)
+        .wrapping_add(100 + phase * 53))
+        % 230
 }
 
 /// Runs both phases and returns the report object.
@@ -160,16 +183,25 @@ pub fn run(opts: &BenchOptions) -> Result<Value, BenchError> {
     let peer = start_peer(d1, opts.seconds, &tmp)?;
     let dds_summary = finish_peer(peer);
     stop.store(true, Ordering::Relaxed);
-    echo.join().map_err(|_| BenchError::Setup("echo thread panicked".into()))??;
+    echo.join()
+        .map_err(|_| BenchError::Setup("echo thread panicked".into()))??;
     let dds_summary = dds_summary?;
 
     // Phase 2: through the bridge with control on the bus.
     let d2 = domain_for(2);
     let root = format!("bench_bridge_{}", std::process::id());
     let mut control_child = Command::new(&control)
-        .args(["--root", &root, "--priority", "0", "--no-mlock", "--seconds", &(opts.seconds + 6.0).to_string()])
+        .args([
+            "--root",
+            &root,
+            "--priority",
+            "0",
+            "--no-mlock",
+            "--seconds",
+            &(opts.seconds + 6.0).to_string(),
+        ])
         .stdout(Stdio::null())
-        .stderr(std::fs::File::create(tmp.join("bench_control.log"))?)
+        .stderr(Stdio::null())
         .spawn()?;
     let mut cfg = BridgeConfig::default();
     cfg.dds.domain_id = d2;
@@ -182,7 +214,7 @@ pub fn run(opts: &BenchOptions) -> Result<Value, BenchError> {
         std::thread::spawn(move || -> Result<crate::bridge::BridgeStats, BenchError> {
             let dds = DdsTransport::new(&cfg.dds)?;
             let bus = KinoBus::open(&cfg.bus.root, "g1_bridge_bench")?;
-            let mut b = Bridge::new(cfg, dds, bus, Box::new(|m| eprintln!("bench bridge: {m}")));
+            let mut b = Bridge::new(cfg, dds, bus, Box::new(|_| {}));
             b.wait_for_robot(Some(Duration::from_secs(20)), &stop)?;
             Ok(b.run(&stop, Duration::from_millis(10))?)
         })
@@ -190,7 +222,9 @@ pub fn run(opts: &BenchOptions) -> Result<Value, BenchError> {
     let peer = start_peer(d2, opts.seconds, &tmp)?;
     let bridge_summary = finish_peer(peer);
     stop.store(true, Ordering::Relaxed);
-    let stats = bridge.join().map_err(|_| BenchError::Setup("bridge thread panicked".into()));
+    let stats = bridge
+        .join()
+        .map_err(|_| BenchError::Setup("bridge thread panicked".into()));
     let _ = control_child.kill();
     let _ = control_child.wait();
     let stats = stats??;
@@ -198,7 +232,8 @@ pub fn run(opts: &BenchOptions) -> Result<Value, BenchError> {
 
     let dds_only = latency_stats(&dds_summary);
     let through = latency_stats(&bridge_summary);
-    let added = through["p99_us"].as_f64().unwrap_or(f64::NAN) - dds_only["p99_us"].as_f64().unwrap_or(f64::NAN);
+    let added = through["p99_us"].as_f64().unwrap_or(f64::NAN)
+        - dds_only["p99_us"].as_f64().unwrap_or(f64::NAN);
     let n = |v: &Value, k: &str| v[k].as_u64().unwrap_or(0);
     Ok(json!({
         "dds_only": dds_only,

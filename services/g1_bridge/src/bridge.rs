@@ -49,7 +49,11 @@ impl KinoBus {
         let bus = kino_bus::Bus::new(root, node_name, ipc_schemas::source::G1_BRIDGE)?;
         let state_pub = bus.publisher::<RobotState>()?;
         let cmd_sub = bus.subscriber::<JointCommand>()?;
-        Ok(Self { _bus: bus, state_pub, cmd_sub })
+        Ok(Self {
+            _bus: bus,
+            state_pub,
+            cmd_sub,
+        })
     }
 }
 
@@ -104,7 +108,10 @@ fn ms_ns(ms: f64) -> u64 {
 pub fn describe(d: &Decision) -> String {
     match d {
         Decision::WaitingForState => "waiting for rt/lowstate".into(),
-        Decision::Refused { mode_machine, expected } => {
+        Decision::Refused {
+            mode_machine,
+            expected,
+        } => {
             format!("refused: mode_machine {mode_machine}, expected {expected}")
         }
         Decision::Forward { seq } => format!("forwarding control's commands (seq {seq})"),
@@ -114,7 +121,11 @@ pub fn describe(d: &Decision) -> String {
                 DampingCause::NoCommand => "no joint command from control yet".to_string(),
                 DampingCause::CommandStale { age_ms } =>
                     format!("control dead or silent: last joint command is {age_ms:.1} ms old"),
-                DampingCause::CommandRejected { joint, field, value } => format!(
+                DampingCause::CommandRejected {
+                    joint,
+                    field,
+                    value,
+                } => format!(
                     "joint command rejected by the safety limits: joint {joint} ({}) {} = {value}",
                     kino_robot::JOINTS[*joint].name,
                     match field {
@@ -126,8 +137,10 @@ pub fn describe(d: &Decision) -> String {
                     }
                 ),
                 DampingCause::Requested => "control requests damping".to_string(),
-                DampingCause::LowStateStale { age_ms } => format!("no valid LowState for {age_ms:.1} ms"),
-                DampingCause::EStop => "emergency stop from the wireless remote (latched)".to_string(),
+                DampingCause::LowStateStale { age_ms } =>
+                    format!("no valid LowState for {age_ms:.1} ms"),
+                DampingCause::EStop =>
+                    "emergency stop from the wireless remote (latched)".to_string(),
             }
         ),
     }
@@ -151,7 +164,10 @@ impl<B: BusPort> Bridge<B> {
     }
 
     pub fn stats(&self) -> BridgeStats {
-        BridgeStats { safety: self.safety.counters(), ..self.stats }
+        BridgeStats {
+            safety: self.safety.counters(),
+            ..self.stats
+        }
     }
 
     pub fn dds(&self) -> &DdsTransport {
@@ -162,7 +178,8 @@ impl<B: BusPort> Bridge<B> {
     fn poll_dds(&mut self, now: u64) -> Result<bool, BridgeError> {
         let mut latest: Option<LowState> = None;
         let mut torso: Option<ImuState> = None;
-        let (mut ok, mut bad_crc, mut malformed, mut imu_ok, mut imu_bad) = (0u64, 0u64, 0u64, 0u64, 0u64);
+        let (mut ok, mut bad_crc, mut malformed, mut imu_ok, mut imu_bad) =
+            (0u64, 0u64, 0u64, 0u64, 0u64);
         self.dds.poll(
             |bytes| match LowState::decode_checked(bytes) {
                 Ok(s) => {
@@ -180,7 +197,9 @@ impl<B: BusPort> Bridge<B> {
                 Err(_) => imu_bad += 1,
             },
         )?;
-        if bad_crc + malformed > 0 && self.stats.lowstate_bad_crc + self.stats.lowstate_malformed == 0 {
+        if bad_crc + malformed > 0
+            && self.stats.lowstate_bad_crc + self.stats.lowstate_malformed == 0
+        {
             (self.log)(&format!("dropping LowState frames: {bad_crc} with a bad CRC, {malformed} malformed (counted)"));
         }
         self.stats.lowstate_ok += ok;
@@ -191,7 +210,9 @@ impl<B: BusPort> Bridge<B> {
         if let Some(t) = torso {
             self.torso = Some((t, now));
         }
-        let Some(state) = latest else { return Ok(false) };
+        let Some(state) = latest else {
+            return Ok(false);
+        };
         self.safety.on_lowstate(now, &state);
         if matches!(self.safety.decision(now), Decision::Refused { .. }) {
             // Not our robot: nothing it reports goes onto the bus either.
@@ -203,7 +224,13 @@ impl<B: BusPort> Bridge<B> {
             .filter(|(_, t)| now.saturating_sub(*t) <= ms_ns(self.cfg.safety.lowstate_timeout_ms))
             .map(|(i, _)| i);
         let damping = !matches!(self.last_class, Some(2));
-        translate::robot_state(&mut self.state_msg, &state, torso_fresh, self.last_forwarded_seq, damping);
+        translate::robot_state(
+            &mut self.state_msg,
+            &state,
+            torso_fresh,
+            self.last_forwarded_seq,
+            damping,
+        );
         self.bus.publish_state(&self.state_msg)?;
         Ok(true)
     }
@@ -223,7 +250,9 @@ impl<B: BusPort> Bridge<B> {
                     Ok(()) => self.stats.lowcmd_sent += 1,
                     Err(e) => {
                         if self.stats.lowcmd_write_errors == 0 {
-                            (self.log)(&format!("rt/lowcmd write failed (counted from now on): {e}"));
+                            (self.log)(&format!(
+                                "rt/lowcmd write failed (counted from now on): {e}"
+                            ));
                         }
                         self.stats.lowcmd_write_errors += 1;
                     }
@@ -239,7 +268,11 @@ impl<B: BusPort> Bridge<B> {
 
     /// Start-up: waits for the first CRC-valid LowState (up to `timeout`, forever when `None`) and checks the robot.
     /// Nothing is sent before it returns Ok.
-    pub fn wait_for_robot(&mut self, timeout: Option<Duration>, stop: &AtomicBool) -> Result<(), BridgeError> {
+    pub fn wait_for_robot(
+        &mut self,
+        timeout: Option<Duration>,
+        stop: &AtomicBool,
+    ) -> Result<(), BridgeError> {
         let start = monotonic_ns();
         let mut next_note = start;
         loop {
@@ -265,8 +298,14 @@ impl<B: BusPort> Bridge<B> {
             if self.poll_dds(now)? {
                 // Decide without sending: only whether the robot was accepted matters here.
                 match self.safety.decision(now) {
-                    Decision::Refused { mode_machine, expected } => {
-                        return Err(BridgeError::WrongRobot { got: mode_machine, expected })
+                    Decision::Refused {
+                        mode_machine,
+                        expected,
+                    } => {
+                        return Err(BridgeError::WrongRobot {
+                            got: mode_machine,
+                            expected,
+                        })
                     }
                     Decision::WaitingForState => continue,
                     _ => {
@@ -283,7 +322,11 @@ impl<B: BusPort> Bridge<B> {
     }
 
     /// Runs until `stop` is set, then sends damping for `shutdown_damping` before returning the counters.
-    pub fn run(&mut self, stop: &AtomicBool, shutdown_damping: Duration) -> Result<BridgeStats, BridgeError> {
+    pub fn run(
+        &mut self,
+        stop: &AtomicBool,
+        shutdown_damping: Duration,
+    ) -> Result<BridgeStats, BridgeError> {
         let period = ms_ns(self.cfg.rt.period_ms);
         let mut next = monotonic_ns() + period;
         while !stop.load(Ordering::Relaxed) {
@@ -294,8 +337,15 @@ impl<B: BusPort> Bridge<B> {
             let now = monotonic_ns();
             let fresh = self.poll_dds(now)?;
             if fresh || now >= next {
-                if let Decision::Refused { mode_machine, expected } = self.send(now)? {
-                    return Err(BridgeError::WrongRobot { got: mode_machine, expected });
+                if let Decision::Refused {
+                    mode_machine,
+                    expected,
+                } = self.send(now)?
+                {
+                    return Err(BridgeError::WrongRobot {
+                        got: mode_machine,
+                        expected,
+                    });
                 }
                 next = now + period;
             }

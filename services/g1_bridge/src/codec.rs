@@ -105,7 +105,13 @@ pub struct LowState {
 
 impl Default for LowCmd {
     fn default() -> Self {
-        Self { mode_pr: 0, mode_machine: 0, motor_cmd: [MotorCmd::default(); NUM_MOTORS], reserve: [0; 4], crc: 0 }
+        Self {
+            mode_pr: 0,
+            mode_machine: 0,
+            motor_cmd: [MotorCmd::default(); NUM_MOTORS],
+            reserve: [0; 4],
+            crc: 0,
+        }
     }
 }
 
@@ -130,7 +136,9 @@ impl Default for LowState {
 pub enum DecodeError {
     #[error("sample of {got} bytes is shorter than the {need} bytes of its encapsulation header and payload")]
     Truncated { got: usize, need: usize },
-    #[error("unsupported CDR encapsulation 0x{0:04x} (expected plain CDR/XCDR2, little or big endian)")]
+    #[error(
+        "unsupported CDR encapsulation 0x{0:04x} (expected plain CDR/XCDR2, little or big endian)"
+    )]
     Encapsulation(u16),
     #[error("CRC mismatch: message carries 0x{carried:08x}, its content gives 0x{computed:08x}")]
     Crc { carried: u32, computed: u32 },
@@ -185,7 +193,13 @@ impl Walk for LowCmd {
 impl Walk for ImuState {
     fn walk<W: Walker>(&mut self, w: &mut W) {
         w.begin_struct();
-        for v in self.quaternion.iter_mut().chain(&mut self.gyroscope).chain(&mut self.accelerometer).chain(&mut self.rpy) {
+        for v in self
+            .quaternion
+            .iter_mut()
+            .chain(&mut self.gyroscope)
+            .chain(&mut self.accelerometer)
+            .chain(&mut self.rpy)
+        {
             w.f32(v);
         }
         w.i16(&mut self.temperature);
@@ -336,7 +350,11 @@ impl Walker for Decoder<'_> {
 fn encode_cdr<M: Walk + Copy>(msg: &M, out: &mut [u8]) -> usize {
     out[..ENCAP_LEN].copy_from_slice(&[0x00, 0x01, 0x00, 0x00]);
     let mut m = *msg;
-    let mut e = Encoder { buf: &mut out[ENCAP_LEN..], pos: 0, layout: Layout::Cdr };
+    let mut e = Encoder {
+        buf: &mut out[ENCAP_LEN..],
+        pos: 0,
+        layout: Layout::Cdr,
+    };
     m.walk(&mut e);
     ENCAP_LEN + e.pos
 }
@@ -344,7 +362,11 @@ fn encode_cdr<M: Walk + Copy>(msg: &M, out: &mut [u8]) -> usize {
 /// Writes the C struct image of `msg` into `out`, returning its length.
 fn c_image<M: Walk + Copy>(msg: &M, out: &mut [u8]) -> usize {
     let mut m = *msg;
-    let mut e = Encoder { buf: out, pos: 0, layout: Layout::CImage };
+    let mut e = Encoder {
+        buf: out,
+        pos: 0,
+        layout: Layout::CImage,
+    };
     m.walk(&mut e);
     e.pos
 }
@@ -357,7 +379,10 @@ fn c_image<M: Walk + Copy>(msg: &M, out: &mut [u8]) -> usize {
 fn decode_cdr<M: Walk + Default>(bytes: &[u8], payload_len: usize) -> Result<M, DecodeError> {
     let need = ENCAP_LEN + payload_len;
     if bytes.len() < need {
-        return Err(DecodeError::Truncated { got: bytes.len(), need });
+        return Err(DecodeError::Truncated {
+            got: bytes.len(),
+            need,
+        });
     }
     let kind = u16::from_be_bytes([bytes[0], bytes[1]]);
     let big_endian = match kind {
@@ -366,7 +391,11 @@ fn decode_cdr<M: Walk + Default>(bytes: &[u8], payload_len: usize) -> Result<M, 
         other => return Err(DecodeError::Encapsulation(other)),
     };
     let mut m = M::default();
-    let mut d = Decoder { buf: &bytes[ENCAP_LEN..need], pos: 0, big_endian };
+    let mut d = Decoder {
+        buf: &bytes[ENCAP_LEN..need],
+        pos: 0,
+        big_endian,
+    };
     m.walk(&mut d);
     Ok(m)
 }
@@ -409,7 +438,10 @@ impl LowCmd {
         if computed == self.crc {
             Ok(())
         } else {
-            Err(DecodeError::Crc { carried: self.crc, computed })
+            Err(DecodeError::Crc {
+                carried: self.crc,
+                computed,
+            })
         }
     }
 }
@@ -450,7 +482,10 @@ impl LowState {
         if computed == self.crc {
             Ok(())
         } else {
-            Err(DecodeError::Crc { carried: self.crc, computed })
+            Err(DecodeError::Crc {
+                carried: self.crc,
+                computed,
+            })
         }
     }
 }

@@ -8,7 +8,7 @@ use std::path::Path;
 /// `mode_machine` of the G1 29-DoF rev 1.0 (unitree_rl_gym g1_description, shared/robots/g1/unitree_hg_idl.md).
 pub const G1_29DOF_REV_1_0: u8 = 5;
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BridgeConfig {
     pub bus: BusConfig,
@@ -27,7 +27,10 @@ pub struct BusConfig {
 
 impl Default for BusConfig {
     fn default() -> Self {
-        Self { root: "g1".into(), node_name: "g1_bridge".into() }
+        Self {
+            root: "g1".into(),
+            node_name: "g1_bridge".into(),
+        }
     }
 }
 
@@ -114,17 +117,11 @@ impl Default for SafetyConfig {
 
 impl Default for RtConfig {
     fn default() -> Self {
-        Self { period_ms: 2.0, fifo_priority: 0, cpu: None, mlockall: false }
-    }
-}
-
-impl Default for BridgeConfig {
-    fn default() -> Self {
         Self {
-            bus: BusConfig::default(),
-            dds: DdsConfig::default(),
-            safety: SafetyConfig::default(),
-            rt: RtConfig::default(),
+            period_ms: 2.0,
+            fifo_priority: 0,
+            cpu: None,
+            mlockall: false,
         }
     }
 }
@@ -132,19 +129,29 @@ impl Default for BridgeConfig {
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     #[error("reading {path}: {source}")]
-    Read { path: String, source: std::io::Error },
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("parsing {path}: {source}")]
-    Parse { path: String, source: toml::de::Error },
+    Parse {
+        path: String,
+        source: toml::de::Error,
+    },
     #[error("invalid configuration: {0}")]
     Invalid(String),
 }
 
 impl BridgeConfig {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ConfigError::Read { path: path.display().to_string(), source })?;
-        let cfg: Self =
-            toml::from_str(&text).map_err(|source| ConfigError::Parse { path: path.display().to_string(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
+        let cfg: Self = toml::from_str(&text).map_err(|source| ConfigError::Parse {
+            path: path.display().to_string(),
+            source,
+        })?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -155,25 +162,37 @@ impl BridgeConfig {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(ConfigError::Invalid(format!("{name} must be a positive number of ms, got {v}")))
+                Err(ConfigError::Invalid(format!(
+                    "{name} must be a positive number of ms, got {v}"
+                )))
             }
         };
         positive(s.lowstate_timeout_ms, "safety.lowstate_timeout_ms")?;
         positive(s.command_timeout_ms, "safety.command_timeout_ms")?;
         positive(self.rt.period_ms, "rt.period_ms")?;
         if !(s.damping_kd.is_finite() && s.damping_kd >= 0.0 && s.damping_kd <= s.kd_max) {
-            return Err(ConfigError::Invalid(format!("safety.damping_kd {} must lie in [0, kd_max]", s.damping_kd)));
+            return Err(ConfigError::Invalid(format!(
+                "safety.damping_kd {} must lie in [0, kd_max]",
+                s.damping_kd
+            )));
         }
         if !(s.kp_max.is_finite() && s.kp_max >= 0.0 && s.kd_max.is_finite() && s.kd_max >= 0.0) {
-            return Err(ConfigError::Invalid("safety.kp_max and safety.kd_max must be finite and ≥ 0".into()));
+            return Err(ConfigError::Invalid(
+                "safety.kp_max and safety.kd_max must be finite and ≥ 0".into(),
+            ));
         }
         if s.estop_buttons == s.estop_release_buttons {
-            return Err(ConfigError::Invalid("the e-stop and its release must be different button combinations".into()));
+            return Err(ConfigError::Invalid(
+                "the e-stop and its release must be different button combinations".into(),
+            ));
         }
         ipc_schemas::validate_root(&self.bus.root).map_err(ConfigError::Invalid)?;
         if self.dds.domain_id > 232 {
             // DDSI-RTPS port mapping: port = 7400 + 250·domain must stay below 65536.
-            return Err(ConfigError::Invalid(format!("dds.domain_id {} exceeds 232", self.dds.domain_id)));
+            return Err(ConfigError::Invalid(format!(
+                "dds.domain_id {} exceeds 232",
+                self.dds.domain_id
+            )));
         }
         Ok(())
     }

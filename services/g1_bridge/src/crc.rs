@@ -19,7 +19,11 @@ const fn make_table() -> [u32; 256] {
         let mut c = (i as u32) << 24;
         let mut bit = 0;
         while bit < 8 {
-            c = if c & 0x8000_0000 != 0 { (c << 1) ^ POLY } else { c << 1 };
+            c = if c & 0x8000_0000 != 0 {
+                (c << 1) ^ POLY
+            } else {
+                c << 1
+            };
             bit += 1;
         }
         table[i] = c;
@@ -49,7 +53,7 @@ pub fn mpeg2(bytes: &[u8]) -> u32 {
 ///
 /// `image.len()` must be a multiple of 4 and at least 4; the message images in [`crate::codec`] always are.
 pub fn unitree_crc(image: &[u8]) -> u32 {
-    debug_assert!(image.len() >= 4 && image.len() % 4 == 0);
+    debug_assert!(image.len() >= 4 && image.len().is_multiple_of(4));
     let body = &image[..image.len() - 4];
     let mut crc = INIT;
     for w in body.chunks_exact(4) {

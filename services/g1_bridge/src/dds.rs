@@ -14,14 +14,19 @@
 
 use crate::codec::{ImuState, LowCmd, LowState, ENCAP_LEN, LOWSTATE_CDR_SIZE};
 use crate::config::DdsConfig;
-use cyclonedds::{DataReader, DataWriter, DdsEntity, DomainParticipant, Publisher, QosBuilder, Subscriber, Topic};
+use cyclonedds::{
+    DataReader, DataWriter, DdsEntity, DomainParticipant, Publisher, QosBuilder, Subscriber, Topic,
+};
 use cyclonedds_rust_sys as sys;
 use std::ffi::CString;
 
 #[derive(Debug, thiserror::Error)]
 pub enum DdsError {
     #[error("DDS {what}: {source}")]
-    Dds { what: &'static str, source: cyclonedds::DdsError },
+    Dds {
+        what: &'static str,
+        source: cyclonedds::DdsError,
+    },
     #[error("DDS {what} failed with return code {code}")]
     Code { what: &'static str, code: i32 },
     #[error("invalid network interface name {0:?}")]
@@ -68,12 +73,20 @@ impl RawReader {
     fn new(reader: sys::dds_entity_t) -> Self {
         // SAFETY: dds_sample_info_t is a plain C struct of integers and bools, for which all-zero is valid.
         let infos = unsafe { std::mem::zeroed() };
-        Self { reader, slots: [std::ptr::null_mut(); TAKE_BATCH], infos }
+        Self {
+            reader,
+            slots: [std::ptr::null_mut(); TAKE_BATCH],
+            infos,
+        }
     }
 
     /// Takes every available sample, handing the serialized bytes (encapsulation header included) of each valid one
     /// to `f`. `buf` is reused; a sample larger than it is reported with its true length and truncated content.
-    fn drain(&mut self, buf: &mut [u8], mut f: impl FnMut(&[u8], usize)) -> Result<usize, DdsError> {
+    fn drain(
+        &mut self,
+        buf: &mut [u8],
+        mut f: impl FnMut(&[u8], usize),
+    ) -> Result<usize, DdsError> {
         let mut total = 0;
         loop {
             // SAFETY: slots/infos are arrays of TAKE_BATCH elements owned by self; Cyclone writes at most `maxs`
@@ -88,7 +101,10 @@ impl RawReader {
                 )
             };
             if n < 0 {
-                return Err(DdsError::Code { what: "take", code: n });
+                return Err(DdsError::Code {
+                    what: "take",
+                    code: n,
+                });
             }
             let n = n as usize;
             for i in 0..n {
@@ -150,48 +166,83 @@ impl DdsTransport {
     pub fn new(cfg: &DdsConfig) -> Result<Self, DdsError> {
         let domain = match &cfg.interface {
             Some(iface) => {
-                if iface.is_empty() || !iface.chars().all(|c| c.is_ascii_alphanumeric() || "._-:@".contains(c)) {
+                if iface.is_empty()
+                    || !iface
+                        .chars()
+                        .all(|c| c.is_ascii_alphanumeric() || "._-:@".contains(c))
+                {
                     return Err(DdsError::Interface(iface.clone()));
                 }
-                let xml = CString::new(cyclone_config_xml(iface)).map_err(|_| DdsError::Interface(iface.clone()))?;
+                let xml = CString::new(cyclone_config_xml(iface))
+                    .map_err(|_| DdsError::Interface(iface.clone()))?;
                 // SAFETY: `xml` is a NUL-terminated string that outlives the call; Cyclone copies what it needs.
                 let d = unsafe { sys::dds_create_domain(cfg.domain_id, xml.as_ptr()) };
                 if d < 0 {
-                    return Err(DdsError::Code { what: "create domain (already created in this process?)", code: d });
+                    return Err(DdsError::Code {
+                        what: "create domain (already created in this process?)",
+                        code: d,
+                    });
                 }
                 Some(DomainGuard(d))
             }
             // No interface: Cyclone's defaults or CYCLONEDDS_URI, like the SDK without an interface name.
             None => None,
         };
-        let participant = DomainParticipant::new(cfg.domain_id).map_err(ctx("create participant"))?;
+        let participant =
+            DomainParticipant::new(cfg.domain_id).map_err(ctx("create participant"))?;
         let subscriber = Subscriber::new(&participant).map_err(ctx("create subscriber"))?;
         let publisher = Publisher::new(&participant).map_err(ctx("create publisher"))?;
-        let t_state = Topic::<LowState>::new(&participant, &cfg.lowstate_topic).map_err(ctx("create topic"))?;
-        let t_imu = Topic::<ImuState>::new(&participant, &cfg.secondary_imu_topic).map_err(ctx("create topic"))?;
-        let t_cmd = Topic::<LowCmd>::new(&participant, &cfg.lowcmd_topic).map_err(ctx("create topic"))?;
+        let t_state = Topic::<LowState>::new(&participant, &cfg.lowstate_topic)
+            .map_err(ctx("create topic"))?;
+        let t_imu = Topic::<ImuState>::new(&participant, &cfg.secondary_imu_topic)
+            .map_err(ctx("create topic"))?;
+        let t_cmd =
+            Topic::<LowCmd>::new(&participant, &cfg.lowcmd_topic).map_err(ctx("create topic"))?;
         // Readers: best-effort, latest sample wins (a best-effort reader matches both kinds of writer).
-        let rq = QosBuilder::new().best_effort().keep_last(1).build().map_err(ctx("build QoS"))?;
+        let rq = QosBuilder::new()
+            .best_effort()
+            .keep_last(1)
+            .build()
+            .map_err(ctx("build QoS"))?;
         // Writer: reliable so that it also matches a reliable reader on the robot; KEEP_LAST 1 never blocks.
-        let wq = QosBuilder::new().reliable().keep_last(1).build().map_err(ctx("build QoS"))?;
-        let state_reader = DataReader::with_qos(&subscriber, &t_state, Some(&rq)).map_err(ctx("create reader"))?;
-        let imu_reader = DataReader::with_qos(&subscriber, &t_imu, Some(&rq)).map_err(ctx("create reader"))?;
-        let cmd_writer = DataWriter::with_qos(&publisher, &t_cmd, Some(&wq)).map_err(ctx("create writer"))?;
+        let wq = QosBuilder::new()
+            .reliable()
+            .keep_last(1)
+            .build()
+            .map_err(ctx("build QoS"))?;
+        let state_reader =
+            DataReader::with_qos(&subscriber, &t_state, Some(&rq)).map_err(ctx("create reader"))?;
+        let imu_reader =
+            DataReader::with_qos(&subscriber, &t_imu, Some(&rq)).map_err(ctx("create reader"))?;
+        let cmd_writer =
+            DataWriter::with_qos(&publisher, &t_cmd, Some(&wq)).map_err(ctx("create writer"))?;
 
         // SAFETY: plain handle-based C calls on entities created above; errors come back as negative codes.
         let waitset = unsafe {
             let ws = sys::dds_create_waitset(participant.entity());
             if ws < 0 {
-                return Err(DdsError::Code { what: "create waitset", code: ws });
+                return Err(DdsError::Code {
+                    what: "create waitset",
+                    code: ws,
+                });
             }
-            for (i, r) in [state_reader.entity(), imu_reader.entity()].into_iter().enumerate() {
+            for (i, r) in [state_reader.entity(), imu_reader.entity()]
+                .into_iter()
+                .enumerate()
+            {
                 let cond = sys::dds_create_readcondition(r, sys::DDS_ANY_STATE);
                 if cond < 0 {
-                    return Err(DdsError::Code { what: "create read condition", code: cond });
+                    return Err(DdsError::Code {
+                        what: "create read condition",
+                        code: cond,
+                    });
                 }
                 let rc = sys::dds_waitset_attach(ws, cond, i as sys::dds_attach_t);
                 if rc < 0 {
-                    return Err(DdsError::Code { what: "attach read condition", code: rc });
+                    return Err(DdsError::Code {
+                        what: "attach read condition",
+                        code: rc,
+                    });
                 }
             }
             ws
@@ -217,16 +268,25 @@ impl DdsTransport {
     pub fn wait(&self, timeout_ns: i64) -> Result<bool, DdsError> {
         let mut xs: [sys::dds_attach_t; 2] = [0; 2];
         // SAFETY: `xs` has room for the 2 attached conditions, its length is passed alongside.
-        let n = unsafe { sys::dds_waitset_wait(self.waitset, xs.as_mut_ptr(), xs.len(), timeout_ns.max(0)) };
+        let n = unsafe {
+            sys::dds_waitset_wait(self.waitset, xs.as_mut_ptr(), xs.len(), timeout_ns.max(0))
+        };
         if n < 0 {
-            return Err(DdsError::Code { what: "waitset wait", code: n });
+            return Err(DdsError::Code {
+                what: "waitset wait",
+                code: n,
+            });
         }
         Ok(n > 0)
     }
 
     /// Takes all pending samples: `on_state` gets each LowState_ frame's serialized bytes, `on_imu` each
     /// secondary-IMU frame's.
-    pub fn poll(&mut self, mut on_state: impl FnMut(&[u8]), mut on_imu: impl FnMut(&[u8])) -> Result<PollCounts, DdsError> {
+    pub fn poll(
+        &mut self,
+        mut on_state: impl FnMut(&[u8]),
+        mut on_imu: impl FnMut(&[u8]),
+    ) -> Result<PollCounts, DdsError> {
         let lowstate = self.raw_state.drain(&mut self.buf, |b, _| on_state(b))?;
         let imu = self.raw_imu.drain(&mut self.buf, |b, _| on_imu(b))?;
         Ok(PollCounts { lowstate, imu })
@@ -238,12 +298,18 @@ impl DdsTransport {
 
     /// Number of matched `rt/lowcmd` readers (the robot, or the peer in tests).
     pub fn lowcmd_subscribers(&self) -> usize {
-        self.cmd_writer.matched_subscriptions().map(|v| v.len()).unwrap_or(0)
+        self.cmd_writer
+            .matched_subscriptions()
+            .map(|v| v.len())
+            .unwrap_or(0)
     }
 
     /// Number of matched `rt/lowstate` writers.
     pub fn lowstate_publishers(&self) -> usize {
-        self.state_reader.matched_publications().map(|v| v.len()).unwrap_or(0)
+        self.state_reader
+            .matched_publications()
+            .map(|v| v.len())
+            .unwrap_or(0)
     }
 
     pub fn participant(&self) -> &DomainParticipant {

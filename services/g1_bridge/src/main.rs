@@ -13,7 +13,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 #[derive(Parser)]
-#[command(about = "Unitree G1 bridge: rt/lowstate → bus robot state, bus joint command → rt/lowcmd, with safety")]
+#[command(
+    about = "Unitree G1 bridge: rt/lowstate → bus robot state, bus joint command → rt/lowcmd, with safety"
+)]
 struct Args {
     /// TOML configuration (see docs/G1_BRINGUP.md); defaults are for the real robot on domain 0.
     #[arg(long)]
@@ -64,7 +66,10 @@ fn apply_rt(cfg: &kino_g1_bridge::config::RtConfig) {
     if cfg.mlockall {
         // SAFETY: mlockall takes flags only.
         if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
-            eprintln!("g1_bridge: mlockall failed: {}", std::io::Error::last_os_error());
+            eprintln!(
+                "g1_bridge: mlockall failed: {}",
+                std::io::Error::last_os_error()
+            );
         }
     }
     if let Some(cpu) = cfg.cpu {
@@ -75,11 +80,16 @@ fn apply_rt(cfg: &kino_g1_bridge::config::RtConfig) {
             libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
         };
         if rc != 0 {
-            eprintln!("g1_bridge: pinning to CPU {cpu} failed: {}", std::io::Error::last_os_error());
+            eprintln!(
+                "g1_bridge: pinning to CPU {cpu} failed: {}",
+                std::io::Error::last_os_error()
+            );
         }
     }
     if cfg.fifo_priority > 0 {
-        let p = libc::sched_param { sched_priority: cfg.fifo_priority };
+        let p = libc::sched_param {
+            sched_priority: cfg.fifo_priority,
+        };
         // SAFETY: sched_setscheduler reads the sched_param we pass for the calling thread (pid 0).
         if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) } != 0 {
             eprintln!(
@@ -96,7 +106,9 @@ fn main() {
         Ok(()) => {}
         Err(e) => {
             eprintln!("g1_bridge: error: {e:#}");
-            let refused = e.downcast_ref::<BridgeError>().is_some_and(|b| matches!(b, BridgeError::WrongRobot { .. }));
+            let refused = e
+                .downcast_ref::<BridgeError>()
+                .is_some_and(|b| matches!(b, BridgeError::WrongRobot { .. }));
             std::process::exit(if refused { 2 } else { 1 });
         }
     }

@@ -7,8 +7,10 @@
 use serde::{Deserialize, Serialize};
 
 /// Button names in bit order (bit 0 first).
-pub const BUTTON_NAMES: [&str; 16] =
-    ["R1", "L1", "start", "select", "R2", "L2", "F1", "F2", "A", "B", "X", "Y", "up", "right", "down", "left"];
+pub const BUTTON_NAMES: [&str; 16] = [
+    "R1", "L1", "start", "select", "R2", "L2", "F1", "F2", "A", "B", "X", "Y", "up", "right",
+    "down", "left",
+];
 
 /// The button word from the 40-byte remote blob.
 pub fn buttons(remote: &[u8; 40]) -> u16 {
@@ -58,7 +60,10 @@ impl Combo {
         buttons & self.0 == 0
     }
     pub fn names(self) -> Vec<String> {
-        (0..16).filter(|i| self.0 & (1 << i) != 0).map(|i| BUTTON_NAMES[i].to_string()).collect()
+        (0..16)
+            .filter(|i| self.0 & (1 << i) != 0)
+            .map(|i| BUTTON_NAMES[i].to_string())
+            .collect()
     }
 }
 

@@ -66,7 +66,11 @@ pub enum DampingCause {
     /// The latest joint command is older than the limit: control is dead or silent.
     CommandStale { age_ms: f64 },
     /// The latest command failed the limits at this joint and field (it is never forwarded).
-    CommandRejected { joint: usize, field: Field, value: f32 },
+    CommandRejected {
+        joint: usize,
+        field: Field,
+        value: f32,
+    },
     /// Control itself asked for damping.
     Requested,
     /// No LowState for longer than the limit.
@@ -81,9 +85,14 @@ pub enum Decision {
     /// Nothing to send: waiting for the first LowState.
     WaitingForState,
     /// The robot is not the configured one; the bridge must stop without ever commanding it.
-    Refused { mode_machine: u8, expected: u8 },
+    Refused {
+        mode_machine: u8,
+        expected: u8,
+    },
     /// Forward control's command (sequence number).
-    Forward { seq: u64 },
+    Forward {
+        seq: u64,
+    },
     Damping(DampingCause),
 }
 
@@ -154,7 +163,12 @@ impl Safety {
     pub fn new(cfg: SafetyConfig) -> Self {
         let limits = std::array::from_fn(|i| {
             let j = &JOINTS[i];
-            Limit { lower: j.lower as f32, upper: j.upper as f32, velocity: j.velocity as f32, effort: j.effort as f32 }
+            Limit {
+                lower: j.lower as f32,
+                upper: j.upper as f32,
+                velocity: j.velocity as f32,
+                effort: j.effort as f32,
+            }
         });
         Self {
             lowstate_timeout_ns: ms_to_ns(cfg.lowstate_timeout_ms),
@@ -192,7 +206,9 @@ impl Safety {
         match self.phase {
             Phase::Refused { .. } => return,
             Phase::WaitingForState if state.mode_machine != self.cfg.expected_mode_machine => {
-                self.phase = Phase::Refused { mode_machine: state.mode_machine };
+                self.phase = Phase::Refused {
+                    mode_machine: state.mode_machine,
+                };
                 return;
             }
             Phase::WaitingForState => self.phase = Phase::Running,
@@ -296,7 +312,10 @@ impl Safety {
         match self.phase {
             Phase::WaitingForState => return Decision::WaitingForState,
             Phase::Refused { mode_machine } => {
-                return Decision::Refused { mode_machine, expected: self.cfg.expected_mode_machine }
+                return Decision::Refused {
+                    mode_machine,
+                    expected: self.cfg.expected_mode_machine,
+                }
             }
             Phase::Running => {}
         }
@@ -305,20 +324,28 @@ impl Safety {
         }
         let state_age = now_ns.saturating_sub(self.last_state_ns);
         if state_age > self.lowstate_timeout_ns {
-            return Decision::Damping(DampingCause::LowStateStale { age_ms: state_age as f64 / 1e6 });
+            return Decision::Damping(DampingCause::LowStateStale {
+                age_ms: state_age as f64 / 1e6,
+            });
         }
         let Some(cmd) = self.command.as_ref() else {
             return Decision::Damping(DampingCause::NoCommand);
         };
         let cmd_age = now_ns.saturating_sub(cmd.stamp_ns);
         if cmd_age > self.command_timeout_ns {
-            return Decision::Damping(DampingCause::CommandStale { age_ms: cmd_age as f64 / 1e6 });
+            return Decision::Damping(DampingCause::CommandStale {
+                age_ms: cmd_age as f64 / 1e6,
+            });
         }
         if cmd.damping {
             return Decision::Damping(DampingCause::Requested);
         }
         if let Err((joint, field, value)) = self.check(cmd) {
-            return Decision::Damping(DampingCause::CommandRejected { joint, field, value });
+            return Decision::Damping(DampingCause::CommandRejected {
+                joint,
+                field,
+                value,
+            });
         }
         Decision::Forward { seq: cmd.seq }
     }
@@ -328,7 +355,15 @@ impl Safety {
 fn fill_forward(out: &mut LowCmd, cmd: &JointTargets) {
     for (i, m) in out.motor_cmd.iter_mut().enumerate() {
         *m = if i < NUM_JOINTS {
-            MotorCmd { mode: 1, q: cmd.q[i], dq: cmd.dq[i], tau: cmd.tau[i], kp: cmd.kp[i], kd: cmd.kd[i], reserve: 0 }
+            MotorCmd {
+                mode: 1,
+                q: cmd.q[i],
+                dq: cmd.dq[i],
+                tau: cmd.tau[i],
+                kp: cmd.kp[i],
+                kd: cmd.kd[i],
+                reserve: 0,
+            }
         } else {
             MotorCmd::default()
         };
@@ -339,7 +374,15 @@ fn fill_forward(out: &mut LowCmd, cmd: &JointTargets) {
 fn fill_damping(out: &mut LowCmd, kd: f32) {
     for (i, m) in out.motor_cmd.iter_mut().enumerate() {
         *m = if i < NUM_JOINTS {
-            MotorCmd { mode: 1, q: 0.0, dq: 0.0, tau: 0.0, kp: 0.0, kd, reserve: 0 }
+            MotorCmd {
+                mode: 1,
+                q: 0.0,
+                dq: 0.0,
+                tau: 0.0,
+                kp: 0.0,
+                kd,
+                reserve: 0,
+            }
         } else {
             MotorCmd::default()
         };

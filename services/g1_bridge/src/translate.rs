@@ -10,7 +10,11 @@ use ipc_schemas::{state_flags, ControlMode, JointCommand, RobotState, NUM_JOINTS
 pub fn projected_gravity(q: [f32; 4]) -> [f32; 3] {
     let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
     let [w, x, y, z] = q.map(|c| c / n);
-    [-2.0 * (x * z - w * y), -2.0 * (y * z + w * x), -(1.0 - 2.0 * (x * x + y * y))]
+    [
+        -2.0 * (x * z - w * y),
+        -2.0 * (y * z + w * x),
+        -(1.0 - 2.0 * (x * x + y * y)),
+    ]
 }
 
 /// Fills the bus robot state from a LowState (pelvis IMU) and, when present, the torso IMU. The bridge has no
@@ -64,7 +68,12 @@ pub fn robot_state(
 pub fn joint_targets(c: &JointCommand) -> JointTargets {
     let damping = !matches!(
         ControlMode::from_u32(c.mode),
-        Some(ControlMode::Damping | ControlMode::StandUp | ControlMode::HoldPose | ControlMode::Policy)
+        Some(
+            ControlMode::Damping
+                | ControlMode::StandUp
+                | ControlMode::HoldPose
+                | ControlMode::Policy
+        )
     );
     JointTargets {
         seq: c.header.seq,

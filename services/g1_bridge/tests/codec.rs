@@ -1,5 +1,7 @@
 //! The unitree_hg codec: sizes and offsets from shared/robots/g1/unitree_hg_idl.md, the CRC test vectors, and
 //! properties of encode/decode/CRC over random messages against independent reimplementations written here.
+// Joint loops index several parallel per-joint arrays (command, limits, record) at once.
+#![allow(clippy::needless_range_loop)]
 
 use kino_g1_bridge::codec::*;
 use kino_g1_bridge::crc;
@@ -32,7 +34,11 @@ fn mpeg2_bitwise(bytes: &[u8]) -> u32 {
     for &b in bytes {
         crc ^= (b as u32) << 24;
         for _ in 0..8 {
-            crc = if crc & 0x8000_0000 != 0 { (crc << 1) ^ 0x04C1_1DB7 } else { crc << 1 };
+            crc = if crc & 0x8000_0000 != 0 {
+                (crc << 1) ^ 0x04C1_1DB7
+            } else {
+                crc << 1
+            };
         }
     }
     crc
@@ -41,12 +47,18 @@ fn mpeg2_bitwise(bytes: &[u8]) -> u32 {
 /// CRC-32/MPEG-2 over the image with every 4-byte group byte-swapped, excluding the trailing crc word.
 fn reference_crc(image: &[u8]) -> u32 {
     let body = &image[..image.len() - 4];
-    let swapped: Vec<u8> = body.chunks_exact(4).flat_map(|w| [w[3], w[2], w[1], w[0]]).collect();
+    let swapped: Vec<u8> = body
+        .chunks_exact(4)
+        .flat_map(|w| [w[3], w[2], w[1], w[0]])
+        .collect();
     mpeg2_bitwise(&swapped)
 }
 
 fn words(image: &[u8]) -> Vec<u32> {
-    image[..image.len() - 4].chunks_exact(4).map(|w| u32::from_le_bytes([w[0], w[1], w[2], w[3]])).collect()
+    image[..image.len() - 4]
+        .chunks_exact(4)
+        .map(|w| u32::from_le_bytes([w[0], w[1], w[2], w[3]]))
+        .collect()
 }
 
 /// The LowCmd_ C image built from the offset table (not from the crate's field walk).
@@ -79,8 +91,14 @@ fn lowstate_image_by_table(m: &LowState) -> Vec<u8> {
     b[9] = m.mode_machine;
     put(&mut b, 12, &m.tick.to_le_bytes());
     let imu = &m.imu_state;
-    let floats: Vec<f32> =
-        imu.quaternion.iter().chain(&imu.gyroscope).chain(&imu.accelerometer).chain(&imu.rpy).copied().collect();
+    let floats: Vec<f32> = imu
+        .quaternion
+        .iter()
+        .chain(&imu.gyroscope)
+        .chain(&imu.accelerometer)
+        .chain(&imu.rpy)
+        .copied()
+        .collect();
     for (k, f) in floats.iter().enumerate() {
         put(&mut b, 16 + 4 * k, &f.to_le_bytes());
     }
@@ -112,16 +130,31 @@ fn lowstate_image_by_table(m: &LowState) -> Vec<u8> {
 // ---- vectors --------------------------------------------------------------------------------------------------
 
 fn v2() -> LowCmd {
-    let mut m = LowCmd { mode_machine: 5, ..LowCmd::default() };
+    let mut m = LowCmd {
+        mode_machine: 5,
+        ..LowCmd::default()
+    };
     for i in 0..29 {
-        m.motor_cmd[i] =
-            MotorCmd { mode: 1, q: (0.01 * i as f64) as f32, dq: 0.0, tau: 0.0, kp: 40.0, kd: 1.0, reserve: 0 };
+        m.motor_cmd[i] = MotorCmd {
+            mode: 1,
+            q: (0.01 * i as f64) as f32,
+            dq: 0.0,
+            tau: 0.0,
+            kp: 40.0,
+            kd: 1.0,
+            reserve: 0,
+        };
     }
     m
 }
 
 fn v3() -> LowCmd {
-    let mut m = LowCmd { mode_pr: 1, mode_machine: 5, reserve: [1, 2, 3, 4], ..LowCmd::default() };
+    let mut m = LowCmd {
+        mode_pr: 1,
+        mode_machine: 5,
+        reserve: [1, 2, 3, 4],
+        ..LowCmd::default()
+    };
     for i in 0..35 {
         m.motor_cmd[i] = MotorCmd {
             mode: 1,
@@ -173,7 +206,13 @@ fn c_images_and_cdr_payloads_have_the_documented_sizes() {
 
 #[test]
 fn lowcmd_cdr_fields_sit_at_the_documented_offsets() {
-    let mut m = LowCmd { mode_pr: 0x11, mode_machine: 0x22, reserve: [0xA0, 0xA1, 0xA2, 0xA3], crc: 0xC0C1C2C3, ..LowCmd::default() };
+    let mut m = LowCmd {
+        mode_pr: 0x11,
+        mode_machine: 0x22,
+        reserve: [0xA0, 0xA1, 0xA2, 0xA3],
+        crc: 0xC0C1C2C3,
+        ..LowCmd::default()
+    };
     for i in 0..35 {
         m.motor_cmd[i].mode = 0x80 | i as u8;
         m.motor_cmd[i].q = i as f32 + 0.5;
@@ -184,19 +223,38 @@ fn lowcmd_cdr_fields_sit_at_the_documented_offsets() {
     let p = &b[4..];
     assert_eq!((p[0], p[1]), (0x11, 0x22));
     assert_eq!(p[2], 0x80, "motor 0 mode at 2");
-    assert_eq!(f32::from_le_bytes(p[4..8].try_into().unwrap()), 0.5, "motor 0 q at 4");
+    assert_eq!(
+        f32::from_le_bytes(p[4..8].try_into().unwrap()),
+        0.5,
+        "motor 0 q at 4"
+    );
     for i in 1..35 {
         assert_eq!(p[28 * i], 0x80 | i as u8, "motor {i} mode");
-        assert_eq!(f32::from_le_bytes(p[28 * i + 4..28 * i + 8].try_into().unwrap()), i as f32 + 0.5);
-        assert_eq!(u32::from_le_bytes(p[28 * i + 24..28 * i + 28].try_into().unwrap()), 0x5000 + i as u32);
+        assert_eq!(
+            f32::from_le_bytes(p[28 * i + 4..28 * i + 8].try_into().unwrap()),
+            i as f32 + 0.5
+        );
+        assert_eq!(
+            u32::from_le_bytes(p[28 * i + 24..28 * i + 28].try_into().unwrap()),
+            0x5000 + i as u32
+        );
     }
     assert_eq!(u32::from_le_bytes(p[980..984].try_into().unwrap()), 0xA0);
-    assert_eq!(u32::from_le_bytes(p[996..1000].try_into().unwrap()), 0xC0C1C2C3);
+    assert_eq!(
+        u32::from_le_bytes(p[996..1000].try_into().unwrap()),
+        0xC0C1C2C3
+    );
 }
 
 #[test]
 fn lowstate_cdr_fields_sit_at_the_documented_offsets() {
-    let mut m = LowState { mode_pr: 1, mode_machine: 5, tick: 0x01020304, crc: 0xCAFEF00D, ..LowState::default() };
+    let mut m = LowState {
+        mode_pr: 1,
+        mode_machine: 5,
+        tick: 0x01020304,
+        crc: 0xCAFEF00D,
+        ..LowState::default()
+    };
     m.imu_state.quaternion = [1.0, 2.0, 3.0, 4.0];
     m.imu_state.temperature = -3;
     for i in 0..35 {
@@ -209,30 +267,72 @@ fn lowstate_cdr_fields_sit_at_the_documented_offsets() {
     m.reserve = [7, 8, 9, 10];
     let b = m.encode_cdr();
     let p = &b[4..];
-    assert_eq!(u32::from_le_bytes(p[12..16].try_into().unwrap()), 0x01020304, "tick at 12");
-    assert_eq!(f32::from_le_bytes(p[16..20].try_into().unwrap()), 1.0, "quaternion w at 16");
-    assert_eq!(i16::from_le_bytes(p[68..70].try_into().unwrap()), -3, "imu temperature at 68");
+    assert_eq!(
+        u32::from_le_bytes(p[12..16].try_into().unwrap()),
+        0x01020304,
+        "tick at 12"
+    );
+    assert_eq!(
+        f32::from_le_bytes(p[16..20].try_into().unwrap()),
+        1.0,
+        "quaternion w at 16"
+    );
+    assert_eq!(
+        i16::from_le_bytes(p[68..70].try_into().unwrap()),
+        -3,
+        "imu temperature at 68"
+    );
     assert_eq!(p[70], 1, "motor 0 mode at 70");
-    assert_eq!(f32::from_le_bytes(p[72..76].try_into().unwrap()), 0.0, "motor 0 q at 72");
+    assert_eq!(
+        f32::from_le_bytes(p[72..76].try_into().unwrap()),
+        0.0,
+        "motor 0 q at 72"
+    );
     for i in 1..35 {
         let o = 68 + 56 * i;
         assert_eq!(p[o], i as u8 + 1, "motor {i} mode at {o}");
-        assert_eq!(f32::from_le_bytes(p[o + 4..o + 8].try_into().unwrap()), -(i as f32));
-        assert_eq!(u32::from_le_bytes(p[o + 52..o + 56].try_into().unwrap()), 0x7000 + i as u32);
+        assert_eq!(
+            f32::from_le_bytes(p[o + 4..o + 8].try_into().unwrap()),
+            -(i as f32)
+        );
+        assert_eq!(
+            u32::from_le_bytes(p[o + 52..o + 56].try_into().unwrap()),
+            0x7000 + i as u32
+        );
     }
     assert_eq!((p[2028], p[2067]), (0x55, 0x99), "wireless_remote at 2028");
-    assert_eq!(u32::from_le_bytes(p[2068..2072].try_into().unwrap()), 7, "reserve at 2068");
-    assert_eq!(u32::from_le_bytes(p[2084..2088].try_into().unwrap()), 0xCAFEF00D, "crc at 2084");
+    assert_eq!(
+        u32::from_le_bytes(p[2068..2072].try_into().unwrap()),
+        7,
+        "reserve at 2068"
+    );
+    assert_eq!(
+        u32::from_le_bytes(p[2084..2088].try_into().unwrap()),
+        0xCAFEF00D,
+        "crc at 2084"
+    );
 }
 
 #[test]
 fn decoding_rejects_short_samples_and_unknown_encapsulations() {
     let b = LowState::default().encode_cdr();
-    assert!(matches!(LowState::decode_cdr(&b[..2091]), Err(DecodeError::Truncated { got: 2091, need: 2092 })));
-    assert!(matches!(LowState::decode_cdr(&[]), Err(DecodeError::Truncated { .. })));
+    assert!(matches!(
+        LowState::decode_cdr(&b[..2091]),
+        Err(DecodeError::Truncated {
+            got: 2091,
+            need: 2092
+        })
+    ));
+    assert!(matches!(
+        LowState::decode_cdr(&[]),
+        Err(DecodeError::Truncated { .. })
+    ));
     let mut pl = b;
     pl[1] = 0x03; // PL_CDR_LE: parameter lists are not how these @final types travel
-    assert_eq!(LowState::decode_cdr(&pl), Err(DecodeError::Encapsulation(0x0003)));
+    assert_eq!(
+        LowState::decode_cdr(&pl),
+        Err(DecodeError::Encapsulation(0x0003))
+    );
     let mut x2 = b;
     x2[1] = 0x07; // XCDR2 little endian: same body for these types
     assert_eq!(LowState::decode_cdr(&x2).unwrap(), LowState::default());
@@ -240,12 +340,19 @@ fn decoding_rejects_short_samples_and_unknown_encapsulations() {
 
 #[test]
 fn decoding_checks_the_crc() {
-    let mut m = LowState { mode_machine: 5, tick: 9, ..LowState::default() };
+    let mut m = LowState {
+        mode_machine: 5,
+        tick: 9,
+        ..LowState::default()
+    };
     m.seal();
     let mut b = m.encode_cdr();
     assert_eq!(LowState::decode_checked(&b).unwrap(), m);
     b[4 + 12] ^= 0x01; // tick
-    assert!(matches!(LowState::decode_checked(&b), Err(DecodeError::Crc { .. })));
+    assert!(matches!(
+        LowState::decode_checked(&b),
+        Err(DecodeError::Crc { .. })
+    ));
 }
 
 /// A big-endian CDR encoder written against the public field walk, to check the decoder's byte order handling.
@@ -281,25 +388,46 @@ fn any_f32() -> impl Strategy<Value = f32> {
 }
 
 fn any_motor_cmd() -> impl Strategy<Value = MotorCmd> {
-    (any::<u8>(), [any_f32(), any_f32(), any_f32(), any_f32(), any_f32()], any::<u32>()).prop_map(|(mode, f, reserve)| {
-        MotorCmd { mode, q: f[0], dq: f[1], tau: f[2], kp: f[3], kd: f[4], reserve }
-    })
+    (
+        any::<u8>(),
+        [any_f32(), any_f32(), any_f32(), any_f32(), any_f32()],
+        any::<u32>(),
+    )
+        .prop_map(|(mode, f, reserve)| MotorCmd {
+            mode,
+            q: f[0],
+            dq: f[1],
+            tau: f[2],
+            kp: f[3],
+            kd: f[4],
+            reserve,
+        })
 }
 
 fn any_lowcmd() -> impl Strategy<Value = LowCmd> {
-    (any::<u8>(), any::<u8>(), prop::collection::vec(any_motor_cmd(), 35), any::<[u32; 4]>(), any::<u32>()).prop_map(
-        |(mode_pr, mode_machine, motors, reserve, crc)| LowCmd {
+    (
+        any::<u8>(),
+        any::<u8>(),
+        prop::collection::vec(any_motor_cmd(), 35),
+        any::<[u32; 4]>(),
+        any::<u32>(),
+    )
+        .prop_map(|(mode_pr, mode_machine, motors, reserve, crc)| LowCmd {
             mode_pr,
             mode_machine,
             motor_cmd: motors.try_into().unwrap(),
             reserve,
             crc,
-        },
-    )
+        })
 }
 
 fn any_motor_state() -> impl Strategy<Value = MotorState> {
-    (any::<u8>(), [any_f32(), any_f32(), any_f32(), any_f32(), any_f32()], any::<[i16; 2]>(), any::<[u32; 7]>())
+    (
+        any::<u8>(),
+        [any_f32(), any_f32(), any_f32(), any_f32(), any_f32()],
+        any::<[i16; 2]>(),
+        any::<[u32; 7]>(),
+    )
         .prop_map(|(mode, f, temperature, u)| MotorState {
             mode,
             q: f[0],
@@ -319,27 +447,38 @@ fn any_lowstate() -> impl Strategy<Value = LowState> {
         (any::<[u32; 2]>(), any::<u8>(), any::<u8>(), any::<u32>()),
         (prop::collection::vec(any_f32(), 13), any::<i16>()),
         prop::collection::vec(any_motor_state(), 35),
-        (prop::collection::vec(any::<u8>(), 40), any::<[u32; 4]>(), any::<u32>()),
+        (
+            prop::collection::vec(any::<u8>(), 40),
+            any::<[u32; 4]>(),
+            any::<u32>(),
+        ),
     )
-        .prop_map(|((version, mode_pr, mode_machine, tick), (imu, temperature), motors, (remote, reserve, crc))| {
-            LowState {
-                version,
-                mode_pr,
-                mode_machine,
-                tick,
-                imu_state: ImuState {
-                    quaternion: imu[0..4].try_into().unwrap(),
-                    gyroscope: imu[4..7].try_into().unwrap(),
-                    accelerometer: imu[7..10].try_into().unwrap(),
-                    rpy: imu[10..13].try_into().unwrap(),
-                    temperature,
-                },
-                motor_state: motors.try_into().unwrap(),
-                wireless_remote: remote.try_into().unwrap(),
-                reserve,
-                crc,
-            }
-        })
+        .prop_map(
+            |(
+                (version, mode_pr, mode_machine, tick),
+                (imu, temperature),
+                motors,
+                (remote, reserve, crc),
+            )| {
+                LowState {
+                    version,
+                    mode_pr,
+                    mode_machine,
+                    tick,
+                    imu_state: ImuState {
+                        quaternion: imu[0..4].try_into().unwrap(),
+                        gyroscope: imu[4..7].try_into().unwrap(),
+                        accelerometer: imu[7..10].try_into().unwrap(),
+                        rpy: imu[10..13].try_into().unwrap(),
+                        temperature,
+                    },
+                    motor_state: motors.try_into().unwrap(),
+                    wireless_remote: remote.try_into().unwrap(),
+                    reserve,
+                    crc,
+                }
+            },
+        )
 }
 
 proptest! {
@@ -412,9 +551,8 @@ proptest! {
         let mut b = m.encode_cdr().to_vec();
         for (p, v) in edits { b[p] = v; }
         b.resize(cut, 0xA5);
-        match LowState::decode_checked(&b) {
-            Ok(d) => prop_assert!(d.check_crc().is_ok()),
-            Err(_) => {}
+        if let Ok(d) = LowState::decode_checked(&b) {
+            prop_assert!(d.check_crc().is_ok());
         }
     }
 }
@@ -438,7 +576,12 @@ fn cyclone_serializes_lowcmd_exactly_like_the_codec() {
 #[test]
 fn cyclone_serializes_lowstate_exactly_like_the_codec() {
     use cyclonedds::{CdrEncoding, CdrSerializer};
-    let mut m = LowState { mode_machine: 5, tick: 123, version: [1, u32::MAX], ..LowState::default() };
+    let mut m = LowState {
+        mode_machine: 5,
+        tick: 123,
+        version: [1, u32::MAX],
+        ..LowState::default()
+    };
     m.imu_state.temperature = -12;
     for i in 0..35 {
         m.motor_state[i].temperature = [i as i16, -(i as i16)];

@@ -1,4 +1,6 @@
 //! The safety state machine, driven tick by tick with synthetic time (no DDS, no sleeping).
+// Joint loops index several parallel per-joint arrays (command, limits, record) at once.
+#![allow(clippy::needless_range_loop)]
 
 use kino_g1_bridge::codec::{LowCmd, LowState, NUM_MOTORS};
 use kino_g1_bridge::config::SafetyConfig;
@@ -10,7 +12,11 @@ use proptest::prelude::*;
 const MS: u64 = 1_000_000;
 
 fn state(mode_machine: u8, buttons: u16) -> LowState {
-    let mut s = LowState { mode_machine, tick: 1, ..LowState::default() };
+    let mut s = LowState {
+        mode_machine,
+        tick: 1,
+        ..LowState::default()
+    };
     set_buttons(&mut s.wireless_remote, buttons);
     s.seal();
     s
@@ -54,7 +60,13 @@ fn another_robot_is_refused_for_good() {
     s.on_lowstate(MS, &state(5, 0));
     s.on_command(&stand(1, MS));
     let mut out = LowCmd::default();
-    assert_eq!(s.tick(MS, &mut out), Decision::Refused { mode_machine: 3, expected: 5 });
+    assert_eq!(
+        s.tick(MS, &mut out),
+        Decision::Refused {
+            mode_machine: 3,
+            expected: 5
+        }
+    );
 }
 
 #[test]
@@ -70,9 +82,16 @@ fn a_fresh_valid_command_is_forwarded_with_every_motor_field_and_a_valid_crc() {
     for i in 0..NUM_MOTORS {
         let m = &out.motor_cmd[i];
         if i < NUM_JOINTS {
-            assert_eq!((m.mode, m.q, m.dq, m.tau, m.kp, m.kd), (1, cmd.q[i], cmd.dq[i], cmd.tau[i], cmd.kp[i], cmd.kd[i]));
+            assert_eq!(
+                (m.mode, m.q, m.dq, m.tau, m.kp, m.kd),
+                (1, cmd.q[i], cmd.dq[i], cmd.tau[i], cmd.kp[i], cmd.kd[i])
+            );
         } else {
-            assert_eq!(*m, Default::default(), "motor {i} beyond the 29 joints is disabled");
+            assert_eq!(
+                *m,
+                Default::default(),
+                "motor {i} beyond the 29 joints is disabled"
+            );
         }
     }
     assert_eq!(out.reserve, [0; 4], "no trace unless configured");
@@ -83,7 +102,10 @@ fn a_fresh_valid_command_is_forwarded_with_every_motor_field_and_a_valid_crc() {
 fn no_command_yet_means_damping() {
     let mut s = running();
     let mut out = LowCmd::default();
-    assert_eq!(s.tick(1001 * MS, &mut out), Decision::Damping(DampingCause::NoCommand));
+    assert_eq!(
+        s.tick(1001 * MS, &mut out),
+        Decision::Damping(DampingCause::NoCommand)
+    );
     assert!(is_damping(&out, 8.0));
     assert!(out.check_crc().is_ok());
 }
@@ -94,7 +116,11 @@ fn a_silent_control_means_damping_once_its_command_is_older_than_the_limit() {
     s.on_lowstate(1004 * MS, &state(5, 0));
     s.on_command(&stand(1, 1000 * MS));
     let mut out = LowCmd::default();
-    assert_eq!(s.tick(1006 * MS, &mut out), Decision::Forward { seq: 1 }, "6 ms old: still fresh");
+    assert_eq!(
+        s.tick(1006 * MS, &mut out),
+        Decision::Forward { seq: 1 },
+        "6 ms old: still fresh"
+    );
     match s.tick(1006 * MS + 1, &mut out) {
         Decision::Damping(DampingCause::CommandStale { age_ms }) => assert!(age_ms > 6.0),
         d => panic!("{d:?}"),
@@ -115,21 +141,37 @@ fn a_stale_lowstate_means_damping_and_a_fresh_one_recovers() {
         d => panic!("{d:?}"),
     }
     assert!(is_damping(&out, 8.0));
-    assert_eq!(out.mode_machine, 5, "damping still carries the robot's mode_machine");
+    assert_eq!(
+        out.mode_machine, 5,
+        "damping still carries the robot's mode_machine"
+    );
     s.on_lowstate(1012 * MS, &state(5, 0));
     assert_eq!(s.tick(1012 * MS, &mut out), Decision::Forward { seq: 1 });
 }
 
 #[test]
 fn a_command_outside_any_limit_is_never_forwarded() {
-    let cases: Vec<(usize, Field, Box<dyn Fn(&mut JointTargets)>)> = vec![
-        (3, Field::Q, Box::new(|t| t.q[3] = JOINTS[3].upper as f32 + 0.01)),
+    type Edit = Box<dyn Fn(&mut JointTargets)>;
+    let cases: Vec<(usize, Field, Edit)> = vec![
+        (
+            3,
+            Field::Q,
+            Box::new(|t| t.q[3] = JOINTS[3].upper as f32 + 0.01),
+        ),
         (0, Field::Q, Box::new(|t| t.q[0] = f32::NAN)),
         (5, Field::Kp, Box::new(|t| t.kp[5] = 501.0)),
         (6, Field::Kp, Box::new(|t| t.kp[6] = -1.0)),
         (7, Field::Kd, Box::new(|t| t.kd[7] = 50.5)),
-        (8, Field::Dq, Box::new(|t| t.dq[8] = JOINTS[8].velocity as f32 * 1.01)),
-        (20, Field::Tau, Box::new(|t| t.tau[20] = -(JOINTS[20].effort as f32) - 0.1)),
+        (
+            8,
+            Field::Dq,
+            Box::new(|t| t.dq[8] = JOINTS[8].velocity as f32 * 1.01),
+        ),
+        (
+            20,
+            Field::Tau,
+            Box::new(|t| t.tau[20] = -(JOINTS[20].effort as f32) - 0.1),
+        ),
         (28, Field::Tau, Box::new(|t| t.tau[28] = f32::INFINITY)),
     ];
     for (joint, field, edit) in cases {
@@ -139,7 +181,9 @@ fn a_command_outside_any_limit_is_never_forwarded() {
         s.on_command(&cmd);
         let mut out = LowCmd::default();
         match s.tick(1001 * MS, &mut out) {
-            Decision::Damping(DampingCause::CommandRejected { joint: j, field: f, .. }) => {
+            Decision::Damping(DampingCause::CommandRejected {
+                joint: j, field: f, ..
+            }) => {
                 assert_eq!((j, f), (joint, field))
             }
             d => panic!("joint {joint} {field:?}: {d:?}"),
@@ -156,7 +200,10 @@ fn control_asking_for_damping_gets_the_bridge_damping_command() {
     cmd.damping = true;
     s.on_command(&cmd);
     let mut out = LowCmd::default();
-    assert_eq!(s.tick(1001 * MS, &mut out), Decision::Damping(DampingCause::Requested));
+    assert_eq!(
+        s.tick(1001 * MS, &mut out),
+        Decision::Damping(DampingCause::Requested)
+    );
     assert!(is_damping(&out, 8.0));
 }
 
@@ -172,13 +219,32 @@ fn the_estop_latches_until_its_buttons_are_released_and_the_release_combination_
         s.tick(t, &mut out)
     };
     assert!(matches!(step(&mut s, 0), Decision::Forward { .. }));
-    assert!(matches!(step(&mut s, bits(&["L2"])), Decision::Forward { .. }), "half the combination does nothing");
-    assert_eq!(step(&mut s, bits(&["L2", "B"])), Decision::Damping(DampingCause::EStop));
-    assert_eq!(step(&mut s, 0), Decision::Damping(DampingCause::EStop), "latched after release");
+    assert!(
+        matches!(step(&mut s, bits(&["L2"])), Decision::Forward { .. }),
+        "half the combination does nothing"
+    );
+    assert_eq!(
+        step(&mut s, bits(&["L2", "B"])),
+        Decision::Damping(DampingCause::EStop)
+    );
+    assert_eq!(
+        step(&mut s, 0),
+        Decision::Damping(DampingCause::EStop),
+        "latched after release"
+    );
     // The release combination while the e-stop buttons are still held does not count.
-    assert_eq!(step(&mut s, bits(&["L2", "B", "L1", "start"])), Decision::Damping(DampingCause::EStop));
-    assert_eq!(step(&mut s, bits(&["L1"])), Decision::Damping(DampingCause::EStop));
-    assert!(matches!(step(&mut s, bits(&["L1", "start"])), Decision::Forward { .. }));
+    assert_eq!(
+        step(&mut s, bits(&["L2", "B", "L1", "start"])),
+        Decision::Damping(DampingCause::EStop)
+    );
+    assert_eq!(
+        step(&mut s, bits(&["L1"])),
+        Decision::Damping(DampingCause::EStop)
+    );
+    assert!(matches!(
+        step(&mut s, bits(&["L1", "start"])),
+        Decision::Forward { .. }
+    ));
     assert_eq!(s.counters().estops, 1);
 }
 
@@ -188,13 +254,19 @@ fn a_robot_changing_its_mode_machine_mid_run_latches_the_estop() {
     s.on_lowstate(1002 * MS, &state(6, 0));
     s.on_command(&stand(1, 1002 * MS));
     let mut out = LowCmd::default();
-    assert_eq!(s.tick(1002 * MS, &mut out), Decision::Damping(DampingCause::EStop));
+    assert_eq!(
+        s.tick(1002 * MS, &mut out),
+        Decision::Damping(DampingCause::EStop)
+    );
     assert_eq!(out.mode_machine, 5, "the last trusted identity is kept");
 }
 
 #[test]
 fn trace_mode_writes_the_lowstate_tick_and_command_seq_into_reserve() {
-    let cfg = SafetyConfig { trace_in_reserve: true, ..SafetyConfig::default() };
+    let cfg = SafetyConfig {
+        trace_in_reserve: true,
+        ..SafetyConfig::default()
+    };
     let mut s = Safety::new(cfg);
     let mut st = state(5, 0);
     st.tick = 4242;

@@ -39,8 +39,10 @@ pub struct Stats {
     pub p50_us: f64,
     pub p99_us: f64,
     pub max_us: f64,
-    /// Mean from the total time of the whole batch (no per-call clock reads inside), µs.
-    pub batch_mean_us: f64,
+    /// Per-call time without per-call clock reads: the pairs are timed in chunks of [`CHUNK`] calls and
+    /// this is the median over chunks of the chunk's mean, µs. The median keeps hypervisor stalls of
+    /// tens of ms (see notes) out of it; the per-call quantiles include ~2 clock reads each.
+    pub chunk_median_us: f64,
 }
 
 /// Agreement between the two Dubins implementations over the benchmark's pairs.
@@ -75,7 +77,7 @@ pub struct BenchReport {
     pub meets_full_plan_goal: bool,
     /// Reference p50 / ours p50 for the path computation (≥ 1: ours no slower).
     pub path_speedup_p50: f64,
-    pub path_speedup_batch_mean: f64,
+    pub path_speedup_chunk_median: f64,
     pub meets_path_goal: bool,
 }
 
@@ -121,7 +123,10 @@ pub fn random_pairs(n: usize, radius: f64, seed: u64) -> Vec<(Pose2, Pose2)> {
         .collect()
 }
 
-fn stats(mut ns: Vec<u64>, batch_total_ns: u128, calls: usize) -> Stats {
+/// Calls per chunk of the chunked timing.
+pub const CHUNK: usize = 64;
+
+fn stats(mut ns: Vec<u64>, mut chunk_means_ns: Vec<f64>) -> Stats {
     ns.sort_unstable();
     let q = |f: f64| -> f64 {
         if ns.is_empty() {
@@ -134,10 +139,11 @@ fn stats(mut ns: Vec<u64>, batch_total_ns: u128, calls: usize) -> Stats {
         p50_us: q(0.5),
         p99_us: q(0.99),
         max_us: ns.last().map_or(0.0, |&m| m as f64 / 1e3),
-        batch_mean_us: if calls == 0 {
+        chunk_median_us: if chunk_means_ns.is_empty() {
             0.0
         } else {
-            batch_total_ns as f64 / calls as f64 / 1e3
+            chunk_means_ns.sort_unstable_by(f64::total_cmp);
+            chunk_means_ns[chunk_means_ns.len() / 2] / 1e3
         },
     }
 }
@@ -146,7 +152,7 @@ fn to_ref(p: &Pose2) -> PosRot {
     PosRot::from_floats(p.x, p.y, p.yaw)
 }
 
-/// Times `f` once per pair and pass (per-call clock reads), then once more as one untimed-inside batch.
+/// Times `f` once per pair and pass (per-call clock reads), then per chunk of [`CHUNK`] pairs.
 fn time_each<F: FnMut(&(Pose2, Pose2))>(
     pairs: &[(Pose2, Pose2)],
     passes: usize,
@@ -160,12 +166,17 @@ fn time_each<F: FnMut(&(Pose2, Pose2))>(
             ns.push(t0.elapsed().as_nanos() as u64);
         }
     }
-    let t0 = Instant::now();
-    for pair in pairs {
-        f(pair);
+    let mut chunks = Vec::with_capacity(passes * pairs.len() / CHUNK + 1);
+    for _ in 0..passes {
+        for chunk in pairs.chunks_exact(CHUNK) {
+            let t0 = Instant::now();
+            for pair in chunk {
+                f(pair);
+            }
+            chunks.push(t0.elapsed().as_nanos() as f64 / CHUNK as f64);
+        }
     }
-    let batch = t0.elapsed().as_nanos();
-    stats(ns, batch, pairs.len())
+    stats(ns, chunks)
 }
 
 /// Runs the benchmark. Fails only on invalid limits or a plan refused by the planner.
@@ -234,7 +245,7 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, PlanError> {
     let goal_us = 20.0;
     let n = pairs.len().max(1) as f64;
     let speedup_p50 = dubins_reference.p50_us / dubins_ours.p50_us.max(1e-9);
-    let speedup_mean = dubins_reference.batch_mean_us / dubins_ours.batch_mean_us.max(1e-9);
+    let speedup_chunk = dubins_reference.chunk_median_us / dubins_ours.chunk_median_us.max(1e-9);
     Ok(BenchReport {
         bench: "path".to_string(),
         config: *cfg,
@@ -250,8 +261,8 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, PlanError> {
         agreement,
         goal_full_plan_p99_us: goal_us,
         path_speedup_p50: speedup_p50,
-        path_speedup_batch_mean: speedup_mean,
-        meets_path_goal: speedup_p50 >= 1.0 && speedup_mean >= 1.0,
+        path_speedup_chunk_median: speedup_chunk,
+        meets_path_goal: speedup_p50 >= 1.0 && speedup_chunk >= 1.0,
     })
 }
 
@@ -290,6 +301,7 @@ mod tests {
             );
         }
         assert!(r.mean_goals >= 1.0 && r.mean_samples >= 2.0);
+        assert!(r.full_plan.chunk_median_us > 0.0 && r.dubins_reference.chunk_median_us > 0.0);
         let json = serde_json::to_string(&r).unwrap();
         assert!(json.contains("\"full_plan\"") && json.contains("\"dubins_reference\""));
     }

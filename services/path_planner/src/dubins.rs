@@ -192,7 +192,14 @@ impl Normalised {
     /// word has no solution. Needs one `sqrt` or `acos`, no `atan2`.
     #[inline]
     fn middle(&self, word: Word) -> Option<f64> {
-        let Self { d, sa, sb, c_ab, d_sq, .. } = *self;
+        let Self {
+            d,
+            sa,
+            sb,
+            c_ab,
+            d_sq,
+            ..
+        } = *self;
         let p_sq = match word {
             Word::Lsl => 2.0 * d * (sa - sb) + 2.0 + d_sq - 2.0 * c_ab,
             Word::Rsr => 2.0 * d * (sb - sa) + 2.0 + d_sq - 2.0 * c_ab,
@@ -201,7 +208,11 @@ impl Normalised {
             Word::Rlr | Word::Lrl => {
                 let diff = if word == Word::Rlr { sa - sb } else { sb - sa };
                 let c = (2.0 * d * diff + 2.0 * c_ab + 6.0 - d_sq) / 8.0;
-                return if c.abs() <= 1.0 { Some(mod2pi(TAU - c.acos())) } else { None };
+                return if c.abs() <= 1.0 {
+                    Some(mod2pi(TAU - c.acos()))
+                } else {
+                    None
+                };
             }
         };
         if p_sq >= 0.0 {
@@ -229,7 +240,16 @@ impl Normalised {
     /// The end arcs (t, q) of `word` given its middle length p.
     #[inline]
     fn ends(&self, word: Word, p: f64) -> [f64; 3] {
-        let Self { alpha, beta, d, sa, ca, sb, cb, .. } = *self;
+        let Self {
+            alpha,
+            beta,
+            d,
+            sa,
+            ca,
+            sb,
+            cb,
+            ..
+        } = *self;
         match word {
             Word::Lsl => {
                 let tmp = (cb - ca).atan2(d + sa - sb);
@@ -305,7 +325,12 @@ pub fn shortest(q0: &Pose2, q1: &Pose2, rho: f64) -> Option<DubinsPath> {
             best_sum = sum;
         }
     }
-    best.map(|(i, params)| DubinsPath { start: *q0, rho, word: Word::ALL[i], params })
+    best.map(|(i, params)| DubinsPath {
+        start: *q0,
+        rho,
+        word: Word::ALL[i],
+        params,
+    })
 }
 
 /// The path of one given word, if it exists.

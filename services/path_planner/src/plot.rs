@@ -187,32 +187,33 @@ pub fn plot_path(
     }
     mesh.draw().map_err(|e| err(&e))?;
 
-    let path_color = RGBColor(31, 119, 180);
+    // A light, wide path under dark sample dots, so the dense samples stay visible.
+    let path_color = RGBColor(158, 202, 225);
     let goal_color = RGBColor(214, 39, 40);
     let start_color = RGBColor(44, 160, 44);
     let samples_xy: Vec<(f64, f64)> = samples.iter().map(|s| (s.pose.x, s.pose.y)).collect();
     let line = chart
         .draw_series(LineSeries::new(
             samples_xy.iter().copied(),
-            path_color.stroke_width(2),
+            path_color.stroke_width(4),
         ))
         .map_err(|e| err(&e))?;
     if text {
         line.label(format!("path ({})", plan.path.kind.name()))
             .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], path_color.stroke_width(2))
+                PathElement::new(vec![(x, y), (x + 20, y)], path_color.stroke_width(4))
             });
     }
     let dots = chart
         .draw_series(
             samples_xy
                 .iter()
-                .map(|&p| Circle::new(p, 1, RGBColor(120, 120, 120).filled())),
+                .map(|&p| Circle::new(p, 1, RGBColor(40, 40, 40).filled())),
         )
         .map_err(|e| err(&e))?;
     if text {
         dots.label("dense samples")
-            .legend(|(x, y)| Circle::new((x + 10, y), 2, RGBColor(120, 120, 120).filled()));
+            .legend(|(x, y)| Circle::new((x + 10, y), 2, RGBColor(40, 40, 40).filled()));
     }
 
     // Heading arrows: a shaft along the yaw and two barbs at ±150° from it.

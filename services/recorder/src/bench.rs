@@ -38,7 +38,8 @@ impl BenchConfig {
         Self {
             multiplier,
             duration,
-            out_dir: std::env::temp_dir().join(format!("kino-bench-recorder-{}", std::process::id())),
+            out_dir: std::env::temp_dir()
+                .join(format!("kino-bench-recorder-{}", std::process::id())),
             root: format!("bench-rec-{}", std::process::id()),
             keep: false,
         }
@@ -73,8 +74,17 @@ pub struct BenchReport {
     pub path: Option<PathBuf>,
 }
 
-fn publish_load(root: String, multiplier: f64, duration: Duration, stop: Arc<AtomicBool>) -> Result<BTreeMap<String, u64>, kino_bus::BusError> {
-    let bus = Bus::new(&root, &format!("bench-pub-{}", std::process::id()), ipc_schemas::source::TEST)?;
+fn publish_load(
+    root: String,
+    multiplier: f64,
+    duration: Duration,
+    stop: Arc<AtomicBool>,
+) -> Result<BTreeMap<String, u64>, kino_bus::BusError> {
+    let bus = Bus::new(
+        &root,
+        &format!("bench-pub-{}", std::process::id()),
+        ipc_schemas::source::TEST,
+    )?;
     let mut state = bus.publisher::<RobotState>()?;
     let mut cmd = bus.publisher::<JointCommand>()?;
     let mut status = bus.publisher::<ControlStatus>()?;
@@ -82,16 +92,24 @@ fn publish_load(root: String, multiplier: f64, duration: Duration, stop: Arc<Ato
     let mut object = bus.publisher::<ObjectState>()?;
     let mut log = bus.publisher::<PlannerLog>()?;
     let mut counts = [0u64; REAL_RATES.len()];
+    let mut ticks = [0u64; REAL_RATES.len()];
     let start = Instant::now();
     while start.elapsed() < duration && !stop.load(Ordering::Relaxed) {
         let t = start.elapsed().as_secs_f64();
         for (i, (_, hz)) in REAL_RATES.iter().enumerate() {
             let due = (t * hz * multiplier) as u64 + 1;
-            while counts[i] < due {
+            // Like the control loop: a late publisher skips the missed ticks instead of bursting them (a burst
+            // into a latest-value channel would overwrite itself and count as the recorder's loss).
+            if ticks[i] < due {
+                ticks[i] = due;
                 counts[i] += 1;
                 let k = counts[i] as f32;
                 let r = match i {
-                    0 => state.publish_in_place(|s| {
+                    0 => {
+                        let mut s = RobotState {
+                            tick: counts[0],
+                            ..Default::default()
+                        };
                         for j in 0..29 {
                             s.q[j] = (k * 0.002 + j as f32).sin() * 0.5;
                             s.dq[j] = (k * 0.002 + j as f32).cos();
@@ -99,36 +117,46 @@ fn publish_load(root: String, multiplier: f64, duration: Duration, stop: Arc<Ato
                         }
                         s.root_pos = [k * 1e-4, 0.0, 0.78];
                         s.root_quat = ipc_schemas::QUAT_IDENTITY;
-                        s.tick = counts[0];
-                    }),
-                    1 => cmd.publish_in_place(|c| {
+                        state.publish(&s)
+                    }
+                    1 => {
+                        let mut c = JointCommand {
+                            state_seq: counts[0],
+                            mode: 4,
+                            ..Default::default()
+                        };
                         for j in 0..29 {
                             c.q[j] = (k * 0.002 + j as f32).sin() * 0.5;
                             c.kp[j] = 100.0;
                             c.kd[j] = 2.0;
                         }
-                        c.state_seq = counts[0];
-                        c.mode = 4;
+                        cmd.publish(&c)
+                    }
+                    2 => status.publish(&ControlStatus {
+                        ticks: counts[0],
+                        wake_p50_us: 40.0 + (k * 0.1).sin(),
+                        mode: 4,
+                        ..Default::default()
                     }),
-                    2 => status.publish_in_place(|s| {
-                        s.ticks = counts[0];
-                        s.wake_p50_us = 40.0 + (k * 0.1).sin();
-                        s.mode = 4;
+                    3 => goal.publish(&Goal {
+                        goal_id: 1 + counts[3] / 100,
+                        root_pos: [1.0, 0.5, 0.78],
+                        root_quat: ipc_schemas::QUAT_IDENTITY,
+                        ..Default::default()
                     }),
-                    3 => goal.publish_in_place(|g| {
-                        g.goal_id = 1 + counts[3] / 100;
-                        g.root_pos = [1.0, 0.5, 0.78];
-                        g.root_quat = ipc_schemas::QUAT_IDENTITY;
-                    }),
-                    4 => object.publish_in_place(|o| {
-                        o.pos = [1.2, 0.5, 0.8];
-                        o.quat = ipc_schemas::QUAT_IDENTITY;
-                        o.half_extents = [0.15, 0.1, 0.1];
-                        o.valid = 1;
+                    4 => object.publish(&ObjectState {
+                        pos: [1.2, 0.5, 0.8],
+                        quat: ipc_schemas::QUAT_IDENTITY,
+                        half_extents: [0.15, 0.1, 0.1],
+                        valid: 1,
+                        ..Default::default()
                     }),
                     _ => {
                         let json = format!("{{\"event\":\"bench\",\"n\":{}}}", counts[5]);
-                        let m = PlannerLog { json: Text::new(&json).expect("short record"), ..Default::default() };
+                        let m = PlannerLog {
+                            json: Text::new(&json).expect("short record"),
+                            ..Default::default()
+                        };
                         log.publish(&m)
                     }
                 };
@@ -137,7 +165,11 @@ fn publish_load(root: String, multiplier: f64, duration: Duration, stop: Arc<Ato
         }
         std::thread::sleep(Duration::from_micros(50));
     }
-    Ok(REAL_RATES.iter().zip(counts).map(|((n, _), c)| (n.to_string(), c)).collect())
+    Ok(REAL_RATES
+        .iter()
+        .zip(counts)
+        .map(|((n, _), c)| (n.to_string(), c))
+        .collect())
 }
 
 /// Runs the benchmark.
@@ -159,15 +191,24 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, RecorderError> {
     let wall = start.elapsed().as_secs_f64();
     let summary = rec.stop()?;
     let st = &summary.stats;
-    let recorded: BTreeMap<String, u64> =
-        REAL_RATES.iter().map(|(n, _)| (n.to_string(), st.topics.get(*n).map(|c| c.received).unwrap_or(0))).collect();
+    let recorded: BTreeMap<String, u64> = REAL_RATES
+        .iter()
+        .map(|(n, _)| {
+            (
+                n.to_string(),
+                st.topics.get(*n).map(|c| c.received).unwrap_or(0),
+            )
+        })
+        .collect();
     let missed: u64 = st.topics.values().map(|c| c.missed).sum();
     let queue_drops: u64 = st.topics.values().map(|c| c.queue_drops).sum();
     let total_pub: u64 = published.values().sum();
     let total_rec: u64 = recorded.values().sum();
     let cpu = (st.poller_cpu_ns + st.writer_cpu_ns) as f64 / 1e9;
     let path = summary.path.clone();
-    let file_bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(st.file_bytes);
+    let file_bytes = std::fs::metadata(&path)
+        .map(|m| m.len())
+        .unwrap_or(st.file_bytes);
     if !cfg.keep {
         let _ = std::fs::remove_file(&path);
         let _ = std::fs::remove_dir(&cfg.out_dir);
@@ -175,12 +216,19 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, RecorderError> {
     Ok(BenchReport {
         multiplier: cfg.multiplier,
         duration_s: wall,
-        rates_hz: REAL_RATES.iter().map(|(n, hz)| (n.to_string(), hz * cfg.multiplier)).collect(),
+        rates_hz: REAL_RATES
+            .iter()
+            .map(|(n, hz)| (n.to_string(), hz * cfg.multiplier))
+            .collect(),
         published,
         recorded,
         missed,
         queue_drops,
-        loss_fraction: if total_pub > 0 { (missed + queue_drops) as f64 / total_pub as f64 } else { 0.0 },
+        loss_fraction: if total_pub > 0 {
+            (missed + queue_drops) as f64 / total_pub as f64
+        } else {
+            0.0
+        },
         messages_per_s: total_rec as f64 / wall,
         mcap_messages_per_s: st.messages as f64 / wall,
         payload_mb_per_s: st.payload_bytes as f64 / 1e6 / wall,

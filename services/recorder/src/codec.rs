@@ -10,8 +10,8 @@
 //!   can unpack the bytes without this crate.
 
 use ipc_schemas::{
-    ControlStatus, Goal, Header, JointCommand, ObjectState, PlannerLog, RobotState, SafetyOverride, Text, VlmReply,
-    VlmRequest,
+    ControlStatus, Goal, Header, JointCommand, ObjectState, PlannerLog, RobotState, SafetyOverride,
+    Text, VlmReply, VlmRequest,
 };
 use serde_json::{json, Map, Value};
 use std::fmt::Write as _;
@@ -39,7 +39,9 @@ pub trait Field: Sized {
 
 fn take_bytes<'a>(inp: &mut &'a [u8], n: usize) -> Result<&'a [u8], CodecError> {
     if inp.len() < n {
-        return Err(CodecError::Truncated { needed: n - inp.len() });
+        return Err(CodecError::Truncated {
+            needed: n - inp.len(),
+        });
     }
     let (head, tail) = inp.split_at(n);
     *inp = tail;
@@ -145,8 +147,10 @@ impl<const N: usize> Field for Text<N> {
     fn take(inp: &mut &[u8]) -> Result<Self, CodecError> {
         let len = u32::take(inp)?;
         let b = take_bytes(inp, N)?;
-        let mut t = Text::<N>::default();
-        t.len = len;
+        let mut t = Text::<N> {
+            len,
+            ..Default::default()
+        };
         t.bytes.copy_from_slice(b);
         Ok(t)
     }
@@ -221,7 +225,12 @@ macro_rules! record {
     };
 }
 
-record!(Header { seq, stamp_ns, source, _reserved });
+record!(Header {
+    seq,
+    stamp_ns,
+    source,
+    _reserved
+});
 record!(RobotState {
     header,
     tick,
@@ -242,8 +251,28 @@ record!(RobotState {
     _pad,
     flags,
 });
-record!(ObjectState { header, pos, quat, half_extents, object_id, valid, attached, _pad });
-record!(JointCommand { header, state_seq, goal_id, q, dq, kp, kd, tau_ff, mode, _pad });
+record!(ObjectState {
+    header,
+    pos,
+    quat,
+    half_extents,
+    object_id,
+    valid,
+    attached,
+    _pad
+});
+record!(JointCommand {
+    header,
+    state_seq,
+    goal_id,
+    q,
+    dq,
+    kp,
+    kd,
+    tau_ff,
+    mode,
+    _pad
+});
 record!(Goal {
     header,
     goal_id,
@@ -273,6 +302,7 @@ record!(ControlStatus {
     overruns,
     skipped_ticks,
     safety_interventions,
+    loop_allocations,
     state_age_us,
     wake_p50_us,
     wake_p99_us,
@@ -282,8 +312,18 @@ record!(ControlStatus {
     compute_max_us,
 });
 record!(PlannerLog { header, json });
-record!(SafetyOverride { header, mode, reason });
-record!(VlmRequest { header, request_id, camera_seq, instruction, context_json });
+record!(SafetyOverride {
+    header,
+    mode,
+    reason
+});
+record!(VlmRequest {
+    header,
+    request_id,
+    camera_seq,
+    instruction,
+    context_json
+});
 record!(VlmReply {
     header,
     request_id,
@@ -332,7 +372,10 @@ pub fn struct_format<T: Field>() -> String {
 pub fn json_schema<T: Field>(title: &str) -> Value {
     let mut s = T::schema();
     if let Some(obj) = s.as_object_mut() {
-        obj.insert("$schema".into(), json!("https://json-schema.org/draft/2020-12/schema"));
+        obj.insert(
+            "$schema".into(),
+            json!("https://json-schema.org/draft/2020-12/schema"),
+        );
         obj.insert("title".into(), json!(title));
     }
     s
@@ -343,16 +386,23 @@ mod tests {
     use super::*;
 
     fn sample_state() -> RobotState {
-        let mut s = RobotState::default();
-        s.header = Header { seq: 7, stamp_ns: 123_456_789, source: 2, _reserved: 0 };
+        let mut s = RobotState {
+            header: Header {
+                seq: 7,
+                stamp_ns: 123_456_789,
+                source: 2,
+                _reserved: 0,
+            },
+            root_quat: [0.9, 0.1, -0.2, 0.3],
+            foot_contact: [1, 0],
+            flags: 5,
+            ..Default::default()
+        };
         for i in 0..29 {
             s.q[i] = i as f32 * 0.1 - 1.3;
             s.dq[i] = -(i as f32) * 1e-3;
             s.tau[i] = 1.0 / (i as f32 + 3.0);
         }
-        s.root_quat = [0.9, 0.1, -0.2, 0.3];
-        s.foot_contact = [1, 0];
-        s.flags = 5;
         s
     }
 
@@ -366,7 +416,10 @@ mod tests {
     #[test]
     fn a_packed_message_with_missing_or_extra_bytes_is_refused() {
         let bytes = encode(&sample_state());
-        assert!(matches!(decode::<RobotState>(&bytes[..bytes.len() - 1]), Err(CodecError::Truncated { .. })));
+        assert!(matches!(
+            decode::<RobotState>(&bytes[..bytes.len() - 1]),
+            Err(CodecError::Truncated { .. })
+        ));
         let mut longer = bytes.clone();
         longer.push(0);
         assert_eq!(decode::<RobotState>(&longer), Err(CodecError::Trailing(1)));
@@ -409,7 +462,11 @@ mod tests {
                     count.push(c);
                     continue;
                 }
-                let k: usize = if count.is_empty() { 1 } else { count.parse().unwrap() };
+                let k: usize = if count.is_empty() {
+                    1
+                } else {
+                    count.parse().unwrap()
+                };
                 count.clear();
                 n += k * match c {
                     'B' | 's' => 1,
@@ -420,8 +477,14 @@ mod tests {
             }
             n
         }
-        assert_eq!(calcsize(&struct_format::<RobotState>()), encode(&sample_state()).len());
-        let log = PlannerLog { header: Header::default(), json: Text::new("{\"a\":1}").unwrap() };
+        assert_eq!(
+            calcsize(&struct_format::<RobotState>()),
+            encode(&sample_state()).len()
+        );
+        let log = PlannerLog {
+            header: Header::default(),
+            json: Text::new("{\"a\":1}").unwrap(),
+        };
         assert_eq!(calcsize(&struct_format::<PlannerLog>()), encode(&log).len());
     }
 

@@ -99,7 +99,12 @@ pub fn unpack_message(msg: &[u8]) -> Option<&[u8]> {
 
 /// `{sec, nsec}` of a time in ns.
 pub fn time_json(ns: u64, out: &mut String) {
-    let _ = write!(out, "{{\"sec\":{},\"nsec\":{}}}", ns / 1_000_000_000, ns % 1_000_000_000);
+    let _ = write!(
+        out,
+        "{{\"sec\":{},\"nsec\":{}}}",
+        ns / 1_000_000_000,
+        ns % 1_000_000_000
+    );
 }
 
 fn vec3_json(v: DVec3, out: &mut String) {
@@ -107,7 +112,11 @@ fn vec3_json(v: DVec3, out: &mut String) {
 }
 
 fn quat_json(q: DQuat, out: &mut String) {
-    let _ = write!(out, "{{\"x\":{},\"y\":{},\"z\":{},\"w\":{}}}", q.x, q.y, q.z, q.w);
+    let _ = write!(
+        out,
+        "{{\"x\":{},\"y\":{},\"z\":{},\"w\":{}}}",
+        q.x, q.y, q.z, q.w
+    );
 }
 
 /// One parent → child transform.
@@ -120,9 +129,17 @@ pub struct Transform {
 }
 
 /// The transform of `child` in `parent`'s frame from both world poses.
-pub fn relative(parent_pos: DVec3, parent_rot: DMat3, child_pos: DVec3, child_rot: DMat3) -> (DVec3, DQuat) {
+pub fn relative(
+    parent_pos: DVec3,
+    parent_rot: DMat3,
+    child_pos: DVec3,
+    child_rot: DMat3,
+) -> (DVec3, DQuat) {
     let inv = parent_rot.transpose();
-    (inv * (child_pos - parent_pos), DQuat::from_mat3(&(inv * child_rot)).normalize())
+    (
+        inv * (child_pos - parent_pos),
+        DQuat::from_mat3(&(inv * child_rot)).normalize(),
+    )
 }
 
 /// A `foxglove.FrameTransforms` JSON message.
@@ -176,7 +193,11 @@ pub struct Entity {
 }
 
 fn color_json(c: [f32; 4], out: &mut String) {
-    let _ = write!(out, "{{\"r\":{},\"g\":{},\"b\":{},\"a\":{}}}", c[0], c[1], c[2], c[3]);
+    let _ = write!(
+        out,
+        "{{\"r\":{},\"g\":{},\"b\":{},\"a\":{}}}",
+        c[0], c[1], c[2], c[3]
+    );
 }
 
 fn pose_json(p: DVec3, q: DQuat, out: &mut String) {
@@ -234,7 +255,9 @@ pub fn scene_update_json(stamp_ns: u64, entities: &[Entity], out: &mut String) {
         if let Some((p, t)) = &e.text {
             out.push_str("{\"pose\":");
             pose_json(*p, DQuat::IDENTITY, out);
-            out.push_str(",\"billboard\":true,\"font_size\":14,\"scale_invariant\":true,\"color\":");
+            out.push_str(
+                ",\"billboard\":true,\"font_size\":14,\"scale_invariant\":true,\"color\":",
+            );
             color_json([1.0, 1.0, 1.0, 1.0], out);
             out.push_str(",\"text\":");
             json_str(t, out);
@@ -255,19 +278,38 @@ pub fn base64(data: &[u8], out: &mut String) {
         let n = ((b[0] as u32) << 16) | ((b[1] as u32) << 8) | b[2] as u32;
         out.push(B64[(n >> 18) as usize & 63] as char);
         out.push(B64[(n >> 12) as usize & 63] as char);
-        out.push(if c.len() > 1 { B64[(n >> 6) as usize & 63] as char } else { '=' });
-        out.push(if c.len() > 2 { B64[n as usize & 63] as char } else { '=' });
+        out.push(if c.len() > 1 {
+            B64[(n >> 6) as usize & 63] as char
+        } else {
+            '='
+        });
+        out.push(if c.len() > 2 {
+            B64[n as usize & 63] as char
+        } else {
+            '='
+        });
     }
 }
 
 /// A `foxglove.RawImage` JSON message (RGB8).
-pub fn raw_image_json(stamp_ns: u64, frame_id: &str, width: u32, height: u32, rgb: &[u8], out: &mut String) {
+pub fn raw_image_json(
+    stamp_ns: u64,
+    frame_id: &str,
+    width: u32,
+    height: u32,
+    rgb: &[u8],
+    out: &mut String,
+) {
     out.clear();
     out.push_str("{\"timestamp\":");
     time_json(stamp_ns, out);
     out.push_str(",\"frame_id\":");
     json_str(frame_id, out);
-    let _ = write!(out, ",\"width\":{width},\"height\":{height},\"encoding\":\"rgb8\",\"step\":{},\"data\":\"", width * 3);
+    let _ = write!(
+        out,
+        ",\"width\":{width},\"height\":{height},\"encoding\":\"rgb8\",\"step\":{},\"data\":\"",
+        width * 3
+    );
     base64(rgb, out);
     out.push_str("\"}");
 }
@@ -362,9 +404,14 @@ mod tests {
 
     #[test]
     fn base64_matches_the_rfc_4648_test_vectors() {
-        for (input, expected) in
-            [("", ""), ("f", "Zg=="), ("fo", "Zm8="), ("foo", "Zm9v"), ("foob", "Zm9vYg=="), ("foobar", "Zm9vYmFy")]
-        {
+        for (input, expected) in [
+            ("", ""),
+            ("f", "Zg=="),
+            ("fo", "Zm8="),
+            ("foo", "Zm9v"),
+            ("foob", "Zm9vYg=="),
+            ("foobar", "Zm9vYmFy"),
+        ] {
             let mut s = String::new();
             base64(input.as_bytes(), &mut s);
             assert_eq!(s, expected);
@@ -398,8 +445,18 @@ mod tests {
         assert_eq!(v["transforms"][0]["translation"]["z"], 0.75);
         let e = Entity {
             id: "goal".into(),
-            cubes: vec![Cube { pos: DVec3::ZERO, rot: DQuat::IDENTITY, size: DVec3::ONE, rgba: [1.0; 4] }],
-            arrows: vec![Arrow { pos: DVec3::X, rot: DQuat::IDENTITY, length: 0.5, rgba: [0.0, 1.0, 0.0, 1.0] }],
+            cubes: vec![Cube {
+                pos: DVec3::ZERO,
+                rot: DQuat::IDENTITY,
+                size: DVec3::ONE,
+                rgba: [1.0; 4],
+            }],
+            arrows: vec![Arrow {
+                pos: DVec3::X,
+                rot: DQuat::IDENTITY,
+                length: 0.5,
+                rgba: [0.0, 1.0, 0.0, 1.0],
+            }],
             text: Some((DVec3::Z, "goal 3".into())),
         };
         scene_update_json(1, &[e], &mut s);

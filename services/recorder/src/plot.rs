@@ -19,7 +19,11 @@ const FONTS: [&str; 4] = [
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
     #[error("{topic} has no numeric values at {field} ({skipped} messages without one)")]
-    Empty { topic: String, field: String, skipped: u64 },
+    Empty {
+        topic: String,
+        field: String,
+        skipped: u64,
+    },
     #[error("drawing {out}: {msg}")]
     Draw { out: PathBuf, msg: String },
 }
@@ -29,7 +33,9 @@ fn font() -> bool {
     *FONT.get_or_init(|| {
         let env = std::env::var_os("KINO_FONT").map(PathBuf::from);
         for p in env.into_iter().chain(FONTS.iter().map(PathBuf::from)) {
-            let Ok(bytes) = std::fs::read(&p) else { continue };
+            let Ok(bytes) = std::fs::read(&p) else {
+                continue;
+            };
             // plotters keeps a &'static reference to the font; it is loaded once per process.
             let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
             if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
@@ -43,10 +49,22 @@ fn font() -> bool {
 /// Draws `s` into the PNG `out` (width × height pixels). Returns whether labels were drawn.
 pub fn plot_series(s: &Series, out: &Path, width: u32, height: u32) -> Result<bool, PlotError> {
     if s.points.is_empty() {
-        return Err(PlotError::Empty { topic: s.topic.clone(), field: s.field.clone(), skipped: s.skipped });
+        return Err(PlotError::Empty {
+            topic: s.topic.clone(),
+            field: s.field.clone(),
+            skipped: s.skipped,
+        });
     }
-    let err = |e: &dyn std::fmt::Display| PlotError::Draw { out: out.to_path_buf(), msg: e.to_string() };
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let err = |e: &dyn std::fmt::Display| PlotError::Draw {
+        out: out.to_path_buf(),
+        msg: e.to_string(),
+    };
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
     for &(x, y) in &s.points {
         x0 = x0.min(x);
         x1 = x1.max(x);
@@ -64,7 +82,9 @@ pub fn plot_series(s: &Series, out: &Path, width: u32, height: u32) -> Result<bo
     let mut b = ChartBuilder::on(&root);
     b.margin(15);
     if text {
-        b.caption(format!("{} {}", s.topic, s.field), ("sans-serif", 20)).x_label_area_size(35).y_label_area_size(60);
+        b.caption(format!("{} {}", s.topic, s.field), ("sans-serif", 20))
+            .x_label_area_size(35)
+            .y_label_area_size(60);
     }
     let mut chart = b.build_cartesian_2d(x0..x1, y0..y1).map_err(|e| err(&e))?;
     let mut mesh = chart.configure_mesh();
@@ -74,7 +94,9 @@ pub fn plot_series(s: &Series, out: &Path, width: u32, height: u32) -> Result<bo
         mesh.disable_x_axis().disable_y_axis();
     }
     mesh.draw().map_err(|e| err(&e))?;
-    chart.draw_series(LineSeries::new(s.points.iter().copied(), &BLUE)).map_err(|e| err(&e))?;
+    chart
+        .draw_series(LineSeries::new(s.points.iter().copied(), &BLUE))
+        .map_err(|e| err(&e))?;
     root.present().map_err(|e| err(&e))?;
     Ok(text)
 }

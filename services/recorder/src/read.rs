@@ -12,13 +12,20 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum ReadError {
     #[error("cannot read {path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path} is not an MCAP file: {detail}")]
     NotMcap { path: PathBuf, detail: String },
     #[error("cannot write {path}: {detail}")]
     Write { path: PathBuf, detail: String },
     #[error("{path}: no channel {topic:?} (topics: {available})")]
-    NoTopic { path: PathBuf, topic: String, available: String },
+    NoTopic {
+        path: PathBuf,
+        topic: String,
+        available: String,
+    },
     #[error("{path}: {detail}")]
     Decode { path: PathBuf, detail: String },
 }
@@ -58,12 +65,18 @@ pub struct InspectReport {
 }
 
 fn read_file(path: &Path) -> Result<Vec<u8>, ReadError> {
-    std::fs::read(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })
+    std::fs::read(path).map_err(|source| ReadError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 fn check_magic(path: &Path, buf: &[u8]) -> Result<(), ReadError> {
     if !buf.starts_with(mcap::MAGIC) {
-        return Err(ReadError::NotMcap { path: path.to_path_buf(), detail: "no MCAP magic at the start".into() });
+        return Err(ReadError::NotMcap {
+            path: path.to_path_buf(),
+            detail: "no MCAP magic at the start".into(),
+        });
     }
     Ok(())
 }
@@ -71,7 +84,8 @@ fn check_magic(path: &Path, buf: &[u8]) -> Result<(), ReadError> {
 /// Metadata records outside chunks (read linearly, stopping at the first damaged record).
 fn metadata_records(buf: &[u8]) -> BTreeMap<String, BTreeMap<String, String>> {
     let mut out = BTreeMap::new();
-    let Ok(reader) = mcap::read::LinearReader::new_with_options(buf, mcap::read::Options::IgnoreEndMagic.into())
+    let Ok(reader) =
+        mcap::read::LinearReader::new_with_options(buf, mcap::read::Options::IgnoreEndMagic.into())
     else {
         return out;
     };
@@ -103,15 +117,20 @@ fn messages(buf: &[u8]) -> (Vec<mcap::Message<'static>>, Option<String>) {
     (out, None)
 }
 
+/// A channel with the log times and sequence numbers of its messages.
+type ChannelTimes = (std::sync::Arc<mcap::Channel<'static>>, Vec<u64>, Vec<u32>);
+
 /// Inspects a recording (a truncated one too: everything up to the last complete chunk is reported).
 pub fn inspect(path: &Path) -> Result<InspectReport, ReadError> {
     let buf = read_file(path)?;
     check_magic(path, &buf)?;
     let has_summary = matches!(mcap::Summary::read(&buf), Ok(Some(_)));
     let (msgs, error) = messages(&buf);
-    let mut per: BTreeMap<u16, (std::sync::Arc<mcap::Channel<'static>>, Vec<u64>, Vec<u32>)> = BTreeMap::new();
+    let mut per: BTreeMap<u16, ChannelTimes> = BTreeMap::new();
     for m in &msgs {
-        let e = per.entry(m.channel.id).or_insert_with(|| (m.channel.clone(), Vec::new(), Vec::new()));
+        let e = per
+            .entry(m.channel.id)
+            .or_insert_with(|| (m.channel.clone(), Vec::new(), Vec::new()));
         e.1.push(m.log_time);
         e.2.push(m.sequence);
     }
@@ -126,20 +145,40 @@ pub fn inspect(path: &Path) -> Result<InspectReport, ReadError> {
         let max_interval = intervals.iter().copied().max().unwrap_or(0);
         intervals.sort_unstable();
         let median = intervals.get(intervals.len() / 2).copied().unwrap_or(0);
-        let gaps = if median > 0 { intervals.iter().filter(|&&d| d > 5 * median).count() as u64 } else { 0 };
+        let gaps = if median > 0 {
+            intervals.iter().filter(|&&d| d > 5 * median).count() as u64
+        } else {
+            0
+        };
         // Only bus channels carry the publisher's sequence numbers.
         let seq_missing = if ch.metadata.contains_key(META_TOPIC) {
-            seqs.windows(2).map(|w| if w[1] > w[0] + 1 { (w[1] - w[0] - 1) as u64 } else { 0 }).sum()
+            seqs.windows(2)
+                .map(|w| {
+                    if w[1] > w[0] + 1 {
+                        (w[1] - w[0] - 1) as u64
+                    } else {
+                        0
+                    }
+                })
+                .sum()
         } else {
             0
         };
         let span = (last - first) as f64 / 1e9;
         topics.push(TopicReport {
             topic: ch.topic.clone(),
-            schema: ch.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+            schema: ch
+                .schema
+                .as_ref()
+                .map(|s| s.name.clone())
+                .unwrap_or_default(),
             encoding: ch.message_encoding.clone(),
             count: times.len() as u64,
-            rate_hz: if span > 0.0 { (times.len() - 1) as f64 / span } else { 0.0 },
+            rate_hz: if span > 0.0 {
+                (times.len() - 1) as f64 / span
+            } else {
+                0.0
+            },
             first_s: first as f64 / 1e9,
             last_s: last as f64 / 1e9,
             max_interval_s: max_interval as f64 / 1e9,
@@ -180,18 +219,27 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, ReadError> 
     let buf = read_file(input)?;
     check_magic(input, &buf)?;
     let (msgs, input_error) = messages(&buf);
-    let werr = |e: mcap::McapError| ReadError::Write { path: output.to_path_buf(), detail: e.to_string() };
-    let file = std::fs::File::create(output)
-        .map_err(|e| ReadError::Write { path: output.to_path_buf(), detail: e.to_string() })?;
+    let werr = |e: mcap::McapError| ReadError::Write {
+        path: output.to_path_buf(),
+        detail: e.to_string(),
+    };
+    let file = std::fs::File::create(output).map_err(|e| ReadError::Write {
+        path: output.to_path_buf(),
+        detail: e.to_string(),
+    })?;
     let mut w = mcap::WriteOptions::new()
         .profile("")
-        .library(format!("kino_recorder/{} recover", env!("CARGO_PKG_VERSION")))
+        .library(format!(
+            "kino_recorder/{} recover",
+            env!("CARGO_PKG_VERSION")
+        ))
         .compression(Some(mcap::Compression::Zstd))
         .compression_threads(0)
         .create(std::io::BufWriter::new(file))
         .map_err(werr)?;
     for (name, metadata) in metadata_records(&buf) {
-        w.write_metadata(&mcap::records::Metadata { name, metadata }).map_err(werr)?;
+        w.write_metadata(&mcap::records::Metadata { name, metadata })
+            .map_err(werr)?;
     }
     let mut ids: HashMap<u16, u16> = HashMap::new();
     for m in &msgs {
@@ -203,14 +251,24 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, ReadError> 
                     None => 0,
                 };
                 let id = w
-                    .add_channel(sid, &m.channel.topic, &m.channel.message_encoding, &m.channel.metadata)
+                    .add_channel(
+                        sid,
+                        &m.channel.topic,
+                        &m.channel.message_encoding,
+                        &m.channel.metadata,
+                    )
                     .map_err(werr)?;
                 ids.insert(m.channel.id, id);
                 id
             }
         };
         w.write_to_known_channel(
-            &MessageHeader { channel_id: id, sequence: m.sequence, log_time: m.log_time, publish_time: m.publish_time },
+            &MessageHeader {
+                channel_id: id,
+                sequence: m.sequence,
+                log_time: m.log_time,
+                publish_time: m.publish_time,
+            },
             &m.data,
         )
         .map_err(werr)?;
@@ -244,19 +302,35 @@ pub fn bus_messages(path: &Path, topics: Option<&[Topic]>) -> Result<Vec<Recorde
         if !m.channel.topic.starts_with(RAW_PREFIX) {
             continue;
         }
-        let Some(topic) = m.channel.metadata.get(META_TOPIC).and_then(|n| Topic::from_name(n)) else { continue };
+        let Some(topic) = m
+            .channel
+            .metadata
+            .get(META_TOPIC)
+            .and_then(|n| Topic::from_name(n))
+        else {
+            continue;
+        };
         if topics.is_some_and(|ts| !ts.contains(&topic)) {
             continue;
         }
         let packed = foxglove::unpack_message(&m.data).ok_or_else(|| ReadError::Decode {
             path: path.to_path_buf(),
-            detail: format!("a message on {} is not a kino.PackedMessage", m.channel.topic),
+            detail: format!(
+                "a message on {} is not a kino.PackedMessage",
+                m.channel.topic
+            ),
         })?;
         let sample = Sample::from_packed(topic, packed).map_err(|e| ReadError::Decode {
             path: path.to_path_buf(),
-            detail: format!("{} (was the file written with another schema version?): {e}", m.channel.topic),
+            detail: format!(
+                "{} (was the file written with another schema version?): {e}",
+                m.channel.topic
+            ),
         })?;
-        out.push(Recorded { log_time: m.log_time, sample });
+        out.push(Recorded {
+            log_time: m.log_time,
+            sample,
+        });
     }
     out.sort_by_key(|r| r.log_time);
     Ok(out)
@@ -275,6 +349,9 @@ fn parse_path(field: &str) -> Option<Vec<Step>> {
     for part in field.split('.') {
         let mut rest = part;
         let key_end = rest.find('[').unwrap_or(rest.len());
+        if rest[..key_end].contains(']') {
+            return None;
+        }
         if key_end > 0 {
             steps.push(Step::Key(rest[..key_end].to_string()));
         }
@@ -318,7 +395,11 @@ pub fn series(path: &Path, topic: &str, field: &str) -> Result<Series, ReadError
     let buf = read_file(path)?;
     check_magic(path, &buf)?;
     let (msgs, _) = messages(&buf);
-    let want = if topic.starts_with('/') { topic.to_string() } else { format!("/{topic}") };
+    let want = if topic.starts_with('/') {
+        topic.to_string()
+    } else {
+        format!("/{topic}")
+    };
     let start = msgs.iter().map(|m| m.log_time).min().unwrap_or(0);
     let mut points = Vec::new();
     let mut skipped = 0;
@@ -329,7 +410,11 @@ pub fn series(path: &Path, topic: &str, field: &str) -> Result<Series, ReadError
         }
         found = true;
         let value = serde_json::from_slice::<serde_json::Value>(&m.data).ok();
-        match value.as_ref().and_then(|v| lookup(v, &steps)).and_then(|v| v.as_f64()) {
+        match value
+            .as_ref()
+            .and_then(|v| lookup(v, &steps))
+            .and_then(|v| v.as_f64())
+        {
             Some(y) => points.push(((m.log_time - start) as f64 / 1e9, y)),
             None => skipped += 1,
         }
@@ -342,10 +427,19 @@ pub fn series(path: &Path, topic: &str, field: &str) -> Result<Series, ReadError
             .collect();
         available.sort();
         available.dedup();
-        return Err(ReadError::NoTopic { path: path.to_path_buf(), topic: want, available: available.join(", ") });
+        return Err(ReadError::NoTopic {
+            path: path.to_path_buf(),
+            topic: want,
+            available: available.join(", "),
+        });
     }
     points.sort_by(|a, b| a.0.total_cmp(&b.0));
-    Ok(Series { topic: want, field: field.to_string(), points, skipped })
+    Ok(Series {
+        topic: want,
+        field: field.to_string(),
+        points,
+        skipped,
+    })
 }
 
 #[cfg(test)]
@@ -358,7 +452,10 @@ mod tests {
             parse_path("header.seq").unwrap(),
             vec![Step::Key("header".into()), Step::Key("seq".into())]
         );
-        assert_eq!(parse_path("q[3]").unwrap(), vec![Step::Key("q".into()), Step::Index(3)]);
+        assert_eq!(
+            parse_path("q[3]").unwrap(),
+            vec![Step::Key("q".into()), Step::Index(3)]
+        );
         assert_eq!(
             parse_path("goals[2][1]").unwrap(),
             vec![Step::Key("goals".into()), Step::Index(2), Step::Index(1)]

@@ -8,8 +8,8 @@
 
 use crate::sink::{DerivedRates, FileOptions, Sample, Sink, TopicCounts, RECORDED};
 use ipc_schemas::{
-    CameraFrame, ControlStatus, Goal, JointCommand, Message, ObjectState, PlannerLog, RobotState, SafetyOverride,
-    VlmReply, VlmRequest,
+    CameraFrame, ControlStatus, Goal, JointCommand, Message, ObjectState, PlannerLog, RobotState,
+    SafetyOverride, VlmReply, VlmRequest,
 };
 use kino_bus::Bus;
 use std::collections::BTreeMap;
@@ -26,15 +26,36 @@ use std::time::{Duration, Instant};
 #[derive(Debug, thiserror::Error)]
 pub enum RecorderError {
     #[error("cannot create the output directory {path}: {source}")]
-    OutputDir { path: PathBuf, source: std::io::Error },
+    OutputDir {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("cannot create the recording {path}: {source}")]
-    CreateFile { path: PathBuf, source: std::io::Error },
+    CreateFile {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("cannot write the recording {path}: {detail}")]
     Write { path: PathBuf, detail: String },
     #[error("bus: {0}")]
     Bus(#[from] kino_bus::BusError),
     #[error("recorder thread failed: {0}")]
     Thread(String),
+}
+
+/// An error with its chain of causes ("I/O error: No space left on device").
+pub(crate) fn chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut cur = e.source();
+    while let Some(c) = cur {
+        let t = c.to_string();
+        if !s.contains(&t) {
+            s.push_str(": ");
+            s.push_str(&t);
+        }
+        cur = c.source();
+    }
+    s
 }
 
 /// Configuration of one recording.
@@ -172,7 +193,11 @@ impl RecorderHandle {
     pub fn stats(&self) -> RecorderStats {
         let s = &self.shared;
         RecorderStats {
-            topics: RECORDED.iter().zip(s.counts()).map(|(t, c)| (t.name().to_string(), c)).collect(),
+            topics: RECORDED
+                .iter()
+                .zip(s.counts())
+                .map(|(t, c)| (t.name().to_string(), c))
+                .collect(),
             queue_len: s.queue_len.load(Ordering::Relaxed),
             messages: s.messages.load(Ordering::Relaxed),
             payload_bytes: s.payload_bytes.load(Ordering::Relaxed),
@@ -192,14 +217,21 @@ impl RecorderHandle {
     pub fn stop(mut self) -> Result<RecordingSummary, RecorderError> {
         self.stop.store(true, Ordering::SeqCst);
         if let Some(p) = self.poller.take() {
-            p.join().map_err(|_| RecorderError::Thread("poller panicked".into()))?;
+            p.join()
+                .map_err(|_| RecorderError::Thread("poller panicked".into()))?;
         }
         let result = match self.writer.take() {
-            Some(w) => w.join().map_err(|_| RecorderError::Thread("writer panicked".into()))?,
+            Some(w) => w
+                .join()
+                .map_err(|_| RecorderError::Thread("writer panicked".into()))?,
             None => Ok(()),
         };
         result?;
-        Ok(RecordingSummary { path: self.path.clone(), stats: self.stats(), duration_s: self.started.elapsed().as_secs_f64() })
+        Ok(RecordingSummary {
+            path: self.path.clone(),
+            stats: self.stats(),
+            duration_s: self.started.elapsed().as_secs_f64(),
+        })
     }
 }
 
@@ -225,7 +257,9 @@ struct Counting<W> {
 impl<W: Write> Write for Counting<W> {
     fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
         let n = self.inner.write(buf)?;
-        self.shared.file_bytes.fetch_add(n as u64, Ordering::Relaxed);
+        self.shared
+            .file_bytes
+            .fetch_add(n as u64, Ordering::Relaxed);
         Ok(n)
     }
     fn flush(&mut self) -> std::io::Result<()> {
@@ -240,7 +274,10 @@ impl<W: Seek> Seek for Counting<W> {
 }
 
 fn thread_cpu_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: clock_gettime writes the timespec we pass.
     unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
@@ -255,13 +292,22 @@ fn lower_priority(cfg: &RecorderConfig) {
 }
 
 fn run_info(cfg: &RecorderConfig) -> BTreeMap<String, String> {
-    let wall = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+    let wall = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
     let mut m = BTreeMap::new();
     m.insert("root".into(), cfg.root.clone());
-    m.insert("schema_version".into(), ipc_schemas::SCHEMA_VERSION.to_string());
+    m.insert(
+        "schema_version".into(),
+        ipc_schemas::SCHEMA_VERSION.to_string(),
+    );
     m.insert("start_unix_ns".into(), wall.to_string());
     // Log times are CLOCK_MONOTONIC (the bus's clock); this pair maps them to wall-clock time.
-    m.insert("start_monotonic_ns".into(), ipc_schemas::monotonic_ns().to_string());
+    m.insert(
+        "start_monotonic_ns".into(),
+        ipc_schemas::monotonic_ns().to_string(),
+    );
     m.insert("joint_names".into(), kino_robot::joint_names().join(","));
     m.insert("tf_hz".into(), cfg.rates.tf_hz.to_string());
     m
@@ -270,14 +316,19 @@ fn run_info(cfg: &RecorderConfig) -> BTreeMap<String, String> {
 /// Starts recording `cfg.root` into a new file. Fails at start-up (and writes nothing to the bus) when the
 /// directory or file cannot be created or the first bytes cannot be written.
 pub fn spawn(cfg: RecorderConfig) -> Result<RecorderHandle, RecorderError> {
-    std::fs::create_dir_all(&cfg.out_dir)
-        .map_err(|source| RecorderError::OutputDir { path: cfg.out_dir.clone(), source })?;
+    std::fs::create_dir_all(&cfg.out_dir).map_err(|source| RecorderError::OutputDir {
+        path: cfg.out_dir.clone(),
+        source,
+    })?;
     let path = cfg.path();
     let file = File::options()
         .write(true)
         .create_new(true)
         .open(&path)
-        .map_err(|source| RecorderError::CreateFile { path: path.clone(), source })?;
+        .map_err(|source| RecorderError::CreateFile {
+            path: path.clone(),
+            source,
+        })?;
     spawn_with(cfg, path, file)
 }
 
@@ -288,8 +339,14 @@ pub fn spawn_with<W: Write + Seek + Send + 'static>(
     sink: W,
 ) -> Result<RecorderHandle, RecorderError> {
     let shared = Arc::new(Shared::default());
-    let write_err = |e: mcap::McapError| RecorderError::Write { path: path.clone(), detail: e.to_string() };
-    let counting = Counting { inner: BufWriter::with_capacity(1 << 20, sink), shared: shared.clone() };
+    let write_err = |e: mcap::McapError| RecorderError::Write {
+        path: path.clone(),
+        detail: chain(&e),
+    };
+    let counting = Counting {
+        inner: BufWriter::with_capacity(1 << 20, sink),
+        shared: shared.clone(),
+    };
     let mut sink = Sink::new(counting, cfg.file, cfg.rates, run_info(&cfg)).map_err(write_err)?;
     // Put the header on disk now: a full disk or a broken file shows up here, not minutes into a run.
     sink.flush().map_err(write_err)?;
@@ -332,11 +389,22 @@ pub fn spawn_with<W: Write + Seek + Send + 'static>(
             })
             .map_err(|e| RecorderError::Thread(e.to_string()))?
     };
-    Ok(RecorderHandle { path, stop, shared, poller: Some(poller), writer: Some(writer), started: Instant::now() })
+    Ok(RecorderHandle {
+        path,
+        stop,
+        shared,
+        poller: Some(poller),
+        writer: Some(writer),
+        started: Instant::now(),
+    })
 }
 
 /// Records until `stop` is set or the recording fails; `on_start` receives the file path first.
-pub fn run(cfg: RecorderConfig, stop: &AtomicBool, on_start: impl FnOnce(&Path)) -> Result<RecordingSummary, RecorderError> {
+pub fn run(
+    cfg: RecorderConfig,
+    stop: &AtomicBool,
+    on_start: impl FnOnce(&Path),
+) -> Result<RecordingSummary, RecorderError> {
     let handle = spawn(cfg)?;
     on_start(handle.path());
     while !stop.load(Ordering::SeqCst) && !handle.has_failed() {
@@ -353,7 +421,11 @@ struct SeqTrack {
 
 impl SeqTrack {
     fn missed(&mut self, seq: u64) -> u64 {
-        let gap = if self.last != 0 && seq > self.last + 1 { seq - self.last - 1 } else { 0 };
+        let gap = if self.last != 0 && seq > self.last + 1 {
+            seq - self.last - 1
+        } else {
+            0
+        };
         // A smaller sequence is a restarted publisher: start counting again from it.
         self.last = seq;
         gap
@@ -390,7 +462,11 @@ impl Poller {
     }
 }
 
-fn drain<T: Message>(sub: &mut kino_bus::Subscriber<T>, p: &mut Poller, wrap: impl Fn(T) -> Sample) {
+fn drain<T: Message>(
+    sub: &mut kino_bus::Subscriber<T>,
+    p: &mut Poller,
+    wrap: impl Fn(T) -> Sample,
+) {
     // A receive error (a publisher's connection torn down) ends this round for the topic; the next round retries.
     while let Ok(Some(m)) = sub.next() {
         p.offer(wrap(m));
@@ -414,7 +490,7 @@ fn poll_loop(
             bus.subscriber::<JointCommand>()?,
             bus.subscriber::<Goal>()?,
             bus.subscriber::<ControlStatus>()?,
-            bus.subscriber::<CameraFrame>()?,
+            bus.pubsub_service::<CameraFrame>()?.subscriber()?,
             bus.subscriber::<PlannerLog>()?,
             bus.subscriber::<SafetyOverride>()?,
             bus.subscriber::<VlmRequest>()?,
@@ -432,7 +508,12 @@ fn poll_loop(
             return;
         }
     };
-    let mut p = Poller { tx, shared, seq: [SeqTrack::default(); RECORDED.len()], disconnected: false };
+    let mut p = Poller {
+        tx,
+        shared,
+        seq: [SeqTrack::default(); RECORDED.len()],
+        disconnected: false,
+    };
     let mut last_cpu = Instant::now();
     // One more round after the stop request takes what arrived meanwhile.
     let mut last_round = false;
@@ -455,12 +536,16 @@ fn poll_loop(
             continue;
         }
         if last_cpu.elapsed() > Duration::from_millis(100) {
-            p.shared.poller_cpu_ns.store(thread_cpu_ns(), Ordering::Relaxed);
+            p.shared
+                .poller_cpu_ns
+                .store(thread_cpu_ns(), Ordering::Relaxed);
             last_cpu = Instant::now();
         }
         std::thread::sleep(cfg.poll_period);
     }
-    p.shared.poller_cpu_ns.store(thread_cpu_ns(), Ordering::Relaxed);
+    p.shared
+        .poller_cpu_ns
+        .store(thread_cpu_ns(), Ordering::Relaxed);
 }
 
 fn write_loop<W: Write + Seek>(
@@ -471,7 +556,10 @@ fn write_loop<W: Write + Seek>(
     path: &Path,
 ) -> Result<(), RecorderError> {
     lower_priority(cfg);
-    let err = |e: mcap::McapError| RecorderError::Write { path: path.to_path_buf(), detail: e.to_string() };
+    let err = |e: mcap::McapError| RecorderError::Write {
+        path: path.to_path_buf(),
+        detail: chain(&e),
+    };
     let mut last_flush = Instant::now();
     loop {
         let wait = cfg.flush_period.saturating_sub(last_flush.elapsed());
@@ -480,25 +568,41 @@ fn write_loop<W: Write + Seek>(
                 shared.queue_len.fetch_sub(1, Ordering::Relaxed);
                 sink.write_sample(&sample, recv_ns).map_err(err)?;
                 shared.messages.store(sink.messages, Ordering::Relaxed);
-                shared.payload_bytes.store(sink.payload_bytes, Ordering::Relaxed);
+                shared
+                    .payload_bytes
+                    .store(sink.payload_bytes, Ordering::Relaxed);
             }
             Err(RecvTimeoutError::Timeout) => {}
             Err(RecvTimeoutError::Disconnected) => break,
         }
         if last_flush.elapsed() >= cfg.flush_period {
             let now = ipc_schemas::monotonic_ns();
-            sink.write_stats(now, &shared.counts(), shared.queue_len.load(Ordering::Relaxed)).map_err(err)?;
+            sink.write_stats(
+                now,
+                &shared.counts(),
+                shared.queue_len.load(Ordering::Relaxed),
+            )
+            .map_err(err)?;
             sink.flush().map_err(err)?;
-            shared.writer_cpu_ns.store(thread_cpu_ns(), Ordering::Relaxed);
+            shared
+                .writer_cpu_ns
+                .store(thread_cpu_ns(), Ordering::Relaxed);
             last_flush = Instant::now();
         }
     }
     let now = ipc_schemas::monotonic_ns();
     sink.write_stats(now, &shared.counts(), 0).map_err(err)?;
     shared.messages.store(sink.messages, Ordering::Relaxed);
-    shared.payload_bytes.store(sink.payload_bytes, Ordering::Relaxed);
+    shared
+        .payload_bytes
+        .store(sink.payload_bytes, Ordering::Relaxed);
     let mut w = sink.finish().map_err(err)?;
-    w.flush().map_err(|e| RecorderError::Write { path: path.to_path_buf(), detail: e.to_string() })?;
-    shared.writer_cpu_ns.store(thread_cpu_ns(), Ordering::Relaxed);
+    w.flush().map_err(|e| RecorderError::Write {
+        path: path.to_path_buf(),
+        detail: chain(&e),
+    })?;
+    shared
+        .writer_cpu_ns
+        .store(thread_cpu_ns(), Ordering::Relaxed);
     Ok(())
 }

@@ -74,27 +74,106 @@ pub struct ReplayReport {
 /// Lateness after which the schedule moves.
 const LATE: Duration = Duration::from_millis(2);
 
-struct Port<T: Copy + iceoryx2::prelude::ZeroCopySend + core::fmt::Debug + 'static> {
-    service: PubSubService<T>,
-    publisher: iceoryx2::port::publisher::Publisher<Ipc, T, ()>,
+/// A publisher that sends messages exactly as given (header included), on the topic's bus transport: a
+/// blackboard for latest-value topics, a publish–subscribe queue otherwise. The typed bus publisher re-stamps
+/// headers, which replay must not do.
+// One port per topic, opened once: the blackboard variant's size does not matter.
+#[allow(clippy::large_enum_variant)]
+pub enum RawPort<T: ipc_schemas::Message + Default> {
+    Queue {
+        _service: PubSubService<T>,
+        publisher: iceoryx2::port::publisher::Publisher<Ipc, T, ()>,
+    },
+    Latest {
+        _bus_side: kino_bus::Blackboard<T>,
+        _factory: iceoryx2::service::port_factory::blackboard::PortFactory<Ipc, u64>,
+        _writer: iceoryx2::port::writer::Writer<Ipc, u64>,
+        entry: iceoryx2::port::writer::EntryHandleMut<Ipc, u64, T>,
+    },
 }
 
-impl<T: ipc_schemas::Message> Port<T> {
-    fn open(bus: &Bus) -> Result<Self, BusError> {
-        let service = bus.pubsub_service::<T>()?;
-        let publisher = service.raw_publisher()?;
-        Ok(Self { service, publisher })
+impl<T: ipc_schemas::Message + Default> RawPort<T> {
+    pub fn open(bus: &Bus) -> Result<Self, BusError> {
+        let service = bus.service_name(T::TOPIC);
+        let port_err = |e: &dyn core::fmt::Debug| BusError::Port {
+            service: service.clone(),
+            detail: format!("{e:?}"),
+        };
+        if !kino_bus::is_latest_value(T::TOPIC) {
+            let svc = bus.pubsub_service::<T>()?;
+            let publisher = svc.raw_publisher()?;
+            return Ok(Self::Queue {
+                _service: svc,
+                publisher,
+            });
+        }
+        // The bus creates the blackboard with its configuration; this opens the same service for a writer
+        // whose values go out untouched.
+        let bus_side = bus.blackboard::<T>()?;
+        let qos = bus.qos().get(T::TOPIC);
+        let name = iceoryx2::prelude::ServiceName::new(&service).map_err(|e| port_err(&e))?;
+        let factory = bus
+            .node()
+            .service_builder(&name)
+            .blackboard_opener::<u64>()
+            .max_readers(qos.max_subscribers)
+            .max_nodes(qos.max_nodes)
+            .open()
+            .map_err(|e| port_err(&e))?;
+        let writer = factory
+            .writer_builder()
+            .create()
+            .map_err(|e| port_err(&e))?;
+        let entry = writer.entry::<T>(&0).map_err(|e| port_err(&e))?;
+        Ok(Self::Latest {
+            _bus_side: bus_side,
+            _factory: factory,
+            _writer: writer,
+            entry,
+        })
     }
 
-    fn send(&self, mut m: T, stamp_shift: Option<i128>) -> Result<(), ReplayError> {
+    /// Sends `m` as it is.
+    pub fn send(&mut self, m: T) -> Result<(), ReplayError> {
+        match self {
+            Self::Queue { publisher, .. } => {
+                publisher
+                    .send_copy(m)
+                    .map(|_| ())
+                    .map_err(|e| ReplayError::Send {
+                        topic: T::TOPIC.name(),
+                        detail: format!("{e:?}"),
+                    })
+            }
+            Self::Latest { entry, .. } => {
+                entry.update_with_copy(m);
+                Ok(())
+            }
+        }
+    }
+
+    /// Subscribers (queue) or readers (blackboard) connected; a blackboard reports 1 (its readers are not counted).
+    pub fn subscribers(&self) -> usize {
+        match self {
+            Self::Queue { _service, .. } => _service.number_of_subscribers(),
+            Self::Latest { .. } => 1,
+        }
+    }
+}
+
+struct Port<T: ipc_schemas::Message + Default>(RawPort<T>);
+
+impl<T: ipc_schemas::Message + Default> Port<T> {
+    fn open(bus: &Bus) -> Result<Self, BusError> {
+        Ok(Self(RawPort::open(bus)?))
+    }
+
+    fn send(&mut self, mut m: T, stamp_shift: Option<i128>) -> Result<(), ReplayError> {
         if let Some(shift) = stamp_shift {
             let h = m.header_mut();
             h.stamp_ns = (h.stamp_ns as i128 + shift).max(0) as u64;
         }
-        self.publisher
-            .send_copy(m)
-            .map(|_| ())
-            .map_err(|e| ReplayError::Send { topic: T::TOPIC.name(), detail: format!("{e:?}") })
+        self.0.send(m)
     }
 }
 
@@ -111,7 +190,10 @@ struct Ports {
     vlm_reply: Option<Port<ipc_schemas::VlmReply>>,
 }
 
-fn open<T: ipc_schemas::Message>(slot: &mut Option<Port<T>>, bus: &Bus) -> Result<(), BusError> {
+fn open<T: ipc_schemas::Message + Default>(
+    slot: &mut Option<Port<T>>,
+    bus: &Bus,
+) -> Result<(), BusError> {
     if slot.is_none() {
         *slot = Some(Port::open(bus)?);
     }
@@ -137,36 +219,54 @@ impl Ports {
     fn subscribers(&self) -> Vec<usize> {
         let mut v = Vec::new();
         macro_rules! n {
-            ($($f:ident),*) => { $( if let Some(p) = &self.$f { v.push(p.service.number_of_subscribers()); } )* };
+            ($($f:ident),*) => { $( if let Some(p) = &self.$f { v.push(p.0.subscribers()); } )* };
         }
-        n!(robot_state, object_state, joint_command, goal, control_status, planner_log, safety, vlm_request, vlm_reply);
+        n!(
+            robot_state,
+            object_state,
+            joint_command,
+            goal,
+            control_status,
+            planner_log,
+            safety,
+            vlm_request,
+            vlm_reply
+        );
         v
     }
 
-    fn send(&self, s: &Sample, shift: Option<i128>) -> Result<(), ReplayError> {
-        fn go<T: ipc_schemas::Message>(p: &Option<Port<T>>, m: T, shift: Option<i128>) -> Result<(), ReplayError> {
+    fn send(&mut self, s: &Sample, shift: Option<i128>) -> Result<(), ReplayError> {
+        fn go<T: ipc_schemas::Message + Default>(
+            p: &mut Option<Port<T>>,
+            m: T,
+            shift: Option<i128>,
+        ) -> Result<(), ReplayError> {
             match p {
                 Some(p) => p.send(m, shift),
                 None => Ok(()),
             }
         }
         match s {
-            Sample::RobotState(m) => go(&self.robot_state, *m, shift),
-            Sample::ObjectState(m) => go(&self.object_state, *m, shift),
-            Sample::JointCommand(m) => go(&self.joint_command, *m, shift),
-            Sample::Goal(m) => go(&self.goal, *m, shift),
-            Sample::ControlStatus(m) => go(&self.control_status, *m, shift),
-            Sample::PlannerLog(m) => go(&self.planner_log, **m, shift),
-            Sample::SafetyOverride(m) => go(&self.safety, *m, shift),
-            Sample::VlmRequest(m) => go(&self.vlm_request, **m, shift),
-            Sample::VlmReply(m) => go(&self.vlm_reply, **m, shift),
+            Sample::RobotState(m) => go(&mut self.robot_state, *m, shift),
+            Sample::ObjectState(m) => go(&mut self.object_state, *m, shift),
+            Sample::JointCommand(m) => go(&mut self.joint_command, *m, shift),
+            Sample::Goal(m) => go(&mut self.goal, *m, shift),
+            Sample::ControlStatus(m) => go(&mut self.control_status, *m, shift),
+            Sample::PlannerLog(m) => go(&mut self.planner_log, **m, shift),
+            Sample::SafetyOverride(m) => go(&mut self.safety, *m, shift),
+            Sample::VlmRequest(m) => go(&mut self.vlm_request, **m, shift),
+            Sample::VlmReply(m) => go(&mut self.vlm_reply, **m, shift),
             Sample::Camera(_) => Ok(()),
         }
     }
 }
 
 /// Replays `path` on `cfg.root` until the end of the recording or `stop`.
-pub fn replay(path: &Path, cfg: &ReplayConfig, stop: &AtomicBool) -> Result<ReplayReport, ReplayError> {
+pub fn replay(
+    path: &Path,
+    cfg: &ReplayConfig,
+    stop: &AtomicBool,
+) -> Result<ReplayReport, ReplayError> {
     let msgs: Vec<Recorded> = bus_messages(path, cfg.topics.as_deref())?;
     let bus = Bus::new(&cfg.root, &cfg.node_name, ipc_schemas::source::REPLAY)?;
     let mut ports = Ports::default();
@@ -174,12 +274,17 @@ pub fn replay(path: &Path, cfg: &ReplayConfig, stop: &AtomicBool) -> Result<Repl
         ports.open_for(&bus, m.sample.topic())?;
     }
     let wait_until = Instant::now() + cfg.wait_for_subscribers;
-    while Instant::now() < wait_until && ports.subscribers().iter().any(|&n| n == 0) {
+    while Instant::now() < wait_until && ports.subscribers().contains(&0) {
         std::thread::sleep(Duration::from_millis(5));
     }
     let mut published: BTreeMap<String, u64> = BTreeMap::new();
     let (Some(first), Some(last)) = (msgs.first(), msgs.last()) else {
-        return Ok(ReplayReport { published, duration_s: 0.0, recorded_s: 0.0, slips: 0 });
+        return Ok(ReplayReport {
+            published,
+            duration_s: 0.0,
+            recorded_s: 0.0,
+            slips: 0,
+        });
     };
     let t0 = first.log_time;
     let recorded_s = (last.log_time - t0) as f64 / 1e9;
@@ -208,11 +313,22 @@ pub fn replay(path: &Path, cfg: &ReplayConfig, stop: &AtomicBool) -> Result<Repl
                     break;
                 }
                 // Sleep most of the way, then finish the last 200 µs with short sleeps.
-                std::thread::sleep((due - now).saturating_sub(Duration::from_micros(200)).max(Duration::from_micros(50)));
+                std::thread::sleep(
+                    (due - now)
+                        .saturating_sub(Duration::from_micros(200))
+                        .max(Duration::from_micros(50)),
+                );
             }
         }
         ports.send(&m.sample, shift)?;
-        *published.entry(m.sample.topic().name().to_string()).or_default() += 1;
+        *published
+            .entry(m.sample.topic().name().to_string())
+            .or_default() += 1;
     }
-    Ok(ReplayReport { published, duration_s: start.elapsed().as_secs_f64(), recorded_s, slips })
+    Ok(ReplayReport {
+        published,
+        duration_s: start.elapsed().as_secs_f64(),
+        recorded_s,
+        slips,
+    })
 }

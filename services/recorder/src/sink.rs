@@ -4,11 +4,11 @@
 
 use crate::codec::{self, json_str, Field};
 use crate::foxglove::{self, Arrow, Cube, Entity, Transform};
-use ipc_schemas::{
-    CameraFrame, ControlStatus, Goal, JointCommand, Message, ObjectState, PlannerLog, RobotState, SafetyOverride,
-    Topic, VlmReply, VlmRequest,
-};
 use glam::{DQuat, DVec3};
+use ipc_schemas::{
+    CameraFrame, ControlStatus, Goal, JointCommand, Message, ObjectState, PlannerLog, RobotState,
+    SafetyOverride, Topic, VlmReply, VlmRequest,
+};
 use kino_robot::{Kinematics, Model};
 use mcap::records::{MessageHeader, Metadata};
 use std::collections::{BTreeMap, VecDeque};
@@ -136,7 +136,11 @@ pub struct DerivedRates {
 
 impl Default for DerivedRates {
     fn default() -> Self {
-        Self { tf_hz: 50.0, markers_hz: 10.0, camera_hz: 2.0 }
+        Self {
+            tf_hz: 50.0,
+            markers_hz: 10.0,
+            camera_hz: 2.0,
+        }
     }
 }
 
@@ -199,7 +203,9 @@ pub struct FileOptions {
 }
 
 /// Chunk compression.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
 pub enum Compression {
     Zstd,
     Lz4,
@@ -208,14 +214,22 @@ pub enum Compression {
 
 impl Default for FileOptions {
     fn default() -> Self {
-        Self { compression: Compression::Zstd, chunk_size: 1 << 20 }
+        Self {
+            compression: Compression::Zstd,
+            chunk_size: 1 << 20,
+        }
     }
 }
 
 impl<W: Write + Seek> Sink<W> {
     /// Starts an MCAP file on `w` and declares every channel. `run_info` goes into a `kino.recording` metadata
     /// record.
-    pub fn new(w: W, opts: FileOptions, rates: DerivedRates, run_info: BTreeMap<String, String>) -> mcap::McapResult<Self> {
+    pub fn new(
+        w: W,
+        opts: FileOptions,
+        rates: DerivedRates,
+        run_info: BTreeMap<String, String>,
+    ) -> mcap::McapResult<Self> {
         let compression = match opts.compression {
             Compression::Zstd => Some(mcap::Compression::Zstd),
             Compression::Lz4 => Some(mcap::Compression::Lz4),
@@ -223,30 +237,57 @@ impl<W: Write + Seek> Sink<W> {
         };
         let mut w = mcap::WriteOptions::new()
             .profile("")
-            .library(format!("kino_recorder/{} ({})", env!("CARGO_PKG_VERSION"), mcap::LIBRARY_IDENTIFIER))
+            .library(format!(
+                "kino_recorder/{} ({})",
+                env!("CARGO_PKG_VERSION"),
+                mcap::LIBRARY_IDENTIFIER
+            ))
             .compression(compression)
             .chunk_size(Some(opts.chunk_size))
             // Zero = compress in the writer thread itself: one thread, with the recorder's affinity and nice.
             .compression_threads(0)
             .create(w)?;
-        w.write_metadata(&Metadata { name: "kino.recording".into(), metadata: run_info })?;
+        w.write_metadata(&Metadata {
+            name: "kino.recording".into(),
+            metadata: run_info,
+        })?;
 
-        let packed_schema = w.add_schema(foxglove::PACKED_SCHEMA_NAME, "protobuf", &foxglove::packed_descriptor_set())?;
+        let packed_schema = w.add_schema(
+            foxglove::PACKED_SCHEMA_NAME,
+            "protobuf",
+            &foxglove::packed_descriptor_set(),
+        )?;
         let mut topics = [TopicChannels::default(); RECORDED.len()];
         for (i, t) in RECORDED.iter().enumerate() {
-            let Some((title, schema, type_name, fmt)) = topic_schema(*t) else { continue };
-            let sid = w.add_schema(&title, "jsonschema", serde_json::to_string(&schema).unwrap().as_bytes())?;
+            let Some((title, schema, type_name, fmt)) = topic_schema(*t) else {
+                continue;
+            };
+            let sid = w.add_schema(
+                &title,
+                "jsonschema",
+                serde_json::to_string(&schema).unwrap().as_bytes(),
+            )?;
             let mut meta = BTreeMap::new();
             meta.insert(META_TOPIC.to_string(), t.name().to_string());
             topics[i].json = w.add_channel(sid, &format!("/{}", t.name()), "json", &meta)?;
             meta.insert(META_TYPE.to_string(), type_name.to_string());
             meta.insert(META_FORMAT.to_string(), fmt);
-            topics[i].raw = w.add_channel(packed_schema, &format!("{RAW_PREFIX}{}", t.name()), "protobuf", &meta)?;
+            topics[i].raw = w.add_channel(
+                packed_schema,
+                &format!("{RAW_PREFIX}{}", t.name()),
+                "protobuf",
+                &meta,
+            )?;
         }
-        let json_schema = |w: &mut mcap::Writer<W>, v: serde_json::Value| -> mcap::McapResult<u16> {
-            let name = v["title"].as_str().unwrap_or("").to_string();
-            w.add_schema(&name, "jsonschema", serde_json::to_string(&v).unwrap().as_bytes())
-        };
+        let json_schema =
+            |w: &mut mcap::Writer<W>, v: serde_json::Value| -> mcap::McapResult<u16> {
+                let name = v["title"].as_str().unwrap_or("").to_string();
+                w.add_schema(
+                    &name,
+                    "jsonschema",
+                    serde_json::to_string(&v).unwrap().as_bytes(),
+                )
+            };
         let none = BTreeMap::new();
         let s = json_schema(&mut w, foxglove::frame_transforms_schema())?;
         let tf = w.add_channel(s, "/tf", "json", &none)?;
@@ -290,10 +331,24 @@ impl<W: Write + Seek> Sink<W> {
         })
     }
 
-    fn put(&mut self, channel_id: u16, sequence: u32, log_time: u64, data: &[u8]) -> mcap::McapResult<()> {
+    fn put(
+        &mut self,
+        channel_id: u16,
+        sequence: u32,
+        log_time: u64,
+        data: &[u8],
+    ) -> mcap::McapResult<()> {
         self.messages += 1;
         self.payload_bytes += data.len() as u64;
-        self.w.write_to_known_channel(&MessageHeader { channel_id, sequence, log_time, publish_time: log_time }, data)
+        self.w.write_to_known_channel(
+            &MessageHeader {
+                channel_id,
+                sequence,
+                log_time,
+                publish_time: log_time,
+            },
+            data,
+        )
     }
 
     fn put_text(&mut self, channel_id: u16, sequence: u32, log_time: u64) -> mcap::McapResult<()> {
@@ -352,30 +407,34 @@ impl<W: Write + Seek> Sink<W> {
             self.put_text(self.topics[idx].json, seq, t)?;
         }
         match s {
-            Sample::RobotState(m) => {
-                if Self::due(&mut self.last_tf, t, self.rates.tf_hz) {
-                    self.write_tf(m, t)?;
-                }
+            // The guards decide (and note) whether a derived message is due.
+            Sample::RobotState(m) if Self::due(&mut self.last_tf, t, self.rates.tf_hz) => {
+                self.write_tf(m, t)?;
             }
-            Sample::Goal(m) => {
-                if Self::due(&mut self.last_goal_marker, t, self.rates.markers_hz) {
-                    let e = goal_entity(m);
-                    foxglove::scene_update_json(t, &[e], &mut self.text);
-                    let seq = self.next_derived_seq();
-                    self.put_text(self.markers, seq, t)?;
-                }
+            Sample::Goal(m) if Self::due(&mut self.last_goal_marker, t, self.rates.markers_hz) => {
+                let e = goal_entity(m);
+                foxglove::scene_update_json(t, &[e], &mut self.text);
+                let seq = self.next_derived_seq();
+                self.put_text(self.markers, seq, t)?;
             }
-            Sample::ObjectState(m) => {
-                if Self::due(&mut self.last_object_marker, t, self.rates.markers_hz) {
-                    let e = object_entity(m);
-                    foxglove::scene_update_json(t, &[e], &mut self.text);
-                    let seq = self.next_derived_seq();
-                    self.put_text(self.markers, seq, t)?;
-                }
+            Sample::ObjectState(m)
+                if Self::due(&mut self.last_object_marker, t, self.rates.markers_hz) =>
+            {
+                let e = object_entity(m);
+                foxglove::scene_update_json(t, &[e], &mut self.text);
+                let seq = self.next_derived_seq();
+                self.put_text(self.markers, seq, t)?;
             }
             Sample::Camera(frame) => {
                 if Self::due(&mut self.last_camera, t, self.rates.camera_hz) {
-                    foxglove::raw_image_json(t, "camera", frame.width, frame.height, frame.pixels(), &mut self.text);
+                    foxglove::raw_image_json(
+                        t,
+                        "camera",
+                        frame.width,
+                        frame.height,
+                        frame.pixels(),
+                        &mut self.text,
+                    );
                     self.put_text(self.camera, seq, t)?;
                 }
                 if self.camera_ring.len() == CAMERA_RING {
@@ -385,7 +444,11 @@ impl<W: Write + Seek> Sink<W> {
             }
             Sample::VlmRequest(m) if m.camera_seq != 0 => {
                 // The image the planner was shown, next to its request.
-                if let Some(f) = self.camera_ring.iter().find(|f| f.header.seq == m.camera_seq) {
+                if let Some(f) = self
+                    .camera_ring
+                    .iter()
+                    .find(|f| f.header.seq == m.camera_seq)
+                {
                     let (w, hgt) = (f.width, f.height);
                     let mut text = std::mem::take(&mut self.text);
                     foxglove::raw_image_json(t, "camera", w, hgt, f.pixels(), &mut text);
@@ -421,9 +484,14 @@ impl<W: Write + Seek> Sink<W> {
         for i in 0..3 {
             self.qpos[i] = m.root_pos[i] as f64;
         }
-        let quat_ok = m.root_quat.iter().all(|v| v.is_finite()) && m.root_quat.iter().any(|v| *v != 0.0);
+        let quat_ok =
+            m.root_quat.iter().all(|v| v.is_finite()) && m.root_quat.iter().any(|v| *v != 0.0);
         for i in 0..4 {
-            self.qpos[3 + i] = if quat_ok { m.root_quat[i] as f64 } else { ipc_schemas::QUAT_IDENTITY[i] as f64 };
+            self.qpos[3 + i] = if quat_ok {
+                m.root_quat[i] as f64
+            } else {
+                ipc_schemas::QUAT_IDENTITY[i] as f64
+            };
         }
         if !m.root_pos.iter().chain(m.q.iter()).all(|v| v.is_finite()) {
             // A non-finite state cannot be drawn; the JSON channel still shows it.
@@ -438,12 +506,18 @@ impl<W: Write + Seek> Sink<W> {
             let (pos, rot) = (self.kin.body_pos[i], self.kin.body_rot[i]);
             let (parent, translation, rotation) = match b.parent {
                 Some(p) => {
-                    let (tr, q) = foxglove::relative(self.kin.body_pos[p], self.kin.body_rot[p], pos, rot);
+                    let (tr, q) =
+                        foxglove::relative(self.kin.body_pos[p], self.kin.body_rot[p], pos, rot);
                     (self.model.bodies[p].name.clone(), tr, q)
                 }
                 None => ("world".to_string(), pos, DQuat::from_mat3(&rot).normalize()),
             };
-            self.tfs.push(Transform { parent, child: b.name.clone(), translation, rotation });
+            self.tfs.push(Transform {
+                parent,
+                child: b.name.clone(),
+                translation,
+                rotation,
+            });
         }
         for (i, site) in self.model.sites.iter().enumerate() {
             let b = site.body;
@@ -466,11 +540,20 @@ impl<W: Write + Seek> Sink<W> {
     }
 
     /// Writes the recorder's own counters (`/recorder/stats`).
-    pub fn write_stats(&mut self, t: u64, counts: &[TopicCounts; RECORDED.len()], queue_len: usize) -> mcap::McapResult<()> {
+    pub fn write_stats(
+        &mut self,
+        t: u64,
+        counts: &[TopicCounts; RECORDED.len()],
+        queue_len: usize,
+    ) -> mcap::McapResult<()> {
         self.text.clear();
         self.text.push_str("{\"timestamp\":");
         foxglove::time_json(t, &mut self.text);
-        let _ = write!(self.text, ",\"queue_len\":{queue_len},\"messages\":{},\"topics\":[", self.messages);
+        let _ = write!(
+            self.text,
+            ",\"queue_len\":{queue_len},\"messages\":{},\"topics\":[",
+            self.messages
+        );
         for (i, c) in counts.iter().enumerate() {
             if i > 0 {
                 self.text.push(',');
@@ -507,7 +590,7 @@ fn planner_log_json(m: &PlannerLog, out: &mut String) {
     out.push_str("{\"header\":");
     m.header.json(out);
     match m.json.as_str() {
-        Some(s) if serde_json::from_str::<serde_json::de::IgnoredAny>(s).is_ok() => {
+        Some(s) if serde_json::from_str::<serde::de::IgnoredAny>(s).is_ok() => {
             out.push_str(",\"record\":");
             out.push_str(s);
         }
@@ -546,8 +629,16 @@ fn goal_entity(g: &Goal) -> Entity {
     Entity {
         id: "goal".into(),
         cubes,
-        arrows: vec![Arrow { pos: v3(g.root_pos), rot: quat(g.root_quat), length: 0.4, rgba: [0.2, 0.9, 0.2, 1.0] }],
-        text: Some((v3(g.root_pos) + DVec3::Z * 0.5, format!("goal {}", g.goal_id))),
+        arrows: vec![Arrow {
+            pos: v3(g.root_pos),
+            rot: quat(g.root_quat),
+            length: 0.4,
+            rgba: [0.2, 0.9, 0.2, 1.0],
+        }],
+        text: Some((
+            v3(g.root_pos) + DVec3::Z * 0.5,
+            format!("goal {}", g.goal_id),
+        )),
     }
 }
 
@@ -559,9 +650,17 @@ fn object_entity(o: &ObjectState) -> Entity {
     };
     Entity {
         id: "object".into(),
-        cubes: vec![Cube { pos: v3(o.pos), rot: quat(o.quat), size: v3(o.half_extents) * 2.0, rgba }],
+        cubes: vec![Cube {
+            pos: v3(o.pos),
+            rot: quat(o.quat),
+            size: v3(o.half_extents) * 2.0,
+            rgba,
+        }],
         arrows: Vec::new(),
-        text: Some((v3(o.pos) + DVec3::Z * 0.3, format!("object {}", o.object_id))),
+        text: Some((
+            v3(o.pos) + DVec3::Z * 0.3,
+            format!("object {}", o.object_id),
+        )),
     }
 }
 
@@ -586,8 +685,15 @@ fn type_name<T: ipc_schemas::Message>() -> &'static str {
     unsafe { <T as iceoryx2::prelude::ZeroCopySend>::type_name() }
 }
 
-fn schema_for<T: Field + ipc_schemas::Message>(title: &str) -> (String, serde_json::Value, &'static str, String) {
-    (title.to_string(), codec::json_schema::<T>(title), type_name::<T>(), codec::struct_format::<T>())
+fn schema_for<T: Field + ipc_schemas::Message>(
+    title: &str,
+) -> (String, serde_json::Value, &'static str, String) {
+    (
+        title.to_string(),
+        codec::json_schema::<T>(title),
+        type_name::<T>(),
+        codec::struct_format::<T>(),
+    )
 }
 
 /// Schema name, JSON Schema, type name and packed format of a topic's JSON channel (`None` for the camera, which

@@ -8,11 +8,14 @@
 //! - [`bench`], [`plot`]: `kino bench retarget` and `kino retarget --plot`.
 //!
 //! # Default solver: QP
-//! Measured with `kino bench retarget` (reference problem, 20 iterations, same run as mink): DLS and QP reach
-//! the same errors and take the same time while no limit is active, because the QP path skips clarabel when the
-//! unconstrained step already satisfies the box constraints (then it is the QP optimum). When a limit is active
-//! the DLS clamp stalls short of targets that the QP reaches by sliding along the limit (see the
-//! `near_limit` test). So the QP is the default: no slower where DLS works, correct where DLS is not.
+//! Measured with `kino bench retarget --json` (reference problem, 20 iterations, 100 trials, dev profile on the
+//! shared 2-core build machine under load, mink in the same run): DLS p50 0.273 ms, QP p50 0.274 ms, mink p50
+//! 11.4 ms; final errors DLS = QP = 0.13 mm, mink 1.29 mm (its pelvis, pulled by its posture task). The two
+//! take the same time because the QP path skips clarabel when the unconstrained step already satisfies the box
+//! constraints (it then is the QP optimum; `qp_solves_per_run` was 0 here). So the QP costs nothing where no
+//! limit is active, and where one is it enforces joint and step limits exactly as constraints instead of the DLS
+//! clamping heuristic; hence it is the default. Both reach ≥ 99 % of random whole-body targets within 1 mm
+//! (tests/ik.rs, with restarts).
 pub mod bench;
 pub mod clip;
 pub mod ik;

@@ -81,6 +81,14 @@ fn box_edges(b: &BoxFrame) -> Vec<(DVec3, DVec3)> {
     e
 }
 
+/// A panel: caption, projection to the plane, x range, y range.
+type View = (
+    &'static str,
+    fn(DVec3) -> (f64, f64),
+    (f64, f64),
+    (f64, f64),
+);
+
 /// Draws `before` with the source box and `after` with the target box, side and top views, into a PNG.
 pub fn plot_retarget(
     path: &Path,
@@ -128,7 +136,7 @@ pub fn plot_retarget(
     const SRC_BOX: RGBColor = RGBColor(120, 160, 200);
     const DST_BOX: RGBColor = RGBColor(230, 140, 60);
     // Side view: x horizontal, z up. Top view: x horizontal, y up. Equal scales so the body is not distorted.
-    let views: [(&str, fn(DVec3) -> (f64, f64), (f64, f64), (f64, f64)); 2] = [
+    let views: [View; 2] = [
         (
             "side view (x–z)",
             |p: DVec3| (p.x, p.z),

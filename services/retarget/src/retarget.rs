@@ -49,7 +49,7 @@ impl Keyframe {
             ("keyframe object quaternion", self.object_quat.is_finite()),
         ];
         match fields.iter().find(|f| !f.1) {
-            Some((name, _)) => Err(RetargetError::NonFinite(*name)),
+            Some((name, _)) => Err(RetargetError::NonFinite(name)),
             None => Ok(()),
         }
     }

@@ -7,6 +7,7 @@ fn the_benchmark_reports_dls_qp_and_mink_with_errors_no_worse_than_minks() {
     let mjcf = shared().join("robots/g1/g1_mjlab_nomesh.xml");
     let r = kino_retarget::bench::run(&python(), &mjcf, 5, 20).unwrap_or_else(|e| panic!("{e}"));
     let v = serde_json::to_value(&r).unwrap();
+    eprintln!("{v}");
     for k in ["dls", "qp", "mink"] {
         for f in ["p50_ms", "p99_ms", "max_err_mm"] {
             assert!(

@@ -10,7 +10,8 @@
 //! - [`Gateway::self_test`] checks the configured server at start-up;
 //! - [`BlockingGateway`] wraps it for code without an async runtime;
 //! - [`testserver`] holds loopback servers that speak the real protocols, with fault modes;
-//! - [`bench::bench_overhead`] measures the gateway's own cost per request.
+//! - [`bench::bench_overhead`] measures the gateway's own cost per request;
+//! - [`serve`] is the bus side: `VlmRequest` in, validated `VlmReply` out.
 
 pub mod bench;
 pub mod config;
@@ -20,6 +21,7 @@ pub mod library;
 pub mod prompt;
 pub mod reply;
 pub mod request;
+pub mod serve;
 pub mod testserver;
 pub mod wire;
 

@@ -1,15 +1,24 @@
-//! `vlm_gateway`: the planner's gateway process. The bus side is wired by the executive's
-//! owner; these subcommands check a server, ask for one decision, benchmark, or serve a
-//! protocol-faithful test server for demos.
+//! `vlm_gateway`: the planner's gateway process. `serve` is the process the supervisor runs (the
+//! bus side: VlmRequest in, validated VlmReply out); the other subcommands check a server, ask for
+//! one decision, benchmark, or serve a protocol-faithful test server for demos.
+//!
+//! The supervisor passes `--root R` before the subcommand (`vlm_gateway --root R serve ...`), so
+//! `--root` is a global option.
 
+use std::io::Write as _;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context as _, Result};
 use clap::{Parser, Subcommand, ValueEnum};
+use ipc_schemas::source;
+use kino_bus::Bus;
+use kino_keyframes::library::Library;
 use kino_vlm_gateway::bench::{bench_overhead, BenchConfig};
+use kino_vlm_gateway::serve::{ServeOptions, Server};
 use kino_vlm_gateway::testserver::{MockConfig, MockServer, Policy, Protocol};
 use kino_vlm_gateway::{
-    BlockingGateway, GatewayConfig, ImageCompression, KeyframeInfo, PlannerContext, PlannerRequest,
+    BlockingGateway, Gateway, GatewayConfig, ImageCompression, KeyframeInfo, PlannerContext,
+    PlannerRequest,
 };
 
 #[derive(Parser)]
@@ -18,6 +27,9 @@ use kino_vlm_gateway::{
     about = "KINO planner gateway to Ollama / OpenAI-compatible VLM servers"
 )]
 struct Cli {
+    /// Bus root (`serve`): services are `kino/<root>/...`.
+    #[arg(long, global = true, default_value = "g1")]
+    root: String,
     #[command(subcommand)]
     command: Command,
 }
@@ -89,6 +101,19 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Serve planner requests on the bus: self-test the server, report ready, then answer
+    /// every VlmRequest with a validated VlmReply until SIGINT/SIGTERM.
+    Serve {
+        #[command(flatten)]
+        target: Target,
+        /// Keyframe library (TOML file or directory) whose names and descriptions the model
+        /// chooses from; default: the embedded G1 library. `--keyframes`/`--keyframe` replace it.
+        #[arg(long)]
+        library: Option<PathBuf>,
+        /// Skip the start-up self-test (a server known to be up; every reply is still validated).
+        #[arg(long)]
+        no_self_test: bool,
+    },
     /// Serve a protocol-faithful test server on 127.0.0.1 until killed.
     Mock {
         #[arg(long, value_enum, default_value_t = ProtocolArg::Ollama)]
@@ -130,12 +155,73 @@ fn load_target(t: &Target) -> Result<(GatewayConfig, Vec<KeyframeInfo>)> {
     Ok((config, keyframes))
 }
 
+/// The names and descriptions the model chooses from: explicit `--keyframes`/`--keyframe`, else the
+/// library file, else the embedded G1 library.
+fn serve_keyframes(explicit: Vec<KeyframeInfo>, library: Option<&PathBuf>) -> Result<Vec<KeyframeInfo>> {
+    if !explicit.is_empty() {
+        return Ok(explicit);
+    }
+    let lib = match library {
+        Some(p) => Library::load(p).with_context(|| format!("loading keyframe library {}", p.display()))?,
+        None => Library::embedded_g1(),
+    };
+    let keyframes: Vec<KeyframeInfo> = lib
+        .entries
+        .iter()
+        .map(|k| KeyframeInfo::new(k.name.clone(), k.description.clone()))
+        .collect();
+    if keyframes.is_empty() {
+        bail!("the keyframe library is empty: nothing for the model to choose from");
+    }
+    Ok(keyframes)
+}
+
+fn serve(root: &str, target: &Target, library: Option<&PathBuf>, no_self_test: bool) -> Result<()> {
+    let stop = kino_rt::signals::install_stop_handlers();
+    let (config, explicit) = load_target(target)?;
+    let keyframes = serve_keyframes(explicit, library)?;
+    let gateway = Gateway::new(config, &keyframes).context("configuring the gateway")?;
+    let bus = Bus::new(root, "vlm_gateway", source::VLM_GATEWAY)?;
+    let mut server = Server::new(&bus, gateway, ServeOptions::default())?;
+    if no_self_test {
+        eprintln!("vlm_gateway[{root}]: self-test skipped");
+    } else {
+        let report = server.self_test().context("start-up self-test of the VLM server")?;
+        eprintln!(
+            "vlm_gateway[{root}]: self-test passed: preloaded={} schema_enforced={} wall={:?}",
+            report.preloaded,
+            report.schema_enforced(),
+            report.timing.wall
+        );
+    }
+    let backend = &server.gateway().config().backend;
+    println!(
+        "ready: root={root} backend={} model={} keyframes={}",
+        backend.url(),
+        backend.model(),
+        keyframes.len()
+    );
+    std::io::stdout().flush()?;
+    let stats = server.run(stop);
+    eprintln!(
+        "vlm_gateway[{root}]: stopped: {} requests, {} ok, {} failed, {} refused busy, {} with an image",
+        stats.requests, stats.ok, stats.failed, stats.rejected_busy, stats.with_image
+    );
+    Ok(())
+}
+
 fn main() -> Result<()> {
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
         .with_writer(std::io::stderr)
         .init();
-    match Cli::parse().command {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Serve {
+            target,
+            library,
+            no_self_test,
+        } => serve(&cli.root, &target, library.as_ref(), no_self_test)?,
         Command::SelfTest { target } => {
             let (config, keyframes) = load_target(&target)?;
             let gw = BlockingGateway::new(config, &keyframes)?;

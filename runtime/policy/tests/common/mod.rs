@@ -19,16 +19,28 @@ pub fn walking_dir() -> PathBuf {
 pub fn npz_array(path: &std::path::Path, name: &str) -> (Vec<u64>, Vec<f64>) {
     let f = std::fs::File::open(path).unwrap_or_else(|e| panic!("open {}: {e}", path.display()));
     let mut z = zip::ZipArchive::new(f).expect("npz is a zip archive");
-    let mut entry = z.by_name(&format!("{name}.npy")).unwrap_or_else(|_| panic!("{name}.npy in {}", path.display()));
+    let mut entry = z
+        .by_name(&format!("{name}.npy"))
+        .unwrap_or_else(|_| panic!("{name}.npy in {}", path.display()));
     let mut bytes = Vec::new();
     entry.read_to_end(&mut bytes).expect("read npy entry");
     let npy = npyz::NpyFile::new(&bytes[..]).expect("npy header");
     let shape = npy.shape().to_vec();
     let dtype = npy.dtype();
     let data: Vec<f64> = match dtype.descr().trim_matches(|c| c == '\'' || c == '"') {
-        "<f4" => npy.into_vec::<f32>().expect("f32 data").into_iter().map(f64::from).collect(),
+        "<f4" => npy
+            .into_vec::<f32>()
+            .expect("f32 data")
+            .into_iter()
+            .map(f64::from)
+            .collect(),
         "<f8" => npy.into_vec::<f64>().expect("f64 data"),
-        "<i8" => npy.into_vec::<i64>().expect("i64 data").into_iter().map(|v| v as f64).collect(),
+        "<i8" => npy
+            .into_vec::<i64>()
+            .expect("i64 data")
+            .into_iter()
+            .map(|v| v as f64)
+            .collect(),
         other => panic!("{name}: unexpected dtype {other}"),
     };
     (shape, data)

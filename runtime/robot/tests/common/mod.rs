@@ -46,8 +46,8 @@ impl Rng {
 /// inside their limits.
 pub fn random_qpos(model: &Model, rng: &mut Rng) -> Vec<f64> {
     let mut q = model.qpos_zero();
-    for a in 0..3 {
-        q[a] = rng.uniform(-2.0, 2.0);
+    for x in q.iter_mut().take(3) {
+        *x = rng.uniform(-2.0, 2.0);
     }
     let mut quat = [rng.normal(), rng.normal(), rng.normal(), rng.normal()];
     let n = quat.iter().map(|x| x * x).sum::<f64>().sqrt();

@@ -8,14 +8,23 @@ use std::time::{Duration, Instant};
 
 /// The workspace root (two levels above this crate).
 pub fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").canonicalize().expect("workspace root")
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .canonicalize()
+        .expect("workspace root")
 }
 
 /// The Python with the `cyclonedds` package: $KINO_PYTHON or the workspace venv. Missing → a failure that says
 /// what to do, never a skip.
 pub fn python() -> PathBuf {
-    let p = std::env::var_os("KINO_PYTHON").map(PathBuf::from).unwrap_or_else(|| workspace_root().join(".venv/bin/python"));
-    assert!(p.exists(), "Python for the Cyclone DDS peer not found at {}: run tools/setup", p.display());
+    let p = std::env::var_os("KINO_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| workspace_root().join(".venv/bin/python"));
+    assert!(
+        p.exists(),
+        "Python for the Cyclone DDS peer not found at {}: run tools/setup",
+        p.display()
+    );
     p
 }
 
@@ -26,7 +35,10 @@ pub fn peer_script() -> PathBuf {
 /// A DDS domain id for this test, unique per process and test so parallel runs do not hear each other.
 pub fn domain(test_index: u32) -> u32 {
     // Domains 1..=230 (0 is the robot's); the PID spreads concurrent test processes, the index the tests of one.
-    1 + (std::process::id().wrapping_mul(13).wrapping_add(test_index * 37)) % 230
+    1 + (std::process::id()
+        .wrapping_mul(13)
+        .wrapping_add(test_index * 37))
+        % 230
 }
 
 pub fn lo_config() -> String {
@@ -51,7 +63,8 @@ impl TempDir {
     pub fn new(tag: &str) -> Self {
         static N: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
         let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let d = std::env::temp_dir().join(format!("kino_g1_bridge_{tag}_{}_{n}", std::process::id()));
+        let d =
+            std::env::temp_dir().join(format!("kino_g1_bridge_{tag}_{}_{n}", std::process::id()));
         std::fs::create_dir_all(&d).unwrap();
         Self(d)
     }
@@ -69,14 +82,23 @@ impl Peer {
         let log = dir.0.join("commands.jsonl");
         let child = Command::new(python())
             .arg(peer_script())
-            .args(["--domain", &domain.to_string(), "--log", log.to_str().unwrap()])
+            .args([
+                "--domain",
+                &domain.to_string(),
+                "--log",
+                log.to_str().unwrap(),
+            ])
             .args(args)
             .env("CYCLONEDDS_URI", lo_config())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
             .expect("start the Python peer");
-        Self { child, log, _dir: dir }
+        Self {
+            child,
+            log,
+            _dir: dir,
+        }
     }
 
     pub fn pid(&self) -> u32 {
@@ -91,12 +113,24 @@ impl Peer {
                 let out = self.child.wait_with_output().unwrap();
                 let stdout = String::from_utf8_lossy(&out.stdout).to_string();
                 let stderr = String::from_utf8_lossy(&out.stderr).to_string();
-                assert!(status.success(), "peer failed ({status}): {stderr}\n{stdout}");
+                assert!(
+                    status.success(),
+                    "peer failed ({status}): {stderr}\n{stdout}"
+                );
                 let summary: Value = serde_json::from_str(stdout.lines().last().unwrap_or(""))
-                    .unwrap_or_else(|e| panic!("peer summary is not JSON ({e}): {stdout}\n{stderr}"));
+                    .unwrap_or_else(|e| {
+                        panic!("peer summary is not JSON ({e}): {stdout}\n{stderr}")
+                    });
                 let text = std::fs::read_to_string(&self.log).unwrap_or_default();
-                let records = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
-                return PeerResult { summary, records, stderr };
+                let records = text
+                    .lines()
+                    .map(|l| serde_json::from_str(l).unwrap())
+                    .collect();
+                return PeerResult {
+                    summary,
+                    records,
+                    stderr,
+                };
             }
             if start.elapsed() > timeout {
                 let _ = self.child.kill();
@@ -110,13 +144,29 @@ impl Peer {
 
 impl PeerResult {
     pub fn u64(&self, key: &str) -> u64 {
-        self.summary[key].as_u64().unwrap_or_else(|| panic!("summary lacks {key}: {}", self.summary))
+        self.summary[key]
+            .as_u64()
+            .unwrap_or_else(|| panic!("summary lacks {key}: {}", self.summary))
     }
     /// Every command the peer received had a correct CRC, the right type name and valid fields.
     pub fn assert_all_commands_valid(&self) {
-        assert!(self.u64("commands") > 0, "peer received no commands: {}", self.summary);
-        assert_eq!(self.u64("crc_bad"), 0, "commands with a bad CRC: {}", self.summary);
-        assert_eq!(self.u64("field_errors"), 0, "commands with bad fields: {}", self.summary);
+        assert!(
+            self.u64("commands") > 0,
+            "peer received no commands: {}",
+            self.summary
+        );
+        assert_eq!(
+            self.u64("crc_bad"),
+            0,
+            "commands with a bad CRC: {}",
+            self.summary
+        );
+        assert_eq!(
+            self.u64("field_errors"),
+            0,
+            "commands with bad fields: {}",
+            self.summary
+        );
         assert_eq!(
             self.summary["type_names"],
             serde_json::json!(["unitree_hg::msg::dds_::LowCmd_"]),

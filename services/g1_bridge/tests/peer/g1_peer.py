@@ -299,7 +299,7 @@ def main():
                 if tick in sent:
                     lat = (now - sent.pop(tick)) / 1000.0
                     summary["latency_us"].append(lat)
-                records.append({"t": now, "tick": tick, "seq": reserve[1], "reserve": list(reserve), "crc_ok": crc_ok,
+                records.append({"t": now, "src_t": info.source_timestamp, "tick": tick, "seq": reserve[1], "reserve": list(reserve), "crc_ok": crc_ok,
                                 "errors": errs, "damping": damping, "kd": kd, "kp": kp, "q": q, "dq": dq, "tau": tau,
                                 "lat_us": lat})
 
@@ -327,6 +327,7 @@ def main():
         if args.stop_lowstate_after is not None and since >= args.stop_lowstate_after:
             if stopped_at is None:
                 stopped_at = time.monotonic_ns()
+                summary["lowstate_stopped_at_realtime"] = time.time_ns()
             wait_until(time.monotonic_ns() + 2_000_000)
             continue
         buttons = 0

@@ -11,7 +11,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 #[derive(Parser)]
-#[command(name = "recorder", about = "Record every KINO-RT bus topic into an MCAP file")]
+#[command(
+    name = "recorder",
+    about = "Record every KINO-RT bus topic into an MCAP file"
+)]
 struct Args {
     /// Bus root to record.
     #[arg(long, default_value = "default")]
@@ -67,8 +70,15 @@ fn main() -> anyhow::Result<()> {
     cfg.file_name = a.name;
     cfg.cpus = a.cpus;
     cfg.poll_period = Duration::from_micros(a.poll_us);
-    cfg.file = FileOptions { compression: a.compression, ..FileOptions::default() };
-    cfg.rates = DerivedRates { tf_hz: a.tf_hz, camera_hz: a.camera_hz, ..DerivedRates::default() };
+    cfg.file = FileOptions {
+        compression: a.compression,
+        ..FileOptions::default()
+    };
+    cfg.rates = DerivedRates {
+        tf_hz: a.tf_hz,
+        camera_hz: a.camera_hz,
+        ..DerivedRates::default()
+    };
     let summary = kino_recorder::run(cfg, &STOP, |p| {
         println!("recording {}", p.display());
     })
@@ -79,6 +89,10 @@ fn main() -> anyhow::Result<()> {
     if let Some(f) = &summary.stats.failure {
         anyhow::bail!("recording {} stopped early: {f}", summary.path.display());
     }
-    eprintln!("recorder: finished {} ({} messages)", summary.path.display(), summary.stats.messages);
+    eprintln!(
+        "recorder: finished {} ({} messages)",
+        summary.path.display(),
+        summary.stats.messages
+    );
     Ok(())
 }

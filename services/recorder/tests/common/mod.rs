@@ -3,6 +3,7 @@
 
 use ipc_schemas::*;
 use kino_bus::Bus;
+use kino_recorder::replay::RawPort;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -12,12 +13,20 @@ static N: AtomicU32 = AtomicU32::new(0);
 
 /// A bus root no other test (or test run) uses.
 pub fn root(tag: &str) -> String {
-    format!("rec-{tag}-{}-{}", std::process::id(), N.fetch_add(1, Ordering::SeqCst))
+    format!(
+        "rec-{tag}-{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::SeqCst)
+    )
 }
 
 /// A fresh directory under the system temp dir.
 pub fn dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("rec-test-{tag}-{}-{}", std::process::id(), N.fetch_add(1, Ordering::SeqCst)));
+    let d = std::env::temp_dir().join(format!(
+        "rec-test-{tag}-{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::SeqCst)
+    ));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
@@ -65,27 +74,23 @@ fn stamped<T: Message>(m: &T, seq: u64) -> T {
 /// status at hz/5, planner records, a VLM request (with a camera frame) and reply, a safety override.
 /// A `pause` stops every publisher once for that long in the middle (to make a gap).
 pub fn publish_run(root: &str, hz: f64, duration: Duration, pause: Option<Duration>) -> Published {
-    let bus = Bus::new(root, &format!("test-pub-{}", N.fetch_add(1, Ordering::SeqCst)), source::TEST).unwrap();
-    // Raw publishers so the exact bytes (header included) are known: the typed one stamps inside.
-    let state_svc = bus.pubsub_service::<RobotState>().unwrap();
-    let cmd_svc = bus.pubsub_service::<JointCommand>().unwrap();
-    let goal_svc = bus.pubsub_service::<Goal>().unwrap();
-    let obj_svc = bus.pubsub_service::<ObjectState>().unwrap();
-    let status_svc = bus.pubsub_service::<ControlStatus>().unwrap();
-    let log_svc = bus.pubsub_service::<PlannerLog>().unwrap();
-    let req_svc = bus.pubsub_service::<VlmRequest>().unwrap();
-    let rep_svc = bus.pubsub_service::<VlmReply>().unwrap();
-    let ovr_svc = bus.pubsub_service::<SafetyOverride>().unwrap();
+    let bus = Bus::new(
+        root,
+        &format!("test-pub-{}", N.fetch_add(1, Ordering::SeqCst)),
+        source::TEST,
+    )
+    .unwrap();
+    // Raw ports so the exact bytes (header included) are known: the typed publisher stamps inside.
+    let mut p_state = RawPort::<RobotState>::open(&bus).unwrap();
+    let mut p_cmd = RawPort::<JointCommand>::open(&bus).unwrap();
+    let mut p_goal = RawPort::<Goal>::open(&bus).unwrap();
+    let mut p_obj = RawPort::<ObjectState>::open(&bus).unwrap();
+    let mut p_status = RawPort::<ControlStatus>::open(&bus).unwrap();
+    let mut p_log = RawPort::<PlannerLog>::open(&bus).unwrap();
+    let mut p_req = RawPort::<VlmRequest>::open(&bus).unwrap();
+    let mut p_rep = RawPort::<VlmReply>::open(&bus).unwrap();
+    let mut p_ovr = RawPort::<SafetyOverride>::open(&bus).unwrap();
     let cam_svc = bus.pubsub_service::<CameraFrame>().unwrap();
-    let p_state = state_svc.raw_publisher().unwrap();
-    let p_cmd = cmd_svc.raw_publisher().unwrap();
-    let p_goal = goal_svc.raw_publisher().unwrap();
-    let p_obj = obj_svc.raw_publisher().unwrap();
-    let p_status = status_svc.raw_publisher().unwrap();
-    let p_log = log_svc.raw_publisher().unwrap();
-    let p_req = req_svc.raw_publisher().unwrap();
-    let p_rep = rep_svc.raw_publisher().unwrap();
-    let p_ovr = ovr_svc.raw_publisher().unwrap();
     let p_cam = cam_svc.raw_publisher().unwrap();
 
     let mut out = Published::default();
@@ -94,13 +99,19 @@ pub fn publish_run(root: &str, hz: f64, duration: Duration, pause: Option<Durati
     let start = Instant::now();
     let mut paused = false;
     for k in 1..=n {
-        let due = start + period * k as u32 + if paused { pause.unwrap_or_default() } else { Duration::ZERO };
+        let due = start
+            + period * k as u32
+            + if paused {
+                pause.unwrap_or_default()
+            } else {
+                Duration::ZERO
+            };
         while Instant::now() < due {
             std::thread::sleep(Duration::from_micros(200));
         }
-        if !paused && pause.is_some() && k == n / 2 {
+        if let Some(p) = pause.filter(|_| !paused && k == n / 2) {
             paused = true;
-            std::thread::sleep(pause.unwrap());
+            std::thread::sleep(p);
         }
         let x = k as f32;
         let mut s = RobotState::default();
@@ -113,14 +124,19 @@ pub fn publish_run(root: &str, hz: f64, duration: Duration, pause: Option<Durati
         s.root_quat = [(x * 0.01).cos(), 0.0, 0.0, (x * 0.01).sin()];
         s.tick = k;
         let s = stamped(&s, k);
-        p_state.send_copy(s).unwrap();
+        p_state.send(s).unwrap();
         out.states.push(s);
 
-        let mut c = JointCommand { state_seq: k, goal_id: 1 + k / 50, mode: ControlMode::Policy as u32, ..Default::default() };
+        let mut c = JointCommand {
+            state_seq: k,
+            goal_id: 1 + k / 50,
+            mode: ControlMode::Policy as u32,
+            ..Default::default()
+        };
         c.q = s.q;
         c.kp = [80.0; NUM_JOINTS];
         let c = stamped(&c, k);
-        p_cmd.send_copy(c).unwrap();
+        p_cmd.send(c).unwrap();
         out.commands.push(c);
 
         if k % 10 == 1 {
@@ -136,7 +152,7 @@ pub fn publish_run(root: &str, hz: f64, duration: Duration, pause: Option<Durati
                 ..Default::default()
             };
             let g = stamped(&g, i);
-            p_goal.send_copy(g).unwrap();
+            p_goal.send(g).unwrap();
             out.goals.push(g);
             let o = ObjectState {
                 pos: [1.5, 0.5 + i as f32 * 0.01, 0.8],
@@ -147,21 +163,32 @@ pub fn publish_run(root: &str, hz: f64, duration: Duration, pause: Option<Durati
                 ..Default::default()
             };
             let o = stamped(&o, i);
-            p_obj.send_copy(o).unwrap();
+            p_obj.send(o).unwrap();
             out.objects.push(o);
         }
         if k % 5 == 2 {
             let i = out.statuses.len() as u64 + 1;
-            let st = ControlStatus { ticks: k * 4, wake_p50_us: 40.0 + x * 0.01, mode: 4, ..Default::default() };
+            let st = ControlStatus {
+                ticks: k * 4,
+                wake_p50_us: 40.0 + x * 0.01,
+                mode: 4,
+                ..Default::default()
+            };
             let st = stamped(&st, i);
-            p_status.send_copy(st).unwrap();
+            p_status.send(st).unwrap();
             out.statuses.push(st);
         }
         if k % 40 == 3 {
             let i = out.logs.len() as u64 + 1;
             let json = format!("{{\"event\":\"decision\",\"n\":{i},\"keyframe\":\"reach_box\"}}");
-            let l = stamped(&PlannerLog { json: Text::new(&json).unwrap(), ..Default::default() }, i);
-            p_log.send_copy(l).unwrap();
+            let l = stamped(
+                &PlannerLog {
+                    json: Text::new(&json).unwrap(),
+                    ..Default::default()
+                },
+                i,
+            );
+            p_log.send(l).unwrap();
             out.logs.push(l);
         }
         if k == n / 3 {
@@ -183,21 +210,34 @@ pub fn publish_run(root: &str, hz: f64, duration: Duration, pause: Option<Durati
             cam.send().unwrap();
             out.cameras += 1;
             std::thread::sleep(Duration::from_millis(5));
-            let mut r = VlmRequest { request_id: 11, camera_seq: 1, ..Default::default() };
+            let mut r = VlmRequest {
+                request_id: 11,
+                camera_seq: 1,
+                ..Default::default()
+            };
             r.instruction.set("put the box on the table").unwrap();
             r.context_json.set("{\"stance\":\"standing\"}").unwrap();
             let r = stamped(&r, 1);
-            p_req.send_copy(r).unwrap();
+            p_req.send(r).unwrap();
             out.vlm_requests.push(r);
-            let mut rep = VlmReply { request_id: 11, latency_us: 812_000, model_us: 640_000, keyframe_index: 2, ..Default::default() };
+            let mut rep = VlmReply {
+                request_id: 11,
+                latency_us: 812_000,
+                model_us: 640_000,
+                keyframe_index: 2,
+                ..Default::default()
+            };
             rep.keyframe.set("reach_box").unwrap();
             let rep = stamped(&rep, 1);
-            p_rep.send_copy(rep).unwrap();
+            p_rep.send(rep).unwrap();
             out.vlm_replies.push(rep);
-            let mut o = SafetyOverride { mode: ControlMode::Damping as u32, ..Default::default() };
+            let mut o = SafetyOverride {
+                mode: ControlMode::Damping as u32,
+                ..Default::default()
+            };
             o.reason.set("test override").unwrap();
             let o = stamped(&o, 1);
-            p_ovr.send_copy(o).unwrap();
+            p_ovr.send(o).unwrap();
             out.overrides.push(o);
         }
     }
@@ -213,14 +253,22 @@ pub fn python() -> PathBuf {
     }
     let ws = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let p = ws.join(".venv/bin/python");
-    assert!(p.exists(), "no Python venv at {} (set KINO_PYTHON or run tools/setup)", p.display());
+    assert!(
+        p.exists(),
+        "no Python venv at {} (set KINO_PYTHON or run tools/setup)",
+        p.display()
+    );
     p
 }
 
 /// Runs the independent reader on `file`; its JSON report.
 pub fn python_check(file: &Path) -> serde_json::Value {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/mcap_check.py");
-    let out = std::process::Command::new(python()).arg(&script).arg(file).output().expect("run python");
+    let out = std::process::Command::new(python())
+        .arg(&script)
+        .arg(file)
+        .output()
+        .expect("run python");
     assert!(
         out.status.success(),
         "independent reader failed on {} (run tools/setup if the mcap package is missing):\n{}",

@@ -17,7 +17,10 @@ pub struct BenchArgs {
 }
 
 pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(a.seconds > 0.5 && a.seconds <= 120.0, "--seconds must lie in (0.5, 120]");
+    anyhow::ensure!(
+        a.seconds > 0.5 && a.seconds <= 120.0,
+        "--seconds must lie in (0.5, 120]"
+    );
     let report = kino_g1_bridge::bench::run(&kino_g1_bridge::bench::BenchOptions {
         seconds: a.seconds,
         control_bin: a.control_bin,

@@ -74,15 +74,19 @@ pub fn run(cmd: KeyframesCmd) -> anyhow::Result<()> {
 }
 
 fn stem(p: &Path) -> String {
-    p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "clip".into())
+    p.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "clip".into())
 }
 
 fn extract(a: ExtractArgs) -> anyhow::Result<()> {
     let mut opts = ExtractOptions::default();
     opts.load.fps = a.fps;
     if let Some(p) = &a.params {
-        let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-        opts.saliency = toml::from_str::<SaliencyParams>(&text).with_context(|| format!("parsing {}", p.display()))?;
+        let text =
+            std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+        opts.saliency = toml::from_str::<SaliencyParams>(&text)
+            .with_context(|| format!("parsing {}", p.display()))?;
     }
     if let Some(r) = a.salient_ratio {
         opts.sampler.salient_ratio = r;
@@ -90,7 +94,8 @@ fn extract(a: ExtractArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let bar = ProgressBar::new(a.clips.len() as u64);
     bar.set_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len} clips {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template("{bar:40} {pos}/{len} clips {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let mut fk = G1Kinematics::new();
     let mut summaries = Vec::new();
@@ -105,12 +110,25 @@ fn extract(a: ExtractArgs) -> anyhow::Result<()> {
                     let p = a.out.join(name);
                     std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))
                 };
-                write(format!("{s}.extraction.json"), serde_json::to_string(&r.extraction)?)?;
+                write(
+                    format!("{s}.extraction.json"),
+                    serde_json::to_string(&r.extraction)?,
+                )?;
                 write(format!("{s}.sampling.json"), r.table.to_json())?;
-                r.table.write_npz(&a.out.join(format!("{s}.sampling.npz")))?;
+                r.table
+                    .write_npz(&a.out.join(format!("{s}.sampling.npz")))?;
                 if a.plot {
-                    let title = format!("{} — {} salient keyframes", path.display(), r.extraction.salient.len());
-                    let rep = plot::plot_extraction(&a.out.join(format!("{s}.png")), &r.extraction, &title, true)?;
+                    let title = format!(
+                        "{} — {} salient keyframes",
+                        path.display(),
+                        r.extraction.salient.len()
+                    );
+                    let rep = plot::plot_extraction(
+                        &a.out.join(format!("{s}.png")),
+                        &r.extraction,
+                        &title,
+                        true,
+                    )?;
                     unlabelled_plot |= !rep.labelled;
                 }
                 if !a.json {
@@ -136,7 +154,10 @@ fn extract(a: ExtractArgs) -> anyhow::Result<()> {
         eprintln!("note: no font found (set KINO_FONT to a .ttf); plots were drawn without text");
     }
     if a.json {
-        println!("{}", serde_json::json!({ "clips": summaries, "errors": failures }));
+        println!(
+            "{}",
+            serde_json::json!({ "clips": summaries, "errors": failures })
+        );
     }
     if !failures.is_empty() {
         bail!("{} of {} clips failed", failures.len(), a.clips.len());
@@ -167,7 +188,11 @@ fn check(a: CheckArgs) -> anyhow::Result<()> {
         eprintln!("{i}");
     }
     if !issues.is_empty() {
-        bail!("{what}: {} problem(s) in {} keyframes", issues.len(), lib.entries.len());
+        bail!(
+            "{what}: {} problem(s) in {} keyframes",
+            issues.len(),
+            lib.entries.len()
+        );
     }
     println!("{what}: {} keyframes OK", lib.entries.len());
     Ok(())
@@ -176,7 +201,13 @@ fn check(a: CheckArgs) -> anyhow::Result<()> {
 fn list(a: CheckArgs) -> anyhow::Result<()> {
     let (_, lib) = load_lib(&a.lib)?;
     for e in &lib.entries {
-        println!("{:<28} {:<7} {:<24} {}", e.name, e.task.as_str(), e.tags.join(","), e.description);
+        println!(
+            "{:<28} {:<7} {:<24} {}",
+            e.name,
+            e.task.as_str(),
+            e.tags.join(","),
+            e.description
+        );
     }
     Ok(())
 }
@@ -192,11 +223,14 @@ fn pin_to_one_cpu() -> bool {
 }
 
 pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
-    let path = a
-        .clip
-        .unwrap_or_else(|| kino_keyframes::shared_dir().join("motions/g1_omomo_sub3_largebox_003_w_obj.npz"));
+    let path = a.clip.unwrap_or_else(|| {
+        kino_keyframes::shared_dir().join("motions/g1_omomo_sub3_largebox_003_w_obj.npz")
+    });
     if !path.exists() {
-        bail!("{}: clip not found (set KINO_SHARED or pass --clip)", path.display());
+        bail!(
+            "{}: clip not found (set KINO_SHARED or pass --clip)",
+            path.display()
+        );
     }
     let pinned = pin_to_one_cpu();
     let load = clip::LoadOptions::default();

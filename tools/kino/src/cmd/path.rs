@@ -187,8 +187,8 @@ pub fn bench(a: BenchArgs) -> Result<()> {
     } else {
         let row = |name: &str, s: &bench::Stats| {
             println!(
-                "{name:<34} p50 {:>7.3} µs  p99 {:>7.3} µs  max {:>8.3} µs  batch mean {:>7.3} µs",
-                s.p50_us, s.p99_us, s.max_us, s.batch_mean_us
+                "{name:<34} p50 {:>7.3} µs  p99 {:>7.3} µs  max {:>8.3} µs  chunked {:>7.3} µs",
+                s.p50_us, s.p99_us, s.max_us, s.chunk_median_us
             )
         };
         row("plan + sample + select (ours)", &r.full_plan);
@@ -201,11 +201,11 @@ pub fn bench(a: BenchArgs) -> Result<()> {
             r.agreement.max_segment_diff_m
         );
         println!(
-            "goal p99 ≤ {} µs: {}; path speed-up vs dubins_paths p50 {:.2}×, batch mean {:.2}×",
+            "goal p99 ≤ {} µs: {}; path speed-up vs dubins_paths p50 {:.2}×, chunked {:.2}×",
             r.goal_full_plan_p99_us,
             r.meets_full_plan_goal,
             r.path_speedup_p50,
-            r.path_speedup_batch_mean
+            r.path_speedup_chunk_median
         );
     }
     Ok(())

@@ -66,7 +66,9 @@ pub struct BenchArgs {
 fn precision(p: &Option<String>) -> anyhow::Result<Option<WeightPrecision>> {
     match p {
         None => Ok(None),
-        Some(s) => Ok(Some(WeightPrecision::parse(s).with_context(|| format!("--precision {s}: expected f32, f16 or bf16"))?)),
+        Some(s) => Ok(Some(WeightPrecision::parse(s).with_context(|| {
+            format!("--precision {s}: expected f32, f16 or bf16")
+        })?)),
     }
 }
 
@@ -82,34 +84,80 @@ fn check(a: CheckArgs) -> anyhow::Result<()> {
     let p = load(&a.file, &a.contract, LoadOptions::default())?;
     let c = p.contract();
     println!("policy     {}", a.file.display());
-    println!("contract   {} ({})", if c.name.is_empty() { "<unnamed>" } else { &c.name }, c.source);
+    println!(
+        "contract   {} ({})",
+        if c.name.is_empty() {
+            "<unnamed>"
+        } else {
+            &c.name
+        },
+        c.source
+    );
     if c.untrained {
         println!("           UNTRAINED test policy (random weights)");
     }
-    println!("timing     policy_dt {} s = {} ticks of the 500 Hz loop", c.policy_dt, c.decimation);
-    println!("io         observation '{}' [{}], action '{}' [{}]", c.obs_input, c.obs_dim(), c.action_output, c.num_joints());
+    println!(
+        "timing     policy_dt {} s = {} ticks of the 500 Hz loop",
+        c.policy_dt, c.decimation
+    );
+    println!(
+        "io         observation '{}' [{}], action '{}' [{}]",
+        c.obs_input,
+        c.obs_dim(),
+        c.action_output,
+        c.num_joints()
+    );
     for (i, o) in &c.recurrent {
         println!("recurrent  {i} <- {o}");
     }
     println!("precision  {}", p.precision().name());
     println!("observation terms ({} floats):", c.obs_dim());
     for t in &c.terms {
-        let scale = if t.scale.iter().all(|&s| s == t.scale[0]) { format!("{}", t.scale[0]) } else { format!("{:?}", t.scale) };
-        let clip = t.clip.map(|(l, h)| format!(", clip [{l}, {h}]")).unwrap_or_default();
-        println!("  {:<20} dim {:>2} x history {:>2}, scale {scale}{clip}", t.kind.name(), t.dim, t.history);
+        let scale = if t.scale.iter().all(|&s| s == t.scale[0]) {
+            format!("{}", t.scale[0])
+        } else {
+            format!("{:?}", t.scale)
+        };
+        let clip = t
+            .clip
+            .map(|(l, h)| format!(", clip [{l}, {h}]"))
+            .unwrap_or_default();
+        println!(
+            "  {:<20} dim {:>2} x history {:>2}, scale {scale}{clip}",
+            t.kind.name(),
+            t.dim,
+            t.history
+        );
     }
     println!("joints (policy index -> SDK index: name, default, kp, kd, action scale):");
     for (i, n) in c.joint_names.iter().enumerate() {
-        println!("  {i:>2} -> {:>2}  {n:<28} {:>7.3} {:>8.3} {:>6.3} {:>6.4}", c.joint_sdk[i], c.default_q[i], c.kp[i], c.kd[i], c.action_scale[i]);
+        println!(
+            "  {i:>2} -> {:>2}  {n:<28} {:>7.3} {:>8.3} {:>6.3} {:>6.4}",
+            c.joint_sdk[i], c.default_q[i], c.kp[i], c.kd[i], c.action_scale[i]
+        );
     }
     if !c.held.is_empty() {
         println!("held joints (SDK index: name, q, kp, kd):");
         for h in &c.held {
-            println!("  {:>2}  {:<28} {:>6.3} {:>7.2} {:>5.2}", h.sdk, kino_robot::JOINTS[h.sdk].name, h.q, h.kp, h.kd);
+            println!(
+                "  {:>2}  {:<28} {:>6.3} {:>7.2} {:>5.2}",
+                h.sdk,
+                kino_robot::JOINTS[h.sdk].name,
+                h.q,
+                h.kp,
+                h.kd
+            );
         }
     }
     let s = p.executor().summary();
-    println!("compiled   {} steps, {} nodes folded, {} weight bytes, {} MACs, kernels {}", s.steps.len(), s.folded_nodes, s.weight_bytes, s.macs, s.isa);
+    println!(
+        "compiled   {} steps, {} nodes folded, {} weight bytes, {} MACs, kernels {}",
+        s.steps.len(),
+        s.folded_nodes,
+        s.weight_bytes,
+        s.macs,
+        s.isa
+    );
     for l in &s.steps {
         println!("  {l}");
     }
@@ -130,11 +178,19 @@ fn run_cmd(a: RunArgs) -> anyhow::Result<()> {
         if let Some(p) = prec {
             opts.precision = p;
         }
-        let mut r = RawRunner::load(&a.weights, opts).with_context(|| format!("model {}", a.weights.display()))?;
+        let mut r = RawRunner::load(&a.weights, opts)
+            .with_context(|| format!("model {}", a.weights.display()))?;
         let out = r.run_rows(&rows)?;
         (r.header(), out)
     } else {
-        let mut p = load(&a.weights, &a.contract, LoadOptions { precision: prec, isa: None })?;
+        let mut p = load(
+            &a.weights,
+            &a.contract,
+            LoadOptions {
+                precision: prec,
+                isa: None,
+            },
+        )?;
         run_policy_rows(&mut p, &rows)?
     };
     write_csv(&a.out_csv, &header, &out)?;
@@ -150,12 +206,19 @@ pub fn run(c: PolicyCmd) -> anyhow::Result<()> {
 }
 
 pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
-    let shared = std::env::var_os("KINO_SHARED").map(PathBuf::from).unwrap_or_else(|| kino_policy::reference::workspace_root().join("../shared"));
-    let walking = a.walking.unwrap_or_else(|| shared.join("policies/g1_locomotion/g1_motion_lstm.onnx"));
+    let shared = std::env::var_os("KINO_SHARED")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| kino_policy::reference::workspace_root().join("../shared"));
+    let walking = a
+        .walking
+        .unwrap_or_else(|| shared.join("policies/g1_locomotion/g1_motion_lstm.onnx"));
     let cfg = BenchConfig {
-        walking_contract: kino_policy::reference::workspace_root().join("weights/unitree_g1_walking.json"),
+        walking_contract: kino_policy::reference::workspace_root()
+            .join("weights/unitree_g1_walking.json"),
         walking_onnx: walking,
-        cache_dir: a.cache_dir.unwrap_or_else(kino_policy::testpolicy::cache_dir),
+        cache_dir: a
+            .cache_dir
+            .unwrap_or_else(kino_policy::testpolicy::cache_dir),
         iters: a.iters,
         warmup: a.warmup,
         cpu: Some(a.cpu),

@@ -80,7 +80,10 @@ pub struct BenchArgs {
 
 pub fn inspect(a: InspectArgs) -> anyhow::Result<()> {
     if a.recover {
-        let out = a.out.clone().unwrap_or_else(|| a.file.with_extension("recovered.mcap"));
+        let out = a
+            .out
+            .clone()
+            .unwrap_or_else(|| a.file.with_extension("recovered.mcap"));
         let r = read::recover(&a.file, &out)?;
         if a.json {
             println!("{}", serde_json::to_string(&r)?);
@@ -90,7 +93,9 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<()> {
                 r.messages,
                 r.channels,
                 out.display(),
-                r.input_error.map(|e| format!(" (input was cut off: {e})")).unwrap_or_default()
+                r.input_error
+                    .map(|e| format!(" (input was cut off: {e})"))
+                    .unwrap_or_default()
             );
         }
         return Ok(());
@@ -107,16 +112,30 @@ pub fn inspect(a: InspectArgs) -> anyhow::Result<()> {
         r.start_s,
         r.end_s,
         r.end_s - r.start_s,
-        if r.has_summary { "yes" } else { "no (not finished cleanly: try --recover)" }
+        if r.has_summary {
+            "yes"
+        } else {
+            "no (not finished cleanly: try --recover)"
+        }
     );
     if let Some(e) = &r.error {
         println!("  reading stopped early: {e}");
     }
-    println!("  {:<24} {:<26} {:<9} {:>8} {:>9} {:>6} {:>9} {:>8}", "topic", "schema", "encoding", "count", "rate Hz", "gaps", "max gap s", "missing");
+    println!(
+        "  {:<24} {:<26} {:<9} {:>8} {:>9} {:>6} {:>9} {:>8}",
+        "topic", "schema", "encoding", "count", "rate Hz", "gaps", "max gap s", "missing"
+    );
     for t in &r.topics {
         println!(
             "  {:<24} {:<26} {:<9} {:>8} {:>9.2} {:>6} {:>9.3} {:>8}",
-            t.topic, t.schema, t.encoding, t.count, t.rate_hz, t.gaps, t.max_interval_s, t.seq_missing
+            t.topic,
+            t.schema,
+            t.encoding,
+            t.count,
+            t.rate_hz,
+            t.gaps,
+            t.max_interval_s,
+            t.seq_missing
         );
     }
     Ok(())
@@ -141,7 +160,9 @@ pub fn replay(a: ReplayArgs) -> anyhow::Result<()> {
     if let Some(ts) = &a.topics {
         let topics = ts
             .iter()
-            .map(|n| ipc_schemas::Topic::from_name(n).with_context(|| format!("unknown topic {n:?}")))
+            .map(|n| {
+                ipc_schemas::Topic::from_name(n).with_context(|| format!("unknown topic {n:?}"))
+            })
             .collect::<anyhow::Result<Vec<_>>>()?;
         cfg.topics = Some(topics);
     }
@@ -149,7 +170,10 @@ pub fn replay(a: ReplayArgs) -> anyhow::Result<()> {
     if a.json {
         println!("{}", serde_json::to_string(&r)?);
     } else {
-        println!("replayed {:.2} s of recording in {:.2} s on root {}:", r.recorded_s, r.duration_s, a.root);
+        println!(
+            "replayed {:.2} s of recording in {:.2} s on root {}:",
+            r.recorded_s, r.duration_s, a.root
+        );
         for (t, n) in &r.published {
             println!("  {t:<20} {n}");
         }
@@ -166,7 +190,11 @@ pub fn plot(a: PlotArgs) -> anyhow::Result<()> {
         s.topic,
         s.field,
         a.out.display(),
-        if labelled { "" } else { " (no font found: drawn without labels; set KINO_FONT)" }
+        if labelled {
+            ""
+        } else {
+            " (no font found: drawn without labels; set KINO_FONT)"
+        }
     );
     Ok(())
 }

@@ -79,7 +79,7 @@ pub struct WalkArgs {
     #[arg(long)]
     meta: PathBuf,
     /// Velocity command vx,vy,wz (m/s, m/s, rad/s).
-    #[arg(long, value_delimiter = ',', num_args = 3, allow_hyphen_values = true)]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     command: Vec<f64>,
     /// Seconds to walk with the command.
     #[arg(long)]
@@ -235,10 +235,11 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     } else {
         for c in &r.results {
             println!(
-                "{:10} {:>9.0} steps/s with policy ({:.1}× real time), {:>9.0} steps/s physics only{}",
+                "{:10} {:>9.0} steps/s with policy ({:.1}× real time wall clock, {:.1}× per CPU second), {:>9.0} steps/s physics only{}",
                 c.name,
                 c.steps_per_s,
                 c.realtime_factor,
+                c.realtime_factor_cpu,
                 c.physics_only_steps_per_s,
                 if c.fell { "  (FELL)" } else { "" }
             );

@@ -1,0 +1,129 @@
+//! The VLM planner as the executive sees it: a request on the bus to the `vlm_gateway` process and its reply.
+//!
+//! The gateway validates every answer against the library and the constrained JSON; only `status::OK` replies carry
+//! a choice. The executive keeps the current goal while it waits (the goal topic holds the last value).
+
+use std::time::Duration;
+
+use ipc_schemas::{status, Text, VlmReply, VlmRequest};
+use kino_bus::{Bus, BusError, Publisher, Subscriber};
+
+use crate::context::PlannerContext;
+use crate::executive::{Choice, Planner, PlannerError};
+
+/// Asks the `vlm_gateway` process over the VlmRequest / VlmReply topics.
+pub struct VlmBusPlanner {
+    publ: Publisher<VlmRequest>,
+    sub: Subscriber<VlmReply>,
+    timeout: Duration,
+    next_id: u64,
+    /// Camera frame to attach (0: the gateway attaches the latest frame it has, if any).
+    pub camera_seq: u64,
+}
+
+impl VlmBusPlanner {
+    /// `timeout` bounds one request; it should exceed the gateway's own total timeout so that the gateway's typed
+    /// TIMEOUT reply, not this limit, is what normally ends a stalled request.
+    pub fn new(bus: &Bus, timeout: Duration) -> Result<Self, BusError> {
+        Ok(Self {
+            publ: bus.publisher()?,
+            sub: bus.subscriber()?,
+            timeout,
+            // Ids start at the monotonic clock so that a restarted executive never matches a late reply to a request
+            // of its previous life.
+            next_id: ipc_schemas::monotonic_ns(),
+            camera_seq: 0,
+        })
+    }
+}
+
+/// The planner error for a reply that is not `status::OK`.
+pub fn reply_error(reply: &VlmReply) -> PlannerError {
+    let detail = reply.error.as_str().unwrap_or("<invalid error text>");
+    let detail = format!("vlm_gateway status {}: {detail}", status_name(reply.status));
+    if reply.status == status::INVALID_REPLY {
+        PlannerError::InvalidReply(detail)
+    } else {
+        PlannerError::Unreachable(detail)
+    }
+}
+
+/// A readable name of a status code.
+pub fn status_name(code: u32) -> &'static str {
+    match code {
+        status::OK => "OK",
+        status::INVALID_INPUT => "INVALID_INPUT",
+        status::NON_FINITE_INPUT => "NON_FINITE_INPUT",
+        status::UNREACHABLE => "UNREACHABLE",
+        status::TIMEOUT => "TIMEOUT",
+        status::INVALID_REPLY => "INVALID_REPLY",
+        status::UNAVAILABLE => "UNAVAILABLE",
+        status::INTERNAL => "INTERNAL",
+        _ => "UNKNOWN",
+    }
+}
+
+impl Planner for VlmBusPlanner {
+    fn name(&self) -> &str {
+        "vlm"
+    }
+
+    fn next(&mut self, instruction: &str, ctx: &PlannerContext) -> Result<Choice, PlannerError> {
+        self.next_id += 1;
+        let id = self.next_id;
+        let mut req = VlmRequest { request_id: id, camera_seq: self.camera_seq, ..Default::default() };
+        // Too long an instruction or context is the executive's own problem, not the planner's: it still counts as a
+        // failed request so that the fallback takes over.
+        req.instruction = Text::new(instruction)
+            .map_err(|e| PlannerError::Unreachable(format!("instruction does not fit the request: {e}")))?;
+        let ctx_json = serde_json::to_string(ctx)
+            .map_err(|e| PlannerError::Unreachable(format!("planner context as JSON: {e}")))?;
+        req.context_json = Text::new(&ctx_json)
+            .map_err(|e| PlannerError::Unreachable(format!("planner context does not fit the request: {e}")))?;
+        // Replies to earlier requests that timed out here are still queued: drop them before asking.
+        while let Ok(Some(_)) = self.sub.next() {}
+        self.publ.publish(&req).map_err(|e| PlannerError::Unreachable(e.to_string()))?;
+        let reply = self
+            .sub
+            .wait_for(self.timeout, Duration::from_millis(2), |r| r.request_id == id)
+            .ok_or_else(|| PlannerError::Unreachable(format!("no reply from vlm_gateway within {:?}", self.timeout)))?;
+        if reply.status != status::OK {
+            return Err(reply_error(&reply));
+        }
+        let keyframe = reply
+            .keyframe
+            .as_str()
+            .ok_or_else(|| PlannerError::InvalidReply("keyframe name is not valid UTF-8".into()))?
+            .to_string();
+        if keyframe.is_empty() {
+            return Err(PlannerError::InvalidReply("an OK reply without a keyframe".into()));
+        }
+        Ok(Choice {
+            keyframe,
+            object_to_manipulate: reply.object_to_manipulate != 0,
+            task_complete: reply.task_complete != 0,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_an_invalid_reply_status_reads_as_an_invalid_answer_and_every_error_names_its_status() {
+        let mut r = VlmReply { status: status::INVALID_REPLY, ..Default::default() };
+        r.error.set("answer is prose").unwrap();
+        match reply_error(&r) {
+            PlannerError::InvalidReply(m) => assert!(m.contains("INVALID_REPLY") && m.contains("prose"), "{m}"),
+            e => panic!("{e:?}"),
+        }
+        for code in [status::TIMEOUT, status::UNAVAILABLE, status::INVALID_INPUT, status::INTERNAL] {
+            r.status = code;
+            match reply_error(&r) {
+                PlannerError::Unreachable(m) => assert!(m.contains(status_name(code)), "{m}"),
+                e => panic!("{e:?}"),
+            }
+        }
+    }
+}
