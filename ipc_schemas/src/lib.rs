@@ -275,7 +275,12 @@ impl CameraFrame {
 
 impl Default for CameraFrame {
     fn default() -> Self {
-        Self { header: Header::default(), width: 0, height: 0, data: [0; CAMERA_MAX_BYTES] }
+        Self {
+            header: Header::default(),
+            width: 0,
+            height: 0,
+            data: [0; CAMERA_MAX_BYTES],
+        }
     }
 }
 
@@ -299,7 +304,10 @@ pub struct Text<const N: usize> {
 
 impl<const N: usize> Default for Text<N> {
     fn default() -> Self {
-        Self { len: 0, bytes: [0; N] }
+        Self {
+            len: 0,
+            bytes: [0; N],
+        }
     }
 }
 
@@ -315,7 +323,10 @@ impl<const N: usize> Text<N> {
 
     pub fn set(&mut self, s: &str) -> Result<(), TextTooLong> {
         if s.len() > N {
-            return Err(TextTooLong { len: s.len(), capacity: N });
+            return Err(TextTooLong {
+                len: s.len(),
+                capacity: N,
+            });
         }
         self.bytes[..s.len()].copy_from_slice(s.as_bytes());
         self.len = s.len() as u32;
@@ -350,7 +361,11 @@ pub struct TextTooLong {
 
 impl core::fmt::Display for TextTooLong {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        write!(f, "text of {} bytes exceeds the field's capacity of {} bytes", self.len, self.capacity)
+        write!(
+            f,
+            "text of {} bytes exceeds the field's capacity of {} bytes",
+            self.len, self.capacity
+        )
     }
 }
 
@@ -622,8 +637,13 @@ pub fn validate_root(root: &str) -> Result<(), String> {
     if root.is_empty() || root.len() > 64 {
         return Err(format!("bus root {root:?} must be 1 to 64 characters"));
     }
-    if let Some(c) = root.chars().find(|c| !(c.is_ascii_alphanumeric() || *c == '_' || *c == '-')) {
-        return Err(format!("bus root {root:?} contains {c:?}; use letters, digits, '_' and '-'"));
+    if let Some(c) = root
+        .chars()
+        .find(|c| !(c.is_ascii_alphanumeric() || *c == '_' || *c == '-'))
+    {
+        return Err(format!(
+            "bus root {root:?} contains {c:?}; use letters, digits, '_' and '-'"
+        ));
     }
     Ok(())
 }
@@ -633,7 +653,10 @@ pub const QUAT_IDENTITY: [f32; 4] = [1.0, 0.0, 0.0, 0.0];
 
 /// Monotonic clock in ns (CLOCK_MONOTONIC), the time base of every header.
 pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: clock_gettime writes into the valid timespec we pass; CLOCK_MONOTONIC is always available on Linux.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
@@ -642,7 +665,12 @@ pub fn monotonic_ns() -> u64 {
 impl Header {
     /// A header stamped now.
     pub fn now(seq: u64, source: u32) -> Self {
-        Self { seq, stamp_ns: monotonic_ns(), source, _reserved: 0 }
+        Self {
+            seq,
+            stamp_ns: monotonic_ns(),
+            source,
+            _reserved: 0,
+        }
     }
 }
 
@@ -736,7 +764,13 @@ impl RobotState {
 impl Goal {
     /// True when every numeric field is finite.
     pub fn is_finite(&self) -> bool {
-        let arrays: [&[f32]; 5] = [&self.root_pos, &self.root_quat, &self.q, &self.object_pos, &self.object_quat];
+        let arrays: [&[f32]; 5] = [
+            &self.root_pos,
+            &self.root_quat,
+            &self.q,
+            &self.object_pos,
+            &self.object_quat,
+        ];
         arrays.iter().all(|a| a.iter().all(|v| v.is_finite())) && self.duration_s.is_finite()
     }
 }

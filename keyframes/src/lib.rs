@@ -150,5 +150,5 @@ pub fn process_clip<K: BodyKinematics>(
 pub fn shared_dir() -> PathBuf {
     std::env::var_os("KINO_SHARED")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared")))
+        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared")))
 }

@@ -9,19 +9,30 @@ use std::time::{Duration, Instant};
 pub fn bin_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
     // target/<profile>/deps/<test> → target/<profile>
-    exe.parent().and_then(|p| p.parent()).expect("target directory").to_path_buf()
+    exe.parent()
+        .and_then(|p| p.parent())
+        .expect("target directory")
+        .to_path_buf()
 }
 
 /// Path of a workspace binary; panics with a clear message when it was not built.
 pub fn bin(name: &str) -> PathBuf {
     let p = bin_dir().join(name);
-    assert!(p.is_file(), "{} is missing: build the workspace first (cargo build --workspace)", p.display());
+    assert!(
+        p.is_file(),
+        "{} is missing: build the workspace first (cargo build --workspace)",
+        p.display()
+    );
     p
 }
 
 /// A bus root no other test or run uses.
 pub fn unique_root(tag: &str) -> String {
-    format!("t-{tag}-{}-{}", std::process::id(), kino_rt::now_ns() % 1_000_000_000)
+    format!(
+        "t-{tag}-{}-{}",
+        std::process::id(),
+        kino_rt::now_ns() % 1_000_000_000
+    )
 }
 
 /// Polls `f` until it returns Some or `timeout` passes.
@@ -49,7 +60,9 @@ pub fn shm_files_of(root: &str) -> Vec<String> {
 }
 
 fn walk(dir: &std::path::Path, prefix: &str, out: &mut Vec<String>) {
-    let Ok(d) = std::fs::read_dir(dir) else { return };
+    let Ok(d) = std::fs::read_dir(dir) else {
+        return;
+    };
     for e in d.filter_map(|e| e.ok()) {
         let p = e.path();
         if p.is_dir() {

@@ -11,7 +11,10 @@ use rt_tests::{bin, unique_root, wait_until};
 
 #[test]
 fn message_layouts_match_the_pinned_sizes_of_schema_version_1() {
-    assert_eq!(SCHEMA_VERSION, 1, "bump the pinned sizes together with the schema version");
+    assert_eq!(
+        SCHEMA_VERSION, 1,
+        "bump the pinned sizes together with the schema version"
+    );
     let sizes = [
         ("Header", core::mem::size_of::<Header>(), 24),
         ("RobotState", core::mem::size_of::<RobotState>(), 504),
@@ -21,11 +24,23 @@ fn message_layouts_match_the_pinned_sizes_of_schema_version_1() {
         ("ControlStatus", core::mem::size_of::<ControlStatus>(), 128),
         ("CameraFrame", core::mem::size_of::<CameraFrame>(), 921_632),
         ("PlannerLog", core::mem::size_of::<PlannerLog>(), 4128),
-        ("SafetyOverride", core::mem::size_of::<SafetyOverride>(), 156),
+        (
+            "SafetyOverride",
+            core::mem::size_of::<SafetyOverride>(),
+            156,
+        ),
         ("VlmRequest", core::mem::size_of::<VlmRequest>(), 5168),
         ("VlmReply", core::mem::size_of::<VlmReply>(), 416),
-        ("RetargetRequest", core::mem::size_of::<RetargetRequest>(), 316),
-        ("RetargetResponse", core::mem::size_of::<RetargetResponse>(), 484),
+        (
+            "RetargetRequest",
+            core::mem::size_of::<RetargetRequest>(),
+            316,
+        ),
+        (
+            "RetargetResponse",
+            core::mem::size_of::<RetargetResponse>(),
+            484,
+        ),
         ("PathRequest", core::mem::size_of::<PathRequest>(), 72),
         ("PathResponse", core::mem::size_of::<PathResponse>(), 708),
     ];
@@ -47,14 +62,23 @@ fn filled<T: Copy>(seed: u8) -> T {
     // SAFETY: writes size_of::<T>() bytes into the uninitialised value; all-bytes patterns are valid for these
     // plain-data message types (integers, floats, byte arrays).
     unsafe {
-        core::ptr::write_bytes(v.as_mut_ptr() as *mut u8, 0x3f ^ seed, core::mem::size_of::<T>());
+        core::ptr::write_bytes(
+            v.as_mut_ptr() as *mut u8,
+            0x3f ^ seed,
+            core::mem::size_of::<T>(),
+        );
         v.assume_init()
     }
 }
 
 fn bytes_after_header<T>(v: &T) -> &[u8] {
     // SAFETY: reads the bytes of a plain-data value we own, after its 24-byte header.
-    unsafe { core::slice::from_raw_parts((v as *const T as *const u8).add(24), core::mem::size_of::<T>() - 24) }
+    unsafe {
+        core::slice::from_raw_parts(
+            (v as *const T as *const u8).add(24),
+            core::mem::size_of::<T>() - 24,
+        )
+    }
 }
 
 fn roundtrip<T: Message>(a: &Bus, b: &Bus, seed: u8) {
@@ -85,7 +109,9 @@ fn every_message_type_round_trips_through_shared_memory_between_two_processes() 
         .spawn()
         .unwrap();
     let mut line = String::new();
-    std::io::BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+    std::io::BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
     assert_eq!(line.trim(), "ready");
     let a = Bus::new(&ra, "test-a", source::TEST).unwrap();
     let b = Bus::new(&rb, "test-b", source::TEST).unwrap();
@@ -100,7 +126,9 @@ fn every_message_type_round_trips_through_shared_memory_between_two_processes() 
     roundtrip::<VlmRequest>(&a, &b, 9);
     roundtrip::<VlmReply>(&a, &b, 10);
 
-    let client = a.client::<RetargetRequest, RetargetResponse>(Topic::Retarget).unwrap();
+    let client = a
+        .client::<RetargetRequest, RetargetResponse>(Topic::Retarget)
+        .unwrap();
     let mut req: RetargetRequest = filled(11);
     req.request_id = 4242;
     let resp = client.call(&req, Duration::from_secs(5)).unwrap();
@@ -110,7 +138,10 @@ fn every_message_type_round_trips_through_shared_memory_between_two_processes() 
     let mut req: PathRequest = filled(12);
     req.request_id = 77;
     let resp = client.call(&req, Duration::from_secs(5)).unwrap();
-    assert_eq!((resp.request_id, resp.num_goals, resp.goals[0]), (77, 1, req.goal));
+    assert_eq!(
+        (resp.request_id, resp.num_goals, resp.goals[0]),
+        (77, 1, req.goal)
+    );
     let _ = child.kill();
     let _ = child.wait();
 }
@@ -139,10 +170,16 @@ fn a_binary_built_against_another_layout_is_refused_naming_the_service() {
     let root = unique_root("schema-mismatch");
     let bus = Bus::new(&root, "new", source::TEST).unwrap();
     let _current = bus.publisher::<RobotState>().unwrap();
-    let err = bus.subscriber::<OldRobotState>().err().expect("an incompatible layout must be refused");
+    let err = bus
+        .subscriber::<OldRobotState>()
+        .err()
+        .expect("an incompatible layout must be refused");
     assert!(matches!(err, BusError::IncompatibleTypes { .. }), "{err}");
     let msg = err.to_string();
-    assert!(msg.contains(&format!("kino/{root}/v1/robot_state")), "{msg}");
+    assert!(
+        msg.contains(&format!("kino/{root}/v1/robot_state")),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -152,7 +189,11 @@ fn services_of_different_roots_never_see_each_other() {
     let b2 = Bus::new(&r2, "two", source::TEST).unwrap();
     let mut p = b1.publisher::<Goal>().unwrap();
     let mut s = b2.subscriber::<Goal>().unwrap();
-    p.publish(&Goal { goal_id: 5, ..Default::default() }).unwrap();
+    p.publish(&Goal {
+        goal_id: 5,
+        ..Default::default()
+    })
+    .unwrap();
     std::thread::sleep(Duration::from_millis(20));
     assert!(!s.poll());
 }

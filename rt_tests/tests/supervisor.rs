@@ -45,7 +45,9 @@ fn state(path: &Path) -> Option<serde_json::Value> {
 
 fn pid_of(path: &Path, name: &str) -> Option<u32> {
     let s = state(path)?;
-    s.as_array()?.iter().find(|p| p["name"] == name)?["pid"].as_u64().map(|p| p as u32)
+    s.as_array()?.iter().find(|p| p["name"] == name)?["pid"]
+        .as_u64()
+        .map(|p| p as u32)
 }
 
 fn start_up(launch: &Path, state_file: &Path, seconds: u32) -> Child {
@@ -87,7 +89,9 @@ fn killing_non_control_processes_is_survived_and_the_loop_never_stops_ticking() 
         let pid = wait_until(Duration::from_secs(5), || pid_of(&state_file, victim)).expect("pid");
         kill9(pid);
         // Restarted with a new pid.
-        let new_pid = wait_until(Duration::from_secs(5), || pid_of(&state_file, victim).filter(|p| *p != pid));
+        let new_pid = wait_until(Duration::from_secs(5), || {
+            pid_of(&state_file, victim).filter(|p| *p != pid)
+        });
         assert!(new_pid.is_some(), "{victim} was not restarted");
         // Meanwhile the loop kept ticking at its rate: status ticks rise in step with wall time.
         for _ in 0..20 {
@@ -99,7 +103,11 @@ fn killing_non_control_processes_is_survived_and_the_loop_never_stops_ticking() 
             let expected = dt * 500.0;
             // The status is published at 50 Hz (every 10 ticks); allow for that and for host stalls.
             if dt > 0.2 {
-                assert!((s.ticks - last_ticks) as f64 > 0.5 * expected, "loop stalled: {} ticks in {dt:.3} s", s.ticks - last_ticks);
+                assert!(
+                    (s.ticks - last_ticks) as f64 > 0.5 * expected,
+                    "loop stalled: {} ticks in {dt:.3} s",
+                    s.ticks - last_ticks
+                );
                 last_ticks = s.ticks;
                 last_time = Instant::now();
             }
@@ -113,12 +121,21 @@ fn killing_non_control_processes_is_survived_and_the_loop_never_stops_ticking() 
     let exit = up.wait().unwrap();
     assert!(exit.success(), "kino up exited with {exit}");
     let st = state(&state_file).unwrap();
-    let churn = st.as_array().unwrap().iter().find(|p| p["name"] == "churn").unwrap().clone();
+    let churn = st
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "churn")
+        .unwrap()
+        .clone();
     assert!(churn["restarts"].as_u64().unwrap() >= 2, "{churn}");
     // Nothing of this run is left in shared memory.
     std::thread::sleep(Duration::from_millis(200));
     let leaked = shm_files_of(&root);
-    assert!(leaked.is_empty(), "shared memory of the run left behind: {leaked:?}");
+    assert!(
+        leaked.is_empty(),
+        "shared memory of the run left behind: {leaked:?}"
+    );
 }
 
 #[test]
@@ -141,11 +158,20 @@ fn a_dead_control_process_is_not_restarted_and_the_backend_is_commanded_to_dampi
     kill9(pid);
     let damped = wait_until(Duration::from_secs(3), || {
         rs.poll();
-        rs.latest().filter(|s| s.flags & ipc_schemas::state_flags::BACKEND_DAMPING != 0).copied()
+        rs.latest()
+            .filter(|s| s.flags & ipc_schemas::state_flags::BACKEND_DAMPING != 0)
+            .copied()
     });
-    assert!(damped.is_some(), "the backend did not go to damping after control died");
+    assert!(
+        damped.is_some(),
+        "the backend did not go to damping after control died"
+    );
     std::thread::sleep(Duration::from_millis(500));
-    assert_eq!(pid_of(&state_file, "control"), None, "control must not be restarted silently");
+    assert_eq!(
+        pid_of(&state_file, "control"),
+        None,
+        "control must not be restarted silently"
+    );
     drop(rs);
     drop(status);
     drop(observer);
@@ -158,8 +184,15 @@ fn refused(launch_text: &str) -> String {
     std::fs::create_dir_all(&dir).unwrap();
     let p = dir.join("bad.toml");
     std::fs::write(&p, launch_text.replace("ROOT", &root)).unwrap();
-    let out = Command::new(bin("kino")).args(["up", "--check"]).arg(&p).output().unwrap();
-    assert!(!out.status.success(), "a bad launch file was accepted: {launch_text}");
+    let out = Command::new(bin("kino"))
+        .args(["up", "--check"])
+        .arg(&p)
+        .output()
+        .unwrap();
+    assert!(
+        !out.status.success(),
+        "a bad launch file was accepted: {launch_text}"
+    );
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
@@ -172,7 +205,10 @@ fn bad_launch_files_are_refused_at_start_up_naming_the_problem() {
     let e = refused(
         "root = \"ROOT\"\n[bus.joint_command]\nsafe_overflow = false\nhistory = 1\nbuffer = 1\nmax_publishers = 1\nmax_subscribers = 4\nmax_nodes = 8\n",
     );
-    assert!(e.contains("joint_command") && e.contains("block the control loop"), "{e}");
+    assert!(
+        e.contains("joint_command") && e.contains("block the control loop"),
+        "{e}"
+    );
     let e = refused("root = \"ROOT\"\n[bus.teleport]\nsafe_overflow = true\nhistory = 1\nbuffer = 1\nmax_publishers = 1\nmax_subscribers = 4\nmax_nodes = 8\n");
     assert!(e.contains("unknown topic"), "{e}");
     let e = refused("root = \"bad root!\"\n");

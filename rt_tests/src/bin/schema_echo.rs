@@ -57,7 +57,11 @@ fn main() -> anyhow::Result<()> {
             ..Default::default()
         })?;
         path.serve_pending(|r| {
-            let mut resp = PathResponse { request_id: r.request_id, num_goals: 1, ..Default::default() };
+            let mut resp = PathResponse {
+                request_id: r.request_id,
+                num_goals: 1,
+                ..Default::default()
+            };
             resp.goals[0] = r.goal;
             resp
         })?;

@@ -25,8 +25,8 @@ use std::time::{Duration, Instant};
 use iceoryx2::node::NodeState;
 use iceoryx2::port::client::Client as IoxClient;
 use iceoryx2::port::publisher::Publisher as IoxPublisher;
-use iceoryx2::port::server::Server as IoxServer;
 use iceoryx2::port::reader::EntryHandle;
+use iceoryx2::port::server::Server as IoxServer;
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
 use iceoryx2::port::writer::EntryHandleMut;
 use iceoryx2::prelude::*;
@@ -131,9 +131,11 @@ impl Default for QosTable {
                 | Topic::ControlStatus
                 | Topic::SafetyOverride => Qos::LATEST,
                 Topic::Camera => Qos::CAMERA,
-                Topic::PlannerLog | Topic::VlmRequest | Topic::VlmReply | Topic::Retarget | Topic::Path => {
-                    Qos::STREAM
-                }
+                Topic::PlannerLog
+                | Topic::VlmRequest
+                | Topic::VlmReply
+                | Topic::Retarget
+                | Topic::Path => Qos::STREAM,
             };
             entries[i] = (t, qos);
         }
@@ -143,7 +145,11 @@ impl Default for QosTable {
 
 impl QosTable {
     pub fn get(&self, topic: Topic) -> Qos {
-        self.entries.iter().find(|(t, _)| *t == topic).map(|(_, q)| *q).expect("every topic has an entry")
+        self.entries
+            .iter()
+            .find(|(t, _)| *t == topic)
+            .map(|(_, q)| *q)
+            .expect("every topic has an entry")
     }
 
     pub fn set(&mut self, topic: Topic, qos: Qos) {
@@ -164,10 +170,16 @@ impl QosTable {
                     detail: "safe_overflow = false (a full subscriber buffer would make the publisher retry)".into(),
                 });
             }
-            if qos.buffer == 0 || qos.max_publishers == 0 || qos.max_subscribers == 0 || qos.max_nodes == 0 {
+            if qos.buffer == 0
+                || qos.max_publishers == 0
+                || qos.max_subscribers == 0
+                || qos.max_nodes == 0
+            {
                 return Err(BusError::Open {
                     service,
-                    detail: "buffer, max_publishers, max_subscribers and max_nodes must be at least 1".into(),
+                    detail:
+                        "buffer, max_publishers, max_subscribers and max_nodes must be at least 1"
+                            .into(),
                 });
             }
             if qos.history > qos.buffer {
@@ -196,7 +208,12 @@ impl Bus {
         Self::with_qos(root, node_name, source, QosTable::default())
     }
 
-    pub fn with_qos(root: &str, node_name: &str, source: u32, qos: QosTable) -> Result<Self, BusError> {
+    pub fn with_qos(
+        root: &str,
+        node_name: &str,
+        source: u32,
+        qos: QosTable,
+    ) -> Result<Self, BusError> {
         ipc_schemas::validate_root(root).map_err(BusError::InvalidRoot)?;
         qos.validate(root)?;
         quiet_iceoryx_logs();
@@ -211,8 +228,16 @@ impl Bus {
             .config(&config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()
-            .map_err(|e| BusError::Node { node: node_name.into(), detail: format!("{e:?}") })?;
-        Ok(Self { node, root: root.to_string(), qos, source })
+            .map_err(|e| BusError::Node {
+                node: node_name.into(),
+                detail: format!("{e:?}"),
+            })?;
+        Ok(Self {
+            node,
+            root: root.to_string(),
+            qos,
+            source,
+        })
     }
 
     pub fn root(&self) -> &str {
@@ -272,7 +297,12 @@ impl Bus {
                 detail: "the existing service was created without safe overflow".into(),
             });
         }
-        Ok(PubSubService { factory, topic, service, _t: PhantomData })
+        Ok(PubSubService {
+            factory,
+            topic,
+            service,
+            _t: PhantomData,
+        })
     }
 
     /// A publisher of `T` on its topic (a blackboard writer for latest-value topics).
@@ -301,7 +331,14 @@ impl Bus {
         let mut last = String::new();
         // Open, else create; two processes racing to create retry the open.
         for _ in 0..50 {
-            match self.node.service_builder(&name).blackboard_opener::<u64>().max_readers(qos.max_subscribers).max_nodes(qos.max_nodes).open() {
+            match self
+                .node
+                .service_builder(&name)
+                .blackboard_opener::<u64>()
+                .max_readers(qos.max_subscribers)
+                .max_nodes(qos.max_nodes)
+                .open()
+            {
                 Ok(factory) => return Blackboard::checked(factory, service),
                 Err(e) => last = format!("open: {e:?}"),
             }
@@ -319,11 +356,17 @@ impl Bus {
             }
             std::thread::sleep(Duration::from_millis(2));
         }
-        Err(BusError::Open { service, detail: last })
+        Err(BusError::Open {
+            service,
+            detail: last,
+        })
     }
 
     /// Opens (or creates) a request–response service.
-    pub fn reqresp_service<Req, Resp>(&self, topic: Topic) -> Result<ReqRespService<Req, Resp>, BusError>
+    pub fn reqresp_service<Req, Resp>(
+        &self,
+        topic: Topic,
+    ) -> Result<ReqRespService<Req, Resp>, BusError>
     where
         Req: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
         Resp: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
@@ -342,7 +385,10 @@ impl Bus {
             .max_clients(qos.max_subscribers)
             .max_nodes(qos.max_nodes)
             .open_or_create()
-            .map_err(|e| BusError::Open { service: service.clone(), detail: format!("{e:?}") })?;
+            .map_err(|e| BusError::Open {
+                service: service.clone(),
+                detail: format!("{e:?}"),
+            })?;
         Ok(ReqRespService { factory, service })
     }
 
@@ -357,8 +403,15 @@ impl Bus {
             .factory
             .client_builder()
             .create()
-            .map_err(|e| BusError::Port { service: svc.service.clone(), detail: format!("{e:?}") })?;
-        Ok(Client { _svc: svc.factory, client, service: svc.service })
+            .map_err(|e| BusError::Port {
+                service: svc.service.clone(),
+                detail: format!("{e:?}"),
+            })?;
+        Ok(Client {
+            _svc: svc.factory,
+            client,
+            service: svc.service,
+        })
     }
 
     /// A server of a request–response service.
@@ -372,8 +425,15 @@ impl Bus {
             .factory
             .server_builder()
             .create()
-            .map_err(|e| BusError::Port { service: svc.service.clone(), detail: format!("{e:?}") })?;
-        Ok(Server { _svc: svc.factory, server, service: svc.service })
+            .map_err(|e| BusError::Port {
+                service: svc.service.clone(),
+                detail: format!("{e:?}"),
+            })?;
+        Ok(Server {
+            _svc: svc.factory,
+            server,
+            service: svc.service,
+        })
     }
 
     /// Removes the resources of dead nodes (any root). Costs ~60 µs: never call it from the control loop.
@@ -390,8 +450,9 @@ pub fn root_config(root: &str) -> Result<Config, BusError> {
     ipc_schemas::validate_root(root).map_err(BusError::InvalidRoot)?;
     let mut config = Config::global_config().clone();
     let prefix = shm_prefix(root);
-    config.global.prefix = FileName::new(prefix.as_bytes())
-        .map_err(|e| BusError::InvalidRoot(format!("{root:?} makes an invalid file prefix: {e:?}")))?;
+    config.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| {
+        BusError::InvalidRoot(format!("{root:?} makes an invalid file prefix: {e:?}"))
+    })?;
     Ok(config)
 }
 
@@ -403,7 +464,9 @@ pub fn shm_prefix(root: &str) -> String {
 /// Counts nodes by state (alive, dead) under a root.
 pub fn node_census(root: &str) -> (usize, usize) {
     let (mut alive, mut dead) = (0, 0);
-    let Ok(config) = root_config(root) else { return (0, 0) };
+    let Ok(config) = root_config(root) else {
+        return (0, 0);
+    };
     let _ = Node::<Ipc>::list(&config, |s| {
         match s {
             NodeState::Alive(_) => alive += 1,
@@ -419,7 +482,9 @@ pub fn node_census(root: &str) -> (usize, usize) {
 pub fn sweep_dead_nodes(root: &str) -> (usize, usize) {
     let (mut cleaned, mut failed) = (0, 0);
     let mut dead = Vec::new();
-    let Ok(config) = root_config(root) else { return (0, 0) };
+    let Ok(config) = root_config(root) else {
+        return (0, 0);
+    };
     let _ = Node::<Ipc>::list(&config, |s| {
         if let NodeState::Dead(view) = s {
             dead.push(view);
@@ -453,11 +518,20 @@ fn quiet_iceoryx_logs() {
 fn open_error(service: &str, e: impl core::fmt::Debug) -> BusError {
     let detail = format!("{e:?}");
     if detail.contains("IncompatibleTypes") {
-        BusError::IncompatibleTypes { service: service.into(), detail }
+        BusError::IncompatibleTypes {
+            service: service.into(),
+            detail,
+        }
     } else if detail.contains("IncompatibleOverflowBehavior") {
-        BusError::BlockingConfiguration { service: service.into(), detail }
+        BusError::BlockingConfiguration {
+            service: service.into(),
+            detail,
+        }
     } else {
-        BusError::Open { service: service.into(), detail }
+        BusError::Open {
+            service: service.into(),
+            detail,
+        }
     }
 }
 
@@ -476,7 +550,11 @@ pub struct Blackboard<T: Message + Default> {
 impl<T: Message + Default> Blackboard<T> {
     fn checked(factory: BlackboardFactory<Ipc, u64>, service: String) -> Result<Self, BusError> {
         // The entry's value type is checked when a port opens it (a layout from another build is refused there).
-        Ok(Self { factory, service, _t: PhantomData })
+        Ok(Self {
+            factory,
+            service,
+            _t: PhantomData,
+        })
     }
 
     pub fn name(&self) -> &str {
@@ -491,7 +569,10 @@ impl<T: Message + Default> Blackboard<T> {
                 Ok(writer) => {
                     let entry = writer.entry::<T>(&0).map_err(|e| self.type_err(e))?;
                     return Ok(Publisher {
-                        inner: PubImpl::Latest { entry, _writer: writer },
+                        inner: PubImpl::Latest {
+                            entry,
+                            _writer: writer,
+                        },
                         seq: 0,
                         source,
                         service: self.service.clone(),
@@ -517,10 +598,16 @@ impl<T: Message + Default> Blackboard<T> {
             .factory
             .reader_builder()
             .create()
-            .map_err(|e| BusError::Port { service: self.service.clone(), detail: format!("{e:?}") })?;
+            .map_err(|e| BusError::Port {
+                service: self.service.clone(),
+                detail: format!("{e:?}"),
+            })?;
         let entry = reader.entry::<T>(&0).map_err(|e| self.type_err(e))?;
         Ok(Subscriber {
-            inner: SubImpl::Latest { entry, _reader: reader },
+            inner: SubImpl::Latest {
+                entry,
+                _reader: reader,
+            },
             latest: None,
             received: 0,
             errors: 0,
@@ -532,7 +619,10 @@ impl<T: Message + Default> Blackboard<T> {
     fn type_err(&self, e: impl core::fmt::Debug) -> BusError {
         BusError::IncompatibleTypes {
             service: self.service.clone(),
-            detail: format!("{e:?}: the blackboard's entry does not hold {}", core::any::type_name::<T>()),
+            detail: format!(
+                "{e:?}: the blackboard's entry does not hold {}",
+                core::any::type_name::<T>()
+            ),
         }
     }
 }
@@ -541,13 +631,19 @@ impl<T: Message + Default> Blackboard<T> {
 #[allow(clippy::large_enum_variant)]
 enum PubImpl<T: Message> {
     Queue(IoxPublisher<Ipc, T, ()>),
-    Latest { entry: EntryHandleMut<Ipc, u64, T>, _writer: iceoryx2::port::writer::Writer<Ipc, u64> },
+    Latest {
+        entry: EntryHandleMut<Ipc, u64, T>,
+        _writer: iceoryx2::port::writer::Writer<Ipc, u64>,
+    },
 }
 
 #[allow(clippy::large_enum_variant)]
 enum SubImpl<T: Message> {
     Queue(IoxSubscriber<Ipc, T, ()>),
-    Latest { entry: EntryHandle<Ipc, u64, T>, _reader: iceoryx2::port::reader::Reader<Ipc, u64> },
+    Latest {
+        entry: EntryHandle<Ipc, u64, T>,
+        _reader: iceoryx2::port::reader::Reader<Ipc, u64>,
+    },
 }
 
 /// A handle that keeps a publish–subscribe service alive (the supervisor holds one per topic).
@@ -587,20 +683,31 @@ impl<T: Copy + ZeroCopySend + core::fmt::Debug + 'static> PubSubService<T> {
             // Never wait for a slow subscriber: drop to the overwrite-oldest behaviour of the service.
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()
-            .map_err(|e| BusError::Port { service: self.service.clone(), detail: format!("{e:?}") })
+            .map_err(|e| BusError::Port {
+                service: self.service.clone(),
+                detail: format!("{e:?}"),
+            })
     }
 
     pub fn raw_subscriber(&self) -> Result<IoxSubscriber<Ipc, T, ()>, BusError> {
         self.factory
             .subscriber_builder()
             .create()
-            .map_err(|e| BusError::Port { service: self.service.clone(), detail: format!("{e:?}") })
+            .map_err(|e| BusError::Port {
+                service: self.service.clone(),
+                detail: format!("{e:?}"),
+            })
     }
 }
 
 impl<T: Message> PubSubService<T> {
     pub fn publisher(&self, source: u32) -> Result<Publisher<T>, BusError> {
-        Ok(Publisher { inner: PubImpl::Queue(self.raw_publisher()?), seq: 0, source, service: self.service.clone() })
+        Ok(Publisher {
+            inner: PubImpl::Queue(self.raw_publisher()?),
+            seq: 0,
+            source,
+            service: self.service.clone(),
+        })
     }
 
     pub fn subscriber(&self) -> Result<Subscriber<T>, BusError> {
@@ -637,7 +744,10 @@ impl<T: Message> Publisher<T> {
                     Ok(s) => s,
                     Err(e) => return Err(send_err(&self.service, e)),
                 };
-                sample.write_payload(m).send().map_err(|e| send_err(&self.service, e))
+                sample
+                    .write_payload(m)
+                    .send()
+                    .map_err(|e| send_err(&self.service, e))
             }
             PubImpl::Latest { entry, .. } => {
                 let mut m = *msg;
@@ -656,12 +766,14 @@ impl<T: Message> Publisher<T> {
     pub fn service(&self) -> &str {
         &self.service
     }
-
 }
 
 #[cold]
 fn send_err(service: &str, e: impl core::fmt::Debug) -> BusError {
-    BusError::Send { service: service.into(), detail: format!("{e:?}") }
+    BusError::Send {
+        service: service.into(),
+        detail: format!("{e:?}"),
+    }
 }
 
 /// A latest-sample subscriber: [`Subscriber::poll`] drains everything that arrived and keeps a copy of the newest.
@@ -682,7 +794,9 @@ impl<T: Message> Subscriber<T> {
         if let SubImpl::Latest { .. } = self.inner {
             return self.poll_latest().is_some();
         }
-        let SubImpl::Queue(inner) = &self.inner else { return false };
+        let SubImpl::Queue(inner) = &self.inner else {
+            return false;
+        };
         let mut updated = false;
         loop {
             match inner.receive() {
@@ -703,7 +817,9 @@ impl<T: Message> Subscriber<T> {
 
     /// A new blackboard value (header sequence number changed), counting skipped values.
     fn poll_latest(&mut self) -> Option<T> {
-        let SubImpl::Latest { entry, .. } = &self.inner else { return None };
+        let SubImpl::Latest { entry, .. } = &self.inner else {
+            return None;
+        };
         let v: T = *entry.get();
         let seq = v.header().seq;
         let last = self.latest.as_ref().map(|m| m.header().seq).unwrap_or(0);
@@ -726,7 +842,9 @@ impl<T: Message> Subscriber<T> {
         if let SubImpl::Latest { .. } = self.inner {
             return Ok(self.poll_latest());
         }
-        let SubImpl::Queue(inner) = &self.inner else { return Ok(None) };
+        let SubImpl::Queue(inner) = &self.inner else {
+            return Ok(None);
+        };
         match inner.receive() {
             Ok(Some(sample)) => {
                 let v = *sample.payload();
@@ -737,7 +855,10 @@ impl<T: Message> Subscriber<T> {
             Ok(None) => Ok(None),
             Err(e) => {
                 self.errors += 1;
-                Err(BusError::Receive { service: self.service.clone(), detail: format!("{e:?}") })
+                Err(BusError::Receive {
+                    service: self.service.clone(),
+                    detail: format!("{e:?}"),
+                })
             }
         }
     }
@@ -754,7 +875,9 @@ impl<T: Message> Subscriber<T> {
 
     /// Age of the newest sample at `now_ns` (CLOCK_MONOTONIC), or None when nothing was received.
     pub fn age_ns(&self, now_ns: u64) -> Option<u64> {
-        self.latest.as_ref().map(|m| now_ns.saturating_sub(m.header().stamp_ns))
+        self.latest
+            .as_ref()
+            .map(|m| now_ns.saturating_sub(m.header().stamp_ns))
     }
 
     pub fn received(&self) -> u64 {
@@ -776,7 +899,12 @@ impl<T: Message> Subscriber<T> {
 
     /// Waits (sleeping `poll_interval` between polls) until a sample satisfying `pred` arrives or `timeout` passes.
     /// For tests and non-real-time processes only.
-    pub fn wait_for(&mut self, timeout: Duration, poll_interval: Duration, mut pred: impl FnMut(&T) -> bool) -> Option<T> {
+    pub fn wait_for(
+        &mut self,
+        timeout: Duration,
+        poll_interval: Duration,
+        mut pred: impl FnMut(&T) -> bool,
+    ) -> Option<T> {
         let deadline = Instant::now() + timeout;
         loop {
             while let Ok(Some(v)) = self.next() {
@@ -830,21 +958,27 @@ where
 {
     /// Sends `req` and waits up to `timeout` for the first response (polling every 200 µs). Not for the RT loop.
     pub fn call(&self, req: &Req, timeout: Duration) -> Result<Resp, BusError> {
-        let pending = self
-            .client
-            .send_copy(*req)
-            .map_err(|e| BusError::Send { service: self.service.clone(), detail: format!("{e:?}") })?;
+        let pending = self.client.send_copy(*req).map_err(|e| BusError::Send {
+            service: self.service.clone(),
+            detail: format!("{e:?}"),
+        })?;
         let deadline = Instant::now() + timeout;
         loop {
             match pending.receive() {
                 Ok(Some(resp)) => return Ok(*resp.payload()),
                 Ok(None) => {}
                 Err(e) => {
-                    return Err(BusError::Receive { service: self.service.clone(), detail: format!("{e:?}") })
+                    return Err(BusError::Receive {
+                        service: self.service.clone(),
+                        detail: format!("{e:?}"),
+                    })
                 }
             }
             if Instant::now() >= deadline {
-                return Err(BusError::Timeout { service: self.service.clone(), timeout });
+                return Err(BusError::Timeout {
+                    service: self.service.clone(),
+                    timeout,
+                });
             }
             std::thread::sleep(Duration::from_micros(200));
         }
@@ -880,7 +1014,10 @@ where
                 }
                 Ok(None) => return Ok(n),
                 Err(e) => {
-                    return Err(BusError::Receive { service: self.service.clone(), detail: format!("{e:?}") })
+                    return Err(BusError::Receive {
+                        service: self.service.clone(),
+                        detail: format!("{e:?}"),
+                    })
                 }
             }
         }

@@ -17,6 +17,9 @@ pub struct ControlConfig {
     pub auto_standup: bool,
     /// Robot state older than this → damping, ms.
     pub state_stale_ms: f64,
+    /// A stale period no longer than this resumes the previous mode (hold pose / policy) from the measured pose
+    /// when the state is fresh again; a longer one stands up again from scratch, ms.
+    pub resume_window_ms: f64,
     /// Hold-pose interpolation speed toward the goal's joint targets, rad/s.
     pub hold_speed_rad_s: f64,
     /// Safety layer: largest change of a joint target between two ticks, expressed as rad/s.
@@ -42,6 +45,7 @@ impl Default for ControlConfig {
             standup_seconds: 2.0,
             auto_standup: true,
             state_stale_ms: 20.0,
+            resume_window_ms: 500.0,
             hold_speed_rad_s: 1.5,
             max_target_rate_rad_s: 30.0,
             max_kp: 500.0,
@@ -59,7 +63,11 @@ impl Default for ControlConfig {
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ConfigError {
     #[error("control config: {key} = {value} is out of range ({expected})")]
-    OutOfRange { key: &'static str, value: f64, expected: &'static str },
+    OutOfRange {
+        key: &'static str,
+        value: f64,
+        expected: &'static str,
+    },
     #[error("control config: hold_gains names unknown joint {0:?}")]
     UnknownJoint(String),
     #[error("control config: cannot parse {path}: {detail}")]
@@ -82,6 +90,7 @@ pub struct Resolved {
     pub hold_step: f32,
     pub standup_ticks: u64,
     pub state_stale_ns: u64,
+    pub resume_window_ticks: u64,
     pub status_every: u64,
     pub stationary_ticks: u64,
     pub max_kp: f32,
@@ -93,7 +102,10 @@ pub struct Resolved {
 
 impl ControlConfig {
     pub fn from_toml(text: &str, path: &str) -> Result<Self, ConfigError> {
-        toml::from_str(text).map_err(|e| ConfigError::Parse { path: path.into(), detail: e.to_string() })
+        toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.into(),
+            detail: e.to_string(),
+        })
     }
 
     pub fn resolve(&self) -> Result<Resolved, ConfigError> {
@@ -101,18 +113,65 @@ impl ControlConfig {
             if value.is_finite() && value >= lo && value <= hi {
                 Ok(())
             } else {
-                Err(ConfigError::OutOfRange { key, value, expected })
+                Err(ConfigError::OutOfRange {
+                    key,
+                    value,
+                    expected,
+                })
             }
         };
         range("rate_hz", self.rate_hz, 50.0, 2000.0, "50..=2000")?;
-        range("standup_seconds", self.standup_seconds, 0.1, 30.0, "0.1..=30")?;
-        range("state_stale_ms", self.state_stale_ms, 1.0, 1000.0, "1..=1000")?;
-        range("hold_speed_rad_s", self.hold_speed_rad_s, 0.01, 20.0, "0.01..=20")?;
-        range("max_target_rate_rad_s", self.max_target_rate_rad_s, 0.1, 200.0, "0.1..=200")?;
+        range(
+            "standup_seconds",
+            self.standup_seconds,
+            0.1,
+            30.0,
+            "0.1..=30",
+        )?;
+        range(
+            "state_stale_ms",
+            self.state_stale_ms,
+            1.0,
+            1000.0,
+            "1..=1000",
+        )?;
+        range(
+            "resume_window_ms",
+            self.resume_window_ms,
+            0.0,
+            5000.0,
+            "0..=5000",
+        )?;
+        range(
+            "hold_speed_rad_s",
+            self.hold_speed_rad_s,
+            0.01,
+            20.0,
+            "0.01..=20",
+        )?;
+        range(
+            "max_target_rate_rad_s",
+            self.max_target_rate_rad_s,
+            0.1,
+            200.0,
+            "0.1..=200",
+        )?;
         range("max_kp", self.max_kp, 0.0, 2000.0, "0..=2000")?;
         range("max_kd", self.max_kd, 0.0, 200.0, "0..=200")?;
-        range("status_rate_hz", self.status_rate_hz, 1.0, self.rate_hz, "1..=rate_hz")?;
-        range("stationary_seconds", self.stationary_seconds, 0.0, 10.0, "0..=10")?;
+        range(
+            "status_rate_hz",
+            self.status_rate_hz,
+            1.0,
+            self.rate_hz,
+            "1..=rate_hz",
+        )?;
+        range(
+            "stationary_seconds",
+            self.stationary_seconds,
+            0.0,
+            10.0,
+            "0..=10",
+        )?;
         if let Some(kd) = self.damping_kd {
             range("damping_kd", kd, 0.0, self.max_kd, "0..=max_kd")?;
         }
@@ -130,6 +189,7 @@ impl ControlConfig {
             hold_step: (self.hold_speed_rad_s / self.rate_hz) as f32,
             standup_ticks: (self.standup_seconds * self.rate_hz).round() as u64,
             state_stale_ns: (self.state_stale_ms * 1e6) as u64,
+            resume_window_ticks: (self.resume_window_ms * self.rate_hz / 1000.0).round() as u64,
             status_every: (self.rate_hz / self.status_rate_hz).round().max(1.0) as u64,
             stationary_ticks: (self.stationary_seconds * self.rate_hz).round() as u64,
             max_kp: self.max_kp as f32,
@@ -148,7 +208,8 @@ impl ControlConfig {
             r.effort[i] = j.effort as f32;
         }
         for (name, kp, kd) in &self.hold_gains {
-            let i = kino_robot::joint_index(name).ok_or_else(|| ConfigError::UnknownJoint(name.clone()))?;
+            let i = kino_robot::joint_index(name)
+                .ok_or_else(|| ConfigError::UnknownJoint(name.clone()))?;
             range("hold_gains.kp", *kp, 0.0, self.max_kp, "0..=max_kp")?;
             range("hold_gains.kd", *kd, 0.0, self.max_kd, "0..=max_kd")?;
             r.hold_kp[i] = *kp as f32;
@@ -171,8 +232,14 @@ mod tests {
 
     #[test]
     fn an_unknown_joint_in_hold_gains_is_refused_by_name() {
-        let cfg = ControlConfig { hold_gains: vec![("tail_joint".into(), 10.0, 1.0)], ..Default::default() };
-        assert_eq!(cfg.resolve().unwrap_err(), ConfigError::UnknownJoint("tail_joint".into()));
+        let cfg = ControlConfig {
+            hold_gains: vec![("tail_joint".into(), 10.0, 1.0)],
+            ..Default::default()
+        };
+        assert_eq!(
+            cfg.resolve().unwrap_err(),
+            ConfigError::UnknownJoint("tail_joint".into())
+        );
     }
 
     #[test]
@@ -183,7 +250,13 @@ mod tests {
 
     #[test]
     fn a_nan_rate_is_refused_naming_the_key() {
-        let cfg = ControlConfig { rate_hz: f64::NAN, ..Default::default() };
-        assert!(matches!(cfg.resolve(), Err(ConfigError::OutOfRange { key: "rate_hz", .. })));
+        let cfg = ControlConfig {
+            rate_hz: f64::NAN,
+            ..Default::default()
+        };
+        assert!(matches!(
+            cfg.resolve(),
+            Err(ConfigError::OutOfRange { key: "rate_hz", .. })
+        ));
     }
 }

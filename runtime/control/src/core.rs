@@ -2,8 +2,8 @@
 //! learned policy, and the safety layer. Allocation-free after construction.
 
 use ipc_schemas::{
-    mode_reason, ControlMode, ControlStatus, Goal, JointCommand, ObjectState, RobotState, SafetyOverride,
-    NUM_JOINTS,
+    mode_reason, ControlMode, ControlStatus, Goal, JointCommand, ObjectState, RobotState,
+    SafetyOverride, NUM_JOINTS,
 };
 
 use crate::config::{ConfigError, ControlConfig, Resolved};
@@ -82,6 +82,8 @@ pub struct ControlCore {
     rejected_goals: u64,
     last_override_seq: u64,
     state_age_us: u32,
+    /// The mode interrupted by stale state and the tick it went stale, for a short-stall resume.
+    stale_from: Option<(ControlMode, u64)>,
 }
 
 impl ControlCore {
@@ -97,7 +99,11 @@ impl ControlCore {
             mode: ControlMode::Damping,
             reason: mode_reason::STARTUP,
             tick: 0,
-            cmd: JointCommand { mode: ControlMode::Damping as u32, kd: cfg.damping_kd, ..Default::default() },
+            cmd: JointCommand {
+                mode: ControlMode::Damping as u32,
+                kd: cfg.damping_kd,
+                ..Default::default()
+            },
             prev_q: cfg.default_q,
             last_q_meas: cfg.default_q,
             goal: None,
@@ -113,6 +119,7 @@ impl ControlCore {
             rejected_goals: 0,
             last_override_seq: 0,
             state_age_us: 0,
+            stale_from: None,
             cfg,
         })
     }
@@ -157,7 +164,12 @@ impl ControlCore {
         if to == self.mode {
             return;
         }
-        let ev = ModeEvent { tick: self.tick, from: self.mode, to, reason };
+        let ev = ModeEvent {
+            tick: self.tick,
+            from: self.mode,
+            to,
+            reason,
+        };
         if let Some(p) = self.events.as_mut() {
             if p.push(ev).is_err() {
                 self.events_dropped += 1;
@@ -187,11 +199,16 @@ impl ControlCore {
 
         // Goals: keep the last valid one; refuse non-finite ones (counted, never half-applied).
         if let Some(g) = goal {
-            let is_new = self.goal.map(|cur| cur.goal_id != g.goal_id).unwrap_or(true);
+            let is_new = self
+                .goal
+                .map(|cur| cur.goal_id != g.goal_id)
+                .unwrap_or(true);
             if is_new && g.goal_id != 0 {
                 if g.is_finite() {
                     self.goal = Some(*g);
-                } else if self.rejected_goals == 0 || self.goal.map(|c| c.goal_id).unwrap_or(0) != g.goal_id {
+                } else if self.rejected_goals == 0
+                    || self.goal.map(|c| c.goal_id).unwrap_or(0) != g.goal_id
+                {
                     self.rejected_goals += 1;
                 }
             }
@@ -227,8 +244,13 @@ impl ControlCore {
                         Some(s) if !s.is_finite() => mode_reason::NON_FINITE,
                         _ => mode_reason::STATE_STALE,
                     };
+                    if reason == mode_reason::STATE_STALE && !self.latched {
+                        self.stale_from = Some((self.mode, self.tick));
+                    }
                     self.set_mode(ControlMode::Damping, reason);
-                } else if self.reason == mode_reason::STARTUP || self.reason == mode_reason::STATE_RECOVERED {
+                } else if self.reason == mode_reason::STARTUP
+                    || self.reason == mode_reason::STATE_RECOVERED
+                {
                     self.reason = mode_reason::STATE_STALE;
                 }
                 let q = self.last_q_meas;
@@ -240,15 +262,44 @@ impl ControlCore {
         self.last_q_meas = state.q;
 
         let goal_now = self.goal;
-        let input = TickInput { now_ns, tick: self.tick, state, goal: goal_now.as_ref(), object };
+        let input = TickInput {
+            now_ns,
+            tick: self.tick,
+            state,
+            goal: goal_now.as_ref(),
+            object,
+        };
 
-        // Leave damping when allowed: after start-up or after the state recovered.
+        // Leave damping when allowed: after start-up or after the state recovered. A short stall resumes the
+        // interrupted hold / policy from the measured pose (the robot is still where it was); a long one, or one
+        // that interrupted the stand-up, stands up again from scratch.
+        let resume = self.stale_from.take();
         if self.mode == ControlMode::Damping
             && !self.latched
             && self.cfg.auto_standup
-            && matches!(self.reason, mode_reason::STARTUP | mode_reason::STATE_STALE | mode_reason::STATE_RECOVERED)
+            && matches!(
+                self.reason,
+                mode_reason::STARTUP | mode_reason::STATE_STALE | mode_reason::STATE_RECOVERED
+            )
         {
-            self.start_standup(&state.q, mode_reason::STATE_RECOVERED);
+            match resume {
+                Some((prev @ (ControlMode::HoldPose | ControlMode::Policy), t0))
+                    if self.tick - t0 <= self.cfg.resume_window_ticks =>
+                {
+                    self.hold_target = state.q;
+                    self.prev_q = state.q;
+                    self.set_mode(prev, mode_reason::STATE_RECOVERED);
+                }
+                Some((ControlMode::StandUp, t0))
+                    if self.tick - t0 <= self.cfg.resume_window_ticks =>
+                {
+                    // Continue the same interpolation, shifted by the stall (the plant was damped meanwhile).
+                    self.standup_t0 += self.tick - t0;
+                    self.prev_q = state.q;
+                    self.set_mode(ControlMode::StandUp, mode_reason::STATE_RECOVERED);
+                }
+                _ => self.start_standup(&state.q, mode_reason::STATE_RECOVERED),
+            }
         }
 
         match self.mode {
@@ -260,7 +311,8 @@ impl ControlCore {
                 let k = (self.tick - self.standup_t0).min(n);
                 let a = k as f32 / n as f32;
                 for i in 0..NUM_JOINTS {
-                    self.cmd.q[i] = self.standup_from[i] + a * (self.cfg.default_q[i] - self.standup_from[i]);
+                    self.cmd.q[i] =
+                        self.standup_from[i] + a * (self.cfg.default_q[i] - self.standup_from[i]);
                 }
                 self.write_hold_gains();
                 if k >= n {
@@ -293,7 +345,9 @@ impl ControlCore {
             ControlMode::Policy => {
                 let res = match self.policy.as_mut() {
                     Some(p) => p.tick(&input, &mut self.cmd),
-                    None => Err(ControllerFault { reason: "no policy" }),
+                    None => Err(ControllerFault {
+                        reason: "no policy",
+                    }),
                 };
                 self.cmd.mode = ControlMode::Policy as u32;
                 if res.is_err() {
@@ -342,9 +396,12 @@ impl ControlCore {
     }
 
     fn update_stationary(&mut self, s: &RobotState) {
-        let joint_still = s.dq.iter().all(|v| v.abs() < self.cfg.stationary_joint_speed);
+        let joint_still =
+            s.dq.iter()
+                .all(|v| v.abs() < self.cfg.stationary_joint_speed);
         let v = s.base_lin_vel;
-        let base_still = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() < self.cfg.stationary_base_speed;
+        let base_still =
+            (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() < self.cfg.stationary_base_speed;
         if joint_still && base_still {
             self.stationary_ticks += 1;
         } else {
@@ -353,7 +410,12 @@ impl ControlCore {
     }
 
     /// Fills the non-statistics part of a status message (mode, goal errors, stationary flag).
-    pub fn fill_status(&self, state: Option<&RobotState>, object: Option<&ObjectState>, st: &mut ControlStatus) {
+    pub fn fill_status(
+        &self,
+        state: Option<&RobotState>,
+        object: Option<&ObjectState>,
+        st: &mut ControlStatus,
+    ) {
         st.mode = self.mode as u32;
         st.mode_reason = self.reason;
         st.goal_id = self.goal.map(|g| g.goal_id).unwrap_or(0);
@@ -391,7 +453,12 @@ mod tests {
 
     fn state(seq: u64, stamp: u64, q: [f32; NUM_JOINTS]) -> RobotState {
         RobotState {
-            header: Header { seq, stamp_ns: stamp, source: 0, _reserved: 0 },
+            header: Header {
+                seq,
+                stamp_ns: stamp,
+                source: 0,
+                _reserved: 0,
+            },
             q,
             imu_quat: [1.0, 0.0, 0.0, 0.0],
             root_quat: [1.0, 0.0, 0.0, 0.0],
@@ -401,7 +468,10 @@ mod tests {
     }
 
     fn core() -> ControlCore {
-        let cfg = ControlConfig { standup_seconds: 0.2, ..Default::default() };
+        let cfg = ControlConfig {
+            standup_seconds: 0.2,
+            ..Default::default()
+        };
         ControlCore::new(&cfg, None, None).unwrap()
     }
 
@@ -437,7 +507,7 @@ mod tests {
     }
 
     #[test]
-    fn a_stale_state_switches_to_damping_and_a_fresh_one_stands_up_again() {
+    fn a_stale_state_switches_to_damping_and_recovery_resumes_or_stands_up_by_stall_length() {
         let mut c = core();
         let q0 = c.resolved().default_q;
         let mut t = 0;
@@ -453,6 +523,20 @@ mod tests {
         assert_eq!(c.mode_reason(), mode_reason::STATE_STALE);
         t += 2 * MS;
         c.tick(t, Some(&state(151, t, q0)), None, None, None);
+        assert_eq!(
+            c.mode(),
+            ControlMode::HoldPose,
+            "a short stall resumes the hold from the measured pose"
+        );
+        // A stall longer than the resume window stands up again from scratch.
+        let old = state(151, t, q0);
+        for _ in 0..300 {
+            t += 2 * MS; // 600 ms of stale state
+            c.tick(t, Some(&old), None, None, None);
+        }
+        assert_eq!(c.mode(), ControlMode::Damping);
+        t += 2 * MS;
+        c.tick(t, Some(&state(152, t, q0)), None, None, None);
         assert_eq!(c.mode(), ControlMode::StandUp);
     }
 
@@ -480,7 +564,12 @@ mod tests {
             t += 2 * MS;
             c.tick(t, Some(&state(k, t, q0)), None, None, None);
         }
-        let mut goal = Goal { goal_id: 7, q: q0, root_quat: [1.0, 0.0, 0.0, 0.0], ..Default::default() };
+        let mut goal = Goal {
+            goal_id: 7,
+            q: q0,
+            root_quat: [1.0, 0.0, 0.0, 0.0],
+            ..Default::default()
+        };
         goal.q[18] = q0[18] + 0.5; // left elbow
         k += 1;
         t += 2 * MS;
@@ -502,7 +591,12 @@ mod tests {
         let mut c = core();
         let q0 = c.resolved().default_q;
         let t = 2 * MS;
-        let good = Goal { goal_id: 1, q: q0, root_quat: [1.0, 0.0, 0.0, 0.0], ..Default::default() };
+        let good = Goal {
+            goal_id: 1,
+            q: q0,
+            root_quat: [1.0, 0.0, 0.0, 0.0],
+            ..Default::default()
+        };
         c.tick(t, Some(&state(1, t, q0)), Some(&good), None, None);
         let mut bad = good;
         bad.goal_id = 2;
@@ -518,7 +612,14 @@ mod tests {
         let q0 = c.resolved().default_q;
         let mut t = 2 * MS;
         c.tick(t, Some(&state(1, t, q0)), None, None, None);
-        let o = SafetyOverride { header: Header { seq: 1, ..Default::default() }, mode: 1, ..Default::default() };
+        let o = SafetyOverride {
+            header: Header {
+                seq: 1,
+                ..Default::default()
+            },
+            mode: 1,
+            ..Default::default()
+        };
         t += 2 * MS;
         c.tick(t, Some(&state(2, t, q0)), None, None, Some(&o));
         assert_eq!(c.mode(), ControlMode::Damping);
@@ -526,8 +627,19 @@ mod tests {
             t += 2 * MS;
             c.tick(t, Some(&state(k, t, q0)), None, None, Some(&o));
         }
-        assert_eq!(c.mode(), ControlMode::Damping, "stays latched while the override repeats");
-        let clear = SafetyOverride { header: Header { seq: 2, ..Default::default() }, mode: 0, ..Default::default() };
+        assert_eq!(
+            c.mode(),
+            ControlMode::Damping,
+            "stays latched while the override repeats"
+        );
+        let clear = SafetyOverride {
+            header: Header {
+                seq: 2,
+                ..Default::default()
+            },
+            mode: 0,
+            ..Default::default()
+        };
         t += 2 * MS;
         c.tick(t, Some(&state(50, t, q0)), None, None, Some(&clear));
         // Cleared on purpose: the operator decides when to stand up again (the latch is gone, reason stays).
@@ -548,7 +660,10 @@ mod tests {
 
     #[test]
     fn a_policy_that_outputs_nan_is_replaced_by_damping_and_latched() {
-        let cfg = ControlConfig { standup_seconds: 0.1, ..Default::default() };
+        let cfg = ControlConfig {
+            standup_seconds: 0.1,
+            ..Default::default()
+        };
         let mut c = ControlCore::new(&cfg, Some(Box::new(NanPolicy)), None).unwrap();
         let q0 = c.resolved().default_q;
         let mut t = 0;

@@ -56,7 +56,8 @@ fn main() -> Result<()> {
     let args = Args::parse();
     let mut cfg = match &args.config {
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
             ControlConfig::from_toml(&text, &p.display().to_string())?
         }
         None => ControlConfig::default(),
@@ -85,17 +86,25 @@ fn main() -> Result<()> {
     let loop_thread = std::thread::Builder::new()
         .name("control-loop".into())
         .stack_size(1024 * 1024)
-        .spawn(move || -> Result<(kino_control::LoopReport, kino_rt::RtReport), String> {
-            let bus = kino_bus::Bus::new(&root, "control", source::CONTROL).map_err(|e| e.to_string())?;
-            let mut io = LoopIo::open(&bus).map_err(|e| e.to_string())?;
-            let mut core = ControlCore::new(&cfg2, None, Some(events_tx)).map_err(|e| e.to_string())?;
-            let rt = kino_rt::apply(&rt_cfg);
-            let _ = ready_tx.send(Ok(rt.describe()));
-            let mut stats = LoopStats::default();
-            let opts = LoopOptions { lockstep, max_ticks, rt_ok: rt.all_granted() };
-            kino_control::run_loop(&mut core, &mut io, &mut stats, &opts, stop);
-            Ok((stats.report(&core), rt))
-        })
+        .spawn(
+            move || -> Result<(kino_control::LoopReport, kino_rt::RtReport), String> {
+                let bus = kino_bus::Bus::new(&root, "control", source::CONTROL)
+                    .map_err(|e| e.to_string())?;
+                let mut io = LoopIo::open(&bus).map_err(|e| e.to_string())?;
+                let mut core =
+                    ControlCore::new(&cfg2, None, Some(events_tx)).map_err(|e| e.to_string())?;
+                let rt = kino_rt::apply(&rt_cfg);
+                let _ = ready_tx.send(Ok(rt.describe()));
+                let mut stats = LoopStats::default();
+                let opts = LoopOptions {
+                    lockstep,
+                    max_ticks,
+                    rt_ok: rt.all_granted(),
+                };
+                kino_control::run_loop(&mut core, &mut io, &mut stats, &opts, stop);
+                Ok((stats.report(&core), rt))
+            },
+        )
         .context("spawning the loop thread")?;
 
     match ready_rx.recv_timeout(Duration::from_secs(10)) {
@@ -124,7 +133,14 @@ fn main() -> Result<()> {
         std::thread::sleep(Duration::from_millis(20));
     }
     while let Ok(ev) = events_rx.pop() {
-        eprintln!("control[{}]: tick {}: {} -> {} ({})", args.root, ev.tick, ev.from.name(), ev.to.name(), ev.reason_name());
+        eprintln!(
+            "control[{}]: tick {}: {} -> {} ({})",
+            args.root,
+            ev.tick,
+            ev.from.name(),
+            ev.to.name(),
+            ev.reason_name()
+        );
     }
     let (report, rt) = loop_thread
         .join()
@@ -133,7 +149,8 @@ fn main() -> Result<()> {
         .context("control start-up failed")?;
     let json = serde_json::json!({ "loop": report, "rt": rt });
     if let Some(p) = &args.report_json {
-        std::fs::write(p, serde_json::to_string_pretty(&json)?).with_context(|| format!("writing {}", p.display()))?;
+        std::fs::write(p, serde_json::to_string_pretty(&json)?)
+            .with_context(|| format!("writing {}", p.display()))?;
     }
     eprintln!(
         "control[{}]: stopped after {} ticks ({} overruns, {} allocations in the loop)",

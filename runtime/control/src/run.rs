@@ -84,7 +84,12 @@ pub struct Percentiles {
 
 impl Percentiles {
     pub fn of(h: &Histogram) -> Self {
-        Self { p50: h.percentile(50.0), p99: h.percentile(99.0), p999: h.percentile(99.9), max: h.max_us() }
+        Self {
+            p50: h.percentile(50.0),
+            p99: h.percentile(99.0),
+            p999: h.percentile(99.9),
+            max: h.max_us(),
+        }
     }
 }
 
@@ -116,7 +121,12 @@ fn wait_for_new_state(io: &mut LoopIo, last_seq: u64, timeout_ns: u64, stop: &At
     let mut spins = 0u32;
     loop {
         io.state.poll();
-        if io.state.latest().map(|s| s.header.seq > last_seq).unwrap_or(false) {
+        if io
+            .state
+            .latest()
+            .map(|s| s.header.seq > last_seq)
+            .unwrap_or(false)
+        {
             return;
         }
         if stop.load(Ordering::Relaxed) || now_ns() - t0 > timeout_ns {

@@ -20,7 +20,11 @@ pub struct SafetyOutcome {
 /// Writes a damping command (kp 0, kd from configuration) holding the measured pose into `cmd`.
 pub fn write_damping(cfg: &Resolved, q_meas: &[f32; NUM_JOINTS], cmd: &mut JointCommand) {
     for i in 0..NUM_JOINTS {
-        cmd.q[i] = if q_meas[i].is_finite() { q_meas[i] } else { 0.0 };
+        cmd.q[i] = if q_meas[i].is_finite() {
+            q_meas[i]
+        } else {
+            0.0
+        };
         cmd.dq[i] = 0.0;
         cmd.kp[i] = 0.0;
         cmd.kd[i] = cfg.damping_kd[i];
@@ -82,7 +86,12 @@ pub fn apply(
         };
         clamp(&mut cmd.kp[i], 0.0, cfg.max_kp, &mut out.clamped);
         clamp(&mut cmd.kd[i], 0.0, cfg.max_kd, &mut out.clamped);
-        clamp(&mut cmd.tau_ff[i], -cfg.effort[i], cfg.effort[i], &mut out.clamped);
+        clamp(
+            &mut cmd.tau_ff[i],
+            -cfg.effort[i],
+            cfg.effort[i],
+            &mut out.clamped,
+        );
     }
     out
 }

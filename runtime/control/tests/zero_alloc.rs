@@ -27,12 +27,19 @@ fn the_control_loop_allocates_nothing_and_sleeps_once_per_tick_over_5000_ticks()
     });
     let bus = kino_bus::Bus::new(&root, "control", source::CONTROL).unwrap();
     let mut io = LoopIo::open(&bus).unwrap();
-    let cfg = ControlConfig { standup_seconds: 1.0, ..Default::default() };
+    let cfg = ControlConfig {
+        standup_seconds: 1.0,
+        ..Default::default()
+    };
     let (tx, mut rx) = rtrb::RingBuffer::new(1024);
     let mut core = ControlCore::new(&cfg, None, Some(tx)).unwrap();
     let mut stats = LoopStats::default();
     let loop_stop = AtomicBool::new(false);
-    let opts = LoopOptions { lockstep: false, max_ticks: Some(5000), rt_ok: false };
+    let opts = LoopOptions {
+        lockstep: false,
+        max_ticks: Some(5000),
+        rt_ok: false,
+    };
     kino_control::run_loop(&mut core, &mut io, &mut stats, &opts, &loop_stop);
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let backend = plant.join().unwrap();
@@ -42,7 +49,10 @@ fn the_control_loop_allocates_nothing_and_sleeps_once_per_tick_over_5000_ticks()
     // One voluntary switch per tick: the sleep to the next deadline (a tick that finds its deadline already past
     // does not sleep, so on a noisy VM the ratio may dip slightly below 1, never above by much).
     let per_tick = stats.voluntary_switches as f64 / stats.ticks as f64;
-    assert!((0.85..=1.05).contains(&per_tick), "voluntary switches per tick {per_tick}");
+    assert!(
+        (0.85..=1.05).contains(&per_tick),
+        "voluntary switches per tick {per_tick}"
+    );
     // The loop really drove the plant: it stood up and held the pose (host stalls of tens of ms on this VM may
     // make the state stale now and then, which correctly sends the loop through damping and a new stand-up).
     let mut reached_hold = false;

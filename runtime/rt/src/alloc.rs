@@ -48,7 +48,10 @@ fn count() {
         if TRAP.load(Ordering::Relaxed) && TRAP_REPORTS.fetch_add(1, Ordering::Relaxed) < 3 {
             // Debug aid (KINO_ALLOC_TRAP=1): show where an armed thread allocates. Disarm while printing.
             ARMED.with(|a| a.set(false));
-            eprintln!("armed allocation at:\n{}", std::backtrace::Backtrace::force_capture());
+            eprintln!(
+                "armed allocation at:\n{}",
+                std::backtrace::Backtrace::force_capture()
+            );
             ARMED.with(|a| a.set(true));
         }
     }

@@ -23,7 +23,14 @@ impl Default for Histogram {
 
 impl core::fmt::Debug for Histogram {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        write!(f, "Histogram(n={}, p50={}us, p99={}us, max={}us)", self.total, self.percentile(50.0), self.percentile(99.0), self.max_us)
+        write!(
+            f,
+            "Histogram(n={}, p50={}us, p99={}us, max={}us)",
+            self.total,
+            self.percentile(50.0),
+            self.percentile(99.0),
+            self.max_us
+        )
     }
 }
 
@@ -54,7 +61,12 @@ fn bucket_upper(b: usize) -> u64 {
 
 impl Histogram {
     pub const fn new() -> Self {
-        Self { counts: [0; BUCKETS], total: 0, max_us: 0, sum_us: 0 }
+        Self {
+            counts: [0; BUCKETS],
+            total: 0,
+            max_us: 0,
+            sum_us: 0,
+        }
     }
 
     #[inline]

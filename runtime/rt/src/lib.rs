@@ -84,7 +84,9 @@ fn errno_string() -> String {
 pub fn set_affinity(cpu: usize) -> Outcome {
     let ncpu = num_cpus();
     if cpu >= ncpu {
-        return Outcome::Refused(format!("cpu {cpu} does not exist (this machine has {ncpu})"));
+        return Outcome::Refused(format!(
+            "cpu {cpu} does not exist (this machine has {ncpu})"
+        ));
     }
     // SAFETY: cpu_set_t is plain data; CPU_ZERO/CPU_SET only write inside it; sched_setaffinity reads it.
     let rc = unsafe {
@@ -134,7 +136,9 @@ pub fn set_fifo(priority: i32) -> Outcome {
     if !(1..=99).contains(&priority) {
         return Outcome::Refused(format!("priority {priority} is outside 1..=99"));
     }
-    let param = libc::sched_param { sched_priority: priority };
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
     // SAFETY: pthread_self is always valid; param is a valid sched_param.
     let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
     if rc == 0 {
@@ -154,7 +158,10 @@ pub fn lock_memory() -> Outcome {
     if rc == 0 {
         Outcome::Granted
     } else {
-        Outcome::Refused(format!("{} (raise LimitMEMLOCK / ulimit -l)", errno_string()))
+        Outcome::Refused(format!(
+            "{} (raise LimitMEMLOCK / ulimit -l)",
+            errno_string()
+        ))
     }
 }
 
@@ -187,10 +194,19 @@ pub fn prefault_stack(bytes: usize) -> usize {
 /// Applies `cfg` to the calling thread/process, reporting each outcome.
 pub fn apply(cfg: &RtConfig) -> RtReport {
     let affinity = cfg.cpu.map(set_affinity).unwrap_or_default();
-    let mlockall = if cfg.mlockall { lock_memory() } else { Outcome::Skipped };
+    let mlockall = if cfg.mlockall {
+        lock_memory()
+    } else {
+        Outcome::Skipped
+    };
     let prefault_stack_bytes = prefault_stack(cfg.prefault_stack_bytes);
     let fifo = cfg.fifo_priority.map(set_fifo).unwrap_or_default();
-    RtReport { affinity, fifo, mlockall, prefault_stack_bytes }
+    RtReport {
+        affinity,
+        fifo,
+        mlockall,
+        prefault_stack_bytes,
+    }
 }
 
 /// Voluntary and involuntary context switches of the calling thread so far (getrusage RUSAGE_THREAD).
@@ -205,7 +221,10 @@ pub fn thread_context_switches() -> (u64, u64) {
 
 /// CPU time (user + system) of the calling process, ns.
 pub fn process_cpu_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: clock_gettime writes the timespec we pass.
     unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64

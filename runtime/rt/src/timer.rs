@@ -4,7 +4,10 @@
 /// CLOCK_MONOTONIC now, ns.
 #[inline]
 pub fn now_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: clock_gettime writes into the timespec we pass.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
@@ -35,7 +38,13 @@ impl PeriodicTimer {
     /// First deadline one period from now.
     pub fn new(period_ns: u64) -> Self {
         assert!(period_ns > 0, "period must be positive");
-        Self { period_ns, next_ns: now_ns() + period_ns, ticks: 0, skipped: 0, overruns: 0 }
+        Self {
+            period_ns,
+            next_ns: now_ns() + period_ns,
+            ticks: 0,
+            skipped: 0,
+            overruns: 0,
+        }
     }
 
     pub fn period_ns(&self) -> u64 {
@@ -53,7 +62,12 @@ impl PeriodicTimer {
         loop {
             // SAFETY: ts is a valid timespec; the remainder pointer may be null with TIMER_ABSTIME.
             let rc = unsafe {
-                libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, core::ptr::null_mut())
+                libc::clock_nanosleep(
+                    libc::CLOCK_MONOTONIC,
+                    libc::TIMER_ABSTIME,
+                    &ts,
+                    core::ptr::null_mut(),
+                )
             };
             if rc != libc::EINTR {
                 break;
@@ -71,7 +85,11 @@ impl PeriodicTimer {
             self.skipped += skipped;
             self.overruns += 1;
         }
-        Wake { deadline_ns: deadline, latency_ns, skipped }
+        Wake {
+            deadline_ns: deadline,
+            latency_ns,
+            skipped,
+        }
     }
 
     /// Records that the work of the current tick ended at `end_ns`: work that ran past the next deadline is an
@@ -122,6 +140,9 @@ mod tests {
         assert!(t.overruns() >= 1);
         let before = now_ns();
         let w2 = t.wait();
-        assert!(w2.deadline_ns >= before, "next deadline must not be in the past");
+        assert!(
+            w2.deadline_ns >= before,
+            "next deadline must not be in the past"
+        );
     }
 }

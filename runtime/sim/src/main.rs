@@ -45,7 +45,9 @@ fn parse_floats<const N: usize>(s: &str) -> Result<[f64; N], String> {
         .map(|p| p.trim().parse::<f64>().map_err(|e| format!("{p:?}: {e}")))
         .collect::<Result<_, _>>()?;
     if v.len() != N || v.iter().any(|x| !x.is_finite()) {
-        return Err(format!("expected {N} finite comma-separated numbers, got {s:?}"));
+        return Err(format!(
+            "expected {N} finite comma-separated numbers, got {s:?}"
+        ));
     }
     let mut a = [0.0; N];
     a.copy_from_slice(&v);
@@ -55,8 +57,10 @@ fn parse_floats<const N: usize>(s: &str) -> Result<[f64; N], String> {
 fn main() -> Result<()> {
     let args = Args::parse();
     let mut cfg = match &args.config {
-        Some(p) => toml::from_str::<PlantConfig>(&std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?)
-            .with_context(|| format!("parsing {}", p.display()))?,
+        Some(p) => toml::from_str::<PlantConfig>(
+            &std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+        )
+        .with_context(|| format!("parsing {}", p.display()))?,
         None => PlantConfig::default(),
     };
     if let Some(o) = args.object {
@@ -79,13 +83,25 @@ fn main() -> Result<()> {
     eprintln!(
         "sim[{}]: kinematic plant (a plant for testing the planning stack, not physics){}",
         args.root,
-        if args.lockstep { ", lockstep" } else { ", real time 500 Hz" }
+        if args.lockstep {
+            ", lockstep"
+        } else {
+            ", real time 500 Hz"
+        }
     );
-    let opts = RunOptions { lockstep: args.lockstep, max_steps: args.max_steps, ..Default::default() };
+    let opts = RunOptions {
+        lockstep: args.lockstep,
+        max_steps: args.max_steps,
+        ..Default::default()
+    };
     let report = run_kinematic(&mut plant, &mut io, &opts, stop);
     if let Some(p) = &args.report_json {
-        std::fs::write(p, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", p.display()))?;
+        std::fs::write(p, serde_json::to_string_pretty(&report)?)
+            .with_context(|| format!("writing {}", p.display()))?;
     }
-    eprintln!("sim[{}]: stopped after {} steps ({} invalid commands)", args.root, report.steps, report.invalid_commands);
+    eprintln!(
+        "sim[{}]: stopped after {} steps ({} invalid commands)",
+        args.root, report.steps, report.invalid_commands
+    );
     Ok(())
 }

@@ -56,7 +56,7 @@ impl Default for PlantConfig {
 /// PD gains of the G1's deploy configurations give well-damped 10–30 rad/s responses (a plant, not a model).
 fn effective_inertia(i: usize) -> f64 {
     let link = match i {
-        0..=2 | 6..=8 => 0.12,  // hips
+        0..=2 | 6..=8 => 0.12,   // hips
         3 | 9 => 0.08,           // knees
         4 | 5 | 10 | 11 => 0.02, // ankles
         12..=14 => 0.15,         // waist
@@ -86,7 +86,9 @@ impl CommandCheck {
             if cmd.kp[i] < 0.0 || cmd.kd[i] < 0.0 || cmd.kp[i] > 2000.0 || cmd.kd[i] > 200.0 {
                 return Self::GainOutOfRange;
             }
-            if cmd.kp[i] > 0.0 && (cmd.q[i] < j.lower as f32 - 1e-3 || cmd.q[i] > j.upper as f32 + 1e-3) {
+            if cmd.kp[i] > 0.0
+                && (cmd.q[i] < j.lower as f32 - 1e-3 || cmd.q[i] > j.upper as f32 + 1e-3)
+            {
                 return Self::TargetOutsideLimits;
             }
             if cmd.tau_ff[i].abs() > j.effort as f32 + 1e-3 {
@@ -237,7 +239,13 @@ impl KinematicPlant {
                 (0.0, self.cfg.backend_damping_kd, 0.0, 0.0, 0.0)
             } else {
                 let c = &self.cmd;
-                (c.kp[i] as f64, c.kd[i] as f64, c.q[i] as f64, c.dq[i] as f64, c.tau_ff[i] as f64)
+                (
+                    c.kp[i] as f64,
+                    c.kd[i] as f64,
+                    c.q[i] as f64,
+                    c.dq[i] as f64,
+                    c.tau_ff[i] as f64,
+                )
             };
             let effort = JOINTS[i].effort;
             let tau = (kp * (qd - self.q[i]) + kd * (dqd - self.dq[i]) + ff).clamp(-effort, effort);
@@ -246,7 +254,12 @@ impl KinematicPlant {
             // deploy configurations at dt = 2 ms.
             let m = self.inertia[i];
             let b = self.cfg.joint_friction + if tau.abs() < effort { kd } else { 0.0 };
-            let tau_explicit = tau + if tau.abs() < effort { kd * self.dq[i] } else { 0.0 };
+            let tau_explicit = tau
+                + if tau.abs() < effort {
+                    kd * self.dq[i]
+                } else {
+                    0.0
+                };
             let dq_new = (m * self.dq[i] + dt * tau_explicit) / (m + dt * b);
             self.dq[i] = dq_new;
             self.q[i] += dt * dq_new;
@@ -263,13 +276,18 @@ impl KinematicPlant {
 
     fn move_base(&mut self, dt: f64) {
         let mode = ControlMode::from_u32(self.cmd.mode);
-        let driving = !self.backend_damping && matches!(mode, Some(ControlMode::HoldPose | ControlMode::Policy));
+        let driving = !self.backend_damping
+            && matches!(mode, Some(ControlMode::HoldPose | ControlMode::Policy));
         let Some(goal) = self.goal.filter(|_| driving) else {
             self.root_vel_world = [0.0; 3];
             self.yaw_rate = 0.0;
             return;
         };
-        let target = [goal.root_pos[0] as f64, goal.root_pos[1] as f64, goal.root_pos[2] as f64];
+        let target = [
+            goal.root_pos[0] as f64,
+            goal.root_pos[1] as f64,
+            goal.root_pos[2] as f64,
+        ];
         let target_yaw = quat_yaw(&goal.root_quat);
         let dx = target[0] - self.root[0];
         let dy = target[1] - self.root[1];
@@ -316,7 +334,11 @@ impl KinematicPlant {
                 if g.has_object != 0 && self.attached.is_none() {
                     // Attach when the hands of the reached keyframe are at the object: the keyframe's object pose
                     // coincides with the observed object.
-                    let kp = [g.object_pos[0] as f64, g.object_pos[1] as f64, g.object_pos[2] as f64];
+                    let kp = [
+                        g.object_pos[0] as f64,
+                        g.object_pos[1] as f64,
+                        g.object_pos[2] as f64,
+                    ];
                     let dist = ((kp[0] - self.object_pos[0]).powi(2)
                         + (kp[1] - self.object_pos[1]).powi(2)
                         + (kp[2] - self.object_pos[2]).powi(2))
@@ -325,7 +347,11 @@ impl KinematicPlant {
                         let (c, s) = (self.yaw.cos(), self.yaw.sin());
                         let rx = self.object_pos[0] - self.root[0];
                         let ry = self.object_pos[1] - self.root[1];
-                        let rel = [c * rx + s * ry, -s * rx + c * ry, self.object_pos[2] - self.root[2]];
+                        let rel = [
+                            c * rx + s * ry,
+                            -s * rx + c * ry,
+                            self.object_pos[2] - self.root[2],
+                        ];
                         self.attached = Some((rel, wrap(self.object_yaw - self.yaw)));
                     }
                 } else if g.has_object == 0 && self.attached.is_some() {
@@ -334,6 +360,21 @@ impl KinematicPlant {
                     self.object_pos[2] = self.cfg.object_half_extents[2];
                 }
             }
+        }
+        if let (Some(_), Some(g)) = (self.attached, self.goal.filter(|g| g.has_object != 0)) {
+            // Held by a keyframe that holds it: the hands carry it where that keyframe puts it relative to the
+            // root (the retargeted keyframe's palms are on the object's sides), so lifting and lowering move it.
+            let gyaw = quat_yaw(&g.root_quat);
+            let rx = g.object_pos[0] as f64 - g.root_pos[0] as f64;
+            let ry = g.object_pos[1] as f64 - g.root_pos[1] as f64;
+            let (cg, sg) = (gyaw.cos(), gyaw.sin());
+            let rel = [
+                cg * rx + sg * ry,
+                -sg * rx + cg * ry,
+                g.object_pos[2] as f64 - g.root_pos[2] as f64,
+            ];
+            let dyaw = wrap(quat_yaw(&g.object_quat) - gyaw);
+            self.attached = Some((rel, dyaw));
         }
         if let Some((rel, dyaw)) = self.attached {
             let (c, s) = (self.yaw.cos(), self.yaw.sin());
@@ -357,21 +398,37 @@ impl KinematicPlant {
         }
         let (c, sn) = (self.yaw.cos(), self.yaw.sin());
         let v = self.root_vel_world;
-        s.base_lin_vel = [(c * v[0] + sn * v[1]) as f32, (-sn * v[0] + c * v[1]) as f32, v[2] as f32];
+        s.base_lin_vel = [
+            (c * v[0] + sn * v[1]) as f32,
+            (-sn * v[0] + c * v[1]) as f32,
+            v[2] as f32,
+        ];
         s.base_ang_vel = [0.0, 0.0, self.yaw_rate as f32];
         s.imu_quat = yaw_quat(self.yaw);
         s.root_quat = s.imu_quat;
         s.projected_gravity = [0.0, 0.0, -1.0];
         s.accel = [0.0, 0.0, 9.81];
-        s.root_pos = [self.root[0] as f32, self.root[1] as f32, self.root[2] as f32];
+        s.root_pos = [
+            self.root[0] as f32,
+            self.root[1] as f32,
+            self.root[2] as f32,
+        ];
         s.foot_contact = [1, 1];
         s.flags = state_flags::GROUND_TRUTH
             | if lockstep { state_flags::LOCKSTEP } else { 0 }
-            | if self.backend_damping { state_flags::BACKEND_DAMPING } else { 0 };
+            | if self.backend_damping {
+                state_flags::BACKEND_DAMPING
+            } else {
+                0
+            };
     }
 
     pub fn write_object(&self, o: &mut ObjectState) {
-        o.pos = [self.object_pos[0] as f32, self.object_pos[1] as f32, self.object_pos[2] as f32];
+        o.pos = [
+            self.object_pos[0] as f32,
+            self.object_pos[1] as f32,
+            self.object_pos[2] as f32,
+        ];
         o.quat = yaw_quat(self.object_yaw);
         let h = self.cfg.object_half_extents;
         o.half_extents = [h[0] as f32, h[1] as f32, h[2] as f32];
@@ -386,7 +443,11 @@ mod tests {
     use super::*;
 
     fn hold(q: [f32; NUM_JOINTS]) -> JointCommand {
-        let mut c = JointCommand { q, mode: ControlMode::HoldPose as u32, ..Default::default() };
+        let mut c = JointCommand {
+            q,
+            mode: ControlMode::HoldPose as u32,
+            ..Default::default()
+        };
         for (i, j) in JOINTS.iter().enumerate() {
             c.kp[i] = j.hold_kp as f32;
             c.kd[i] = j.hold_kd as f32;
@@ -407,7 +468,11 @@ mod tests {
         }
         for i in 0..NUM_JOINTS {
             // Gravity-free PD: converges to the target.
-            assert!((p.q()[i] - target[i] as f64).abs() < 2e-3, "joint {i}: {}", p.q()[i]);
+            assert!(
+                (p.q()[i] - target[i] as f64).abs() < 2e-3,
+                "joint {i}: {}",
+                p.q()[i]
+            );
         }
     }
 
@@ -469,7 +534,10 @@ mod tests {
 
     #[test]
     fn a_reached_holding_keyframe_attaches_the_object_and_a_release_keyframe_drops_it() {
-        let cfg = PlantConfig { object_pos: [0.5, 0.0, 0.15], ..Default::default() };
+        let cfg = PlantConfig {
+            object_pos: [0.5, 0.0, 0.15],
+            ..Default::default()
+        };
         let mut p = KinematicPlant::new(cfg);
         let q = kino_robot::default_pose().map(|v| v as f32);
         let mut pick = Goal {
@@ -496,7 +564,11 @@ mod tests {
             p.apply_command(&cmd);
             p.step();
         }
-        assert!((p.object().0[0] - 1.5).abs() < 1e-3, "carried: {:?}", p.object());
+        assert!(
+            (p.object().0[0] - 1.5).abs() < 1e-3,
+            "carried: {:?}",
+            p.object()
+        );
         let mut release = pick;
         release.goal_id = 3;
         release.has_object = 0;

@@ -58,11 +58,21 @@ pub struct RunOptions {
 
 impl Default for RunOptions {
     fn default() -> Self {
-        Self { lockstep: false, max_steps: None, object_every: 10, lockstep_timeout: Duration::from_millis(100) }
+        Self {
+            lockstep: false,
+            max_steps: None,
+            object_every: 10,
+            lockstep_timeout: Duration::from_millis(100),
+        }
     }
 }
 
-fn take_inputs(plant: &mut KinematicPlant, io: &mut BackendIo, report: &mut BackendReport, last_cmd_seq: &mut u64) {
+fn take_inputs(
+    plant: &mut KinematicPlant,
+    io: &mut BackendIo,
+    report: &mut BackendReport,
+    last_cmd_seq: &mut u64,
+) {
     if io.goal.poll() {
         if let Some(g) = io.goal.latest() {
             plant.set_goal(g);
@@ -99,7 +109,9 @@ pub fn run_kinematic(
     let mut timer = PeriodicTimer::new((plant.config().dt * 1e9) as u64);
     let mut last_cmd_seq = 0u64;
     loop {
-        if stop.load(Ordering::Relaxed) || opts.max_steps.map(|m| report.steps >= m).unwrap_or(false) {
+        if stop.load(Ordering::Relaxed)
+            || opts.max_steps.map(|m| report.steps >= m).unwrap_or(false)
+        {
             break;
         }
         plant.write_state(&mut state, opts.lockstep);
@@ -116,7 +128,12 @@ pub fn run_kinematic(
             let mut spins = 0u32;
             loop {
                 io.command.poll();
-                if io.command.latest().map(|c| c.state_seq >= state_seq).unwrap_or(false) {
+                if io
+                    .command
+                    .latest()
+                    .map(|c| c.state_seq >= state_seq)
+                    .unwrap_or(false)
+                {
                     break;
                 }
                 if stop.load(Ordering::Relaxed) {

@@ -45,10 +45,19 @@ impl BuiltinPlanner {
             let k = library
                 .for_task(task)
                 .find(|k| k.has_tag(tag))
-                .ok_or_else(|| PlannerError::Library(format!("no {} keyframe tagged {tag:?}", task.as_str())))?;
+                .ok_or_else(|| {
+                    PlannerError::Library(format!("no {} keyframe tagged {tag:?}", task.as_str()))
+                })?;
             names.push((k.name.clone(), object));
         }
-        Ok(Self { task, names, stage: 0, started: false, retries: 0, success_radius_m: 0.3 })
+        Ok(Self {
+            task,
+            names,
+            stage: 0,
+            started: false,
+            retries: 0,
+            success_radius_m: 0.3,
+        })
     }
 
     pub fn task(&self) -> Task {
@@ -62,11 +71,18 @@ impl BuiltinPlanner {
 
     fn choice(&self, complete: bool) -> Choice {
         let (name, object) = &self.names[self.stage];
-        Choice { keyframe: name.clone(), object_to_manipulate: *object, task_complete: complete }
+        Choice {
+            keyframe: name.clone(),
+            object_to_manipulate: *object,
+            task_complete: complete,
+        }
     }
 
     fn placed(&self, ctx: &PlannerContext) -> bool {
-        !ctx.object_held && ctx.object_to_target_m.is_some_and(|d| d <= self.success_radius_m)
+        !ctx.object_held
+            && ctx
+                .object_to_target_m
+                .is_some_and(|d| d <= self.success_radius_m)
     }
 
     /// Where the task stands when nothing better is known: the stage whose precondition the context shows.

@@ -158,6 +158,10 @@ pub struct Executive<R: Realizer> {
     retry_after_s: f64,
     last_now_s: f64,
     done_s: Option<f64>,
+    /// The object frame of the last whole-body retarget and the library frame it matched: keyframes that move a
+    /// held object (lift) are placed by the same planar transform, since the object is in the hands, not where it
+    /// was last seen.
+    held_transform: Option<(ObjectFrame, [f64; 3], [f64; 4])>,
     log: Vec<String>,
 }
 
@@ -222,6 +226,7 @@ impl<R: Realizer> Executive<R> {
             retry_after_s: f64::NEG_INFINITY,
             last_now_s: 0.0,
             done_s: None,
+            held_transform: None,
             log: Vec::new(),
         }
     }
@@ -251,8 +256,11 @@ impl<R: Realizer> Executive<R> {
         if let Some(s) = inp.state {
             let finite = s.root_pos.iter().chain(&s.root_quat).all(|v| v.is_finite());
             if finite {
-                self.ctx.robot_root =
-                    Pose2 { x: s.root_pos[0] as f64, y: s.root_pos[1] as f64, yaw: yaw_of(&s.root_quat) };
+                self.ctx.robot_root = Pose2 {
+                    x: s.root_pos[0] as f64,
+                    y: s.root_pos[1] as f64,
+                    yaw: yaw_of(&s.root_quat),
+                };
                 self.ctx.robot_root_z = s.root_pos[2] as f64;
                 self.ctx.robot_root_quat = s.root_quat.map(|v| v as f64);
             }
@@ -277,7 +285,11 @@ impl<R: Realizer> Executive<R> {
         }
         if !self.target[2].is_finite() && o.attached == 0 {
             self.target[2] = p[2];
-            self.ctx.target_object = self.target.iter().all(|v| v.is_finite()).then_some(self.target);
+            self.ctx.target_object = self
+                .target
+                .iter()
+                .all(|v| v.is_finite())
+                .then_some(self.target);
         }
         let d = ((p[0] - self.target[0]).powi(2) + (p[1] - self.target[1]).powi(2)).sqrt();
         self.ctx.object_to_target_m = Some(d);
@@ -286,7 +298,10 @@ impl<R: Realizer> Executive<R> {
                 // Speed over at least 0.1 s: per-step differences of a noisy pose would never read "still".
                 let dt = inp.now_s - t;
                 if dt >= 0.1 {
-                    let v = ((p[0] - last[0]).powi(2) + (p[1] - last[1]).powi(2) + (p[2] - last[2]).powi(2)).sqrt()
+                    let v = ((p[0] - last[0]).powi(2)
+                        + (p[1] - last[1]).powi(2)
+                        + (p[2] - last[2]).powi(2))
+                    .sqrt()
                         / dt;
                     self.object_speed = v;
                     self.last_object = Some((inp.now_s, p));
@@ -302,7 +317,11 @@ impl<R: Realizer> Executive<R> {
     }
 
     fn goal_errors(&self, status: &ControlStatus) -> [f64; 3] {
-        [status.root_err_m as f64, status.joint_rmse_rad as f64, status.object_err_m as f64]
+        [
+            status.root_err_m as f64,
+            status.joint_rmse_rad as f64,
+            status.object_err_m as f64,
+        ]
     }
 
     /// One decision step. Returns a goal to publish when a new goal starts.
@@ -314,7 +333,10 @@ impl<R: Realizer> Executive<R> {
         self.last_now_s = inp.now_s;
         self.update_context(inp);
         if inp.now_s - start > self.cfg.task_timeout_s {
-            self.say(format!("task timeout after {:.0} s", self.cfg.task_timeout_s));
+            self.say(format!(
+                "task timeout after {:.0} s",
+                self.cfg.task_timeout_s
+            ));
             self.abandoned = Some("task timeout".into());
             self.done_s = Some(inp.now_s);
             return None;
@@ -328,15 +350,21 @@ impl<R: Realizer> Executive<R> {
             let is_last = act.index + 1 == act.goals.len();
             let elapsed = inp.now_s - act.goal_start_s;
             if !is_last {
-                let d = ((goal.root_pos[0] - state.root_pos[0]).powi(2) + (goal.root_pos[1] - state.root_pos[1]).powi(2))
-                    .sqrt() as f64;
+                let d = ((goal.root_pos[0] - state.root_pos[0]).powi(2)
+                    + (goal.root_pos[1] - state.root_pos[1]).powi(2))
+                .sqrt() as f64;
                 if d <= self.cfg.waypoint_tol_m {
                     act.index += 1;
                     act.goal_start_s = inp.now_s;
                     return Some(act.goals[act.index]);
                 }
                 if elapsed > self.cfg.goal_timeout_s {
-                    return self.finish(inp.now_s, false, Some("intermediate goal not reached in time".into()), status);
+                    return self.finish(
+                        inp.now_s,
+                        false,
+                        Some("intermediate goal not reached in time".into()),
+                        status,
+                    );
                 }
                 return None;
             }
@@ -347,11 +375,17 @@ impl<R: Realizer> Executive<R> {
                 let e = self.goal_errors(status);
                 let ok = e[0] <= self.cfg.root_tol_m
                     && e[1] <= self.cfg.joint_tol_rad
-                    && (goal.has_object == 0 || (e[2].is_finite() && e[2] <= self.cfg.object_tol_m));
+                    && (goal.has_object == 0
+                        || (e[2].is_finite() && e[2] <= self.cfg.object_tol_m));
                 return self.finish(inp.now_s, ok, None, status);
             }
             if elapsed > self.cfg.goal_timeout_s {
-                return self.finish(inp.now_s, false, Some("goal not reached in time".into()), status);
+                return self.finish(
+                    inp.now_s,
+                    false,
+                    Some("goal not reached in time".into()),
+                    status,
+                );
             }
             return None;
         }
@@ -363,7 +397,13 @@ impl<R: Realizer> Executive<R> {
         self.request(inp.now_s, state)
     }
 
-    fn finish(&mut self, now_s: f64, ok: bool, note: Option<String>, status: &ControlStatus) -> Option<Goal> {
+    fn finish(
+        &mut self,
+        now_s: f64,
+        ok: bool,
+        note: Option<String>,
+        status: &ControlStatus,
+    ) -> Option<Goal> {
         let act = self.active.take().expect("active goal");
         let e = self.goal_errors(status);
         let rec = &mut self.records[act.record];
@@ -388,7 +428,11 @@ impl<R: Realizer> Executive<R> {
             if ok { "reached" } else { "FAILED" },
             e[0],
             e[1],
-            if e[2].is_finite() { format!("{:.3} m", e[2]) } else { "-".into() },
+            if e[2].is_finite() {
+                format!("{:.3} m", e[2])
+            } else {
+                "-".into()
+            },
             note.map(|n| format!(" — {n}")).unwrap_or_default()
         ));
         if self.goal_failures > self.cfg.max_goal_failures {
@@ -410,7 +454,11 @@ impl<R: Realizer> Executive<R> {
             self.planner.next(&self.instruction, &self.ctx)
         };
         let ms = t0.elapsed().as_secs_f64() * 1e3;
-        let who = if use_fallback { "builtin (fallback)".to_string() } else { self.planner.name().to_string() };
+        let who = if use_fallback {
+            "builtin (fallback)".to_string()
+        } else {
+            self.planner.name().to_string()
+        };
         res.map(|c| (c, ms, who))
     }
 
@@ -459,27 +507,56 @@ impl<R: Realizer> Executive<R> {
         let Some(kf) = self.library.get(&choice.keyframe).cloned() else {
             // The gateway validates names against its library; a different library here is still an invalid
             // answer, never a goal.
-            let e = PlannerError::InvalidReply(format!("{who} chose {:?}, which is not in the library", choice.keyframe));
+            let e = PlannerError::InvalidReply(format!(
+                "{who} chose {:?}, which is not in the library",
+                choice.keyframe
+            ));
             return self.planner_failed(now_s, e);
         };
         self.planner_failures = 0;
         let index = self.library.index_of(&kf.name).unwrap_or(u32::MAX as usize) as u32;
         let at_target = kf.has_tag("carry") || kf.has_tag("place") || kf.has_tag("release");
+        let here = [state.root_pos[0] as f64, state.root_pos[1] as f64];
         let frame = if at_target {
             // Where the object goes: the target, with the object's own size (as observed, else the keyframe's).
             let z = if self.target[2].is_finite() {
                 self.target[2]
             } else {
-                kf.object.as_ref().map(|o| o.half_extents[2]).unwrap_or(0.15)
+                kf.object
+                    .as_ref()
+                    .map(|o| o.half_extents[2])
+                    .unwrap_or(0.15)
             };
-            Some(ObjectFrame {
-                pos: [self.target[0] as f32, self.target[1] as f32, z as f32],
-                quat: yaw_quat(self.target[3] as f32),
-                half_extents: self.half_extents(&kf),
-            })
+            let c = [self.target[0], self.target[1], z];
+            Some(matched_frame(
+                &kf,
+                c,
+                self.target[3],
+                self.half_extents(&kf),
+                here,
+            ))
+        } else if let (true, true, Some((tgt, src_pos, src_quat)), Some(src)) = (
+            kf.object_held,
+            choice.object_to_manipulate && self.ctx.object_held,
+            self.held_transform,
+            kf.object.as_ref(),
+        ) {
+            Some(carried_frame(&tgt, src_pos, src_quat, src))
         } else {
-            self.observed_frame(&kf)
+            self.ctx
+                .object
+                .map(|o| matched_frame(&kf, [o[0], o[1], o[2]], o[3], self.half_extents(&kf), here))
         };
+        if let (Some(f), Some(src), true, false) = (
+            frame,
+            kf.object.as_ref(),
+            choice.object_to_manipulate,
+            at_target,
+        ) {
+            if !self.ctx.object_held || self.held_transform.is_none() {
+                self.held_transform = Some((f, src.pos, src.quat));
+            }
+        }
         let current = (state.root_pos, state.root_quat);
         let record = StageRecord {
             name: kf.name.clone(),
@@ -494,7 +571,10 @@ impl<R: Realizer> Executive<R> {
             planner: who.clone(),
             note: None,
         };
-        let pose = match self.realizer.retarget(&kf, frame, choice.object_to_manipulate, current) {
+        let pose = match self
+            .realizer
+            .retarget(&kf, frame, choice.object_to_manipulate, current)
+        {
             Ok(p) => p,
             Err(e) => return self.realize_failed(now_s, record, e),
         };
@@ -513,8 +593,16 @@ impl<R: Realizer> Executive<R> {
             ..Default::default()
         };
         if locomotion {
-            let start = [state.root_pos[0], state.root_pos[1], yaw_of(&state.root_quat) as f32];
-            let end = [pose.root_pos[0], pose.root_pos[1], yaw_of(&pose.root_quat) as f32];
+            let start = [
+                state.root_pos[0],
+                state.root_pos[1],
+                yaw_of(&state.root_quat) as f32,
+            ];
+            let end = [
+                pose.root_pos[0],
+                pose.root_pos[1],
+                yaw_of(&pose.root_quat) as f32,
+            ];
             let path = match self.realizer.plan(start, end) {
                 Ok(p) => p,
                 Err(e) => return self.realize_failed(now_s, record, e),
@@ -523,7 +611,11 @@ impl<R: Realizer> Executive<R> {
                 let mut g = base;
                 g.kind = goal_kind::LOCOMOTION;
                 g.root_pos = [p[0], p[1], pose.root_pos[2]];
-                g.root_quat = if i + 1 == path.len() { pose.root_quat } else { yaw_quat(p[2]) };
+                g.root_quat = if i + 1 == path.len() {
+                    pose.root_quat
+                } else {
+                    yaw_quat(p[2])
+                };
                 goals.push(g);
             }
         }
@@ -549,7 +641,12 @@ impl<R: Realizer> Executive<R> {
         // The goal starts when it is published, after the planner and the realiser returned: their time does
         // not count towards the goal's minimum time.
         let published_s = now_s + request_started.elapsed().as_secs_f64();
-        self.active = Some(Active { record: self.records.len() - 1, goals, index: 0, goal_start_s: published_s });
+        self.active = Some(Active {
+            record: self.records.len() - 1,
+            goals,
+            index: 0,
+            goal_start_s: published_s,
+        });
         Some(first)
     }
 
@@ -560,16 +657,12 @@ impl<R: Realizer> Executive<R> {
             .unwrap_or([0.2, 0.15, 0.15])
     }
 
-    fn observed_frame(&self, kf: &kino_keyframes::library::Keyframe) -> Option<ObjectFrame> {
-        let o = self.ctx.object?;
-        Some(ObjectFrame {
-            pos: [o[0] as f32, o[1] as f32, o[2] as f32],
-            quat: yaw_quat(o[3] as f32),
-            half_extents: self.half_extents(kf),
-        })
-    }
-
-    fn realize_failed(&mut self, now_s: f64, mut record: StageRecord, e: RealizeError) -> Option<Goal> {
+    fn realize_failed(
+        &mut self,
+        now_s: f64,
+        mut record: StageRecord,
+        e: RealizeError,
+    ) -> Option<Goal> {
         self.say(format!("{}: {e} (keeping the current goal)", record.name));
         let kf_name = record.name.clone();
         // A retarget or path service that is down would otherwise be asked again at the loop rate.
@@ -597,7 +690,10 @@ impl<R: Realizer> Executive<R> {
         let object_error_m = self.ctx.object_to_target_m;
         Summary {
             task_complete: self.complete,
-            success: self.complete && object_error_m.map(|d| d <= self.cfg.success_radius_m).unwrap_or(false),
+            success: self.complete
+                && object_error_m
+                    .map(|d| d <= self.cfg.success_radius_m)
+                    .unwrap_or(false),
             object_error_m,
             keyframes: self.records.clone(),
             planner_requests: l.len(),
@@ -612,5 +708,111 @@ impl<R: Realizer> Executive<R> {
                 None => 0.0,
             },
         }
+    }
+}
+
+fn quat_mul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
+    [
+        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
+    ]
+}
+
+/// Heading of a box frame: the yaw of whichever of its x / y axes lies closer to the floor plane.
+fn box_heading(q: [f64; 4]) -> f64 {
+    let x = kino_keyframes::library::rotate(q, [1.0, 0.0, 0.0]);
+    let y = kino_keyframes::library::rotate(q, [0.0, 1.0, 0.0]);
+    if x[0].hypot(x[1]) >= y[0].hypot(y[1]) {
+        x[1].atan2(x[0])
+    } else {
+        y[1].atan2(y[0]) - std::f64::consts::FRAC_PI_2
+    }
+}
+
+/// The target object frame that corresponds to the keyframe's source frame.
+///
+/// Perception reports a box on the floor as (centre, yaw) with its own axis convention, while a library frame
+/// taken from motion capture may carry any of the box's symmetric orientations (the clip's box frame is upside
+/// down). The box-normalised transform needs corresponding frames, so the target keeps the source frame's tilt and
+/// differs from it by a rotation about the vertical only. A box is symmetric under half turns (and quarter turns
+/// when its footprint is square), so among those equivalent yaws the one that places the robot's root nearest to
+/// where it stands now is chosen: the robot does not walk around the object to reach the recorded side.
+pub fn matched_frame(
+    kf: &kino_keyframes::library::Keyframe,
+    centre: [f64; 3],
+    yaw: f64,
+    half_extents: [f32; 3],
+    robot_xy: [f64; 2],
+) -> ObjectFrame {
+    let Some(src) = kf.object.as_ref() else {
+        return ObjectFrame {
+            pos: centre.map(|v| v as f32),
+            quat: yaw_quat(yaw as f32),
+            half_extents,
+        };
+    };
+    let src_heading = box_heading(src.quat);
+    let square =
+        (half_extents[0] - half_extents[1]).abs() <= 0.05 * half_extents[0].max(half_extents[1]);
+    let turns: &[f64] = if square {
+        &[0.0, 1.0, 2.0, 3.0]
+    } else {
+        &[0.0, 2.0]
+    };
+    let rel = [
+        kf.pose.root_pos[0] - src.pos[0],
+        kf.pose.root_pos[1] - src.pos[1],
+    ];
+    let mut best = (f64::INFINITY, 0.0);
+    for k in turns {
+        let d = yaw + k * std::f64::consts::FRAC_PI_2 - src_heading;
+        let (c, s) = (d.cos(), d.sin());
+        let root = [
+            centre[0] + c * rel[0] - s * rel[1],
+            centre[1] + s * rel[0] + c * rel[1],
+        ];
+        let dist = (root[0] - robot_xy[0]).hypot(root[1] - robot_xy[1]);
+        if dist < best.0 {
+            best = (dist, d);
+        }
+    }
+    let d = best.1;
+    let rz = [(d / 2.0).cos(), 0.0, 0.0, (d / 2.0).sin()];
+    let q = quat_mul(rz, src.quat);
+    ObjectFrame {
+        pos: centre.map(|v| v as f32),
+        quat: q.map(|v| v as f32),
+        half_extents,
+    }
+}
+
+/// The frame of a held object for a keyframe recorded with the object at `src`: the planar transform (yaw about
+/// the vertical and translation) that took the last whole-body keyframe's library frame (`src_pos`, `src_quat`) to
+/// its scene frame `tgt`, applied to `src`.
+pub fn carried_frame(
+    tgt: &ObjectFrame,
+    src_pos: [f64; 3],
+    src_quat: [f64; 4],
+    src: &kino_keyframes::library::ObjectFrame,
+) -> ObjectFrame {
+    let d = box_heading(tgt.quat.map(|v| v as f64)) - box_heading(src_quat);
+    let (c, s) = (d.cos(), d.sin());
+    let rel = [
+        src.pos[0] - src_pos[0],
+        src.pos[1] - src_pos[1],
+        src.pos[2] - src_pos[2],
+    ];
+    let pos = [
+        tgt.pos[0] as f64 + c * rel[0] - s * rel[1],
+        tgt.pos[1] as f64 + s * rel[0] + c * rel[1],
+        tgt.pos[2] as f64 + rel[2],
+    ];
+    let rz = [(d / 2.0).cos(), 0.0, 0.0, (d / 2.0).sin()];
+    ObjectFrame {
+        pos: pos.map(|v| v as f32),
+        quat: quat_mul(rz, src.quat).map(|v| v as f32),
+        half_extents: tgt.half_extents,
     }
 }

@@ -19,6 +19,8 @@ pub mod vlm;
 
 pub use builtin::BuiltinPlanner;
 pub use context::{GoalErrors, PlannerContext, Pose2};
-pub use executive::{Choice, Executive, ExecutiveConfig, Inputs, Planner, PlannerError, StageRecord, Summary};
+pub use executive::{
+    Choice, Executive, ExecutiveConfig, Inputs, Planner, PlannerError, StageRecord, Summary,
+};
 pub use realize::{BusRealizer, RealizeError, Realizer};
 pub use vlm::VlmBusPlanner;

@@ -9,11 +9,16 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 use ipc_schemas::{source, ControlStatus, Goal, ObjectState, PlannerLog, RobotState};
 use kino_bus::Bus;
-use kino_executive::{BuiltinPlanner, BusRealizer, Executive, ExecutiveConfig, Inputs, Planner, VlmBusPlanner};
+use kino_executive::{
+    BuiltinPlanner, BusRealizer, Executive, ExecutiveConfig, Inputs, Planner, VlmBusPlanner,
+};
 use kino_keyframes::library::{Library, Task};
 
 #[derive(Parser, Debug)]
-#[command(name = "executive", about = "KINO-RT executive: the event-driven planning loop")]
+#[command(
+    name = "executive",
+    about = "KINO-RT executive: the event-driven planning loop"
+)]
 struct Args {
     #[arg(long, default_value = "g1")]
     root: String,
@@ -54,9 +59,16 @@ fn main() -> Result<()> {
     if !(2..=4).contains(&args.target.len()) || args.target.iter().any(|v| !v.is_finite()) {
         bail!("--target takes x,y[,z[,yaw]] (finite numbers)");
     }
-    let target = [args.target[0], args.target[1], *args.target.get(2).unwrap_or(&f64::NAN), *args.target.get(3).unwrap_or(&0.0)];
+    let target = [
+        args.target[0],
+        args.target[1],
+        *args.target.get(2).unwrap_or(&f64::NAN),
+        *args.target.get(3).unwrap_or(&0.0),
+    ];
     let library = match &args.library {
-        Some(p) => Library::load(p).with_context(|| format!("loading keyframe library {}", p.display()))?,
+        Some(p) => {
+            Library::load(p).with_context(|| format!("loading keyframe library {}", p.display()))?
+        }
         None => Library::embedded_g1(),
     };
     let stop = kino_rt::signals::install_stop_handlers();
@@ -71,10 +83,16 @@ fn main() -> Result<()> {
     let fallback = BuiltinPlanner::new(&library, task)?;
     let planner: Box<dyn Planner> = match args.planner.as_str() {
         "builtin" => Box::new(builtin),
-        "vlm" => Box::new(VlmBusPlanner::new(&bus, Duration::from_secs_f64(args.vlm_timeout_s))?),
+        "vlm" => Box::new(VlmBusPlanner::new(
+            &bus,
+            Duration::from_secs_f64(args.vlm_timeout_s),
+        )?),
         other => bail!("unknown planner {other:?} (builtin, vlm)"),
     };
-    let cfg = ExecutiveConfig { task_timeout_s: args.timeout_s, ..Default::default() };
+    let cfg = ExecutiveConfig {
+        task_timeout_s: args.timeout_s,
+        ..Default::default()
+    };
     let mut ex = Executive::new(
         cfg,
         library,
@@ -84,7 +102,10 @@ fn main() -> Result<()> {
         &args.instruction,
         target,
     );
-    eprintln!("executive[{}]: \"{}\" with the {} planner", args.root, args.instruction, args.planner);
+    eprintln!(
+        "executive[{}]: \"{}\" with the {} planner",
+        args.root, args.instruction, args.planner
+    );
     let t0 = Instant::now();
     let mut seq_log = 0u64;
     while !stop.load(std::sync::atomic::Ordering::Relaxed) && !ex.is_done() {
@@ -101,7 +122,11 @@ fn main() -> Result<()> {
             goals.publish(&g)?;
         }
         for line in ex.take_log() {
-            eprintln!("executive[{}] {:7.2} s: {line}", args.root, t0.elapsed().as_secs_f64());
+            eprintln!(
+                "executive[{}] {:7.2} s: {line}",
+                args.root,
+                t0.elapsed().as_secs_f64()
+            );
             seq_log += 1;
             let mut m = PlannerLog::default();
             let rec = serde_json::json!({"t_s": t0.elapsed().as_secs_f64(), "seq": seq_log, "event": line});
@@ -121,7 +146,10 @@ fn main() -> Result<()> {
         args.root,
         summary.task_complete,
         summary.success,
-        summary.object_error_m.map(|d| format!("{d:.3} m")).unwrap_or("-".into())
+        summary
+            .object_error_m
+            .map(|d| format!("{d:.3} m"))
+            .unwrap_or("-".into())
     );
     Ok(())
 }

@@ -4,7 +4,8 @@
 use std::time::Duration;
 
 use ipc_schemas::{
-    status, KeyframePose, ObjectFrame, PathRequest, PathResponse, RetargetRequest, RetargetResponse, Topic,
+    status, KeyframePose, ObjectFrame, PathRequest, PathResponse, RetargetRequest,
+    RetargetResponse, Topic,
 };
 use kino_bus::{Bus, BusError, Client};
 use kino_keyframes::library::Keyframe;
@@ -15,9 +16,18 @@ pub enum RealizeError {
     #[error("retarget service: {0}")]
     Bus(#[from] BusError),
     #[error("retargeting {keyframe} failed (status {status}): {detail}")]
-    Retarget { keyframe: String, status: u32, detail: String },
+    Retarget {
+        keyframe: String,
+        status: u32,
+        detail: String,
+    },
     #[error("path planning to ({x:.2}, {y:.2}) failed (status {status}): {detail}")]
-    Path { x: f32, y: f32, status: u32, detail: String },
+    Path {
+        x: f32,
+        y: f32,
+        status: u32,
+        detail: String,
+    },
 }
 
 /// Turns library keyframes into world-frame goals.
@@ -113,7 +123,11 @@ impl Realizer for BusRealizer {
             return Err(RealizeError::Retarget {
                 keyframe: kf.name.clone(),
                 status: resp.status,
-                detail: resp.error.as_str().unwrap_or("<invalid error text>").to_string(),
+                detail: resp
+                    .error
+                    .as_str()
+                    .unwrap_or("<invalid error text>")
+                    .to_string(),
             });
         }
         Ok(resp.keyframe)
@@ -121,14 +135,23 @@ impl Realizer for BusRealizer {
 
     fn plan(&mut self, start: [f32; 3], goal: [f32; 3]) -> Result<Vec<[f32; 3]>, RealizeError> {
         self.next_id += 1;
-        let req = PathRequest { request_id: self.next_id, start, goal, ..Default::default() };
+        let req = PathRequest {
+            request_id: self.next_id,
+            start,
+            goal,
+            ..Default::default()
+        };
         let resp = self.path.call(&req, self.timeout)?;
         if resp.status != status::OK {
             return Err(RealizeError::Path {
                 x: goal[0],
                 y: goal[1],
                 status: resp.status,
-                detail: resp.error.as_str().unwrap_or("<invalid error text>").to_string(),
+                detail: resp
+                    .error
+                    .as_str()
+                    .unwrap_or("<invalid error text>")
+                    .to_string(),
             });
         }
         let n = (resp.num_goals as usize).min(resp.goals.len());

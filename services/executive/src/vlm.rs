@@ -71,22 +71,37 @@ impl Planner for VlmBusPlanner {
     fn next(&mut self, instruction: &str, ctx: &PlannerContext) -> Result<Choice, PlannerError> {
         self.next_id += 1;
         let id = self.next_id;
-        let mut req = VlmRequest { request_id: id, camera_seq: self.camera_seq, ..Default::default() };
+        let mut req = VlmRequest {
+            request_id: id,
+            camera_seq: self.camera_seq,
+            ..Default::default()
+        };
         // Too long an instruction or context is the executive's own problem, not the planner's: it still counts as a
         // failed request so that the fallback takes over.
-        req.instruction = Text::new(instruction)
-            .map_err(|e| PlannerError::Unreachable(format!("instruction does not fit the request: {e}")))?;
+        req.instruction = Text::new(instruction).map_err(|e| {
+            PlannerError::Unreachable(format!("instruction does not fit the request: {e}"))
+        })?;
         let ctx_json = serde_json::to_string(ctx)
             .map_err(|e| PlannerError::Unreachable(format!("planner context as JSON: {e}")))?;
-        req.context_json = Text::new(&ctx_json)
-            .map_err(|e| PlannerError::Unreachable(format!("planner context does not fit the request: {e}")))?;
+        req.context_json = Text::new(&ctx_json).map_err(|e| {
+            PlannerError::Unreachable(format!("planner context does not fit the request: {e}"))
+        })?;
         // Replies to earlier requests that timed out here are still queued: drop them before asking.
         while let Ok(Some(_)) = self.sub.next() {}
-        self.publ.publish(&req).map_err(|e| PlannerError::Unreachable(e.to_string()))?;
+        self.publ
+            .publish(&req)
+            .map_err(|e| PlannerError::Unreachable(e.to_string()))?;
         let reply = self
             .sub
-            .wait_for(self.timeout, Duration::from_millis(2), |r| r.request_id == id)
-            .ok_or_else(|| PlannerError::Unreachable(format!("no reply from vlm_gateway within {:?}", self.timeout)))?;
+            .wait_for(self.timeout, Duration::from_millis(2), |r| {
+                r.request_id == id
+            })
+            .ok_or_else(|| {
+                PlannerError::Unreachable(format!(
+                    "no reply from vlm_gateway within {:?}",
+                    self.timeout
+                ))
+            })?;
         if reply.status != status::OK {
             return Err(reply_error(&reply));
         }
@@ -96,7 +111,9 @@ impl Planner for VlmBusPlanner {
             .ok_or_else(|| PlannerError::InvalidReply("keyframe name is not valid UTF-8".into()))?
             .to_string();
         if keyframe.is_empty() {
-            return Err(PlannerError::InvalidReply("an OK reply without a keyframe".into()));
+            return Err(PlannerError::InvalidReply(
+                "an OK reply without a keyframe".into(),
+            ));
         }
         Ok(Choice {
             keyframe,
@@ -112,13 +129,23 @@ mod tests {
 
     #[test]
     fn only_an_invalid_reply_status_reads_as_an_invalid_answer_and_every_error_names_its_status() {
-        let mut r = VlmReply { status: status::INVALID_REPLY, ..Default::default() };
+        let mut r = VlmReply {
+            status: status::INVALID_REPLY,
+            ..Default::default()
+        };
         r.error.set("answer is prose").unwrap();
         match reply_error(&r) {
-            PlannerError::InvalidReply(m) => assert!(m.contains("INVALID_REPLY") && m.contains("prose"), "{m}"),
+            PlannerError::InvalidReply(m) => {
+                assert!(m.contains("INVALID_REPLY") && m.contains("prose"), "{m}")
+            }
             e => panic!("{e:?}"),
         }
-        for code in [status::TIMEOUT, status::UNAVAILABLE, status::INVALID_INPUT, status::INTERNAL] {
+        for code in [
+            status::TIMEOUT,
+            status::UNAVAILABLE,
+            status::INVALID_INPUT,
+            status::INTERNAL,
+        ] {
             r.status = code;
             match reply_error(&r) {
                 PlannerError::Unreachable(m) => assert!(m.contains(status_name(code)), "{m}"),

@@ -157,12 +157,17 @@ fn load_target(t: &Target) -> Result<(GatewayConfig, Vec<KeyframeInfo>)> {
 
 /// The names and descriptions the model chooses from: explicit `--keyframes`/`--keyframe`, else the
 /// library file, else the embedded G1 library.
-fn serve_keyframes(explicit: Vec<KeyframeInfo>, library: Option<&PathBuf>) -> Result<Vec<KeyframeInfo>> {
+fn serve_keyframes(
+    explicit: Vec<KeyframeInfo>,
+    library: Option<&PathBuf>,
+) -> Result<Vec<KeyframeInfo>> {
     if !explicit.is_empty() {
         return Ok(explicit);
     }
     let lib = match library {
-        Some(p) => Library::load(p).with_context(|| format!("loading keyframe library {}", p.display()))?,
+        Some(p) => {
+            Library::load(p).with_context(|| format!("loading keyframe library {}", p.display()))?
+        }
         None => Library::embedded_g1(),
     };
     let keyframes: Vec<KeyframeInfo> = lib
@@ -186,7 +191,9 @@ fn serve(root: &str, target: &Target, library: Option<&PathBuf>, no_self_test: b
     if no_self_test {
         eprintln!("vlm_gateway[{root}]: self-test skipped");
     } else {
-        let report = server.self_test().context("start-up self-test of the VLM server")?;
+        let report = server
+            .self_test()
+            .context("start-up self-test of the VLM server")?;
         eprintln!(
             "vlm_gateway[{root}]: self-test passed: preloaded={} schema_enforced={} wall={:?}",
             report.preloaded,

@@ -101,7 +101,9 @@ pub fn status_of(e: &GatewayError) -> u32 {
         },
         GatewayError::Image(_) => status::INVALID_INPUT,
         GatewayError::SchemaNotEnforced(_) => status::INVALID_REPLY,
-        GatewayError::Config(_) | GatewayError::Prompt(_) | GatewayError::Runtime(_) => status::INTERNAL,
+        GatewayError::Config(_) | GatewayError::Prompt(_) | GatewayError::Runtime(_) => {
+            status::INTERNAL
+        }
     }
 }
 
@@ -130,12 +132,20 @@ pub fn error_reply(request_id: u64, code: u32, message: &str, latency: Duration)
 }
 
 /// The reply for a validated choice. A name that does not fit the message is refused, never cut.
-pub fn choice_reply(request_id: u64, choice: &Choice, timing: &VlmTiming, latency: Duration) -> VlmReply {
+pub fn choice_reply(
+    request_id: u64,
+    choice: &Choice,
+    timing: &VlmTiming,
+    latency: Duration,
+) -> VlmReply {
     let Ok(keyframe) = Text::<64>::new(&choice.keyframe) else {
         return error_reply(
             request_id,
             status::INVALID_REPLY,
-            &format!("keyframe name {:?} is longer than the reply's 64 bytes", choice.keyframe),
+            &format!(
+                "keyframe name {:?} is longer than the reply's 64 bytes",
+                choice.keyframe
+            ),
             latency,
         );
     };
@@ -153,24 +163,43 @@ pub fn choice_reply(request_id: u64, choice: &Choice, timing: &VlmTiming, latenc
 }
 
 /// The planner request of a bus request, or the reason it cannot be one.
-pub fn planner_request(req: &VlmRequest, image: Option<RgbImage>) -> Result<PlannerRequest, String> {
-    let instruction = req.instruction.as_str().ok_or("the instruction is not valid UTF-8 text")?;
+pub fn planner_request(
+    req: &VlmRequest,
+    image: Option<RgbImage>,
+) -> Result<PlannerRequest, String> {
+    let instruction = req
+        .instruction
+        .as_str()
+        .ok_or("the instruction is not valid UTF-8 text")?;
     if instruction.trim().is_empty() {
         return Err("the instruction is empty".into());
     }
-    let json = req.context_json.as_str().ok_or("the planner context is not valid UTF-8 text")?;
-    let ctx: kino_executive::PlannerContext =
-        serde_json::from_str(json).map_err(|e| format!("the planner context is not the executive's JSON: {e}"))?;
-    Ok(PlannerRequest { instruction: instruction.to_string(), context: to_gateway_context(&ctx), image })
+    let json = req
+        .context_json
+        .as_str()
+        .ok_or("the planner context is not valid UTF-8 text")?;
+    let ctx: kino_executive::PlannerContext = serde_json::from_str(json)
+        .map_err(|e| format!("the planner context is not the executive's JSON: {e}"))?;
+    Ok(PlannerRequest {
+        instruction: instruction.to_string(),
+        context: to_gateway_context(&ctx),
+        image,
+    })
 }
 
 /// The latest camera frame as an image (None for an empty or inconsistent frame).
 pub fn frame_image(frame: &CameraFrame) -> Option<RgbImage> {
-    let n = (frame.width as usize).checked_mul(frame.height as usize)?.checked_mul(3)?;
+    let n = (frame.width as usize)
+        .checked_mul(frame.height as usize)?
+        .checked_mul(3)?;
     if n == 0 || n > frame.data.len() {
         return None;
     }
-    Some(RgbImage { width: frame.width, height: frame.height, data: frame.pixels().to_vec() })
+    Some(RgbImage {
+        width: frame.width,
+        height: frame.height,
+        data: frame.pixels().to_vec(),
+    })
 }
 
 type Outcome = Result<(Choice, VlmTiming), GatewayError>;
@@ -278,7 +307,11 @@ impl Server {
             .camera
             .age_ns(ipc_schemas::monotonic_ns())
             .is_some_and(|age| u128::from(age) <= self.options.max_image_age.as_nanos());
-        let image = if fresh { self.camera.latest().and_then(frame_image) } else { None };
+        let image = if fresh {
+            self.camera.latest().and_then(frame_image)
+        } else {
+            None
+        };
         match planner_request(&req, image) {
             Ok(pr) => {
                 if pr.image.is_some() {
@@ -286,10 +319,19 @@ impl Server {
                 }
                 let gw = self.gateway.clone();
                 let handle = self.runtime.spawn(async move { gw.choose(&pr).await });
-                Some(InFlight { request_id: req.request_id, received, handle })
+                Some(InFlight {
+                    request_id: req.request_id,
+                    received,
+                    handle,
+                })
             }
             Err(msg) => {
-                let r = error_reply(req.request_id, status::INVALID_INPUT, &msg, received.elapsed());
+                let r = error_reply(
+                    req.request_id,
+                    status::INVALID_INPUT,
+                    &msg,
+                    received.elapsed(),
+                );
                 self.publish(&r);
                 None
             }
@@ -307,8 +349,15 @@ impl Server {
             if let Some(f) = inflight.take() {
                 if f.handle.is_finished() {
                     let reply = match self.runtime.block_on(f.handle) {
-                        Ok(Ok((choice, timing))) => choice_reply(f.request_id, &choice, &timing, f.received.elapsed()),
-                        Ok(Err(e)) => error_reply(f.request_id, status_of(&e), &e.to_string(), f.received.elapsed()),
+                        Ok(Ok((choice, timing))) => {
+                            choice_reply(f.request_id, &choice, &timing, f.received.elapsed())
+                        }
+                        Ok(Err(e)) => error_reply(
+                            f.request_id,
+                            status_of(&e),
+                            &e.to_string(),
+                            f.received.elapsed(),
+                        ),
                         Err(e) => error_reply(
                             f.request_id,
                             status::INTERNAL,
@@ -331,7 +380,9 @@ impl Server {
                 }
             }
             while inflight.is_none() {
-                let Some((req, received)) = queue.pop_front() else { break };
+                let Some((req, received)) = queue.pop_front() else {
+                    break;
+                };
                 inflight = self.start(req, received);
             }
             std::thread::sleep(self.options.poll);
@@ -354,28 +405,46 @@ mod tests {
             previous_keyframe: Some("walk_to_box".into()),
             previous_finished: true,
             previous_succeeded: false,
-            robot_root: kino_executive::Pose2 { x: 1.0, y: 2.0, yaw: 0.5 },
+            robot_root: kino_executive::Pose2 {
+                x: 1.0,
+                y: 2.0,
+                yaw: 0.5,
+            },
             robot_root_z: 0.78,
             robot_root_quat: [0.9689, 0.0, 0.0, 0.2474],
             object: Some([3.0, 1.0, 0.2, std::f64::consts::PI]),
             target_object: Some([2.5, 1.0, 0.2, 0.0]),
-            goal_errors: Some(kino_executive::GoalErrors { root_m: 0.4, joint_rmse_rad: 0.1, object_m: None }),
+            goal_errors: Some(kino_executive::GoalErrors {
+                root_m: 0.4,
+                joint_rmse_rad: 0.1,
+                object_m: None,
+            }),
             ..Default::default()
         };
         let g = to_gateway_context(&ctx);
         assert_eq!(g.previous_keyframe.as_deref(), Some("walk_to_box"));
         assert!(g.previous_finished && !g.previous_succeeded);
         assert_eq!(g.robot_root_pose.position, [1.0, 2.0, 0.78]);
-        assert_eq!(g.robot_root_pose.orientation_wxyz, [0.9689, 0.0, 0.0, 0.2474]);
+        assert_eq!(
+            g.robot_root_pose.orientation_wxyz,
+            [0.9689, 0.0, 0.0, 0.2474]
+        );
         let o = g.object_pose.unwrap();
         assert_eq!(o.position, [3.0, 1.0, 0.2]);
         // Yaw π about z: w = cos(π/2) = 0, z = sin(π/2) = 1.
         assert!(o.orientation_wxyz[0].abs() < 1e-12 && (o.orientation_wxyz[3] - 1.0).abs() < 1e-12);
         assert_eq!(g.target_object_pose.unwrap().position, [2.5, 1.0, 0.2]);
         let e = g.goal_errors.unwrap();
-        assert_eq!((e.root_position_m, e.joint_rmse_rad, e.object_position_m), (0.4, 0.1, None));
+        assert_eq!(
+            (e.root_position_m, e.joint_rmse_rad, e.object_position_m),
+            (0.4, 0.1, None)
+        );
         let first = to_gateway_context(&kino_executive::PlannerContext::default());
-        assert!(first.goal_errors.is_none() && first.object_pose.is_none() && first.target_object_pose.is_none());
+        assert!(
+            first.goal_errors.is_none()
+                && first.object_pose.is_none()
+                && first.target_object_pose.is_none()
+        );
     }
 
     #[test]
@@ -396,17 +465,46 @@ mod tests {
     #[test]
     fn timeouts_transport_failures_and_invalid_answers_get_distinct_statuses() {
         let failed = |last: AttemptError| GatewayError::Failed { attempts: 1, last };
-        assert_eq!(status_of(&failed(HttpError::Timeout { phase: crate::http::Phase::Body }.into())), status::TIMEOUT);
         assert_eq!(
-            status_of(&failed(HttpError::Connect { addr: "a".into(), message: "refused".into() }.into())),
+            status_of(&failed(
+                HttpError::Timeout {
+                    phase: crate::http::Phase::Body
+                }
+                .into()
+            )),
+            status::TIMEOUT
+        );
+        assert_eq!(
+            status_of(&failed(
+                HttpError::Connect {
+                    addr: "a".into(),
+                    message: "refused".into()
+                }
+                .into()
+            )),
             status::UNAVAILABLE
         );
         assert_eq!(
-            status_of(&failed(AttemptError::Status { status: 503, message: String::new() })),
+            status_of(&failed(AttemptError::Status {
+                status: 503,
+                message: String::new()
+            })),
             status::UNAVAILABLE
         );
-        assert_eq!(status_of(&failed(ReplyError::Empty.into())), status::INVALID_REPLY);
-        assert_eq!(status_of(&failed(HttpError::TooLarge { limit: 1, declared: None }.into())), status::INVALID_REPLY);
+        assert_eq!(
+            status_of(&failed(ReplyError::Empty.into())),
+            status::INVALID_REPLY
+        );
+        assert_eq!(
+            status_of(&failed(
+                HttpError::TooLarge {
+                    limit: 1,
+                    declared: None
+                }
+                .into()
+            )),
+            status::INVALID_REPLY
+        );
     }
 
     #[test]
@@ -415,7 +513,10 @@ mod tests {
         let r = error_reply(7, status::TIMEOUT, &msg, Duration::from_millis(3));
         let text = r.error.as_str().unwrap();
         assert!(text.len() <= 256 && text.chars().all(|c| c == 'é'));
-        assert_eq!((r.request_id, r.status, r.latency_us), (7, status::TIMEOUT, 3000));
+        assert_eq!(
+            (r.request_id, r.status, r.latency_us),
+            (7, status::TIMEOUT, 3000)
+        );
         let long = Choice {
             keyframe: "k".repeat(65),
             keyframe_index: 0,

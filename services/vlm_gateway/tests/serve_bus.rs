@@ -41,7 +41,10 @@ fn files(dir: &std::path::Path, spec: &str, attempt_ms: u64, total_ms: u64) -> (
     cfg.self_test_timeout = Duration::from_secs(5);
     let cfg_path = dir.join("gateway.toml");
     std::fs::write(&cfg_path, toml::to_string(&cfg).unwrap()).unwrap();
-    (kf_path.display().to_string(), cfg_path.display().to_string())
+    (
+        kf_path.display().to_string(),
+        cfg_path.display().to_string(),
+    )
 }
 
 /// The gateway process; stopped with SIGTERM (and killed if it does not stop) when dropped.
@@ -54,7 +57,17 @@ impl Gateway {
     fn start(root: &str, spec: &str, keyframes: &str, config: &str) -> Gateway {
         let mut child = Command::new(env!("CARGO_BIN_EXE_vlm_gateway"))
             // The supervisor's order: the global --root before the subcommand.
-            .args(["--root", root, "serve", "--planner", spec, "--keyframes", keyframes, "--config", config])
+            .args([
+                "--root",
+                root,
+                "serve",
+                "--planner",
+                spec,
+                "--keyframes",
+                keyframes,
+                "--config",
+                config,
+            ])
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .spawn()
@@ -86,7 +99,9 @@ impl Gateway {
 
     /// SIGTERM, then the exit status within `limit`.
     fn stop(mut self, limit: Duration) -> Option<std::process::ExitStatus> {
-        let _ = Command::new("kill").args(["-TERM", &self.child.id().to_string()]).status();
+        let _ = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status();
         let deadline = Instant::now() + limit;
         while Instant::now() < deadline {
             if let Ok(Some(s)) = self.child.try_wait() {
@@ -120,7 +135,10 @@ fn publish_camera(root: String, width: u32, height: u32) -> mpsc::Sender<()> {
             let mut frame = Box::<CameraFrame>::default();
             frame.width = width;
             frame.height = height;
-            for (i, b) in frame.data[..(width * height * 3) as usize].iter_mut().enumerate() {
+            for (i, b) in frame.data[..(width * height * 3) as usize]
+                .iter_mut()
+                .enumerate()
+            {
                 *b = (i % 251) as u8;
             }
             publ.publish(&frame).unwrap();
@@ -128,7 +146,9 @@ fn publish_camera(root: String, width: u32, height: u32) -> mpsc::Sender<()> {
             let _ = done_rx.recv();
         })
         .unwrap();
-    sent_rx.recv_timeout(Duration::from_secs(10)).expect("camera frame published");
+    sent_rx
+        .recv_timeout(Duration::from_secs(10))
+        .expect("camera frame published");
     done_tx
 }
 
@@ -165,23 +185,46 @@ fn served_requests_get_validated_choices_and_the_model_sees_the_executive_contex
 
     let bus = Bus::new(&root, "test_executive", source::TEST).unwrap();
     let mut planner = VlmBusPlanner::new(&bus, Duration::from_secs(10)).unwrap();
-    let first = planner.next("Pick up the box.", &PlannerContext::default()).unwrap();
-    assert_eq!((first.keyframe.as_str(), first.object_to_manipulate, first.task_complete), ("walk_to_box", false, false));
+    let first = planner
+        .next("Pick up the box.", &PlannerContext::default())
+        .unwrap();
+    assert_eq!(
+        (
+            first.keyframe.as_str(),
+            first.object_to_manipulate,
+            first.task_complete
+        ),
+        ("walk_to_box", false, false)
+    );
 
     let camera = publish_camera(root.clone(), 64, 48);
-    let second = planner.next("Pick up the box.", &ctx_after("walk_to_box", true)).unwrap();
-    assert_eq!((second.keyframe.as_str(), second.object_to_manipulate), ("crouch_to_pick_box", true));
+    let second = planner
+        .next("Pick up the box.", &ctx_after("walk_to_box", true))
+        .unwrap();
+    assert_eq!(
+        (second.keyframe.as_str(), second.object_to_manipulate),
+        ("crouch_to_pick_box", true)
+    );
 
     // An out-of-library answer never reaches the executive as a choice.
     match planner.next("Pick up the box.", &ctx_after("crouch_to_pick_box", true)) {
         Err(PlannerError::InvalidReply(msg)) => assert!(msg.contains("INVALID_REPLY"), "{msg}"),
         other => panic!("expected an invalid reply, got {other:?}"),
     }
-    let fourth = planner.next("Pick up the box.", &ctx_after("crouch_to_pick_box", true)).unwrap();
-    assert_eq!((fourth.keyframe.as_str(), fourth.task_complete), ("lift_box", true));
+    let fourth = planner
+        .next("Pick up the box.", &ctx_after("crouch_to_pick_box", true))
+        .unwrap();
+    assert_eq!(
+        (fourth.keyframe.as_str(), fourth.task_complete),
+        ("lift_box", true)
+    );
     drop(camera);
 
-    let chats: Vec<_> = server.requests().into_iter().filter(|r| !r.preload).collect();
+    let chats: Vec<_> = server
+        .requests()
+        .into_iter()
+        .filter(|r| !r.preload)
+        .collect();
     assert_eq!(chats.len(), 5, "self-test + four planning requests");
     assert_eq!(chats[1].instruction(), Some("Pick up the box."));
     let c1 = chats[1].planner_context().expect("the context parses back");
@@ -191,9 +234,19 @@ fn served_requests_get_validated_choices_and_the_model_sees_the_executive_contex
     assert_eq!(c2.previous_keyframe.as_deref(), Some("walk_to_box"));
     assert!(c2.previous_finished && c2.previous_succeeded);
     assert_eq!(c2.target_object_pose.unwrap().position, [2.5, 1.0, 0.2]);
-    assert!(chats[1].image_sizes.is_empty(), "no camera frame yet: no image");
-    assert_eq!(chats[2].image_sizes, vec![(64, 48)], "the latest camera frame is attached");
-    assert_eq!(chats[2].enum_names.as_deref().map(|n| n.len()), Some(NAMES.len()));
+    assert!(
+        chats[1].image_sizes.is_empty(),
+        "no camera frame yet: no image"
+    );
+    assert_eq!(
+        chats[2].image_sizes,
+        vec![(64, 48)],
+        "the latest camera frame is attached"
+    );
+    assert_eq!(
+        chats[2].enum_names.as_deref().map(|n| n.len()),
+        Some(NAMES.len())
+    );
 
     let status = gw.stop(Duration::from_secs(5)).expect("stops on SIGTERM");
     assert!(status.success(), "{status:?}");
@@ -201,7 +254,8 @@ fn served_requests_get_validated_choices_and_the_model_sees_the_executive_contex
 }
 
 #[test]
-fn a_stalled_server_yields_a_typed_timeout_within_the_limit_and_the_request_behind_it_is_still_served() {
+fn a_stalled_server_yields_a_typed_timeout_within_the_limit_and_the_request_behind_it_is_still_served(
+) {
     let server = MockServer::start(MockConfig::new(
         Protocol::Ollama,
         Policy::script([
@@ -235,17 +289,36 @@ fn a_stalled_server_yields_a_typed_timeout_within_the_limit_and_the_request_behi
     std::thread::sleep(Duration::from_millis(50));
     requests.publish(&req(42)).unwrap();
 
-    let first = replies.wait_for(Duration::from_secs(10), Duration::from_millis(2), |r| r.request_id == 41);
+    let first = replies.wait_for(Duration::from_secs(10), Duration::from_millis(2), |r| {
+        r.request_id == 41
+    });
     let t_first = t0.elapsed();
     let first = first.expect("a reply to the stalled request");
     assert_eq!(first.status, status::TIMEOUT, "{:?}", first.error);
-    assert!(first.error.as_str().unwrap().contains("timed out"), "{:?}", first.error);
-    assert_eq!(first.keyframe.as_str(), Some(""), "a failure carries no keyframe");
+    assert!(
+        first.error.as_str().unwrap().contains("timed out"),
+        "{:?}",
+        first.error
+    );
+    assert_eq!(
+        first.keyframe.as_str(),
+        Some(""),
+        "a failure carries no keyframe"
+    );
     // The gateway's total limit plus scheduling slack on a loaded machine.
-    assert!(t_first < Duration::from_millis(total_ms) + Duration::from_millis(1500), "{t_first:?}");
-    assert!(first.latency_us >= 500_000, "latency_us {}", first.latency_us);
+    assert!(
+        t_first < Duration::from_millis(total_ms) + Duration::from_millis(1500),
+        "{t_first:?}"
+    );
+    assert!(
+        first.latency_us >= 500_000,
+        "latency_us {}",
+        first.latency_us
+    );
 
-    let second = replies.wait_for(Duration::from_secs(10), Duration::from_millis(2), |r| r.request_id == 42);
+    let second = replies.wait_for(Duration::from_secs(10), Duration::from_millis(2), |r| {
+        r.request_id == 42
+    });
     let second = second.expect("the queued request is served after the stall");
     assert_eq!(second.status, status::OK, "{:?}", second.error);
     assert_eq!(second.keyframe.as_str(), Some("lift_box"));
@@ -257,7 +330,9 @@ fn a_stalled_server_yields_a_typed_timeout_within_the_limit_and_the_request_behi
     let mut bad = req(43);
     bad.context_json = Text::new("{\"previous_keyframe\": 7}").unwrap();
     requests.publish(&bad).unwrap();
-    let third = replies.wait_for(Duration::from_secs(10), Duration::from_millis(2), |r| r.request_id == 43);
+    let third = replies.wait_for(Duration::from_secs(10), Duration::from_millis(2), |r| {
+        r.request_id == 43
+    });
     assert_eq!(third.expect("a reply").status, status::INVALID_INPUT);
     assert_eq!(server.requests().iter().filter(|r| !r.preload).count(), 3);
 
@@ -269,7 +344,11 @@ fn a_stalled_server_yields_a_typed_timeout_within_the_limit_and_the_request_behi
 #[test]
 fn a_server_that_cannot_be_reached_fails_the_self_test_and_the_process_never_reports_ready() {
     // A port nobody listens on: bind, read the port, close.
-    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
     let spec = format!("ollama:http://127.0.0.1:{port}#mock-model");
     let dir = scratch("down");
     let (kf, cfg) = files(&dir, &spec, 500, 800);
@@ -280,11 +359,17 @@ fn a_server_that_cannot_be_reached_fails_the_self_test_and_the_process_never_rep
         if let Some(s) = gw.child.try_wait().unwrap() {
             break s;
         }
-        assert!(Instant::now() < deadline, "the gateway kept running without a server");
+        assert!(
+            Instant::now() < deadline,
+            "the gateway kept running without a server"
+        );
         std::thread::sleep(Duration::from_millis(20));
     };
     assert!(!status.success());
     let printed: Vec<String> = gw.stdout.try_iter().collect();
-    assert!(printed.iter().all(|l| !l.starts_with("ready")), "{printed:?}");
+    assert!(
+        printed.iter().all(|l| !l.starts_with("ready")),
+        "{printed:?}"
+    );
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -9,7 +9,11 @@ mod cmd;
 mod supervisor;
 
 #[derive(Parser)]
-#[command(name = "kino", version, about = "KINO-RT: keyframe-driven humanoid runtime for the Unitree G1")]
+#[command(
+    name = "kino",
+    version,
+    about = "KINO-RT: keyframe-driven humanoid runtime for the Unitree G1"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -17,8 +17,16 @@ use ipc_schemas::{source, ControlMode, SafetyOverride, Text, Topic};
 use kino_bus::{Bus, Qos, QosTable, ServiceSet};
 
 /// Process kinds the supervisor knows, and the binary each runs.
-pub const KINDS: [&str; 8] =
-    ["control", "sim", "retarget", "path_planner", "vlm_gateway", "executive", "recorder", "g1_bridge"];
+pub const KINDS: [&str; 8] = [
+    "control",
+    "sim",
+    "retarget",
+    "path_planner",
+    "vlm_gateway",
+    "executive",
+    "recorder",
+    "g1_bridge",
+];
 
 #[derive(Debug, Clone, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -91,9 +99,10 @@ pub fn bin_dir() -> PathBuf {
 
 impl Plan {
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading launch file {}", path.display()))?;
-        let file: LaunchFile =
-            toml::from_str(&text).with_context(|| format!("launch file {} is not valid", path.display()))?;
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading launch file {}", path.display()))?;
+        let file: LaunchFile = toml::from_str(&text)
+            .with_context(|| format!("launch file {} is not valid", path.display()))?;
         Self::validate(file).with_context(|| format!("launch file {} refused", path.display()))
     }
 
@@ -102,7 +111,10 @@ impl Plan {
         let mut qos = QosTable::default();
         for (name, q) in &file.bus {
             let topic = Topic::from_name(name).with_context(|| {
-                format!("[bus.{name}]: unknown topic (known: {})", Topic::ALL.map(|t| t.name()).join(", "))
+                format!(
+                    "[bus.{name}]: unknown topic (known: {})",
+                    Topic::ALL.map(|t| t.name()).join(", ")
+                )
             })?;
             qos.set(topic, *q);
         }
@@ -115,11 +127,18 @@ impl Plan {
                 bail!("process {:?} is declared twice", p.name);
             }
             let bin = if p.kind == "custom" {
-                p.binary.clone().with_context(|| format!("process {:?}: kind \"custom\" needs `binary`", p.name))?
+                p.binary.clone().with_context(|| {
+                    format!("process {:?}: kind \"custom\" needs `binary`", p.name)
+                })?
             } else if KINDS.contains(&p.kind.as_str()) {
                 p.binary.clone().unwrap_or_else(|| dir.join(&p.kind))
             } else {
-                bail!("process {:?}: unknown kind {:?} (known: {}, custom)", p.name, p.kind, KINDS.join(", "));
+                bail!(
+                    "process {:?}: unknown kind {:?} (known: {}, custom)",
+                    p.name,
+                    p.kind,
+                    KINDS.join(", ")
+                );
             };
             let resolved = if bin.components().count() == 1 && !bin.exists() {
                 which(&bin).unwrap_or(bin.clone())
@@ -127,23 +146,38 @@ impl Plan {
                 bin.clone()
             };
             if !resolved.is_file() {
-                bail!("process {:?}: binary {} does not exist (build it with `cargo build`)", p.name, resolved.display());
+                bail!(
+                    "process {:?}: binary {} does not exist (build it with `cargo build`)",
+                    p.name,
+                    resolved.display()
+                );
             }
             let ncpu = kino_rt::num_cpus();
             if let Some(c) = p.cpus.iter().find(|&&c| c >= ncpu) {
-                bail!("process {:?}: cpu {c} does not exist (this machine has {ncpu})", p.name);
+                bail!(
+                    "process {:?}: cpu {c} does not exist (this machine has {ncpu})",
+                    p.name
+                );
             }
             binaries.push(resolved);
         }
         if file.process.iter().filter(|p| p.kind == "control").count() > 1 {
             bail!("only one control process may run per root");
         }
-        Ok(Self { file, binaries, qos })
+        Ok(Self {
+            file,
+            binaries,
+            qos,
+        })
     }
 }
 
 fn which(name: &Path) -> Option<PathBuf> {
-    std::env::var_os("PATH")?.to_str()?.split(':').map(|d| Path::new(d).join(name)).find(|p| p.is_file())
+    std::env::var_os("PATH")?
+        .to_str()?
+        .split(':')
+        .map(|d| Path::new(d).join(name))
+        .find(|p| p.is_file())
 }
 
 struct Running {
@@ -208,7 +242,8 @@ fn spawn(root: &str, r: &Running, log_dir: Option<&Path>, inherit: bool) -> Resu
             Ok(())
         });
     }
-    cmd.spawn().with_context(|| format!("starting {} ({})", r.spec.name, r.binary.display()))
+    cmd.spawn()
+        .with_context(|| format!("starting {} ({})", r.spec.name, r.binary.display()))
 }
 
 fn write_state(path: &Path, procs: &[Running]) {
@@ -226,7 +261,12 @@ fn write_state(path: &Path, procs: &[Running]) {
         })
         .collect();
     let tmp = path.with_extension("tmp");
-    if std::fs::write(&tmp, serde_json::to_string_pretty(&table).unwrap_or_default()).is_ok() {
+    if std::fs::write(
+        &tmp,
+        serde_json::to_string_pretty(&table).unwrap_or_default(),
+    )
+    .is_ok()
+    {
         let _ = std::fs::rename(&tmp, path);
     }
 }
@@ -237,7 +277,10 @@ pub fn run(plan: &Plan, opts: &UpOptions) -> Result<u32> {
     let stop = kino_rt::signals::install_stop_handlers();
     let bus = Bus::with_qos(&root, "supervisor", source::SUPERVISOR, plan.qos.clone())?;
     let services = ServiceSet::create(&bus).context("pre-creating the bus services")?;
-    log(&root, format!("pre-created {} services", services.names().len()));
+    log(
+        &root,
+        format!("pre-created {} services", services.names().len()),
+    );
     let mut safety = bus.publisher::<SafetyOverride>()?;
     if let Some(d) = &opts.log_dir {
         std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
@@ -285,13 +328,19 @@ pub fn run(plan: &Plan, opts: &UpOptions) -> Result<u32> {
                     unplanned += 1;
                     changed = true;
                     if opts.exit_with.as_deref() == Some(r.spec.name.as_str()) {
-                        log(&root, format!("{} finished ({desc}); ending the run", r.spec.name));
+                        log(
+                            &root,
+                            format!("{} finished ({desc}); ending the run", r.spec.name),
+                        );
                         r.gave_up = true;
                         unplanned -= 1;
                         finished = true;
                     } else if r.spec.kind == "control" {
                         control_dead = true;
-                        let mut o = SafetyOverride { mode: ControlMode::Damping as u32, ..Default::default() };
+                        let mut o = SafetyOverride {
+                            mode: ControlMode::Damping as u32,
+                            ..Default::default()
+                        };
                         o.reason = Text::new("control process died").unwrap_or_default();
                         let _ = safety.publish(&o);
                         log(
@@ -303,11 +352,27 @@ pub fn run(plan: &Plan, opts: &UpOptions) -> Result<u32> {
                         );
                         r.gave_up = true;
                     } else if r.spec.restart && r.restarts < plan.file.restart_budget {
-                        let backoff = plan.file.restart_backoff_ms.saturating_mul(1 << r.restarts.min(5)).min(5000);
-                        log(&root, format!("{} exited ({desc}); restarting in {backoff} ms", r.spec.name));
+                        let backoff = plan
+                            .file
+                            .restart_backoff_ms
+                            .saturating_mul(1 << r.restarts.min(5))
+                            .min(5000);
+                        log(
+                            &root,
+                            format!(
+                                "{} exited ({desc}); restarting in {backoff} ms",
+                                r.spec.name
+                            ),
+                        );
                         r.next_start = Some(Instant::now() + Duration::from_millis(backoff));
                     } else {
-                        log(&root, format!("{} exited ({desc}); restart budget used up, not restarting", r.spec.name));
+                        log(
+                            &root,
+                            format!(
+                                "{} exited ({desc}); restart budget used up, not restarting",
+                                r.spec.name
+                            ),
+                        );
                         r.gave_up = true;
                     }
                 }
@@ -339,14 +404,20 @@ pub fn run(plan: &Plan, opts: &UpOptions) -> Result<u32> {
         }
         if control_dead {
             // Keep the damping override fresh for the backend.
-            let mut o = SafetyOverride { mode: ControlMode::Damping as u32, ..Default::default() };
+            let mut o = SafetyOverride {
+                mode: ControlMode::Damping as u32,
+                ..Default::default()
+            };
             o.reason = Text::new("control process died").unwrap_or_default();
             let _ = safety.publish(&o);
         }
         if last_sweep.elapsed() >= Duration::from_millis(plan.file.sweep_interval_ms) {
             let (cleaned, failed) = kino_bus::sweep_dead_nodes(&root);
             if cleaned + failed > 0 {
-                log(&root, format!("swept {cleaned} dead node(s), {failed} failed"));
+                log(
+                    &root,
+                    format!("swept {cleaned} dead node(s), {failed} failed"),
+                );
             }
             last_sweep = Instant::now();
         }
@@ -383,9 +454,14 @@ fn shutdown(root: &str, procs: &mut [Running]) {
             loop {
                 match c.try_wait() {
                     Ok(Some(_)) => break,
-                    Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(10)),
+                    Ok(None) if Instant::now() < deadline => {
+                        std::thread::sleep(Duration::from_millis(10))
+                    }
                     _ => {
-                        log(root, format!("{} did not stop on SIGTERM; killing it", r.spec.name));
+                        log(
+                            root,
+                            format!("{} did not stop on SIGTERM; killing it", r.spec.name),
+                        );
                         let _ = c.kill();
                         let _ = c.wait();
                         break;

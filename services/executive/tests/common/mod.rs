@@ -7,7 +7,9 @@ use std::cell::RefCell;
 use std::rc::Rc;
 
 use ipc_schemas::{ControlStatus, Goal, KeyframePose, ObjectFrame, ObjectState, RobotState};
-use kino_executive::{Choice, Executive, Inputs, Planner, PlannerContext, PlannerError, RealizeError, Realizer};
+use kino_executive::{
+    Choice, Executive, Inputs, Planner, PlannerContext, PlannerError, RealizeError, Realizer,
+};
 use kino_keyframes::library::{Keyframe, Library};
 
 /// The stage keyframes of the box task: (name, tags, held).
@@ -45,7 +47,11 @@ pub fn box_library() -> Library {
 }
 
 pub fn choice(name: &str, object: bool) -> Choice {
-    Choice { keyframe: name.into(), object_to_manipulate: object, task_complete: false }
+    Choice {
+        keyframe: name.into(),
+        object_to_manipulate: object,
+        task_complete: false,
+    }
 }
 
 /// What a scripted planner saw.
@@ -68,7 +74,14 @@ impl Scripted {
         script: impl FnMut(usize, &PlannerContext) -> Result<Choice, PlannerError> + 'static,
     ) -> (Self, Rc<RefCell<PlannerLog>>) {
         let log = Rc::new(RefCell::new(PlannerLog::default()));
-        (Self { name: "scripted", script: Box::new(script), log: log.clone() }, log)
+        (
+            Self {
+                name: "scripted",
+                script: Box::new(script),
+                log: log.clone(),
+            },
+            log,
+        )
     }
 }
 
@@ -110,7 +123,15 @@ impl FakeRealizer {
     pub fn new(waypoints: usize) -> (Self, Rc<RefCell<RealizerLog>>, Rc<RefCell<bool>>) {
         let log = Rc::new(RefCell::new(RealizerLog::default()));
         let fail = Rc::new(RefCell::new(false));
-        (Self { waypoints, fail_retarget: fail.clone(), log: log.clone() }, log, fail)
+        (
+            Self {
+                waypoints,
+                fail_retarget: fail.clone(),
+                log: log.clone(),
+            },
+            log,
+            fail,
+        )
     }
 }
 
@@ -122,7 +143,11 @@ impl Realizer for FakeRealizer {
         use_object: bool,
         _current_root: ([f32; 3], [f32; 4]),
     ) -> Result<KeyframePose, RealizeError> {
-        self.log.borrow_mut().retargets.push(RetargetCall { keyframe: kf.name.clone(), target, use_object });
+        self.log.borrow_mut().retargets.push(RetargetCall {
+            keyframe: kf.name.clone(),
+            target,
+            use_object,
+        });
         if *self.fail_retarget.borrow() {
             return Err(RealizeError::Retarget {
                 keyframe: kf.name.clone(),
@@ -143,7 +168,11 @@ impl Realizer for FakeRealizer {
         Ok((1..=n)
             .map(|i| {
                 let a = i as f32 / n as f32;
-                [start[0] + a * (goal[0] - start[0]), start[1] + a * (goal[1] - start[1]), goal[2]]
+                [
+                    start[0] + a * (goal[0] - start[0]),
+                    start[1] + a * (goal[1] - start[1]),
+                    goal[2],
+                ]
             })
             .collect())
     }
@@ -164,8 +193,15 @@ pub const DT: f64 = 0.02;
 impl World {
     /// Robot at the origin standing still; the box 2 m ahead on the floor.
     pub fn new() -> Self {
-        let state = RobotState { root_pos: [0.0, 0.0, 0.75], root_quat: [1.0, 0.0, 0.0, 0.0], ..Default::default() };
-        let status = ControlStatus { stationary: 1, ..Default::default() };
+        let state = RobotState {
+            root_pos: [0.0, 0.0, 0.75],
+            root_quat: [1.0, 0.0, 0.0, 0.0],
+            ..Default::default()
+        };
+        let status = ControlStatus {
+            stationary: 1,
+            ..Default::default()
+        };
         let object = ObjectState {
             pos: [2.0, 0.0, 0.2],
             quat: [1.0, 0.0, 0.0, 0.0],
@@ -173,11 +209,22 @@ impl World {
             valid: 1,
             ..Default::default()
         };
-        Self { t: 0.0, state, status, object, goals: Vec::new() }
+        Self {
+            t: 0.0,
+            state,
+            status,
+            object,
+            goals: Vec::new(),
+        }
     }
 
     pub fn inputs(&self) -> Inputs<'_> {
-        Inputs { now_s: self.t, state: Some(&self.state), status: Some(&self.status), object: Some(&self.object) }
+        Inputs {
+            now_s: self.t,
+            state: Some(&self.state),
+            status: Some(&self.status),
+            object: Some(&self.object),
+        }
     }
 
     /// One executive step at the current time; control picks up a published goal at once. Then time advances.

@@ -30,6 +30,9 @@ pub struct DemoArgs {
     /// Object start x,y (m).
     #[arg(long, value_delimiter = ',', default_values_t = [1.5, 0.0])]
     pub object_at: Vec<f64>,
+    /// Object half-extents hx,hy,hz (m); default: the library's source object of the task.
+    #[arg(long, value_delimiter = ',')]
+    pub object_half: Option<Vec<f64>>,
     /// Robot backend: kinematic.
     #[arg(long, default_value = "kinematic")]
     pub sim: String,
@@ -47,11 +50,12 @@ pub struct DemoArgs {
     pub json: bool,
 }
 
-/// Object geometry of the two tasks: half-extents (m).
+/// Object geometry of the two tasks: half-extents (m), those of the library's source objects (the box of the
+/// motion clip, the bucket the bucket keyframes were authored for); `--object-half` scales the scene.
 fn object_half(object: &str) -> Result<[f64; 3]> {
     match object {
-        "box" => Ok([0.2, 0.15, 0.15]),
-        "bucket" => Ok([0.12, 0.12, 0.15]),
+        "box" => Ok([0.2355, 0.2295, 0.204]),
+        "bucket" => Ok([0.15, 0.15, 0.17]),
         other => bail!("unknown object {other:?} (box, bucket)"),
     }
 }
@@ -71,15 +75,27 @@ fn proc(name: &str, kind: &str, args: Vec<String>) -> ProcessSpec {
 
 pub fn run_demo(a: DemoArgs) -> Result<()> {
     if a.sim != "kinematic" {
-        bail!("--sim {:?}: the demo runs on the kinematic plant; MuJoCo runs through `kino sim walk`", a.sim);
+        bail!(
+            "--sim {:?}: the demo runs on the kinematic plant; MuJoCo runs through `kino sim walk`",
+            a.sim
+        );
     }
     if a.target.len() != 2 || a.object_at.len() != 2 {
         bail!("--target and --object-at take x,y");
     }
-    let half = object_half(&a.object)?;
+    let half = match &a.object_half {
+        Some(h) if h.len() == 3 && h.iter().all(|v| v.is_finite() && *v > 0.0) => {
+            [h[0], h[1], h[2]]
+        }
+        Some(h) => bail!("--object-half takes three positive numbers, got {h:?}"),
+        None => object_half(&a.object)?,
+    };
     let root = format!("demo-{}", std::process::id());
     let run_dir = a.run_dir.clone().unwrap_or_else(|| {
-        let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+        let t = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs())
+            .unwrap_or(0);
         PathBuf::from("runs").join(format!("demo-{t}"))
     });
     std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
@@ -88,7 +104,9 @@ pub fn run_demo(a: DemoArgs) -> Result<()> {
     let ncpu = kino_rt::num_cpus();
     let mut control = proc("control", "control", vec!["--priority".into(), "80".into()]);
     if ncpu > 1 {
-        control.args.extend(["--cpu".into(), (ncpu - 1).to_string()]);
+        control
+            .args
+            .extend(["--cpu".into(), (ncpu - 1).to_string()]);
     }
     let mut processes = vec![
         proc(
@@ -107,13 +125,21 @@ pub fn run_demo(a: DemoArgs) -> Result<()> {
     ];
     let mut planner = "builtin".to_string();
     if a.planner != "builtin" {
-        processes.push(proc("vlm_gateway", "vlm_gateway", vec!["serve".into(), "--planner".into(), a.planner.clone()]));
+        processes.push(proc(
+            "vlm_gateway",
+            "vlm_gateway",
+            vec!["serve".into(), "--planner".into(), a.planner.clone()],
+        ));
         planner = "vlm".into();
     }
     let mut recording = None;
     if !a.no_record && supervisor::bin_dir().join("recorder").is_file() {
         let out = run_dir.join("recording.mcap");
-        processes.push(proc("recorder", "recorder", vec!["--out".into(), out.display().to_string()]));
+        processes.push(proc(
+            "recorder",
+            "recorder",
+            vec!["--out".into(), out.display().to_string()],
+        ));
         recording = Some(out);
     }
     let mut exec = proc(
@@ -157,8 +183,12 @@ pub fn run_demo(a: DemoArgs) -> Result<()> {
     let stop_watch = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let sw = stop_watch.clone();
     let watcher = std::thread::spawn(move || {
-        let Ok(bus) = kino_bus::Bus::new(&watch_root, "demo-watch", source::TEST) else { return };
-        let Ok(mut st) = bus.subscriber::<ControlStatus>() else { return };
+        let Ok(bus) = kino_bus::Bus::new(&watch_root, "demo-watch", source::TEST) else {
+            return;
+        };
+        let Ok(mut st) = bus.subscriber::<ControlStatus>() else {
+            return;
+        };
         while !sw.load(std::sync::atomic::Ordering::Relaxed) {
             if st.poll() {
                 if let Some(s) = st.latest() {
@@ -173,17 +203,25 @@ pub fn run_demo(a: DemoArgs) -> Result<()> {
         seconds: Some(a.timeout_s + 30.0),
         state_file: None,
         log_dir: Some(run_dir.join("logs")),
-        inherit_output: if a.json { vec![] } else { vec!["executive".into()] },
+        inherit_output: if a.json {
+            vec![]
+        } else {
+            vec!["executive".into()]
+        },
         exit_with: Some("executive".into()),
     };
     supervisor::run(&plan, &opts)?;
     stop_watch.store(true, std::sync::atomic::Ordering::Relaxed);
     let _ = watcher.join();
     let last_status = rx.try_iter().last();
-    let summary: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(&summary_path)
-            .with_context(|| format!("the executive wrote no summary ({}); see {}/logs", summary_path.display(), run_dir.display()))?,
-    )?;
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary_path).with_context(|| {
+            format!(
+                "the executive wrote no summary ({}); see {}/logs",
+                summary_path.display(),
+                run_dir.display()
+            )
+        })?)?;
     let keyframes: Vec<serde_json::Value> = summary["keyframes"]
         .as_array()
         .cloned()
@@ -230,9 +268,12 @@ pub fn run_demo(a: DemoArgs) -> Result<()> {
         println!("{out}");
     } else {
         println!();
-        println!("keyframe                         start    end   ok   root_err  joint_rmse  object_err");
+        println!(
+            "keyframe                         start    end   ok   root_err  joint_rmse  object_err"
+        );
         for k in &keyframes {
-            let f = |v: &serde_json::Value| v.as_f64().map(|x| format!("{x:.3}")).unwrap_or("-".into());
+            let f =
+                |v: &serde_json::Value| v.as_f64().map(|x| format!("{x:.3}")).unwrap_or("-".into());
             println!(
                 "{:<30} {:>6} {:>6} {:>4} {:>10} {:>11} {:>11}",
                 k["name"].as_str().unwrap_or("?"),
@@ -317,9 +358,17 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
         let tdir = rng.range(-std::f64::consts::PI, std::f64::consts::PI);
         let target = [obj[0] + td * tdir.cos(), obj[1] + td * tdir.sin()];
         let exe = std::env::current_exe()?;
-        let run_dir = std::env::temp_dir().join(format!("kino-eval-{}-{trial}", std::process::id()));
+        let run_dir =
+            std::env::temp_dir().join(format!("kino-eval-{}-{trial}", std::process::id()));
         let out = std::process::Command::new(exe)
-            .args(["demo", "--json", "--no-record", "--object", &a.object, "--object-at"])
+            .args([
+                "demo",
+                "--json",
+                "--no-record",
+                "--object",
+                &a.object,
+                "--object-at",
+            ])
             .arg(format!("{},{}", obj[0], obj[1]))
             .arg("--target")
             .arg(format!("{},{}", target[0], target[1]))
@@ -327,15 +376,22 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
             .arg(&run_dir)
             .output()
             .context("running a trial")?;
-        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
+        let v: serde_json::Value =
+            serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
         let stage_ok = |tag: &str| {
             v["keyframes"].as_array().map(|ks| {
-                ks.iter().any(|k| k["name"].as_str().map(|n| n.contains(tag)).unwrap_or(false) && k["succeeded"] == true)
+                ks.iter().any(|k| {
+                    k["name"].as_str().map(|n| n.contains(tag)).unwrap_or(false)
+                        && k["succeeded"] == true
+                })
             })
         };
         let ap = stage_ok("approach").unwrap_or(false);
         let pk = stage_ok("lift").unwrap_or(false) || stage_ok("pick").unwrap_or(false);
-        let pl = v["object_error_m"].as_f64().map(|e| e <= 0.3).unwrap_or(false);
+        let pl = v["object_error_m"]
+            .as_f64()
+            .map(|e| e <= 0.3)
+            .unwrap_or(false);
         let ok = v["success"].as_bool().unwrap_or(false);
         approach += ap as usize;
         pick += pk as usize;
@@ -343,7 +399,10 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
         e2e += ok as usize;
         results.push(serde_json::json!({"trial": trial, "object": obj, "target": target, "success": ok, "object_error_m": v["object_error_m"]}));
         if !a.json {
-            eprintln!("trial {trial}: object ({:.2}, {:.2}) target ({:.2}, {:.2}) → success {ok}", obj[0], obj[1], target[0], target[1]);
+            eprintln!(
+                "trial {trial}: object ({:.2}, {:.2}) target ({:.2}, {:.2}) → success {ok}",
+                obj[0], obj[1], target[0], target[1]
+            );
         }
     }
     let n = a.trials.max(1) as f64;
@@ -353,7 +412,14 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
         "results": results,
         "note": "on the kinematic plant this measures the planning stack, not a policy",
     });
-    println!("{}", if a.json { out.to_string() } else { serde_json::to_string_pretty(&out)? });
+    println!(
+        "{}",
+        if a.json {
+            out.to_string()
+        } else {
+            serde_json::to_string_pretty(&out)?
+        }
+    );
     Ok(())
 }
 
@@ -374,14 +440,21 @@ pub fn bench_planner(a: BenchPlannerArgs) -> Result<()> {
     use kino_vlm_gateway::testserver::Protocol;
     let mut out = serde_json::Map::new();
     for (name, protocol) in [("ollama", Protocol::Ollama), ("openai", Protocol::OpenAi)] {
-        let cfg = BenchConfig { requests: a.requests, protocol, ..Default::default() };
+        let cfg = BenchConfig {
+            requests: a.requests,
+            protocol,
+            ..Default::default()
+        };
         let r = bench_overhead(&cfg).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
         out.insert(format!("gateway_{name}"), serde_json::to_value(&r)?);
     }
     // Executive decision latency: the built-in planner's choice on the embedded library.
     let lib = kino_keyframes::library::Library::embedded_g1();
     let mut p = kino_executive::BuiltinPlanner::new(&lib, kino_keyframes::library::Task::Box)?;
-    let ctx = kino_executive::PlannerContext { previous_succeeded: true, ..Default::default() };
+    let ctx = kino_executive::PlannerContext {
+        previous_succeeded: true,
+        ..Default::default()
+    };
     let mut t = Vec::with_capacity(10_000);
     use kino_executive::Planner;
     for _ in 0..10_000 {
@@ -397,6 +470,13 @@ pub fn bench_planner(a: BenchPlannerArgs) -> Result<()> {
         serde_json::json!({"p50": t[t.len() / 2], "p99": t[t.len() * 99 / 100], "max": t[t.len() - 1]}),
     );
     let v = serde_json::Value::Object(out);
-    println!("{}", if a.json { v.to_string() } else { serde_json::to_string_pretty(&v)? });
+    println!(
+        "{}",
+        if a.json {
+            v.to_string()
+        } else {
+            serde_json::to_string_pretty(&v)?
+        }
+    );
     Ok(())
 }

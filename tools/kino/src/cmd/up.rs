@@ -5,6 +5,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
+use iceoryx2::prelude::ZeroCopySend;
 use ipc_schemas::{source, Header, Message, Topic};
 use kino_bus::Bus;
 
@@ -31,29 +32,48 @@ pub struct Args {
 pub fn run(a: Args) -> Result<()> {
     let plan = Plan::load(&a.launch)?;
     if a.check {
-        println!("{}: ok ({} processes, root {:?})", a.launch.display(), plan.file.process.len(), plan.file.root);
+        println!(
+            "{}: ok ({} processes, root {:?})",
+            a.launch.display(),
+            plan.file.process.len(),
+            plan.file.root
+        );
         return Ok(());
     }
-    let opts = UpOptions { seconds: a.seconds, state_file: a.state_file, log_dir: a.log_dir, ..Default::default() };
+    let opts = UpOptions {
+        seconds: a.seconds,
+        state_file: a.state_file,
+        log_dir: a.log_dir,
+        ..Default::default()
+    };
     let exits = supervisor::run(&plan, &opts)?;
     eprintln!("kino up: {exits} unplanned process exit(s) during the run");
     Ok(())
 }
 
 fn unique_root(prefix: &str) -> String {
-    format!("{prefix}-{}-{}", std::process::id(), kino_rt::now_ns() % 1_000_000)
+    format!(
+        "{prefix}-{}-{}",
+        std::process::id(),
+        kino_rt::now_ns() % 1_000_000
+    )
 }
 
 fn bin(name: &str) -> Result<PathBuf> {
     let p = bin_dir().join(name);
     if !p.is_file() {
-        bail!("{} not found next to kino (build the workspace: cargo build --release)", p.display());
+        bail!(
+            "{} not found next to kino (build the workspace: cargo build --release)",
+            p.display()
+        );
     }
     Ok(p)
 }
 
 fn spawn_quiet(cmd: &mut Command) -> Result<Child> {
-    cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null());
+    cmd.stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null());
     cmd.spawn().context("spawning a benchmark process")
 }
 
@@ -63,7 +83,11 @@ fn read_json(p: &Path) -> Result<serde_json::Value> {
 }
 
 /// One control + kinematic-plant run of `seconds` in real-time mode; returns (control report, sim report).
-pub fn loop_run(root: &str, seconds: f64, during: impl FnOnce(&str) -> Result<()>) -> Result<(serde_json::Value, serde_json::Value)> {
+pub fn loop_run(
+    root: &str,
+    seconds: f64,
+    during: impl FnOnce(&str) -> Result<()>,
+) -> Result<(serde_json::Value, serde_json::Value)> {
     let dir = std::env::temp_dir().join(format!("kino-bench-{root}"));
     std::fs::create_dir_all(&dir)?;
     let sim_json = dir.join("sim.json");
@@ -140,7 +164,7 @@ fn print_out(v: &serde_json::Value, json: bool) {
 // ---------------------------------------------------------------- ipc benchmark
 
 /// 1 KiB message for the IPC benchmark.
-#[derive(Debug, Clone, Copy, iceoryx2::prelude::ZeroCopySend)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
 #[type_name("kino::bench::Blob1k")]
 #[repr(C)]
 pub struct Blob {
@@ -150,16 +174,19 @@ pub struct Blob {
 
 impl Default for Blob {
     fn default() -> Self {
-        Self { header: Header::default(), data: [0; 1000] }
+        Self {
+            header: Header::default(),
+            data: [0; 1000],
+        }
     }
 }
 
 /// Ping and pong ride on two latest-value topics of a private root (the bench's own types, not the robot's).
-#[derive(Debug, Clone, Copy, Default, iceoryx2::prelude::ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[type_name("kino::bench::Ping")]
 #[repr(C)]
 pub struct Ping(Blob);
-#[derive(Debug, Clone, Copy, Default, iceoryx2::prelude::ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[type_name("kino::bench::Pong")]
 #[repr(C)]
 pub struct Pong(Blob);
@@ -231,7 +258,7 @@ fn bench_typed(n: usize) -> Result<Vec<f64>> {
         let seq = publ.last_seq();
         loop {
             if let Some(p) = sub.next()? {
-                if p.0.header.seq > 0 && p.0 .header.stamp_ns >= t {
+                if p.0.header.seq > 0 && p.0.header.stamp_ns >= t {
                     let _ = seq;
                     break;
                 }
@@ -242,7 +269,8 @@ fn bench_typed(n: usize) -> Result<Vec<f64>> {
         }
         out.push((kino_rt::now_ns() - t) as f64 / 1000.0);
     }
-    echo.join().map_err(|_| anyhow::anyhow!("echo thread panicked"))??;
+    echo.join()
+        .map_err(|_| anyhow::anyhow!("echo thread panicked"))??;
     Ok(out)
 }
 
@@ -256,11 +284,27 @@ fn bench_raw(n: usize) -> Result<Vec<f64>> {
     let (p2, q2) = (ping_name.clone(), pong_name.clone());
     let echo = std::thread::spawn(move || -> Result<()> {
         pin(1);
-        let node = NodeBuilder::new().create::<ipc::Service>().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        let ping = node.service_builder(&p2).publish_subscribe::<Blob>().open_or_create().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        let pong = node.service_builder(&q2).publish_subscribe::<Blob>().open_or_create().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        let sub = ping.subscriber_builder().create().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        let publ = pong.publisher_builder().create().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let node = NodeBuilder::new()
+            .create::<ipc::Service>()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let ping = node
+            .service_builder(&p2)
+            .publish_subscribe::<Blob>()
+            .open_or_create()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let pong = node
+            .service_builder(&q2)
+            .publish_subscribe::<Blob>()
+            .open_or_create()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let sub = ping
+            .subscriber_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let publ = pong
+            .publisher_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
         let mut done = 0;
         let t0 = Instant::now();
         while done < n && t0.elapsed() < Duration::from_secs(60) {
@@ -272,16 +316,33 @@ fn bench_raw(n: usize) -> Result<Vec<f64>> {
         Ok(())
     });
     pin(0);
-    let node = NodeBuilder::new().create::<ipc::Service>().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let ping = node.service_builder(&ping_name).publish_subscribe::<Blob>().open_or_create().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let pong = node.service_builder(&pong_name).publish_subscribe::<Blob>().open_or_create().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let publ = ping.publisher_builder().create().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let sub = pong.subscriber_builder().create().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let node = NodeBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let ping = node
+        .service_builder(&ping_name)
+        .publish_subscribe::<Blob>()
+        .open_or_create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let pong = node
+        .service_builder(&pong_name)
+        .publish_subscribe::<Blob>()
+        .open_or_create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let publ = ping
+        .publisher_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let sub = pong
+        .subscriber_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
     std::thread::sleep(Duration::from_millis(100));
     let mut out = Vec::with_capacity(n);
     for _ in 0..n {
         let t = kino_rt::now_ns();
-        publ.send_copy(Blob::default()).map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        publ.send_copy(Blob::default())
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
         loop {
             if let Ok(Some(_)) = sub.receive() {
                 break;
@@ -292,7 +353,8 @@ fn bench_raw(n: usize) -> Result<Vec<f64>> {
         }
         out.push((kino_rt::now_ns() - t) as f64 / 1000.0);
     }
-    echo.join().map_err(|_| anyhow::anyhow!("echo thread panicked"))??;
+    echo.join()
+        .map_err(|_| anyhow::anyhow!("echo thread panicked"))??;
     Ok(out)
 }
 
@@ -317,7 +379,8 @@ fn bench_uds(n: usize) -> Result<Vec<f64>> {
         a.read_exact(&mut buf)?;
         out.push((kino_rt::now_ns() - t) as f64 / 1000.0);
     }
-    echo.join().map_err(|_| anyhow::anyhow!("echo thread panicked"))??;
+    echo.join()
+        .map_err(|_| anyhow::anyhow!("echo thread panicked"))??;
     Ok(out)
 }
 
@@ -376,7 +439,11 @@ pub fn fault_helper(a: FaultHelperArgs) -> Result<()> {
             let mut s2 = bus.subscriber::<ipc_schemas::JointCommand>()?;
             let mut s3 = bus.subscriber::<ipc_schemas::ControlStatus>()?;
             let mut publ = bus.publisher::<ipc_schemas::ObjectState>()?;
-            let mut o = ipc_schemas::ObjectState { valid: 1, quat: ipc_schemas::QUAT_IDENTITY, ..Default::default() };
+            let mut o = ipc_schemas::ObjectState {
+                valid: 1,
+                quat: ipc_schemas::QUAT_IDENTITY,
+                ..Default::default()
+            };
             while !stop.load(std::sync::atomic::Ordering::Relaxed) {
                 s1.poll();
                 s2.poll();
@@ -418,7 +485,14 @@ pub fn bench_isolation(a: BenchIsolationArgs) -> Result<()> {
         let ncpu = kino_rt::num_cpus();
         let other = if ncpu > 1 { 0 } else { 0 };
         let helper = |mode: &str| -> Result<Child> {
-            spawn_quiet(Command::new(&kino).args(["fault-helper", "--root", root, "--cpu", &other.to_string(), mode]))
+            spawn_quiet(Command::new(&kino).args([
+                "fault-helper",
+                "--root",
+                root,
+                "--cpu",
+                &other.to_string(),
+                mode,
+            ]))
         };
         let mut flood = helper("flood")?;
         let mut hog = helper("hog")?;
@@ -441,8 +515,10 @@ pub fn bench_isolation(a: BenchIsolationArgs) -> Result<()> {
         Ok(())
     })?;
     let g = |v: &serde_json::Value, k: &str, p: &str| v["loop"][k][p].as_f64().unwrap_or(0.0);
-    let p99_ratio = g(&fault_ctl, "wake_latency_us", "p99") / g(&base_ctl, "wake_latency_us", "p99").max(1.0);
-    let invalid = base_sim["invalid_commands"].as_u64().unwrap_or(0) + fault_sim["invalid_commands"].as_u64().unwrap_or(0);
+    let p99_ratio =
+        g(&fault_ctl, "wake_latency_us", "p99") / g(&base_ctl, "wake_latency_us", "p99").max(1.0);
+    let invalid = base_sim["invalid_commands"].as_u64().unwrap_or(0)
+        + fault_sim["invalid_commands"].as_u64().unwrap_or(0);
     let out = serde_json::json!({
         "seconds_per_phase": a.seconds,
         "baseline": base_ctl["loop"],
