@@ -5,6 +5,7 @@ use std::io::BufRead;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
+use iceoryx2::prelude::ZeroCopySend;
 use ipc_schemas::*;
 use kino_bus::{Bus, BusError};
 use rt_tests::{bin, unique_root, wait_until};
@@ -147,7 +148,7 @@ fn every_message_type_round_trips_through_shared_memory_between_two_processes() 
 }
 
 /// A payload type with the same topic but another layout: what a binary built against another schema sends.
-#[derive(Debug, Clone, Copy, Default, iceoryx2::prelude::ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[type_name("kino::RobotState::v0")]
 #[repr(C)]
 struct OldRobotState {

@@ -8,6 +8,10 @@
 //! absent → keep the last valid goal; output non-finite or out of range → damping. Mode changes are reported
 //! through a wait-free ring to a non-real-time thread that logs them.
 
+// Per-joint loops index several parallel 29-element arrays (targets, gains, limits) at once; an index reads
+// clearer than zipping five iterators.
+#![allow(clippy::needless_range_loop)]
+
 pub mod config;
 pub mod core;
 pub mod run;

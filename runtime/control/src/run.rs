@@ -200,7 +200,7 @@ pub fn run_loop(
         }
         stats.ticks += 1;
 
-        if stats.ticks % status_every == 0 {
+        if stats.ticks.is_multiple_of(status_every) {
             core.fill_status(state.as_ref(), io.object.latest(), &mut status);
             status.ticks = stats.ticks;
             status.overruns = timer.overruns();

@@ -6,6 +6,10 @@
 //!
 //! MuJoCo physics lives in `kino_sim_mujoco`; the `sim` process runs either backend on the bus.
 
+// Per-joint loops index several parallel 29-element arrays (targets, gains, limits) at once; an index reads
+// clearer than zipping five iterators.
+#![allow(clippy::needless_range_loop)]
+
 pub mod plant;
 pub mod process;
 

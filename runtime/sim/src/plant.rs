@@ -234,7 +234,7 @@ impl KinematicPlant {
         let stale = !self.has_cmd || self.cmd_age_s * 1000.0 > self.cfg.command_stale_ms;
         let valid = CommandCheck::of(&self.cmd) == CommandCheck::Valid;
         self.backend_damping = stale || !valid || self.override_damping;
-        for i in 0..NUM_JOINTS {
+        for (i, joint) in JOINTS.iter().enumerate() {
             let (kp, kd, qd, dqd, ff) = if self.backend_damping {
                 (0.0, self.cfg.backend_damping_kd, 0.0, 0.0, 0.0)
             } else {
@@ -247,7 +247,7 @@ impl KinematicPlant {
                     c.tau_ff[i] as f64,
                 )
             };
-            let effort = JOINTS[i].effort;
+            let effort = joint.effort;
             let tau = (kp * (qd - self.q[i]) + kd * (dqd - self.dq[i]) + ff).clamp(-effort, effort);
             self.tau[i] = tau;
             // Semi-implicit Euler with the damping terms treated implicitly: stable for the stiff gains of the
@@ -263,7 +263,7 @@ impl KinematicPlant {
             let dq_new = (m * self.dq[i] + dt * tau_explicit) / (m + dt * b);
             self.dq[i] = dq_new;
             self.q[i] += dt * dq_new;
-            let (lo, hi) = (JOINTS[i].lower, JOINTS[i].upper);
+            let (lo, hi) = (joint.lower, joint.upper);
             if self.q[i] < lo || self.q[i] > hi {
                 // Hard stop at the mechanical limit.
                 self.q[i] = self.q[i].clamp(lo, hi);

@@ -93,13 +93,12 @@ pub fn loop_run(
     let sim_json = dir.join("sim.json");
     let ctl_json = dir.join("control.json");
     let ncpu = kino_rt::num_cpus();
-    let (ctl_cpu, other_cpu) = if ncpu > 1 { (ncpu - 1, 0) } else { (0, 0) };
+    let ctl_cpu = ncpu.saturating_sub(1);
     let mut sim = spawn_quiet(
         Command::new(bin("sim")?)
             .args(["--root", root, "--report-json"])
             .arg(&sim_json),
     )?;
-    let _ = other_cpu;
     std::thread::sleep(Duration::from_millis(200));
     let ctl_args = [
         "--root".to_string(),
@@ -281,7 +280,7 @@ fn bench_raw(n: usize) -> Result<Vec<f64>> {
         ServiceName::new(&format!("kino/{root}/raw/{name}")).map_err(|e| anyhow::anyhow!("{e:?}"))
     };
     let (ping_name, pong_name) = (mk("ping")?, mk("pong")?);
-    let (p2, q2) = (ping_name.clone(), pong_name.clone());
+    let (p2, q2) = (ping_name, pong_name);
     let echo = std::thread::spawn(move || -> Result<()> {
         pin(1);
         let node = NodeBuilder::new()
@@ -482,8 +481,8 @@ pub fn bench_isolation(a: BenchIsolationArgs) -> Result<()> {
     let seconds = a.seconds;
     let mut kills = 0u64;
     let (fault_ctl, fault_sim) = loop_run(&fault_root, a.seconds, |root| {
-        let ncpu = kino_rt::num_cpus();
-        let other = if ncpu > 1 { 0 } else { 0 };
+        // The control loop is pinned to the last CPU; the neighbours misbehave on CPU 0.
+        let other = 0usize;
         let helper = |mode: &str| -> Result<Child> {
             spawn_quiet(Command::new(&kino).args([
                 "fault-helper",
