@@ -14,6 +14,7 @@
 
 pub mod config;
 pub mod core;
+pub mod policy;
 pub mod run;
 pub mod safety;
 

@@ -50,6 +50,12 @@ struct Args {
     /// Stay in damping until told otherwise (no automatic stand-up).
     #[arg(long)]
     no_standup: bool,
+    /// A policy (ONNX with its metadata) entered after stand-up; without it the loop holds / follows keyframe poses.
+    #[arg(long)]
+    policy: Option<PathBuf>,
+    /// The policy's contract as a separate JSON (e.g. weights/unitree_g1_walking.json for the released policy).
+    #[arg(long, requires = "policy")]
+    policy_contract: Option<PathBuf>,
 }
 
 fn main() -> Result<()> {
@@ -66,6 +72,25 @@ fn main() -> Result<()> {
         cfg.auto_standup = false;
     }
     cfg.resolve().context("invalid control configuration")?;
+    let policy = match &args.policy {
+        Some(onnx) => {
+            let p = match &args.policy_contract {
+                Some(c) => kino_policy::Policy::load_with_contract(
+                    onnx,
+                    c,
+                    kino_policy::LoadOptions::default(),
+                ),
+                None => kino_policy::Policy::load(onnx),
+            }
+            .with_context(|| format!("loading policy {}", onnx.display()))?;
+            eprintln!("control[{}]: policy {} loaded", args.root, onnx.display());
+            Some(kino_control::policy::PolicyAdapter::new(
+                kino_policy::PolicyController::new(p),
+                kino_control::policy::VelocityLimits::default(),
+            ))
+        }
+        None => None,
+    };
     let stop = kino_rt::signals::install_stop_handlers();
     let max_ticks = match (args.max_ticks, args.seconds) {
         (Some(n), _) => Some(n),
@@ -91,8 +116,11 @@ fn main() -> Result<()> {
                 let bus = kino_bus::Bus::new(&root, "control", source::CONTROL)
                     .map_err(|e| e.to_string())?;
                 let mut io = LoopIo::open(&bus).map_err(|e| e.to_string())?;
-                let mut core =
-                    ControlCore::new(&cfg2, None, Some(events_tx)).map_err(|e| e.to_string())?;
+                let mut core = {
+                    let policy: Option<Box<dyn kino_control::Controller>> =
+                        policy.map(|p| Box::new(p) as Box<dyn kino_control::Controller>);
+                    ControlCore::new(&cfg2, policy, Some(events_tx)).map_err(|e| e.to_string())?
+                };
                 let rt = kino_rt::apply(&rt_cfg);
                 let _ = ready_tx.send(Ok(rt.describe()));
                 let mut stats = LoopStats::default();

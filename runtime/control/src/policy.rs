@@ -1,0 +1,145 @@
+//! The learned policy as a controller of the core: runs `kino_policy::PolicyController` (which steps the network
+//! every `decimation` ticks and holds targets in between), feeding it the latest state and goal, and turns its SDK-
+//! order targets and gains into the joint command. Allocation-free per tick.
+//!
+//! For a velocity-commanded policy (the released G1 walking policy) the goal's root pose becomes a (vx, vy, wz)
+//! command by pure pursuit in the base frame, within the configured command limits.
+
+use ipc_schemas::{JointCommand, NUM_JOINTS};
+use kino_policy::{ActionOutput, GoalInput, ObservationInput, PolicyController, SafetyStatus};
+
+use crate::core::{Controller, ControllerFault, TickInput};
+
+/// Limits of the velocity command derived from the goal (m/s, m/s, rad/s), and the pursuit gains.
+#[derive(Debug, Clone, Copy)]
+pub struct VelocityLimits {
+    pub vx: f32,
+    pub vy: f32,
+    pub wz: f32,
+    /// Command per metre / radian of error.
+    pub gain: f32,
+}
+
+impl Default for VelocityLimits {
+    fn default() -> Self {
+        Self {
+            vx: 0.5,
+            vy: 0.3,
+            wz: 0.5,
+            gain: 1.0,
+        }
+    }
+}
+
+pub struct PolicyAdapter {
+    ctl: PolicyController,
+    input: ObservationInput,
+    out: ActionOutput,
+    t0_ns: u64,
+    limits: VelocityLimits,
+}
+
+impl PolicyAdapter {
+    pub fn new(ctl: PolicyController, limits: VelocityLimits) -> Self {
+        Self {
+            ctl,
+            input: ObservationInput::default(),
+            out: ActionOutput::default(),
+            t0_ns: 0,
+            limits,
+        }
+    }
+}
+
+fn yaw(q: &[f32; 4]) -> f32 {
+    (2.0 * (q[0] * q[3] + q[1] * q[2])).atan2(1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]))
+}
+
+fn wrap(a: f32) -> f32 {
+    let mut a = a % core::f32::consts::TAU;
+    if a > core::f32::consts::PI {
+        a -= core::f32::consts::TAU;
+    } else if a < -core::f32::consts::PI {
+        a += core::f32::consts::TAU;
+    }
+    a
+}
+
+impl Controller for PolicyAdapter {
+    fn name(&self) -> &'static str {
+        "policy"
+    }
+
+    fn enter(&mut self, input: &TickInput) {
+        self.ctl.reset();
+        self.t0_ns = input.now_ns;
+    }
+
+    fn tick(&mut self, t: &TickInput, cmd: &mut JointCommand) -> Result<(), ControllerFault> {
+        let s = t.state;
+        let i = &mut self.input;
+        i.base_lin_vel = s.base_lin_vel;
+        i.base_ang_vel = s.base_ang_vel;
+        i.projected_gravity = s.projected_gravity;
+        i.imu_quat = s.imu_quat;
+        i.q = s.q;
+        i.dq = s.dq;
+        i.root_pos = s.root_pos;
+        i.root_quat = s.root_quat;
+        match t.object.filter(|o| o.valid != 0) {
+            Some(o) => {
+                i.object_pos = o.pos;
+                i.object_quat = o.quat;
+                i.object_valid = true;
+            }
+            None => i.object_valid = false,
+        }
+        i.velocity_command = [0.0; 3];
+        match t.goal {
+            Some(g) => {
+                i.goal = GoalInput {
+                    root_pos: g.root_pos,
+                    root_quat: g.root_quat,
+                    q: g.q,
+                    object_pos: g.object_pos,
+                    object_quat: g.object_quat,
+                    has_object: g.has_object != 0,
+                };
+                // Pure pursuit toward the goal root in the base frame.
+                let ry = yaw(&s.root_quat);
+                let (dx, dy) = (g.root_pos[0] - s.root_pos[0], g.root_pos[1] - s.root_pos[1]);
+                let (c, sn) = (ry.cos(), ry.sin());
+                let (bx, by) = (c * dx + sn * dy, -sn * dx + c * dy);
+                let l = &self.limits;
+                i.velocity_command = [
+                    (l.gain * bx).clamp(-l.vx, l.vx),
+                    (l.gain * by).clamp(-l.vy, l.vy),
+                    (l.gain * wrap(yaw(&g.root_quat) - ry)).clamp(-l.wz, l.wz),
+                ];
+            }
+            None => {
+                i.goal = GoalInput {
+                    q: s.q,
+                    root_pos: s.root_pos,
+                    root_quat: s.root_quat,
+                    ..GoalInput::default()
+                };
+            }
+        }
+        i.time_s = t.now_ns.saturating_sub(self.t0_ns) as f64 * 1e-9;
+        self.ctl.step(&self.input, &mut self.out);
+        if matches!(self.out.status, SafetyStatus::NonFinite) {
+            return Err(ControllerFault {
+                reason: "policy output is not finite",
+            });
+        }
+        for j in 0..NUM_JOINTS {
+            cmd.q[j] = self.out.q_target[j];
+            cmd.kp[j] = self.out.kp[j];
+            cmd.kd[j] = self.out.kd[j];
+            cmd.dq[j] = 0.0;
+            cmd.tau_ff[j] = 0.0;
+        }
+        Ok(())
+    }
+}
