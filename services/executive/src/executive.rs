@@ -313,7 +313,12 @@ impl<R: Realizer> Executive<R> {
 
     /// The readiness rule of the paper: control reports the robot stationary and the object is still.
     fn at_rest(&self, status: &ControlStatus) -> bool {
-        status.stationary != 0 && self.object_speed < self.cfg.object_still_mps
+        // A robot that is still standing up (or damped) is not following the goal yet: not ready either.
+        let following = matches!(
+            ipc_schemas::ControlMode::from_u32(status.mode),
+            Some(ipc_schemas::ControlMode::HoldPose | ipc_schemas::ControlMode::Policy)
+        );
+        following && status.stationary != 0 && self.object_speed < self.cfg.object_still_mps
     }
 
     fn goal_errors(&self, status: &ControlStatus) -> [f64; 3] {

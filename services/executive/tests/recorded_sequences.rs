@@ -54,6 +54,30 @@ fn nothing_is_asked_before_state_and_control_status_arrive_or_while_control_is_m
 }
 
 #[test]
+fn nothing_is_asked_while_control_is_still_standing_up_even_if_the_robot_is_still() {
+    let (p, log) = Scripted::new(|_, _| Ok(choice("crouch_to_pick_box", true)));
+    let mut ex = executive(Box::new(p), false, 1);
+    assert!(ex
+        .step(&Inputs {
+            now_s: 0.0,
+            ..Default::default()
+        })
+        .is_none());
+    let mut w = World::new();
+    w.status.mode = ipc_schemas::ControlMode::StandUp as u32;
+    assert!(w.run_until(&mut ex, 1.0, |_| {}).is_empty());
+    assert_eq!(
+        log.borrow().contexts.len(),
+        0,
+        "no request while control is standing up"
+    );
+    w.status.mode = ipc_schemas::ControlMode::HoldPose as u32;
+    let g = w.step(&mut ex).expect("a goal once at rest");
+    assert_eq!(log.borrow().contexts.len(), 1);
+    assert_eq!(g.goal_id, 1);
+}
+
+#[test]
 fn the_next_request_waits_for_the_minimum_time_a_stationary_robot_and_a_still_object_keeping_the_goal_meanwhile(
 ) {
     let (p, log) = Scripted::new(|i, _| {

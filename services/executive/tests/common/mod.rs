@@ -200,6 +200,7 @@ impl World {
         };
         let status = ControlStatus {
             stationary: 1,
+            mode: ipc_schemas::ControlMode::HoldPose as u32,
             ..Default::default()
         };
         let object = ObjectState {
