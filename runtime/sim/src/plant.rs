@@ -557,8 +557,10 @@ mod tests {
             p.step();
         }
         assert!(p.object().2, "attached");
+        // A carry keyframe holds the object where its hands are: 0.5 m ahead of its root.
         pick.goal_id = 2;
         pick.root_pos = [1.0, 0.0, 0.76];
+        pick.object_pos = [1.5, 0.0, 0.45];
         p.set_goal(&pick);
         for _ in 0..1500 {
             p.apply_command(&cmd);
