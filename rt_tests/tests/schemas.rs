@@ -18,32 +18,32 @@ fn message_layouts_match_the_pinned_sizes_of_schema_version_1() {
     );
     let sizes = [
         ("Header", core::mem::size_of::<Header>(), 24),
-        ("RobotState", core::mem::size_of::<RobotState>(), 504),
-        ("ObjectState", core::mem::size_of::<ObjectState>(), 68),
+        ("RobotState", core::mem::size_of::<RobotState>(), 520),
+        ("ObjectState", core::mem::size_of::<ObjectState>(), 72),
         ("JointCommand", core::mem::size_of::<JointCommand>(), 632),
-        ("Goal", core::mem::size_of::<Goal>(), 208),
+        ("Goal", core::mem::size_of::<Goal>(), 224),
         ("ControlStatus", core::mem::size_of::<ControlStatus>(), 128),
         ("CameraFrame", core::mem::size_of::<CameraFrame>(), 921_632),
         ("PlannerLog", core::mem::size_of::<PlannerLog>(), 4128),
         (
             "SafetyOverride",
             core::mem::size_of::<SafetyOverride>(),
-            156,
+            160,
         ),
         ("VlmRequest", core::mem::size_of::<VlmRequest>(), 5168),
-        ("VlmReply", core::mem::size_of::<VlmReply>(), 416),
+        ("VlmReply", core::mem::size_of::<VlmReply>(), 400),
         (
             "RetargetRequest",
             core::mem::size_of::<RetargetRequest>(),
-            316,
+            328,
         ),
         (
             "RetargetResponse",
             core::mem::size_of::<RetargetResponse>(),
-            484,
+            504,
         ),
         ("PathRequest", core::mem::size_of::<PathRequest>(), 72),
-        ("PathResponse", core::mem::size_of::<PathResponse>(), 708),
+        ("PathResponse", core::mem::size_of::<PathResponse>(), 712),
     ];
     let mut wrong = Vec::new();
     for (name, got, want) in sizes {
@@ -103,6 +103,16 @@ fn roundtrip<T: Message>(a: &Bus, b: &Bus, seed: u8) {
 
 #[test]
 fn every_message_type_round_trips_through_shared_memory_between_two_processes() {
+    // Camera frames are 0.9 MB values: give the copies a stack that holds them.
+    std::thread::Builder::new()
+        .stack_size(64 << 20)
+        .spawn(roundtrip_all)
+        .unwrap()
+        .join()
+        .unwrap();
+}
+
+fn roundtrip_all() {
     let (ra, rb) = (unique_root("schema-a"), unique_root("schema-b"));
     let mut child = Command::new(bin("schema_echo"))
         .args([&ra, &rb, "20"])

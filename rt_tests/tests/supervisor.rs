@@ -130,8 +130,19 @@ fn killing_non_control_processes_is_survived_and_the_loop_never_stops_ticking() 
         .clone();
     assert!(churn["restarts"].as_u64().unwrap() >= 2, "{churn}");
     // Nothing of this run is left in shared memory.
-    std::thread::sleep(Duration::from_millis(200));
-    let leaked = shm_files_of(&root);
+    // The observing test process itself keeps one iceoryx2 process-global management segment for the root's
+    // prefix (`*.global_mgmt`) until it exits; everything the run's processes created must be gone.
+    let of_run = |root: &str| -> Vec<String> {
+        shm_files_of(root)
+            .into_iter()
+            .filter(|f| !f.ends_with(".global_mgmt"))
+            .collect()
+    };
+    let leaked = wait_until(Duration::from_secs(3), || {
+        of_run(&root).is_empty().then_some(())
+    })
+    .map(|_| Vec::new())
+    .unwrap_or_else(|| of_run(&root));
     assert!(
         leaked.is_empty(),
         "shared memory of the run left behind: {leaked:?}"

@@ -435,7 +435,14 @@ pub fn run(plan: &Plan, opts: &UpOptions) -> Result<u32> {
     drop(safety);
     drop(services);
     drop(bus);
-    kino_bus::sweep_dead_nodes(&root);
+    // Killed processes leave node files that only a sweep removes; repeat until a sweep finds nothing.
+    for _ in 0..20 {
+        let (cleaned, failed) = kino_bus::sweep_dead_nodes(&root);
+        if cleaned + failed == 0 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
     log(&root, "all processes stopped, services released");
     Ok(unplanned)
 }
