@@ -54,7 +54,7 @@ impl Pacer {
         self.next += self.period * (behind as u32 + 1);
     }
 
-    /// Periods skipped because a step overran.
+    /// Periods dropped when a step overran (not replayed).
     pub fn skipped(&self) -> u64 {
         self.skipped
     }

@@ -189,7 +189,7 @@ fn serve(root: &str, target: &Target, library: Option<&PathBuf>, no_self_test: b
     let bus = Bus::new(root, "vlm_gateway", source::VLM_GATEWAY)?;
     let mut server = Server::new(&bus, gateway, ServeOptions::default())?;
     if no_self_test {
-        eprintln!("vlm_gateway[{root}]: self-test skipped");
+        eprintln!("vlm_gateway[{root}]: self-test not run (--no-self-test)");
     } else {
         let report = server
             .self_test()
