@@ -19,6 +19,14 @@ pub struct TickInput<'a> {
     pub object: Option<&'a ObjectState>,
 }
 
+/// Joint targets and gains, SDK order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StartPose {
+    pub q: [f32; NUM_JOINTS],
+    pub kp: [f32; NUM_JOINTS],
+    pub kd: [f32; NUM_JOINTS],
+}
+
 /// A controller failure; the core falls back to damping and reports it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ControllerFault {
@@ -32,6 +40,12 @@ pub trait Controller: Send {
     fn enter(&mut self, input: &TickInput);
     /// Writes q, dq, kp, kd and tau_ff of `cmd`. Must not allocate, lock or block.
     fn tick(&mut self, input: &TickInput, cmd: &mut JointCommand) -> Result<(), ControllerFault>;
+    /// The pose and gains the stand-up should end in so that the controller takes over without a jump (a walking
+    /// policy's default pose with its gains, as the robot's own deploy loop does); `None`: the configured
+    /// default pose with the hold gains.
+    fn start_pose(&self) -> Option<StartPose> {
+        None
+    }
 }
 
 /// A mode transition, reported to a non-real-time thread.
@@ -94,7 +108,15 @@ impl ControlCore {
         policy: Option<Box<dyn Controller>>,
         events: Option<rtrb::Producer<ModeEvent>>,
     ) -> Result<Self, ConfigError> {
-        let cfg = cfg.resolve()?;
+        let mut cfg = cfg.resolve()?;
+        if let Some(sp) = policy.as_ref().and_then(|p| p.start_pose()) {
+            // With a policy the loop never holds keyframe poses: the stand-up ends in the policy's own pose.
+            for i in 0..NUM_JOINTS {
+                cfg.default_q[i] = sp.q[i].clamp(cfg.lower[i], cfg.upper[i]);
+                cfg.hold_kp[i] = sp.kp[i].clamp(0.0, cfg.max_kp);
+                cfg.hold_kd[i] = sp.kd[i].clamp(0.0, cfg.max_kd);
+            }
+        }
         Ok(Self {
             mode: ControlMode::Damping,
             reason: mode_reason::STARTUP,

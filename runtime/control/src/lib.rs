@@ -19,5 +19,5 @@ pub mod run;
 pub mod safety;
 
 pub use config::ControlConfig;
-pub use core::{ControlCore, Controller, ControllerFault, ModeEvent, TickInput};
+pub use core::{ControlCore, Controller, ControllerFault, ModeEvent, StartPose, TickInput};
 pub use run::{run_loop, LoopIo, LoopOptions, LoopReport, LoopStats, Percentiles};

@@ -8,7 +8,7 @@
 use ipc_schemas::{JointCommand, NUM_JOINTS};
 use kino_policy::{ActionOutput, GoalInput, ObservationInput, PolicyController, SafetyStatus};
 
-use crate::core::{Controller, ControllerFault, TickInput};
+use crate::core::{Controller, ControllerFault, StartPose, TickInput};
 
 /// Limits of the velocity command derived from the goal (m/s, m/s, rad/s), and the pursuit gains.
 #[derive(Debug, Clone, Copy)]
@@ -35,17 +35,23 @@ pub struct PolicyAdapter {
     ctl: PolicyController,
     input: ObservationInput,
     out: ActionOutput,
-    t0_ns: u64,
+    /// Tick at which the policy was entered, and the loop period: the policy's clock counts loop ticks, as the
+    /// reference loop counts physics steps — right in real time and in lockstep, where wall time runs faster.
+    t0_tick: u64,
+    tick_s: f64,
     limits: VelocityLimits,
 }
 
 impl PolicyAdapter {
     pub fn new(ctl: PolicyController, limits: VelocityLimits) -> Self {
+        let c = ctl.policy().contract();
+        let tick_s = c.policy_dt / f64::from(c.decimation.max(1));
         Self {
             ctl,
             input: ObservationInput::default(),
             out: ActionOutput::default(),
-            t0_ns: 0,
+            t0_tick: 0,
+            tick_s,
             limits,
         }
     }
@@ -70,9 +76,18 @@ impl Controller for PolicyAdapter {
         "policy"
     }
 
+    fn start_pose(&self) -> Option<StartPose> {
+        let d = self.ctl.default_output();
+        Some(StartPose {
+            q: d.q_target,
+            kp: d.kp,
+            kd: d.kd,
+        })
+    }
+
     fn enter(&mut self, input: &TickInput) {
         self.ctl.reset();
-        self.t0_ns = input.now_ns;
+        self.t0_tick = input.tick;
     }
 
     fn tick(&mut self, t: &TickInput, cmd: &mut JointCommand) -> Result<(), ControllerFault> {
@@ -126,7 +141,7 @@ impl Controller for PolicyAdapter {
                 };
             }
         }
-        i.time_s = t.now_ns.saturating_sub(self.t0_ns) as f64 * 1e-9;
+        i.time_s = t.tick.saturating_sub(self.t0_tick) as f64 * self.tick_s;
         self.ctl.step(&self.input, &mut self.out);
         if matches!(self.out.status, SafetyStatus::NonFinite) {
             return Err(ControllerFault {

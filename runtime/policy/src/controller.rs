@@ -42,6 +42,12 @@ impl PolicyController {
         &self.policy
     }
 
+    /// What the controller commands before its first policy step: the policy's default pose and gains for the
+    /// driven joints, the contract's hold targets and gains for the rest (the pose a stand-up should end in).
+    pub fn default_output(&self) -> ActionOutput {
+        self.map.default_output()
+    }
+
     /// Controller entry: zero recurrent state, history and previous action; targets back to the default pose.
     pub fn reset(&mut self) {
         self.policy.reset();

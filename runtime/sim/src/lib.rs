@@ -10,6 +10,7 @@
 // clearer than zipping five iterators.
 #![allow(clippy::needless_range_loop)]
 
+pub mod mujoco;
 pub mod plant;
 pub mod process;
 

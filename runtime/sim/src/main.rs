@@ -1,22 +1,38 @@
 //! `sim`: a robot backend for development. `--backend kinematic` (default) runs the kinematic plant — a plant for
-//! testing the planning stack and the loop's plumbing, not physics.
+//! testing the planning stack and the loop's plumbing, not physics. `--backend mujoco --scene SCENE.xml` runs
+//! MuJoCo physics (sim-to-sim): the `control` process drives it over the bus as it would the robot.
 
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Parser;
 use ipc_schemas::source;
+use kino_sim::mujoco::{MujocoBackend, MujocoBackendConfig};
 use kino_sim::plant::{KinematicPlant, PlantConfig};
-use kino_sim::process::{run_kinematic, BackendIo, RunOptions};
+use kino_sim::process::{
+    run_backend, run_kinematic, Backend, BackendIo, BackendReport, RunOptions,
+};
 
 #[derive(Parser, Debug)]
 #[command(name = "sim", about = "KINO-RT development robot backend")]
 struct Args {
     #[arg(long, default_value = "g1")]
     root: String,
-    /// Backend: kinematic.
+    /// Backend: kinematic or mujoco.
     #[arg(long, default_value = "kinematic")]
     backend: String,
+    /// MuJoCo: scene MJCF (a complete model, or a project scene with --robot).
+    #[arg(long)]
+    scene: Option<PathBuf>,
+    /// MuJoCo: robot MJCF for a project scene's robot slot.
+    #[arg(long)]
+    robot: Option<PathBuf>,
+    /// MuJoCo: robot configuration TOML (armature, hold gains; runtime/sim_mujoco/scenes/*.toml).
+    #[arg(long)]
+    robot_config: Option<PathBuf>,
+    /// MuJoCo: physics step, s (default: the model's).
+    #[arg(long)]
+    dt: Option<f64>,
     /// One step per joint command (deterministic; as fast as the CPU allows).
     #[arg(long)]
     lockstep: bool,
@@ -73,9 +89,78 @@ fn main() -> Result<()> {
     if let Some(s) = args.start {
         cfg.root_start = [s[0], s[1], cfg.root_start[2], s[2]];
     }
-    if args.backend != "kinematic" {
-        anyhow::bail!("unknown backend {:?}: this build provides 'kinematic' (MuJoCo runs through `kino sim`)", args.backend);
+    let opts = RunOptions {
+        lockstep: args.lockstep,
+        max_steps: args.max_steps,
+        ..Default::default()
+    };
+    let report = match args.backend.as_str() {
+        "kinematic" => run_kinematic_process(&args, cfg, &opts)?,
+        "mujoco" => run_mujoco_process(&args, &opts)?,
+        other => anyhow::bail!("unknown backend {other:?}: kinematic or mujoco"),
+    };
+    if let Some(p) = &args.report_json {
+        std::fs::write(p, serde_json::to_string_pretty(&report)?)
+            .with_context(|| format!("writing {}", p.display()))?;
     }
+    eprintln!(
+        "sim[{}]: stopped after {} steps ({} invalid commands, {} steps of backend damping)",
+        args.root, report.steps, report.invalid_commands, report.backend_damping_steps
+    );
+    Ok(())
+}
+
+fn mode_text(lockstep: bool, dt: f64) -> String {
+    if lockstep {
+        ", lockstep".into()
+    } else {
+        format!(", real time {:.0} Hz", 1.0 / dt)
+    }
+}
+
+fn run_mujoco_process(args: &Args, opts: &RunOptions) -> Result<BackendReport> {
+    use kino_sim_mujoco::{MujocoPlant, PlantOptions, RobotConfig, SceneSpec};
+    let scene = args
+        .scene
+        .clone()
+        .context("--backend mujoco needs --scene SCENE.xml")?;
+    let cfg = match &args.robot_config {
+        Some(p) => RobotConfig::from_file(p)?,
+        None => RobotConfig::default(),
+    };
+    let spec = SceneSpec {
+        scene: scene.clone(),
+        robot: args.robot.clone(),
+    };
+    let plant = MujocoPlant::load(
+        &spec,
+        cfg,
+        PlantOptions {
+            timestep: args.dt,
+            ..PlantOptions::default()
+        },
+    )
+    .with_context(|| format!("loading {}", scene.display()))?;
+    let stop = kino_rt::signals::install_stop_handlers();
+    let bus = kino_bus::Bus::new(&args.root, "sim", source::SIM_MUJOCO)?;
+    let mut io = BackendIo::open(&bus).context("opening the backend's bus ports")?;
+    let mut backend = MujocoBackend::new(plant, MujocoBackendConfig::default());
+    eprintln!(
+        "sim[{}]: MuJoCo {} physics, {} ({} G1 joints){}",
+        args.root,
+        kino_sim_mujoco::mujoco_version(),
+        scene.display(),
+        backend.plant().num_joints_present(),
+        mode_text(args.lockstep, backend.dt())
+    );
+    Ok(run_backend(&mut backend, &mut io, opts, stop))
+}
+
+fn run_kinematic_process(
+    args: &Args,
+    cfg: PlantConfig,
+    opts: &RunOptions,
+) -> Result<BackendReport> {
     let stop = kino_rt::signals::install_stop_handlers();
     let bus = kino_bus::Bus::new(&args.root, "sim", source::SIM_KINEMATIC)?;
     let mut io = BackendIo::open(&bus).context("opening the backend's bus ports")?;
@@ -83,25 +168,7 @@ fn main() -> Result<()> {
     eprintln!(
         "sim[{}]: kinematic plant (a plant for testing the planning stack, not physics){}",
         args.root,
-        if args.lockstep {
-            ", lockstep"
-        } else {
-            ", real time 500 Hz"
-        }
+        mode_text(args.lockstep, plant.config().dt)
     );
-    let opts = RunOptions {
-        lockstep: args.lockstep,
-        max_steps: args.max_steps,
-        ..Default::default()
-    };
-    let report = run_kinematic(&mut plant, &mut io, &opts, stop);
-    if let Some(p) = &args.report_json {
-        std::fs::write(p, serde_json::to_string_pretty(&report)?)
-            .with_context(|| format!("writing {}", p.display()))?;
-    }
-    eprintln!(
-        "sim[{}]: stopped after {} steps ({} invalid commands)",
-        args.root, report.steps, report.invalid_commands
-    );
-    Ok(())
+    Ok(run_kinematic(&mut plant, &mut io, opts, stop))
 }

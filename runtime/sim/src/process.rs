@@ -1,4 +1,5 @@
-//! The `sim` process loop for the kinematic plant: publish state, apply the latest command, step.
+//! The `sim` process loop of a robot backend (the kinematic plant, MuJoCo): publish state, apply the latest
+//! command, step.
 //!
 //! Real-time mode steps on a 500 Hz absolute-deadline timer and applies whatever command is latest (the control
 //! loop drives it as it would the robot). Lockstep mode publishes a state, waits for the command computed from it,
@@ -67,8 +68,58 @@ impl Default for RunOptions {
     }
 }
 
-fn take_inputs(
-    plant: &mut KinematicPlant,
+/// A robot backend the sim process can run: it reports its state, latches the latest joint command and steps.
+pub trait Backend {
+    /// Step period, s.
+    fn dt(&self) -> f64;
+    fn write_state(&mut self, s: &mut RobotState, lockstep: bool);
+    /// Writes the object's state; false when the backend has no object.
+    fn write_object(&mut self, o: &mut ObjectState) -> bool;
+    /// The executive's goal (the kinematic plant walks its base to it; physics ignores it).
+    fn set_goal(&mut self, _goal: &Goal) {}
+    /// Supervisor override: damping on the backend's own authority until cleared.
+    fn set_override_damping(&mut self, on: bool);
+    fn apply_command(&mut self, cmd: &JointCommand);
+    fn step(&mut self);
+    /// Whether the backend damps on its own authority this step (stale/invalid commands, the override).
+    fn backend_damping(&self) -> bool;
+    /// Physics that must not run before a controller is connected (a free-standing robot would fall): the
+    /// backend publishes its state but does not step until the first command arrives.
+    fn waits_for_first_command(&self) -> bool {
+        false
+    }
+}
+
+impl Backend for KinematicPlant {
+    fn dt(&self) -> f64 {
+        self.config().dt
+    }
+    fn write_state(&mut self, s: &mut RobotState, lockstep: bool) {
+        KinematicPlant::write_state(self, s, lockstep)
+    }
+    fn write_object(&mut self, o: &mut ObjectState) -> bool {
+        KinematicPlant::write_object(self, o);
+        true
+    }
+    fn set_goal(&mut self, goal: &Goal) {
+        KinematicPlant::set_goal(self, goal)
+    }
+    fn set_override_damping(&mut self, on: bool) {
+        KinematicPlant::set_override_damping(self, on)
+    }
+    fn apply_command(&mut self, cmd: &JointCommand) {
+        KinematicPlant::apply_command(self, cmd)
+    }
+    fn step(&mut self) {
+        KinematicPlant::step(self)
+    }
+    fn backend_damping(&self) -> bool {
+        KinematicPlant::backend_damping(self)
+    }
+}
+
+fn take_inputs<B: Backend>(
+    plant: &mut B,
     io: &mut BackendIo,
     report: &mut BackendReport,
     last_cmd_seq: &mut u64,
@@ -103,10 +154,20 @@ pub fn run_kinematic(
     opts: &RunOptions,
     stop: &AtomicBool,
 ) -> BackendReport {
+    run_backend(plant, io, opts, stop)
+}
+
+/// Runs a backend on the bus until `stop` is set (or `max_steps`).
+pub fn run_backend<B: Backend>(
+    plant: &mut B,
+    io: &mut BackendIo,
+    opts: &RunOptions,
+    stop: &AtomicBool,
+) -> BackendReport {
     let mut report = BackendReport::default();
     let mut state = RobotState::default();
     let mut object = ObjectState::default();
-    let mut timer = PeriodicTimer::new((plant.config().dt * 1e9) as u64);
+    let mut timer = PeriodicTimer::new((plant.dt() * 1e9) as u64);
     let mut last_cmd_seq = 0u64;
     loop {
         if stop.load(Ordering::Relaxed)
@@ -117,8 +178,7 @@ pub fn run_kinematic(
         plant.write_state(&mut state, opts.lockstep);
         let _ = io.state.publish(&state);
         let state_seq = io.state.last_seq();
-        if report.steps % opts.object_every == 0 {
-            plant.write_object(&mut object);
+        if report.steps % opts.object_every == 0 && plant.write_object(&mut object) {
             let _ = io.object.publish(&object);
         }
         if opts.lockstep {
@@ -154,6 +214,14 @@ pub fn run_kinematic(
             timer.wait();
         }
         take_inputs(plant, io, &mut report, &mut last_cmd_seq);
+        if report.commands_applied == 0 && plant.waits_for_first_command() {
+            if !opts.lockstep {
+                // Keep publishing at the rate; physics time starts with the first command.
+                continue;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+            continue;
+        }
         plant.step();
         if plant.backend_damping() {
             report.backend_damping_steps += 1;

@@ -69,6 +69,11 @@ impl BuiltinPlanner {
         self.names.iter().map(|(n, _)| n.clone()).collect()
     }
 
+    /// The task's stages in order: keyframe name and whether it manipulates the object (what a planner answers).
+    pub fn steps(&self) -> &[(String, bool)] {
+        &self.names
+    }
+
     fn choice(&self, complete: bool) -> Choice {
         let (name, object) = &self.names[self.stage];
         Choice {

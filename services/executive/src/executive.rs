@@ -107,6 +107,8 @@ pub struct Summary {
     pub planner_p50_ms: f64,
     pub planner_max_ms: f64,
     pub invalid_replies: u32,
+    /// Planner requests that ended without a decision (timeouts, unreachable, invalid), over the whole task.
+    pub planner_failures: u32,
     pub fallback_used: bool,
     pub timed_out: bool,
     pub abandoned: Option<String>,
@@ -146,6 +148,7 @@ pub struct Executive<R: Realizer> {
     latencies_ms: Vec<f64>,
     invalid_replies: u32,
     planner_failures: u32,
+    planner_failures_total: u32,
     goal_failures: u32,
     complete: bool,
     abandoned: Option<String>,
@@ -216,6 +219,7 @@ impl<R: Realizer> Executive<R> {
             latencies_ms: Vec::new(),
             invalid_replies: 0,
             planner_failures: 0,
+            planner_failures_total: 0,
             goal_failures: 0,
             complete: false,
             abandoned: None,
@@ -471,6 +475,7 @@ impl<R: Realizer> Executive<R> {
     /// planner keeps failing.
     fn planner_failed(&mut self, now_s: f64, e: PlannerError) -> Option<Goal> {
         self.planner_failures += 1;
+        self.planner_failures_total += 1;
         if matches!(e, PlannerError::InvalidReply(_)) {
             self.invalid_replies += 1;
         }
@@ -705,6 +710,7 @@ impl<R: Realizer> Executive<R> {
             planner_p50_ms: if l.is_empty() { 0.0 } else { l[l.len() / 2] },
             planner_max_ms: l.last().copied().unwrap_or(0.0),
             invalid_replies: self.invalid_replies,
+            planner_failures: self.planner_failures_total,
             fallback_used: self.using_fallback,
             timed_out: self.abandoned.as_deref() == Some("task timeout"),
             abandoned: self.abandoned.clone(),

@@ -6,15 +6,20 @@
 use std::time::Duration;
 
 use ipc_schemas::{status, Text, VlmReply, VlmRequest};
-use kino_bus::{Bus, BusError, Publisher, Subscriber};
+use kino_bus::{Bus, BusError, PubSubService, Publisher, Subscriber};
 
 use crate::context::PlannerContext;
 use crate::executive::{Choice, Planner, PlannerError};
+
+/// How long no gateway may be on the bus during a request before it fails (a restart by the supervisor fits in it).
+const GATEWAY_ABSENT_GRACE: Duration = Duration::from_secs(2);
 
 /// Asks the `vlm_gateway` process over the VlmRequest / VlmReply topics.
 pub struct VlmBusPlanner {
     publ: Publisher<VlmRequest>,
     sub: Subscriber<VlmReply>,
+    /// To see whether any gateway is on the bus at all (a reply publisher exists).
+    replies: PubSubService<VlmReply>,
     timeout: Duration,
     next_id: u64,
     /// Camera frame to attach (0: the gateway attaches the latest frame it has, if any).
@@ -28,6 +33,7 @@ impl VlmBusPlanner {
         Ok(Self {
             publ: bus.publisher()?,
             sub: bus.subscriber()?,
+            replies: bus.pubsub_service()?,
             timeout,
             // Ids start at the monotonic clock so that a restarted executive never matches a late reply to a request
             // of its previous life.
@@ -91,17 +97,36 @@ impl Planner for VlmBusPlanner {
         self.publ
             .publish(&req)
             .map_err(|e| PlannerError::Unreachable(e.to_string()))?;
-        let reply = self
-            .sub
-            .wait_for(self.timeout, Duration::from_millis(2), |r| {
-                r.request_id == id
-            })
-            .ok_or_else(|| {
-                PlannerError::Unreachable(format!(
+        // Wait in slices: a gateway that is not on the bus at all (crashed, refused to start, not launched) fails
+        // the request within a grace period instead of the full timeout, so that the fallback takes over quickly.
+        let started = std::time::Instant::now();
+        let mut absent_since: Option<std::time::Instant> = None;
+        let reply = loop {
+            let left = self.timeout.saturating_sub(started.elapsed());
+            if left.is_zero() {
+                return Err(PlannerError::Unreachable(format!(
                     "no reply from vlm_gateway within {:?}",
                     self.timeout
-                ))
-            })?;
+                )));
+            }
+            let slice = left.min(Duration::from_millis(250));
+            if let Some(r) = self
+                .sub
+                .wait_for(slice, Duration::from_millis(2), |r| r.request_id == id)
+            {
+                break r;
+            }
+            if self.replies.number_of_publishers() == 0 {
+                let since = *absent_since.get_or_insert_with(std::time::Instant::now);
+                if since.elapsed() >= GATEWAY_ABSENT_GRACE {
+                    return Err(PlannerError::Unreachable(
+                        "no vlm_gateway on the bus (no process publishes VLM replies)".into(),
+                    ));
+                }
+            } else {
+                absent_since = None;
+            }
+        };
         if reply.status != status::OK {
             return Err(reply_error(&reply));
         }
@@ -152,5 +177,22 @@ mod tests {
                 e => panic!("{e:?}"),
             }
         }
+    }
+
+    #[test]
+    fn a_request_with_no_gateway_on_the_bus_fails_within_the_grace_period_not_the_timeout() {
+        let root = format!("t-exec-nogw-{}", std::process::id());
+        let bus = Bus::new(&root, "executive-test", ipc_schemas::source::TEST).unwrap();
+        let mut p = VlmBusPlanner::new(&bus, Duration::from_secs(30)).unwrap();
+        let t0 = std::time::Instant::now();
+        match p.next("pick up the box", &PlannerContext::default()) {
+            Err(PlannerError::Unreachable(m)) => assert!(m.contains("no vlm_gateway"), "{m}"),
+            other => panic!("{other:?}"),
+        }
+        let waited = t0.elapsed();
+        assert!(
+            waited >= GATEWAY_ABSENT_GRACE && waited < Duration::from_secs(10),
+            "{waited:?}"
+        );
     }
 }

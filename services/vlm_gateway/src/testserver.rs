@@ -81,6 +81,9 @@ pub enum Behaviour {
     /// Answer with this assistant content verbatim.
     Content(String),
     Fault(Fault),
+    /// Wait, then do the inner behaviour (a model that is slow or a server that hangs for a while; a client that
+    /// gives up first never sees the answer).
+    Delayed(Duration, Box<Behaviour>),
 }
 
 impl Behaviour {
@@ -161,7 +164,28 @@ impl Policy {
         Policy::Callback(Arc::new(f))
     }
 
-    fn decide(&self, req: &ObservedRequest) -> Behaviour {
+    /// A server that hangs: from the `at_request`-th chat request on, every request received within `stall` of
+    /// that one is answered (by `inner`) only when the stall is over; later requests are answered at once.
+    pub fn stalling(inner: Policy, at_request: usize, stall: Duration) -> Policy {
+        let started: Mutex<Option<Instant>> = Mutex::new(None);
+        Policy::callback(move |req| {
+            let answer = inner.decide(req);
+            if req.index < at_request {
+                return answer;
+            }
+            let t0 = *started
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .get_or_insert_with(Instant::now);
+            match (t0 + stall).checked_duration_since(Instant::now()) {
+                Some(left) if !left.is_zero() => Behaviour::Delayed(left, Box::new(answer)),
+                _ => answer,
+            }
+        })
+    }
+
+    /// The behaviour for one request.
+    pub fn decide(&self, req: &ObservedRequest) -> Behaviour {
         match self {
             Policy::FirstKeyframe => {
                 let name = req
@@ -514,6 +538,11 @@ async fn respond(
     unconstrained: bool,
     started: Instant,
 ) -> Response<MockBody> {
+    let mut behaviour = behaviour;
+    while let Behaviour::Delayed(d, inner) = behaviour {
+        tokio::time::sleep(d).await;
+        behaviour = *inner;
+    }
     let (content, stop) = match behaviour {
         Behaviour::Answer {
             keyframe,
@@ -530,6 +559,7 @@ async fn respond(
             (c, "stop")
         }
         Behaviour::Content(c) => (c, "stop"),
+        Behaviour::Delayed(..) => unreachable!("delays are waited out above"),
         Behaviour::Fault(fault) => match fault {
             Fault::Stall(d) => {
                 tokio::time::sleep(d).await;

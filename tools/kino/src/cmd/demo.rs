@@ -138,7 +138,12 @@ pub fn run_demo(a: DemoArgs) -> Result<()> {
         processes.push(proc(
             "recorder",
             "recorder",
-            vec!["--out".into(), out.display().to_string()],
+            vec![
+                "--out".into(),
+                run_dir.display().to_string(),
+                "--name".into(),
+                "recording.mcap".into(),
+            ],
         ));
         recording = Some(out);
     }
@@ -179,9 +184,10 @@ pub fn run_demo(a: DemoArgs) -> Result<()> {
     }
     // Watch the control loop's statistics from a thread of our own while the supervisor runs the set.
     let watch_root = root.clone();
-    let (tx, rx) = std::sync::mpsc::channel::<ControlStatus>();
+    let (tx, rx) = std::sync::mpsc::channel::<(f64, ControlStatus)>();
     let stop_watch = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let sw = stop_watch.clone();
+    let t0 = Instant::now();
     let watcher = std::thread::spawn(move || {
         let Ok(bus) = kino_bus::Bus::new(&watch_root, "demo-watch", source::TEST) else {
             return;
@@ -192,13 +198,12 @@ pub fn run_demo(a: DemoArgs) -> Result<()> {
         while !sw.load(std::sync::atomic::Ordering::Relaxed) {
             if st.poll() {
                 if let Some(s) = st.latest() {
-                    let _ = tx.send(*s);
+                    let _ = tx.send((t0.elapsed().as_secs_f64(), *s));
                 }
             }
-            std::thread::sleep(Duration::from_millis(100));
+            std::thread::sleep(Duration::from_millis(20));
         }
     });
-    let t0 = Instant::now();
     let opts = UpOptions {
         seconds: Some(a.timeout_s + 30.0),
         state_file: None,
@@ -213,7 +218,9 @@ pub fn run_demo(a: DemoArgs) -> Result<()> {
     supervisor::run(&plan, &opts)?;
     stop_watch.store(true, std::sync::atomic::Ordering::Relaxed);
     let _ = watcher.join();
-    let last_status = rx.try_iter().last();
+    let statuses: Vec<(f64, ControlStatus)> = rx.try_iter().collect();
+    let last_status = statuses.last().map(|(_, s)| *s);
+    let timeline = status_timeline(&statuses);
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&summary_path).with_context(|| {
             format!(
@@ -241,6 +248,7 @@ pub fn run_demo(a: DemoArgs) -> Result<()> {
             "compute_us": {"p50": s.compute_p50_us, "p99": s.compute_p99_us, "max": s.compute_max_us},
             "loop_allocations": s.loop_allocations, "safety_interventions": s.safety_interventions,
             "rt_ok": s.rt_ok != 0,
+            "timeline": timeline,
         })
     });
     let out = serde_json::json!({
@@ -258,6 +266,7 @@ pub fn run_demo(a: DemoArgs) -> Result<()> {
             "p50_ms": summary["planner_p50_ms"],
             "max_ms": summary["planner_max_ms"],
             "invalid_replies": summary["invalid_replies"],
+            "failures": summary["planner_failures"],
             "fallback_used": summary["fallback_used"],
         },
         "control": control,
@@ -314,6 +323,45 @@ pub fn run_demo(a: DemoArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+fn reason_name(r: u32) -> &'static str {
+    use ipc_schemas::mode_reason as m;
+    match r {
+        m::STARTUP => "startup",
+        m::STATE_STALE => "state_stale",
+        m::NON_FINITE => "non_finite",
+        m::OPERATOR => "operator",
+        m::STAND_UP_DONE => "stand_up_done",
+        m::GOAL_RECEIVED => "goal_received",
+        m::POLICY_FAULT => "policy_fault",
+        m::STATE_RECOVERED => "state_recovered",
+        _ => "other",
+    }
+}
+
+/// The control loop's (goal, mode, reason) as the demo watched it: one entry per change, `[t_s, goal_id, mode,
+/// reason]` (t from the
+/// demo's start), so that a test can see which goal was held, for how long, and that the loop never fell back to
+/// damping after standing up.
+fn status_timeline(statuses: &[(f64, ControlStatus)]) -> Vec<serde_json::Value> {
+    let mut out = Vec::new();
+    let mut last: Option<(u64, u32, u32)> = None;
+    for (t, s) in statuses {
+        if last != Some((s.goal_id, s.mode, s.mode_reason)) {
+            last = Some((s.goal_id, s.mode, s.mode_reason));
+            let mode = ipc_schemas::ControlMode::from_u32(s.mode)
+                .map(|m| format!("{m:?}"))
+                .unwrap_or_else(|| format!("unknown({})", s.mode));
+            out.push(serde_json::json!([
+                t,
+                s.goal_id,
+                mode,
+                reason_name(s.mode_reason)
+            ]));
+        }
+    }
+    out
 }
 
 #[derive(clap::Args)]
@@ -428,8 +476,187 @@ pub struct BenchPlannerArgs {
     /// Requests per protocol.
     #[arg(long, default_value_t = 200)]
     pub requests: usize,
+    /// Also run `kino demo` twice through a local protocol-faithful VLM server — once answering at once, once
+    /// hanging for `--stall-s` from its `--stall-at`-th request — and compare the control loop's statistics
+    /// (`--stall-s 0`: the first run only).
+    #[arg(long)]
+    pub end_to_end: bool,
+    #[arg(long, default_value_t = 30.0)]
+    pub stall_s: f64,
+    #[arg(long, default_value_t = 3)]
+    pub stall_at: usize,
+    /// Protocol of the end-to-end server: ollama or openai.
+    #[arg(long, default_value = "ollama")]
+    pub protocol: String,
+    #[arg(long, default_value = "box")]
+    pub object: String,
     #[arg(long)]
     pub json: bool,
+}
+
+/// Runs `kino demo --json` with a local test server standing in for the VLM; returns the demo's summary and the
+/// requests the server saw.
+pub fn demo_through_mock(
+    policy: kino_vlm_gateway::testserver::Policy,
+    protocol: kino_vlm_gateway::testserver::Protocol,
+    object: &str,
+    tag: &str,
+) -> Result<(
+    serde_json::Value,
+    Vec<kino_vlm_gateway::testserver::ObservedRequest>,
+)> {
+    use kino_vlm_gateway::testserver::{MockConfig, MockServer};
+    let mut cfg = MockConfig::new(protocol, policy);
+    // Ollama's `think: false` is part of every request the gateway builds; the OpenAI-compatible servers' switches
+    // (`chat_template_kwargs`, `reasoning_effort`) are server-specific extras, off by default.
+    cfg.require_thinking_off = protocol == kino_vlm_gateway::testserver::Protocol::Ollama;
+    let server = MockServer::start(cfg).context("starting the local VLM test server")?;
+    let run_dir = std::env::temp_dir().join(format!("kino-bench-e2e-{tag}-{}", std::process::id()));
+    let out = std::process::Command::new(std::env::current_exe()?)
+        .args([
+            "demo",
+            "--json",
+            "--no-record",
+            "--object",
+            object,
+            "--planner",
+        ])
+        .arg(server.planner_spec("mock-vlm"))
+        .arg("--run-dir")
+        .arg(&run_dir)
+        .output()
+        .context("running kino demo")?;
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).with_context(|| {
+        let err = String::from_utf8_lossy(&out.stderr);
+        let tail: String = err
+            .chars()
+            .rev()
+            .take(2000)
+            .collect::<Vec<_>>()
+            .into_iter()
+            .rev()
+            .collect();
+        format!(
+            "kino demo ({tag}) printed no summary ({}); stderr: {tail}; logs in {}",
+            out.status,
+            run_dir.display()
+        )
+    })?;
+    Ok((v, server.requests()))
+}
+
+/// The longest time one goal stayed the control loop's goal, and how often the loop entered damping after it had
+/// stood up — for a stale robot state (this VM's scheduling stalls) and for any other reason — from a demo
+/// summary's `control.timeline`.
+fn timeline_facts(v: &serde_json::Value) -> (f64, usize, usize) {
+    let empty = vec![];
+    let tl = v["control"]["timeline"].as_array().unwrap_or(&empty);
+    let end = v["wall_s"].as_f64().unwrap_or(0.0);
+    let mut changes: Vec<(f64, u64)> = Vec::new();
+    let mut stood = false;
+    let (mut stale, mut other) = (0, 0);
+    for e in tl {
+        let (t, g, m, why) = (
+            e[0].as_f64().unwrap_or(0.0),
+            e[1].as_u64().unwrap_or(0),
+            e[2].as_str().unwrap_or(""),
+            e[3].as_str().unwrap_or(""),
+        );
+        if changes.last().map(|c| c.1) != Some(g) {
+            changes.push((t, g));
+        }
+        if m == "HoldPose" || m == "Policy" {
+            stood = true;
+        } else if m == "Damping" && stood {
+            if why == "state_stale" {
+                stale += 1;
+            } else {
+                other += 1;
+            }
+        }
+    }
+    let mut longest: f64 = 0.0;
+    for (i, (t, g)) in changes.iter().enumerate() {
+        let until = changes.get(i + 1).map(|c| c.0).unwrap_or(end);
+        if *g != 0 {
+            longest = longest.max(until - t);
+        }
+    }
+    (longest, stale, other)
+}
+
+fn e2e_summary(
+    v: &serde_json::Value,
+    requests: &[kino_vlm_gateway::testserver::ObservedRequest],
+) -> serde_json::Value {
+    let (hold, stale, other) = timeline_facts(v);
+    let mut control = v["control"].clone();
+    if let Some(c) = control.as_object_mut() {
+        c.remove("timeline");
+    }
+    serde_json::json!({
+        "success": v["success"], "task_complete": v["task_complete"], "object_error_m": v["object_error_m"],
+        "wall_s": v["wall_s"], "planner": v["planner"], "control": control,
+        "longest_goal_hold_s": hold,
+        "damping_after_stand_up": {"state_stale": stale, "other": other},
+        "server_requests": requests.iter().filter(|r| !r.preload).count(),
+        "requests_with_shape_errors": requests.iter().filter(|r| !r.shape_errors.is_empty()).count(),
+    })
+}
+
+/// The demo through a local VLM server, without and with a hang of `stall_s`, and the ratios of the loop's figures.
+fn bench_end_to_end(a: &BenchPlannerArgs) -> Result<serde_json::Value> {
+    use kino_vlm_gateway::testserver::{Policy, Protocol};
+    let protocol = match a.protocol.as_str() {
+        "ollama" => Protocol::Ollama,
+        "openai" => Protocol::OpenAi,
+        other => bail!("--protocol {other:?}: ollama or openai"),
+    };
+    let task = match a.object.as_str() {
+        "box" => kino_keyframes::library::Task::Box,
+        "bucket" => kino_keyframes::library::Task::Bucket,
+        other => bail!("--object {other:?}: box or bucket"),
+    };
+    let lib = kino_keyframes::library::Library::embedded_g1();
+    // The server's "model" answers the task's stages in order, moving on when the context reports success.
+    let steps = kino_executive::BuiltinPlanner::new(&lib, task)?
+        .steps()
+        .to_vec();
+    let (base, base_req) =
+        demo_through_mock(Policy::sequence(steps.clone()), protocol, &a.object, "base")?;
+    if a.stall_s <= 0.0 {
+        return Ok(serde_json::json!({
+            "protocol": a.protocol, "object": a.object, "stall_s": 0.0,
+            "without_stall": e2e_summary(&base, &base_req),
+        }));
+    }
+    let stalling = Policy::stalling(
+        Policy::sequence(steps),
+        a.stall_at,
+        Duration::from_secs_f64(a.stall_s),
+    );
+    let (stall, stall_req) = demo_through_mock(stalling, protocol, &a.object, "stall")?;
+    let ratio = |path: &[&str]| {
+        let get = |v: &serde_json::Value| path.iter().fold(v, |v, k| &v[*k]).as_f64();
+        match (get(&stall["control"]), get(&base["control"])) {
+            (Some(x), Some(y)) if y > 0.0 => serde_json::json!(x / y),
+            _ => serde_json::Value::Null,
+        }
+    };
+    let per_tick = |v: &serde_json::Value, k: &str| {
+        let t = v["control"]["ticks"].as_f64().unwrap_or(0.0).max(1.0);
+        v["control"][k].as_f64().unwrap_or(0.0) / t
+    };
+    Ok(serde_json::json!({
+        "protocol": a.protocol, "object": a.object, "stall_s": a.stall_s, "stall_at_request": a.stall_at,
+        "without_stall": e2e_summary(&base, &base_req),
+        "with_stall": e2e_summary(&stall, &stall_req),
+        "ratio_with_to_without": {
+            "wake_p50": ratio(&["wake_us", "p50"]), "wake_p99": ratio(&["wake_us", "p99"]),
+            "compute_p50": ratio(&["compute_us", "p50"]), "compute_p99": ratio(&["compute_us", "p99"]),
+            "overruns_per_tick": {"without": per_tick(&base, "overruns"), "with": per_tick(&stall, "overruns")},
+        },
+    }))
 }
 
 /// Gateway overhead per request (request build, image encoding, HTTP to a local protocol-faithful server, strict
@@ -469,6 +696,9 @@ pub fn bench_planner(a: BenchPlannerArgs) -> Result<()> {
         "executive_decision_us".into(),
         serde_json::json!({"p50": t[t.len() / 2], "p99": t[t.len() * 99 / 100], "max": t[t.len() - 1]}),
     );
+    if a.end_to_end {
+        out.insert("end_to_end".into(), bench_end_to_end(&a)?);
+    }
     let v = serde_json::Value::Object(out);
     println!(
         "{}",

@@ -1,4 +1,6 @@
 //! `kino up` (the supervisor) and the core benchmarks: `kino bench loop`, `kino bench ipc`, `kino bench isolation`.
+//!
+//! `kino up` records by default: it adds a `recorder` process writing `<run dir>/recording.mcap` (see [`with_recorder`]).
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -27,6 +29,13 @@ pub struct Args {
     /// Validate the launch file and exit.
     #[arg(long)]
     pub check: bool,
+    /// Do not record the run. By default a `recorder` process writes every topic to <run-dir>/recording.mcap
+    /// (unless the launch file has a recorder of its own).
+    #[arg(long)]
+    pub no_record: bool,
+    /// Run directory of the recording (default: runs/up-<unix seconds>).
+    #[arg(long)]
+    pub run_dir: Option<PathBuf>,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -40,6 +49,34 @@ pub fn run(a: Args) -> Result<()> {
         );
         return Ok(());
     }
+    let mut plan = plan;
+    let mut recording = None;
+    if a.no_record {
+        // Nothing to add.
+    } else if let Some(p) = plan.file.process.iter().find(|p| is_recorder(p)) {
+        eprintln!(
+            "kino up: the launch file records the run itself (process {:?})",
+            p.name
+        );
+    } else if !bin_dir().join("recorder").is_file() {
+        eprintln!(
+            "kino up: not recording: {} is missing (build it: cargo build --release -p kino_recorder)",
+            bin_dir().join("recorder").display()
+        );
+    } else {
+        let run_dir = a.run_dir.clone().unwrap_or_else(|| {
+            let t = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(0);
+            PathBuf::from("runs").join(format!("up-{t}"))
+        });
+        let (file, path) = with_recorder(plan.file.clone(), &run_dir)?;
+        plan = Plan::validate(file)?;
+        eprintln!("kino up: run directory {}", run_dir.display());
+        eprintln!("kino up: recording to {}", path.display());
+        recording = Some(path);
+    }
     let opts = UpOptions {
         seconds: a.seconds,
         state_file: a.state_file,
@@ -48,10 +85,112 @@ pub fn run(a: Args) -> Result<()> {
     };
     let exits = supervisor::run(&plan, &opts)?;
     eprintln!("kino up: {exits} unplanned process exit(s) during the run");
+    if let Some(p) = &recording {
+        if finished_mcap(p) {
+            eprintln!("kino up: recording {} finished cleanly", p.display());
+        } else {
+            eprintln!(
+                "kino up: recording {} was not finished cleanly (no MCAP footer); `kino inspect --recover` \
+                 rewrites it with a summary",
+                p.display()
+            );
+        }
+    }
     Ok(())
 }
 
-fn unique_root(prefix: &str) -> String {
+/// The file name of the recording `kino up` adds, inside the run directory.
+pub const RECORDING_NAME: &str = "recording.mcap";
+
+fn is_recorder(p: &supervisor::ProcessSpec) -> bool {
+    p.kind == "recorder"
+        || p.binary
+            .as_deref()
+            .and_then(Path::file_name)
+            .is_some_and(|n| n == "recorder")
+}
+
+/// The CPUs the control process of a launch file is pinned to (`--cpu N` or its `cpus`).
+fn control_cpus(file: &supervisor::LaunchFile) -> Vec<usize> {
+    let mut out = Vec::new();
+    for p in file.process.iter().filter(|p| p.kind == "control") {
+        out.extend(&p.cpus);
+        let mut args = p.args.iter();
+        while let Some(arg) = args.next() {
+            let v = match arg.strip_prefix("--cpu=") {
+                Some(v) => Some(v.to_string()),
+                None if arg == "--cpu" => args.next().cloned(),
+                None => None,
+            };
+            if let Some(c) = v.and_then(|v| v.parse().ok()) {
+                out.push(c);
+            }
+        }
+    }
+    out
+}
+
+/// Adds a `recorder` process writing `<run_dir>/recording.mcap` to a launch file; returns the file and the path.
+/// The recorder is started first (so it sees the set from its first message) and therefore stopped last, keeps
+/// off the control process's CPU, and is not restarted: a second recorder could not reuse the file name, and
+/// what the first one wrote stays readable (`kino inspect --recover` completes a file cut short).
+fn with_recorder(
+    mut file: supervisor::LaunchFile,
+    run_dir: &Path,
+) -> Result<(supervisor::LaunchFile, PathBuf)> {
+    std::fs::create_dir_all(run_dir)
+        .with_context(|| format!("creating the run directory {}", run_dir.display()))?;
+    let path = run_dir.join(RECORDING_NAME);
+    if path.exists() {
+        bail!(
+            "{} exists already: pass another --run-dir (or --no-record)",
+            path.display()
+        );
+    }
+    let ncpu = kino_rt::num_cpus();
+    let control = control_cpus(&file);
+    let cpus: Vec<usize> = if control.is_empty() {
+        vec![]
+    } else {
+        (0..ncpu).filter(|c| !control.contains(c)).collect()
+    };
+    let mut name = "recorder".to_string();
+    while file.process.iter().any(|p| p.name == name) {
+        name.push('_');
+    }
+    file.process.insert(
+        0,
+        supervisor::ProcessSpec {
+            name,
+            kind: "recorder".into(),
+            binary: None,
+            args: vec![
+                "--out".into(),
+                run_dir.display().to_string(),
+                "--name".into(),
+                RECORDING_NAME.into(),
+            ],
+            cpus,
+            nice: 0,
+            restart: false,
+            pass_root: true,
+        },
+    );
+    Ok((file, path))
+}
+
+/// Whether an MCAP file ends with the closing magic, i.e. its writer finished it (footer and summary written).
+fn finished_mcap(path: &Path) -> bool {
+    use std::io::{Read, Seek, SeekFrom};
+    const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+    let Ok(mut f) = std::fs::File::open(path) else {
+        return false;
+    };
+    let mut tail = [0u8; 8];
+    f.seek(SeekFrom::End(-8)).is_ok() && f.read_exact(&mut tail).is_ok() && &tail == MAGIC
+}
+
+pub(crate) fn unique_root(prefix: &str) -> String {
     format!(
         "{prefix}-{}-{}",
         std::process::id(),
@@ -59,7 +198,7 @@ fn unique_root(prefix: &str) -> String {
     )
 }
 
-fn bin(name: &str) -> Result<PathBuf> {
+pub(crate) fn bin(name: &str) -> Result<PathBuf> {
     let p = bin_dir().join(name);
     if !p.is_file() {
         bail!(
@@ -70,14 +209,14 @@ fn bin(name: &str) -> Result<PathBuf> {
     Ok(p)
 }
 
-fn spawn_quiet(cmd: &mut Command) -> Result<Child> {
+pub(crate) fn spawn_quiet(cmd: &mut Command) -> Result<Child> {
     cmd.stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::null());
     cmd.spawn().context("spawning a benchmark process")
 }
 
-fn read_json(p: &Path) -> Result<serde_json::Value> {
+pub(crate) fn read_json(p: &Path) -> Result<serde_json::Value> {
     let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
     Ok(serde_json::from_str(&text)?)
 }
@@ -473,6 +612,43 @@ pub fn fault_helper(a: FaultHelperArgs) -> Result<()> {
     Ok(())
 }
 
+/// The core issue's misbehaving neighbours on CPU 0 (the control loop is pinned to the last CPU) for `seconds`: a
+/// planner-record flood, a CPU hog, and a bus client that is killed with SIGKILL and restarted every 200 ms.
+/// Returns the number of kills.
+pub(crate) fn run_fault_helpers(kino: &Path, root: &str, seconds: f64) -> Result<u64> {
+    let other = 0usize;
+    let helper = |mode: &str| -> Result<Child> {
+        spawn_quiet(Command::new(kino).args([
+            "fault-helper",
+            "--root",
+            root,
+            "--cpu",
+            &other.to_string(),
+            mode,
+        ]))
+    };
+    let mut kills = 0;
+    let mut flood = helper("flood")?;
+    let mut hog = helper("hog")?;
+    let t0 = Instant::now();
+    let mut churn = helper("churn")?;
+    while t0.elapsed().as_secs_f64() < seconds - 0.2 {
+        std::thread::sleep(Duration::from_millis(200));
+        let _ = churn.kill(); // SIGKILL
+        let _ = churn.wait();
+        kills += 1;
+        churn = helper("churn")?;
+    }
+    let _ = churn.kill();
+    let _ = churn.wait();
+    for c in [&mut flood, &mut hog] {
+        // SAFETY: kill has no memory-safety preconditions; the pid is our live child.
+        unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+        let _ = c.wait();
+    }
+    Ok(kills)
+}
+
 pub fn bench_isolation(a: BenchIsolationArgs) -> Result<()> {
     let kino = std::env::current_exe()?;
     let base_root = unique_root("bench-iso-base");
@@ -481,36 +657,7 @@ pub fn bench_isolation(a: BenchIsolationArgs) -> Result<()> {
     let seconds = a.seconds;
     let mut kills = 0u64;
     let (fault_ctl, fault_sim) = loop_run(&fault_root, a.seconds, |root| {
-        // The control loop is pinned to the last CPU; the neighbours misbehave on CPU 0.
-        let other = 0usize;
-        let helper = |mode: &str| -> Result<Child> {
-            spawn_quiet(Command::new(&kino).args([
-                "fault-helper",
-                "--root",
-                root,
-                "--cpu",
-                &other.to_string(),
-                mode,
-            ]))
-        };
-        let mut flood = helper("flood")?;
-        let mut hog = helper("hog")?;
-        let t0 = Instant::now();
-        let mut churn = helper("churn")?;
-        while t0.elapsed().as_secs_f64() < seconds - 0.2 {
-            std::thread::sleep(Duration::from_millis(200));
-            let _ = churn.kill(); // SIGKILL
-            let _ = churn.wait();
-            kills += 1;
-            churn = helper("churn")?;
-        }
-        let _ = churn.kill();
-        let _ = churn.wait();
-        for c in [&mut flood, &mut hog] {
-            // SAFETY: kill has no memory-safety preconditions; the pid is our live child.
-            unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
-            let _ = c.wait();
-        }
+        kills = run_fault_helpers(&kino, root, seconds)?;
         Ok(())
     })?;
     let g = |v: &serde_json::Value, k: &str, p: &str| v["loop"][k][p].as_f64().unwrap_or(0.0);

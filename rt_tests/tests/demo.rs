@@ -1,0 +1,188 @@
+//! `kino demo`, the project's main job, end to end: the whole microkernel (kinematic plant, control, retarget, path
+//! planner, executive, recorder, and the VLM gateway when a VLM planner is configured) completes the box and the
+//! bucket tasks; a local server speaking the real Ollama / OpenAI-compatible protocols stands in for the VLM; a VLM
+//! that hangs for 30 s in the middle of the task neither perturbs the loop nor loses the task.
+
+use std::process::Command;
+
+use rt_tests::bin;
+use serde_json::Value;
+
+fn run_json(args: &[&str]) -> Value {
+    let out = Command::new(bin("kino"))
+        .args(args)
+        .output()
+        .expect("running kino");
+    assert!(
+        out.status.success(),
+        "kino {args:?} failed ({}): {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "kino {args:?} printed no JSON ({e}): {}",
+            String::from_utf8_lossy(&out.stdout)
+        )
+    })
+}
+
+fn scratch(tag: &str) -> String {
+    let d = std::env::temp_dir().join(format!("kino_demo_test_{tag}_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d.display().to_string()
+}
+
+/// Every stage of the task ran, in order, and succeeded; the object ended within the paper's 0.3 m; the loop never
+/// allocated.
+fn assert_task_done(v: &Value, stages: &[&str]) {
+    assert_eq!(v["task_complete"], true, "{v:#}");
+    assert_eq!(v["success"], true, "{v:#}");
+    let err = v["object_error_m"].as_f64().expect("object error");
+    assert!(err <= 0.3, "object error {err} m");
+    let names: Vec<&str> = v["keyframes"]
+        .as_array()
+        .expect("keyframes")
+        .iter()
+        .filter(|k| k["succeeded"] == true)
+        .map(|k| k["name"].as_str().unwrap())
+        .collect();
+    let mut it = names.iter();
+    for s in stages {
+        assert!(
+            it.any(|n| n.contains(s)),
+            "stage {s:?} missing or out of order in {names:?}"
+        );
+    }
+    assert_eq!(v["control"]["loop_allocations"], 0, "{:#}", v["control"]);
+    assert_eq!(
+        v["control"]["safety_interventions"], 0,
+        "{:#}",
+        v["control"]
+    );
+}
+
+const BOX_STAGES: [&str; 7] = [
+    "approach", "pick", "lift", "carry", "place", "release", "stand",
+];
+/// The bucket is picked with one hand: its pick stage is a reach.
+const BUCKET_STAGES: [&str; 7] = [
+    "approach", "reach", "lift", "carry", "place", "release", "stand",
+];
+
+#[test]
+fn the_demo_completes_the_box_task_with_the_builtin_planner_and_records_the_run() {
+    let dir = scratch("box");
+    let v = run_json(&["demo", "--json", "--run-dir", &dir]);
+    assert_task_done(&v, &BOX_STAGES);
+    assert_eq!(v["planner"]["kind"], "builtin");
+    let rec = v["recording"]
+        .as_str()
+        .expect("the demo records by default");
+    let info = run_json(&["inspect", rec, "--json"]);
+    let topics = info["topics"].as_array().expect("topics");
+    let count = |name: &str| {
+        topics
+            .iter()
+            .filter(|t| t["topic"].as_str().unwrap_or("").contains(name))
+            .map(|t| t["count"].as_u64().unwrap_or(0))
+            .sum::<u64>()
+    };
+    assert!(count("robot_state") > 1000, "{info:#}");
+    assert!(count("goal") > 0, "{info:#}");
+}
+
+#[test]
+fn the_demo_completes_the_bucket_task_with_the_builtin_planner() {
+    let dir = scratch("bucket");
+    let v = run_json(&[
+        "demo",
+        "--json",
+        "--no-record",
+        "--object",
+        "bucket",
+        "--run-dir",
+        &dir,
+    ]);
+    assert_task_done(&v, &BUCKET_STAGES);
+    assert!(v["recording"].is_null());
+}
+
+/// The facts of one run through the local VLM server, as `kino bench planner --end-to-end` reports them.
+fn assert_vlm_run(r: &Value) {
+    assert_eq!(r["success"], true, "{r:#}");
+    assert_eq!(r["task_complete"], true, "{r:#}");
+    assert_eq!(r["planner"]["fallback_used"], false, "{r:#}");
+    assert_eq!(r["planner"]["invalid_replies"], 0, "{r:#}");
+    assert_eq!(r["requests_with_shape_errors"], 0, "{r:#}");
+    assert!(r["server_requests"].as_u64().unwrap() >= 7, "{r:#}");
+    assert_eq!(r["control"]["loop_allocations"], 0, "{r:#}");
+    assert_eq!(r["control"]["safety_interventions"], 0, "{r:#}");
+    // The loop damps only for stale states (this VM stalls the whole guest for tens of ms), never for a planner.
+    assert_eq!(r["damping_after_stand_up"]["other"], 0, "{r:#}");
+}
+
+#[test]
+fn an_openai_compatible_local_server_standing_in_for_the_vlm_completes_the_bucket_task() {
+    let v = run_json(&[
+        "bench",
+        "planner",
+        "--requests",
+        "5",
+        "--end-to-end",
+        "--protocol",
+        "openai",
+        "--object",
+        "bucket",
+        "--stall-s",
+        "0",
+        "--json",
+    ]);
+    let e = &v["end_to_end"];
+    assert_vlm_run(&e["without_stall"]);
+    assert!(e["with_stall"].is_null());
+}
+
+#[test]
+fn a_vlm_that_hangs_for_30_s_mid_task_holds_the_goal_leaves_the_loop_alone_and_the_task_completes()
+{
+    let v = run_json(&[
+        "bench",
+        "planner",
+        "--requests",
+        "5",
+        "--end-to-end",
+        "--protocol",
+        "ollama",
+        "--stall-s",
+        "30",
+        "--stall-at",
+        "3",
+        "--json",
+    ]);
+    let e = &v["end_to_end"];
+    let (base, stall) = (&e["without_stall"], &e["with_stall"]);
+    assert_vlm_run(base);
+    assert_vlm_run(stall);
+    // The hang cost the executive one failed request (the gateway's timeouts), never the fallback.
+    assert!(
+        stall["planner"]["failures"].as_u64().unwrap() >= 1,
+        "{stall:#}"
+    );
+    assert_eq!(base["planner"]["failures"], 0, "{base:#}");
+    // The goal in force when the VLM hung stayed the loop's goal through the hang.
+    let hold = stall["longest_goal_hold_s"].as_f64().unwrap();
+    assert!(hold >= 29.0, "longest goal hold {hold} s");
+    assert!(
+        base["longest_goal_hold_s"].as_f64().unwrap() < 15.0,
+        "{base:#}"
+    );
+    let (ws, wb) = (
+        stall["wall_s"].as_f64().unwrap(),
+        base["wall_s"].as_f64().unwrap(),
+    );
+    assert!(ws >= wb + 25.0, "with the hang {ws} s, without {wb} s");
+    // The loop ran at its rate through the hang: ticks follow wall time (≥ 80 % of 500 Hz over the run).
+    let ticks = stall["control"]["ticks"].as_f64().unwrap();
+    assert!(ticks >= 0.8 * 500.0 * (ws - 5.0), "{ticks} ticks in {ws} s");
+}
