@@ -221,7 +221,10 @@ pub struct ControlStatus {
     pub stationary: u8,
     /// 1 when the loop runs with the real-time settings it asked for (affinity, FIFO, mlock all granted).
     pub rt_ok: u8,
-    pub _pad: [u8; 2],
+    /// 1 when the active controller does not track the goal's joint targets (a velocity-commanded walking policy
+    /// follows only the goal's root): `joint_rmse_rad` is then reported but is no goal-reaching criterion.
+    pub joint_goal_untracked: u8,
+    pub _pad: [u8; 1],
     pub ticks: u64,
     pub overruns: u64,
     pub skipped_ticks: u64,

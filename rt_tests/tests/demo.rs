@@ -186,3 +186,46 @@ fn a_vlm_that_hangs_for_30_s_mid_task_holds_the_goal_leaves_the_loop_alone_and_t
     let ticks = stall["control"]["ticks"].as_f64().unwrap();
     assert!(ticks >= 0.8 * 500.0 * (ws - 5.0), "{ticks} ticks in {ws} s");
 }
+
+#[test]
+fn on_mujoco_physics_the_walking_policy_takes_the_robot_to_the_box_and_the_pick_it_cannot_do_is_reported_failed(
+) {
+    // The released G1 policy only walks: the approach stage (a walk through the path planner's waypoints) must
+    // succeed on physics, and the crouch/pick stages — which need a keyframe-conditioned policy — must be reported
+    // as failed, never as done.
+    let dir = scratch("mujoco");
+    let v = run_json(&[
+        "demo",
+        "--json",
+        "--no-record",
+        "--sim",
+        "mujoco",
+        "--timeout-s",
+        "60",
+        "--run-dir",
+        &dir,
+    ]);
+    let ks = v["keyframes"].as_array().expect("keyframes");
+    let approach = ks
+        .iter()
+        .find(|k| k["name"] == "approach_box" && k["succeeded"] == true)
+        .unwrap_or_else(|| panic!("no successful approach: {v:#}"));
+    assert!(
+        approach["root_err_m"].as_f64().unwrap() <= 0.15,
+        "{approach:#}"
+    );
+    assert!(
+        ks.iter()
+            .any(|k| k["name"] == "crouch_to_pick_box" && k["succeeded"] == false),
+        "{v:#}"
+    );
+    assert_eq!(v["success"], false, "{v:#}");
+    assert_eq!(v["control"]["loop_allocations"], 0, "{v:#}");
+    // The loop stayed in the policy after standing up (damping only for this VM's stalls of the whole guest).
+    let tl = v["control"]["timeline"].as_array().unwrap();
+    assert!(
+        tl.iter()
+            .all(|e| e[2] != "Damping" || e[3] == "state_stale" || e[3] == "startup"),
+        "{tl:?}"
+    );
+}

@@ -19,6 +19,9 @@ pub struct TickInput<'a> {
     pub object: Option<&'a ObjectState>,
 }
 
+/// Time constant of the base-velocity low-pass that decides stationarity under a policy, s.
+const POLICY_STATIONARY_TAU_S: f32 = 1.0;
+
 /// Joint targets and gains, SDK order.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StartPose {
@@ -45,6 +48,11 @@ pub trait Controller: Send {
     /// default pose with the hold gains.
     fn start_pose(&self) -> Option<StartPose> {
         None
+    }
+    /// Whether the controller drives the joints toward the goal's joint targets (false for a velocity-commanded
+    /// walking policy, which follows only the goal's root).
+    fn tracks_goal_joints(&self) -> bool {
+        true
     }
 }
 
@@ -92,6 +100,8 @@ pub struct ControlCore {
     events: Option<rtrb::Producer<ModeEvent>>,
     events_dropped: u64,
     stationary_ticks: u64,
+    /// Low-passed horizontal base velocity (body frame), for stationarity under a walking policy.
+    base_vel_filt: [f32; 2],
     interventions: u64,
     rejected_goals: u64,
     last_override_seq: u64,
@@ -137,6 +147,7 @@ impl ControlCore {
             events,
             events_dropped: 0,
             stationary_ticks: 0,
+            base_vel_filt: [0.0; 2],
             interventions: 0,
             rejected_goals: 0,
             last_override_seq: 0,
@@ -418,13 +429,25 @@ impl ControlCore {
     }
 
     fn update_stationary(&mut self, s: &RobotState) {
-        let joint_still =
-            s.dq.iter()
-                .all(|v| v.abs() < self.cfg.stationary_joint_speed);
         let v = s.base_lin_vel;
-        let base_still =
-            (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() < self.cfg.stationary_base_speed;
-        if joint_still && base_still {
+        // A walking policy keeps stepping in place (joints and pelvis sway) while the robot stays where it is: under
+        // a policy, "stationary" is the base's mean horizontal velocity — low-passed over about a second, several
+        // steps — not its instantaneous joint and base speeds.
+        let a = (self.cfg.dt / POLICY_STATIONARY_TAU_S).min(1.0);
+        for k in 0..2 {
+            self.base_vel_filt[k] += a * (v[k] - self.base_vel_filt[k]);
+        }
+        let still = if self.mode == ControlMode::Policy {
+            let f = self.base_vel_filt;
+            (f[0] * f[0] + f[1] * f[1]).sqrt() < self.cfg.stationary_base_speed
+        } else {
+            let joint_still =
+                s.dq.iter()
+                    .all(|v| v.abs() < self.cfg.stationary_joint_speed);
+            joint_still
+                && (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() < self.cfg.stationary_base_speed
+        };
+        if still {
             self.stationary_ticks += 1;
         } else {
             self.stationary_ticks = 0;
@@ -447,6 +470,11 @@ impl ControlCore {
         st.root_err_m = f32::NAN;
         st.joint_rmse_rad = f32::NAN;
         st.object_err_m = f32::NAN;
+        st.joint_goal_untracked = (self.mode == ControlMode::Policy
+            && self
+                .policy
+                .as_ref()
+                .is_some_and(|p| !p.tracks_goal_joints())) as u8;
         if let (Some(g), Some(s)) = (self.goal.as_ref(), state) {
             st.root_err_m = dist(&g.root_pos, &s.root_pos);
             let mut se = 0.0;

@@ -76,6 +76,15 @@ impl Controller for PolicyAdapter {
         "policy"
     }
 
+    fn tracks_goal_joints(&self) -> bool {
+        self.ctl
+            .policy()
+            .contract()
+            .terms
+            .iter()
+            .any(|t| t.kind == kino_policy::TermKind::GoalJointPos)
+    }
+
     fn start_pose(&self) -> Option<StartPose> {
         let d = self.ctl.default_output();
         Some(StartPose {

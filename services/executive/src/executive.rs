@@ -383,7 +383,7 @@ impl<R: Realizer> Executive<R> {
             if ours && min_time && self.at_rest(status) {
                 let e = self.goal_errors(status);
                 let ok = e[0] <= self.cfg.root_tol_m
-                    && e[1] <= self.cfg.joint_tol_rad
+                    && (e[1] <= self.cfg.joint_tol_rad || status.joint_goal_untracked != 0)
                     && (goal.has_object == 0
                         || (e[2].is_finite() && e[2] <= self.cfg.object_tol_m));
                 return self.finish(inp.now_s, ok, None, status);

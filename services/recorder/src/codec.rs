@@ -297,6 +297,7 @@ record!(ControlStatus {
     object_err_m,
     stationary,
     rt_ok,
+    joint_goal_untracked,
     _pad,
     ticks,
     overruns,

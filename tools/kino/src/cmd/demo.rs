@@ -33,9 +33,23 @@ pub struct DemoArgs {
     /// Object half-extents hx,hy,hz (m); default: the library's source object of the task.
     #[arg(long, value_delimiter = ',')]
     pub object_half: Option<Vec<f64>>,
-    /// Robot backend: kinematic.
+    /// Robot backend: kinematic (the embedded default), or mujoco (physics, with a learned policy in `control`).
     #[arg(long, default_value = "kinematic")]
     pub sim: String,
+    /// MuJoCo: the scene (default: runtime/sim_mujoco/scenes/g1_box_bucket.xml; the object starts where the scene
+    /// puts it, --object-at applies to the kinematic plant only).
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// MuJoCo: the robot MJCF for the scene (default: $KINO_SHARED/robots/g1_12dof/g1_12dof.xml).
+    #[arg(long)]
+    pub robot: Option<PathBuf>,
+    /// MuJoCo: the policy `control` runs after its stand-up (default: the released G1 walking policy in
+    /// $KINO_SHARED/policies/g1_locomotion/).
+    #[arg(long)]
+    pub policy: Option<PathBuf>,
+    /// MuJoCo: the policy's contract (default: weights/unitree_g1_walking.json).
+    #[arg(long)]
+    pub policy_contract: Option<PathBuf>,
     /// Task timeout, s.
     #[arg(long, default_value_t = 180.0)]
     pub timeout_s: f64,
@@ -74,11 +88,8 @@ fn proc(name: &str, kind: &str, args: Vec<String>) -> ProcessSpec {
 }
 
 pub fn run_demo(a: DemoArgs) -> Result<()> {
-    if a.sim != "kinematic" {
-        bail!(
-            "--sim {:?}: the demo runs on the kinematic plant; MuJoCo runs through `kino sim walk`",
-            a.sim
-        );
+    if a.sim != "kinematic" && a.sim != "mujoco" {
+        bail!("--sim {:?}: kinematic or mujoco", a.sim);
     }
     if a.target.len() != 2 || a.object_at.len() != 2 {
         bail!("--target and --object-at take x,y");
@@ -108,7 +119,57 @@ pub fn run_demo(a: DemoArgs) -> Result<()> {
             .args
             .extend(["--cpu".into(), (ncpu - 1).to_string()]);
     }
-    let mut processes = vec![
+    let sim = if a.sim == "mujoco" {
+        let shared = std::env::var_os("KINO_SHARED")
+            .map(PathBuf::from)
+            .unwrap_or_else(|| {
+                PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared"))
+            });
+        let checkout = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
+        let path = |p: &Option<PathBuf>, default: PathBuf| -> Result<String> {
+            let p = p.clone().unwrap_or(default);
+            if !p.is_file() {
+                bail!("{} does not exist", p.display());
+            }
+            Ok(p.display().to_string())
+        };
+        let scene = path(
+            &a.scene,
+            kino_sim_mujoco::scenes_dir().join("g1_box_bucket.xml"),
+        )?;
+        let robot = path(&a.robot, shared.join("robots/g1_12dof/g1_12dof.xml"))?;
+        let policy = path(
+            &a.policy,
+            shared.join("policies/g1_locomotion/g1_motion_lstm.onnx"),
+        )?;
+        let contract = path(
+            &a.policy_contract,
+            checkout.join("weights/unitree_g1_walking.json"),
+        )?;
+        control.args.extend([
+            "--policy".into(),
+            policy,
+            "--policy-contract".into(),
+            contract,
+            "--config".into(),
+            kino_sim_mujoco::scenes_dir()
+                .join("control_sim.toml")
+                .display()
+                .to_string(),
+        ]);
+        proc(
+            "sim",
+            "sim",
+            vec![
+                "--backend".into(),
+                "mujoco".into(),
+                "--scene".into(),
+                scene,
+                "--robot".into(),
+                robot,
+            ],
+        )
+    } else {
         proc(
             "sim",
             "sim",
@@ -118,7 +179,10 @@ pub fn run_demo(a: DemoArgs) -> Result<()> {
                 "--object-half".into(),
                 format!("{},{},{}", half[0], half[1], half[2]),
             ],
-        ),
+        )
+    };
+    let mut processes = vec![
+        sim,
         control,
         proc("retarget", "retarget", vec![]),
         proc("path_planner", "path_planner", vec![]),
@@ -376,6 +440,18 @@ pub struct EvalArgs {
     pub object: String,
     #[arg(long)]
     pub json: bool,
+    /// Success-rate map: instead of the random trials (--trials, --seed are then unused), run --trials-per-cell
+    /// trials at each cell of a --grid × --grid grid of placement targets covering ±2 m around the object, which
+    /// starts at (1.5, 0) (cells whose centre is not 0.2–2.0 m from it are not run), and draw the map to this PNG.
+    /// The JSON's rates and results are then the grid's, and it gains `map: {png, grid, cells}`.
+    #[arg(long)]
+    pub map_out: Option<PathBuf>,
+    /// Cells per side of the map (--map-out); each trial takes ~17 s on the kinematic plant.
+    #[arg(long, default_value_t = 5)]
+    pub grid: usize,
+    /// Trials per cell of the map (--map-out).
+    #[arg(long, default_value_t = 1)]
+    pub trials_per_cell: usize,
 }
 
 /// A small deterministic generator for trial layouts (splitmix64).
@@ -393,7 +469,67 @@ impl Rng {
     }
 }
 
+/// The outcome of one `kino eval` trial.
+pub struct TrialResult {
+    pub approach: bool,
+    pub pick: bool,
+    pub place: bool,
+    pub success: bool,
+    pub object_error_m: serde_json::Value,
+}
+
+/// One trial: `kino demo --json --no-record` as a subprocess with the object at `obj_xy` and the placement target
+/// at `target_xy`. A demo that prints no summary counts as failed at every stage.
+pub fn run_trial(
+    object: &str,
+    obj_xy: [f64; 2],
+    target_xy: [f64; 2],
+    run_dir: &std::path::Path,
+) -> Result<TrialResult> {
+    let (obj, target) = (obj_xy, target_xy);
+    let exe = std::env::current_exe()?;
+    let out = std::process::Command::new(exe)
+        .args([
+            "demo",
+            "--json",
+            "--no-record",
+            "--object",
+            object,
+            "--object-at",
+        ])
+        .arg(format!("{},{}", obj[0], obj[1]))
+        .arg("--target")
+        .arg(format!("{},{}", target[0], target[1]))
+        .arg("--run-dir")
+        .arg(run_dir)
+        .output()
+        .context("running a trial")?;
+    let v: serde_json::Value =
+        serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
+    let stage_ok = |tag: &str| {
+        v["keyframes"].as_array().map(|ks| {
+            ks.iter().any(|k| {
+                k["name"].as_str().map(|n| n.contains(tag)).unwrap_or(false)
+                    && k["succeeded"] == true
+            })
+        })
+    };
+    Ok(TrialResult {
+        approach: stage_ok("approach").unwrap_or(false),
+        pick: stage_ok("lift").unwrap_or(false) || stage_ok("pick").unwrap_or(false),
+        place: v["object_error_m"]
+            .as_f64()
+            .map(|e| e <= 0.3)
+            .unwrap_or(false),
+        success: v["success"].as_bool().unwrap_or(false),
+        object_error_m: v["object_error_m"].clone(),
+    })
+}
+
 pub fn run_eval(a: EvalArgs) -> Result<()> {
+    if let Some(png) = &a.map_out {
+        return super::eval_map::run_map(&a, png);
+    }
     let mut rng = Rng(a.seed);
     let mut results = Vec::new();
     let (mut approach, mut pick, mut place, mut e2e) = (0usize, 0usize, 0usize, 0usize);
@@ -405,47 +541,15 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
         let td = rng.range(0.2, 2.0);
         let tdir = rng.range(-std::f64::consts::PI, std::f64::consts::PI);
         let target = [obj[0] + td * tdir.cos(), obj[1] + td * tdir.sin()];
-        let exe = std::env::current_exe()?;
         let run_dir =
             std::env::temp_dir().join(format!("kino-eval-{}-{trial}", std::process::id()));
-        let out = std::process::Command::new(exe)
-            .args([
-                "demo",
-                "--json",
-                "--no-record",
-                "--object",
-                &a.object,
-                "--object-at",
-            ])
-            .arg(format!("{},{}", obj[0], obj[1]))
-            .arg("--target")
-            .arg(format!("{},{}", target[0], target[1]))
-            .arg("--run-dir")
-            .arg(&run_dir)
-            .output()
-            .context("running a trial")?;
-        let v: serde_json::Value =
-            serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
-        let stage_ok = |tag: &str| {
-            v["keyframes"].as_array().map(|ks| {
-                ks.iter().any(|k| {
-                    k["name"].as_str().map(|n| n.contains(tag)).unwrap_or(false)
-                        && k["succeeded"] == true
-                })
-            })
-        };
-        let ap = stage_ok("approach").unwrap_or(false);
-        let pk = stage_ok("lift").unwrap_or(false) || stage_ok("pick").unwrap_or(false);
-        let pl = v["object_error_m"]
-            .as_f64()
-            .map(|e| e <= 0.3)
-            .unwrap_or(false);
-        let ok = v["success"].as_bool().unwrap_or(false);
-        approach += ap as usize;
-        pick += pk as usize;
-        place += pl as usize;
+        let r = run_trial(&a.object, obj, target, &run_dir)?;
+        let ok = r.success;
+        approach += r.approach as usize;
+        pick += r.pick as usize;
+        place += r.place as usize;
         e2e += ok as usize;
-        results.push(serde_json::json!({"trial": trial, "object": obj, "target": target, "success": ok, "object_error_m": v["object_error_m"]}));
+        results.push(serde_json::json!({"trial": trial, "object": obj, "target": target, "success": ok, "object_error_m": r.object_error_m}));
         if !a.json {
             eprintln!(
                 "trial {trial}: object ({:.2}, {:.2}) target ({:.2}, {:.2}) → success {ok}",

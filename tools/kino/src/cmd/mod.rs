@@ -2,6 +2,7 @@
 pub mod bench;
 pub mod bridge;
 pub mod demo;
+pub mod eval_map;
 pub mod keyframes;
 pub mod path;
 pub mod policy;
