@@ -84,3 +84,51 @@ fn killing_planner_processes_a_flood_and_a_cpu_hog_beside_a_real_time_walk_chang
         "with the faults {f:.3} m, undisturbed {b:.3} m"
     );
 }
+
+#[test]
+fn the_mujoco_backend_publishes_the_third_person_camera_on_the_bus() {
+    // A camera frame is ~1 MB by value: run where the stack has room for a few.
+    std::thread::Builder::new()
+        .stack_size(64 << 20)
+        .spawn(camera_frame_check)
+        .unwrap()
+        .join()
+        .unwrap();
+}
+
+fn camera_frame_check() {
+    use ipc_schemas::CameraFrame;
+    let root = rt_tests::unique_root("mjcam");
+    let bus = kino_bus::Bus::new(&root, "camera-test", ipc_schemas::source::TEST).unwrap();
+    let mut frames = bus.subscriber::<CameraFrame>().unwrap();
+    let mut sim = Command::new(bin("sim"))
+        .args(["--root", &root, "--backend", "mujoco", "--scene"])
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../runtime/sim_mujoco/scenes/g1_box_bucket.xml"
+        ))
+        .arg("--robot")
+        .arg(shared().join("robots/g1_12dof/g1_12dof.xml"))
+        .args(["--camera-hz", "2", "--camera-size", "160x120"])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("starting sim");
+    let frame = rt_tests::wait_until(std::time::Duration::from_secs(60), || {
+        while let Ok(Some(f)) = frames.next() {
+            return Some(f);
+        }
+        None
+    });
+    // SAFETY: kill has no memory-safety preconditions; the pid is our live child.
+    unsafe { libc::kill(sim.id() as i32, libc::SIGTERM) };
+    let _ = sim.wait();
+    let f = frame.expect("no camera frame within 60 s");
+    assert_eq!((f.width, f.height), (160, 120));
+    let px = f.pixels();
+    assert_eq!(px.len(), 160 * 120 * 3);
+    // A real image: many distinct colours (sky gradient, floor checker, the robot, the box), not a cleared buffer.
+    let mut colours: Vec<[u8; 3]> = px.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+    colours.sort();
+    colours.dedup();
+    assert!(colours.len() > 200, "{} distinct colours", colours.len());
+}

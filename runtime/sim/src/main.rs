@@ -33,6 +33,12 @@ struct Args {
     /// MuJoCo: physics step, s (default: the model's).
     #[arg(long)]
     dt: Option<f64>,
+    /// MuJoCo: publish the third-person camera on the camera topic at this rate (simulated time, Hz; 0 = off).
+    #[arg(long, default_value_t = 0.0)]
+    camera_hz: f64,
+    /// MuJoCo: camera image size WIDTHxHEIGHT.
+    #[arg(long, default_value = "320x240")]
+    camera_size: String,
     /// One step per joint command (deterministic; as fast as the CPU allows).
     #[arg(long)]
     lockstep: bool,
@@ -134,7 +140,7 @@ fn run_mujoco_process(args: &Args, opts: &RunOptions) -> Result<BackendReport> {
     };
     let plant = MujocoPlant::load(
         &spec,
-        cfg,
+        cfg.clone(),
         PlantOptions {
             timestep: args.dt,
             ..PlantOptions::default()
@@ -144,7 +150,42 @@ fn run_mujoco_process(args: &Args, opts: &RunOptions) -> Result<BackendReport> {
     let stop = kino_rt::signals::install_stop_handlers();
     let bus = kino_bus::Bus::new(&args.root, "sim", source::SIM_MUJOCO)?;
     let mut io = BackendIo::open(&bus).context("opening the backend's bus ports")?;
+    let dt = plant.timestep();
     let mut backend = MujocoBackend::new(plant, MujocoBackendConfig::default());
+    if args.camera_hz > 0.0 {
+        let (w, h) = args
+            .camera_size
+            .split_once('x')
+            .and_then(|(w, h)| Some((w.parse::<u32>().ok()?, h.parse::<u32>().ok()?)))
+            .filter(|(w, h)| {
+                *w > 0 && *h > 0 && (*w as usize * *h as usize * 3) <= ipc_schemas::CAMERA_MAX_BYTES
+            })
+            .with_context(|| {
+                format!(
+                    "--camera-size {:?}: WIDTHxHEIGHT within 640x480",
+                    args.camera_size
+                )
+            })?;
+        let cam_cfg = kino_sim_mujoco::CameraConfig {
+            width: w,
+            height: h,
+            ..Default::default()
+        };
+        let feed = kino_sim::mujoco::CameraFeed::start(
+            &args.root,
+            spec.clone(),
+            cfg,
+            cam_cfg,
+            args.camera_hz,
+            dt,
+        )
+        .map_err(|e| anyhow::anyhow!("camera: {e}"))?;
+        eprintln!(
+            "sim[{}]: camera {w}x{h} at {} Hz on the camera topic",
+            args.root, args.camera_hz
+        );
+        backend.set_camera(feed);
+    }
     eprintln!(
         "sim[{}]: MuJoCo {} physics, {} ({} G1 joints){}",
         args.root,
@@ -153,7 +194,14 @@ fn run_mujoco_process(args: &Args, opts: &RunOptions) -> Result<BackendReport> {
         backend.plant().num_joints_present(),
         mode_text(args.lockstep, backend.dt())
     );
-    Ok(run_backend(&mut backend, &mut io, opts, stop))
+    let report = run_backend(&mut backend, &mut io, opts, stop);
+    if let Some(feed) = backend.take_camera() {
+        match feed.finish() {
+            Ok(n) => eprintln!("sim[{}]: camera published {n} frames", args.root),
+            Err(e) => eprintln!("sim[{}]: camera stopped: {e}", args.root),
+        }
+    }
+    Ok(report)
 }
 
 fn run_kinematic_process(

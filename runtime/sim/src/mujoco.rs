@@ -8,8 +8,12 @@
 //! command: until a controller is connected the backend publishes the initial state without stepping (a robot
 //! standing free with no controller would fall — the gantry of a real bring-up).
 
-use ipc_schemas::{state_flags, JointCommand, ObjectState, RobotState, NUM_JOINTS};
-use kino_sim_mujoco::MujocoPlant;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use ipc_schemas::{state_flags, CameraFrame, JointCommand, ObjectState, RobotState, NUM_JOINTS};
+use kino_sim_mujoco::{Camera, CameraConfig, MujocoPlant, PlantOptions, RobotConfig, SceneSpec};
 
 use crate::plant::CommandCheck;
 use crate::process::Backend;
@@ -32,7 +36,130 @@ impl Default for MujocoBackendConfig {
     }
 }
 
+/// The third-person camera published on the camera topic at a low rate for the VLM. It renders in its own thread
+/// from its own copy of the scene (software rendering takes milliseconds, which would stall physics): the physics
+/// loop only copies `qpos` into a shared buffer when the lock is free (never waits for it).
+pub struct CameraFeed {
+    qpos: Arc<Mutex<Vec<f64>>>,
+    updates: Arc<AtomicU64>,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<Result<u64, String>>>,
+    every_steps: u64,
+}
+
+impl CameraFeed {
+    /// Starts the render thread: `hz` frames per second of simulated time, published on `root`'s camera topic.
+    pub fn start(
+        root: &str,
+        scene: SceneSpec,
+        robot: RobotConfig,
+        cfg: CameraConfig,
+        hz: f64,
+        dt: f64,
+    ) -> Result<Self, String> {
+        if !(hz.is_finite() && hz > 0.0) {
+            return Err(format!("camera rate {hz} Hz must be positive"));
+        }
+        let qpos = Arc::new(Mutex::new(Vec::new()));
+        // 1: the initial state is rendered and published at once (physics waits for the first command).
+        let updates = Arc::new(AtomicU64::new(1));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (q2, u2, s2, root) = (
+            qpos.clone(),
+            updates.clone(),
+            stop.clone(),
+            root.to_string(),
+        );
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<(), String>>();
+        let thread = std::thread::Builder::new()
+            .name("sim-camera".into())
+            .stack_size(8 << 20)
+            .spawn(move || -> Result<u64, String> {
+                let setup = || -> Result<_, String> {
+                    let mut plant = MujocoPlant::load(&scene, robot, PlantOptions::default())
+                        .map_err(|e| e.to_string())?;
+                    let cam = Camera::new(&plant, cfg).map_err(|e| e.to_string())?;
+                    let bus =
+                        kino_bus::Bus::new(&root, "sim-camera", ipc_schemas::source::SIM_MUJOCO)
+                            .map_err(|e| e.to_string())?;
+                    let publ = bus.publisher::<CameraFrame>().map_err(|e| e.to_string())?;
+                    *q2.lock().unwrap_or_else(|p| p.into_inner()) = plant.data().qpos().to_vec();
+                    plant.data_mut().forward();
+                    Ok((plant, cam, bus, publ))
+                };
+                let (mut plant, mut cam, _bus, mut publ) = match setup() {
+                    Ok(v) => {
+                        let _ = ready_tx.send(Ok(()));
+                        v
+                    }
+                    Err(e) => {
+                        let _ = ready_tx.send(Err(e.clone()));
+                        return Err(e);
+                    }
+                };
+                let mut frame = Box::<CameraFrame>::default();
+                let (mut seen, mut published) = (0u64, 0u64);
+                while !s2.load(Ordering::Relaxed) {
+                    let n = u2.load(Ordering::Acquire);
+                    if n == seen {
+                        std::thread::sleep(Duration::from_millis(5));
+                        continue;
+                    }
+                    seen = n;
+                    {
+                        let q = q2.lock().unwrap_or_else(|p| p.into_inner());
+                        plant.data_mut().qpos_mut().copy_from_slice(&q);
+                    }
+                    plant.data_mut().forward();
+                    cam.render_frame(&mut plant, &mut frame)
+                        .map_err(|e| e.to_string())?;
+                    if publ.publish(&frame).is_ok() {
+                        published += 1;
+                    }
+                }
+                Ok(published)
+            })
+            .map_err(|e| e.to_string())?;
+        ready_rx
+            .recv_timeout(Duration::from_secs(60))
+            .map_err(|_| "the camera thread did not start".to_string())??;
+        Ok(Self {
+            qpos,
+            updates,
+            stop,
+            thread: Some(thread),
+            every_steps: ((1.0 / hz) / dt).round().max(1.0) as u64,
+        })
+    }
+
+    /// Offers the physics state of step `tick`; takes it every `every_steps` steps if the renderer is not reading.
+    fn offer(&self, tick: u64, plant: &MujocoPlant) {
+        if tick % self.every_steps != 0 {
+            return;
+        }
+        if let Ok(mut q) = self.qpos.try_lock() {
+            let src = plant.data().qpos();
+            if q.len() == src.len() {
+                q.copy_from_slice(src);
+                self.updates.fetch_add(1, Ordering::Release);
+            }
+        }
+    }
+
+    /// Stops the render thread; returns the frames it published.
+    pub fn finish(mut self) -> Result<u64, String> {
+        self.stop.store(true, Ordering::Relaxed);
+        match self.thread.take() {
+            Some(t) => t
+                .join()
+                .map_err(|_| "the camera thread panicked".to_string())?,
+            None => Ok(0),
+        }
+    }
+}
+
 pub struct MujocoBackend {
+    camera: Option<CameraFeed>,
     plant: MujocoPlant,
     stale_steps: u64,
     age_steps: u64,
@@ -46,11 +173,14 @@ pub struct MujocoBackend {
 impl MujocoBackend {
     pub fn new(plant: MujocoPlant, cfg: MujocoBackendConfig) -> Self {
         let dt = plant.timestep();
-        let mut damp_cmd = JointCommand::default();
-        damp_cmd.kd = [cfg.damping_kd; NUM_JOINTS];
+        let damp_cmd = JointCommand {
+            kd: [cfg.damping_kd; NUM_JOINTS],
+            ..Default::default()
+        };
         Self {
             stale_steps: (cfg.command_stale_ms * 1e-3 / dt).ceil() as u64,
             plant,
+            camera: None,
             age_steps: 0,
             has_cmd: false,
             cmd_valid: true,
@@ -62,6 +192,16 @@ impl MujocoBackend {
 
     pub fn plant(&self) -> &MujocoPlant {
         &self.plant
+    }
+
+    /// Publish the camera with this feed.
+    pub fn set_camera(&mut self, feed: CameraFeed) {
+        self.camera = Some(feed);
+    }
+
+    /// Removes the camera feed (to stop it).
+    pub fn take_camera(&mut self) -> Option<CameraFeed> {
+        self.camera.take()
     }
 }
 
@@ -112,6 +252,9 @@ impl Backend for MujocoBackend {
         }
         self.damping = damping;
         self.plant.step();
+        if let Some(c) = &self.camera {
+            c.offer(self.plant.tick(), &self.plant);
+        }
         if self.has_cmd {
             self.age_steps += 1;
         }

@@ -101,7 +101,7 @@ fn eval_map_writes_a_success_rate_png_and_json_cells() {
         (img.width() as u64, img.height() as u64),
         (size[0].as_u64().unwrap(), size[1].as_u64().unwrap())
     );
-    assert_eq!((img.width(), img.height()), (900, 830));
+    assert_eq!((img.width(), img.height()), (900, 850));
     let colours: HashSet<[u8; 3]> = img.pixels().map(|p| p.0).collect();
     assert!(
         colours.len() > 50,

@@ -167,6 +167,9 @@ pub fn run_demo(a: DemoArgs) -> Result<()> {
                 scene,
                 "--robot".into(),
                 robot,
+                // The third-person image the VLM planner sees with each request.
+                "--camera-hz".into(),
+                "1".into(),
             ],
         )
     } else {

@@ -183,7 +183,7 @@ pub fn render_map(
         .map_err(|e| err(&e))?;
         head.draw(&Text::new(
             format!(
-                "targets at cell centres; red circles: {:.1} m and {:.1} m from the {} (the target range); grey: not run",
+                "targets: the cell centres (×); red circles: {:.1} m and {:.1} m from the {} (the target range); grey: not run",
                 spec.min_m, spec.max_m, labels.object
             ),
             (w as i32 / 2, 70),
@@ -221,6 +221,7 @@ pub fn render_map(
     let run: std::collections::HashMap<(usize, usize), &CellResult> =
         cells.iter().map(|r| ((r.cell.ix, r.cell.iy), r)).collect();
     let mut counts = Vec::new();
+    let mut targets = Vec::new();
     for iy in 0..spec.n {
         for ix in 0..spec.n {
             let o = spec.offset(ix, iy);
@@ -246,7 +247,10 @@ pub fn render_map(
                 ),
                 None => ("not run".to_string(), RGBColor(140, 140, 140)),
             };
-            // Above the centre, clear of the markers below it.
+            // Above the centre (the target, marked with a cross), clear of the markers below it.
+            if run.contains_key(&(ix, iy)) {
+                targets.push(Cross::new((cx, cy), 4, ink.stroke_width(2)));
+            }
             counts.push((label, (cx, cy + 0.3 * c), ink));
         }
     }
@@ -264,7 +268,8 @@ pub fn render_map(
             ))
             .map_err(|e| err(&e))?;
     }
-    // Each cell's successes / trials, over the rings.
+    // Each cell's target and successes / trials, over the rings.
+    chart.draw_series(targets).map_err(|e| err(&e))?;
     chart
         .draw_series(counts.into_iter().map(|(label, at, ink)| {
             Text::new(
