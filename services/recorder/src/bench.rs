@@ -57,6 +57,11 @@ pub struct BenchReport {
     pub missed: u64,
     /// Samples dropped at the recorder's queue.
     pub queue_drops: u64,
+    /// Longest time the poller did not run between two rounds, ms, and the rounds that came more than 2 ms late:
+    /// latest-value samples are lost only while the poller is not running (on this VM: when the host stalls its
+    /// vCPU), so these say where the `missed` count comes from.
+    pub poller_max_round_gap_ms: f64,
+    pub poller_long_round_gaps: u64,
     /// (missed + queue drops) / published.
     pub loss_fraction: f64,
     /// Bus samples the recorder absorbed per second.
@@ -224,6 +229,8 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, RecorderError> {
         recorded,
         missed,
         queue_drops,
+        poller_max_round_gap_ms: st.max_round_gap_ns as f64 / 1e6,
+        poller_long_round_gaps: st.long_round_gaps,
         loss_fraction: if total_pub > 0 {
             (missed + queue_drops) as f64 / total_pub as f64
         } else {

@@ -126,6 +126,10 @@ struct Shared {
     file_bytes: AtomicU64,
     poller_cpu_ns: AtomicU64,
     writer_cpu_ns: AtomicU64,
+    /// Longest time between two poll rounds, and rounds that started more than 2 ms after the previous one (the
+    /// poller was not running: every latest-value sample published meanwhile but the last is lost).
+    max_round_gap_ns: AtomicU64,
+    long_round_gaps: AtomicU64,
     failed: AtomicBool,
     failure: Mutex<Option<String>>,
 }
@@ -162,6 +166,9 @@ pub struct RecorderStats {
     /// CPU time of the poller and writer threads, ns.
     pub poller_cpu_ns: u64,
     pub writer_cpu_ns: u64,
+    /// Longest gap between two poll rounds, ns, and the rounds that came more than 2 ms late.
+    pub max_round_gap_ns: u64,
+    pub long_round_gaps: u64,
     /// Why the recording stopped early, if it did.
     pub failure: Option<String>,
 }
@@ -204,6 +211,8 @@ impl RecorderHandle {
             file_bytes: s.file_bytes.load(Ordering::Relaxed),
             poller_cpu_ns: s.poller_cpu_ns.load(Ordering::Relaxed),
             writer_cpu_ns: s.writer_cpu_ns.load(Ordering::Relaxed),
+            max_round_gap_ns: s.max_round_gap_ns.load(Ordering::Relaxed),
+            long_round_gaps: s.long_round_gaps.load(Ordering::Relaxed),
             failure: s.failure.lock().unwrap_or_else(|e| e.into_inner()).clone(),
         }
     }
@@ -517,7 +526,15 @@ fn poll_loop(
     let mut last_cpu = Instant::now();
     // One more round after the stop request takes what arrived meanwhile.
     let mut last_round = false;
+    let mut round_t = ipc_schemas::monotonic_ns();
     loop {
+        let now = ipc_schemas::monotonic_ns();
+        let gap = now.saturating_sub(round_t);
+        round_t = now;
+        p.shared.max_round_gap_ns.fetch_max(gap, Ordering::Relaxed);
+        if gap > 2_000_000 {
+            p.shared.long_round_gaps.fetch_add(1, Ordering::Relaxed);
+        }
         drain(&mut subs.0, &mut p, Sample::RobotState);
         drain(&mut subs.1, &mut p, Sample::ObjectState);
         drain(&mut subs.2, &mut p, Sample::JointCommand);
