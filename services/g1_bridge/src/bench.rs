@@ -234,10 +234,14 @@ pub fn run(opts: &BenchOptions) -> Result<Value, BenchError> {
     let through = latency_stats(&bridge_summary);
     let added = through["p99_us"].as_f64().unwrap_or(f64::NAN)
         - dds_only["p99_us"].as_f64().unwrap_or(f64::NAN);
+    // The median is what noise cannot move much on this VM; the p99 of either phase is mostly host stalls.
+    let added_p50 = through["p50_us"].as_f64().unwrap_or(f64::NAN)
+        - dds_only["p50_us"].as_f64().unwrap_or(f64::NAN);
     let n = |v: &Value, k: &str| v[k].as_u64().unwrap_or(0);
     Ok(json!({
         "dds_only": dds_only,
         "through_bridge": through,
+        "added_p50_us": (added_p50 * 10.0).round() / 10.0,
         "added_p99_us": (added * 10.0).round() / 10.0,
         "added_p99_goal_us": 50.0,
         "commands_crc_ok": n(&dds_summary, "crc_ok") + n(&bridge_summary, "crc_ok"),

@@ -30,13 +30,14 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     } else {
         let g = |p: &str| report.pointer(p).cloned().unwrap_or_default();
         println!(
-            "dds only: p50 {} µs, p99 {} µs | through bridge: p50 {} µs, p99 {} µs, max {} µs | added p99 {} µs \
-             (goal ≤ 50) | commands CRC ok {}, bad {}",
+            "dds only: p50 {} µs, p99 {} µs | through bridge: p50 {} µs, p99 {} µs, max {} µs | added p50 {} µs, \
+             p99 {} µs (goal ≤ 50) | commands CRC ok {}, bad {}",
             g("/dds_only/p50_us"),
             g("/dds_only/p99_us"),
             g("/through_bridge/p50_us"),
             g("/through_bridge/p99_us"),
             g("/through_bridge/max_us"),
+            g("/added_p50_us"),
             g("/added_p99_us"),
             g("/commands_crc_ok"),
             g("/commands_crc_bad"),
