@@ -17,9 +17,12 @@ fn shared() -> PathBuf {
 
 fn bus_walk(goal: &str, seconds: &str, extra: &[&str]) -> Value {
     let s = shared();
-    let out = Command::new(bin("kino"))
-        .args(["sim", "bus-walk", "--model"])
-        .arg(s.join("robots/g1_12dof/scene.xml"))
+    let mut cmd = Command::new(bin("kino"));
+    cmd.args(["sim", "bus-walk"]);
+    if !extra.contains(&"--model") {
+        cmd.arg("--model").arg(s.join("robots/g1_12dof/scene.xml"));
+    }
+    let out = cmd
         .arg("--policy")
         .arg(s.join("policies/g1_locomotion/g1_motion_lstm.onnx"))
         .arg("--meta")
@@ -63,6 +66,33 @@ fn the_released_policy_under_the_control_process_walks_to_a_pose_3_m_away_in_phy
     let miss = v["distance_to_goal_m"].as_f64().unwrap();
     assert!(miss <= 0.3, "ended {miss} m from the goal: {v:#}");
     assert_eq!(v["sim"]["backend_damping_steps"], 0, "{v:#}");
+}
+
+#[test]
+fn the_29_dof_g1_with_its_upper_body_held_walks_to_the_pose_under_the_control_process() {
+    // The 29-DoF MJCF with armature (scenes/g1_29dof.toml) and the waist held stiffer than on the real robot (kd 15,
+    // the simulation fix measured in shared/policies/g1_locomotion/sim2sim_29dof.json), through control's
+    // --held-gains.
+    let scenes = concat!(env!("CARGO_MANIFEST_DIR"), "/../runtime/sim_mujoco/scenes");
+    let robot = shared().join("robots/g1/g1_mjlab_nomesh.xml");
+    let v = bus_walk(
+        "3,0,0",
+        "12",
+        &[
+            "--lockstep",
+            "--held-gains",
+            "waist=/15",
+            "--model",
+            &format!("{scenes}/g1_flat.xml"),
+            "--robot",
+            robot.to_str().unwrap(),
+            "--robot-config",
+            &format!("{scenes}/g1_29dof.toml"),
+        ],
+    );
+    assert_walked(&v);
+    let miss = v["distance_to_goal_m"].as_f64().unwrap();
+    assert!(miss <= 0.3, "ended {miss} m from the goal: {v:#}");
 }
 
 #[test]

@@ -56,6 +56,40 @@ struct Args {
     /// The policy's contract as a separate JSON (e.g. weights/unitree_g1_walking.json for the released policy).
     #[arg(long, requires = "policy")]
     policy_contract: Option<PathBuf>,
+    /// Gains of the joints the policy holds (not drives), overriding the contract's: FRAGMENT=KP/KD[,…], either
+    /// gain may be left empty (`waist=/15`: every joint whose name contains "waist" gets kd 15).
+    #[arg(long, requires = "policy")]
+    held_gains: Option<String>,
+}
+
+/// Parses `FRAGMENT=KP/KD[,…]` (either gain optional, both finite and ≥ 0).
+fn parse_held_gains(spec: &str) -> Result<Vec<(String, Option<f32>, Option<f32>)>> {
+    let mut out = Vec::new();
+    for item in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let (frag, gains) = item
+            .split_once('=')
+            .with_context(|| format!("--held-gains {item:?}: expected FRAGMENT=KP/KD"))?;
+        let (kp, kd) = gains.split_once('/').with_context(|| {
+            format!("--held-gains {item:?}: expected KP/KD (either may be empty)")
+        })?;
+        let num = |s: &str| -> Result<Option<f32>> {
+            if s.trim().is_empty() {
+                return Ok(None);
+            }
+            let v: f32 = s
+                .trim()
+                .parse()
+                .with_context(|| format!("--held-gains {item:?}: {s:?} is not a number"))?;
+            anyhow::ensure!(
+                v.is_finite() && v >= 0.0,
+                "--held-gains {item:?}: gains must be finite and ≥ 0"
+            );
+            Ok(Some(v))
+        };
+        out.push((frag.trim().to_string(), num(kp)?, num(kd)?));
+    }
+    anyhow::ensure!(!out.is_empty(), "--held-gains {spec:?} names no joint");
+    Ok(out)
 }
 
 fn main() -> Result<()> {
@@ -83,6 +117,20 @@ fn main() -> Result<()> {
                 None => kino_policy::Policy::load(onnx),
             }
             .with_context(|| format!("loading policy {}", onnx.display()))?;
+            let mut p = p;
+            if let Some(spec) = &args.held_gains {
+                for (frag, kp, kd) in parse_held_gains(spec)? {
+                    let n = p.override_held_gains(&frag, kp, kd);
+                    anyhow::ensure!(
+                        n > 0,
+                        "--held-gains: no joint held by the policy's contract matches {frag:?}"
+                    );
+                    eprintln!(
+                        "control[{}]: held gains of {n} {frag:?} joint(s): kp {kp:?} kd {kd:?}",
+                        args.root
+                    );
+                }
+            }
             eprintln!("control[{}]: policy {} loaded", args.root, onnx.display());
             Some(kino_control::policy::PolicyAdapter::new(
                 kino_policy::PolicyController::new(p),
@@ -185,4 +233,30 @@ fn main() -> Result<()> {
         args.root, report.ticks, report.overruns, report.allocations_in_loop
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_held_gains;
+
+    #[test]
+    fn held_gain_overrides_parse_either_gain_and_refuse_malformed_or_negative_values() {
+        assert_eq!(
+            parse_held_gains("waist=/15, shoulder=80/2").unwrap(),
+            vec![
+                ("waist".to_string(), None, Some(15.0)),
+                ("shoulder".to_string(), Some(80.0), Some(2.0))
+            ]
+        );
+        for bad in [
+            "waist",
+            "waist=15",
+            "waist=a/1",
+            "waist=-1/2",
+            "waist=/inf",
+            "",
+        ] {
+            assert!(parse_held_gains(bad).is_err(), "{bad:?} accepted");
+        }
+    }
 }

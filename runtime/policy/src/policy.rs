@@ -151,6 +151,31 @@ impl Policy {
     pub fn contract(&self) -> &PolicyContract {
         &self.contract
     }
+
+    /// Changes the gains of the held joints (those the policy does not drive) whose name contains `fragment`;
+    /// returns how many were changed. For deployments whose upper body is held differently from the contract's
+    /// robot (a simulated G1 needs a stiffer waist than the real one's kd 3; see runtime/sim_mujoco/scenes/).
+    pub fn override_held_gains(
+        &mut self,
+        fragment: &str,
+        kp: Option<f32>,
+        kd: Option<f32>,
+    ) -> usize {
+        let names = kino_robot::joint_names();
+        let mut n = 0;
+        for h in self.contract.held.iter_mut() {
+            if names.get(h.sdk).is_some_and(|name| name.contains(fragment)) {
+                if let Some(kp) = kp {
+                    h.kp = kp;
+                }
+                if let Some(kd) = kd {
+                    h.kd = kd;
+                }
+                n += 1;
+            }
+        }
+        n
+    }
     pub fn executor(&self) -> &Executor {
         &self.exec
     }

@@ -48,6 +48,9 @@ pub struct BusWalkArgs {
     /// that starts on its feet).
     #[arg(long)]
     control_config: Option<PathBuf>,
+    /// Held-joint gains for control (`control --held-gains`), e.g. `waist=/15` for the 29-DoF MJCF.
+    #[arg(long)]
+    held_gains: Option<String>,
     /// Run the fault helpers (flood, CPU hog, a bus client killed every 200 ms) during the walk.
     #[arg(long)]
     faults: bool,
@@ -261,6 +264,9 @@ fn bus_walk(a: BusWalkArgs) -> anyhow::Result<()> {
                 .unwrap_or_else(|| kino_sim_mujoco::scenes_dir().join("control_sim.toml")),
         )
         .args(["--cpu", &ncpu.saturating_sub(1).to_string()]);
+    if let Some(h) = &a.held_gains {
+        ctl_cmd.args(["--held-gains", h]);
+    }
     if a.lockstep {
         // A lockstep loop waits for each state by polling: no FIFO priority, which would starve the backend.
         ctl_cmd.args(["--lockstep", "--priority", "0"]);
