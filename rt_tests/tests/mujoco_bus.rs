@@ -144,10 +144,7 @@ fn camera_frame_check() {
         .spawn()
         .expect("starting sim");
     let frame = rt_tests::wait_until(std::time::Duration::from_secs(60), || {
-        while let Ok(Some(f)) = frames.next() {
-            return Some(f);
-        }
-        None
+        frames.next().ok().flatten()
     });
     // SAFETY: kill has no memory-safety preconditions; the pid is our live child.
     unsafe { libc::kill(sim.id() as i32, libc::SIGTERM) };

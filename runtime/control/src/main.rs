@@ -62,8 +62,11 @@ struct Args {
     held_gains: Option<String>,
 }
 
+/// One `--held-gains` item: joint-name fragment, kp, kd (None: keep the contract's).
+type HeldGain = (String, Option<f32>, Option<f32>);
+
 /// Parses `FRAGMENT=KP/KD[,…]` (either gain optional, both finite and ≥ 0).
-fn parse_held_gains(spec: &str) -> Result<Vec<(String, Option<f32>, Option<f32>)>> {
+fn parse_held_gains(spec: &str) -> Result<Vec<HeldGain>> {
     let mut out = Vec::new();
     for item in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
         let (frag, gains) = item

@@ -134,7 +134,7 @@ impl CameraFeed {
 
     /// Offers the physics state of step `tick`; takes it every `every_steps` steps if the renderer is not reading.
     fn offer(&self, tick: u64, plant: &MujocoPlant) {
-        if tick % self.every_steps != 0 {
+        if !tick.is_multiple_of(self.every_steps) {
             return;
         }
         if let Ok(mut q) = self.qpos.try_lock() {

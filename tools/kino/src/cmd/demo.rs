@@ -567,14 +567,7 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
         "results": results,
         "note": "on the kinematic plant this measures the planning stack, not a policy",
     });
-    println!(
-        "{}",
-        if a.json {
-            out.to_string()
-        } else {
-            serde_json::to_string_pretty(&out)?
-        }
-    );
+    super::up::print_out(&out, a.json);
     Ok(())
 }
 
@@ -807,13 +800,6 @@ pub fn bench_planner(a: BenchPlannerArgs) -> Result<()> {
         out.insert("end_to_end".into(), bench_end_to_end(&a)?);
     }
     let v = serde_json::Value::Object(out);
-    println!(
-        "{}",
-        if a.json {
-            v.to_string()
-        } else {
-            serde_json::to_string_pretty(&v)?
-        }
-    );
+    super::up::print_out(&v, a.json);
     Ok(())
 }

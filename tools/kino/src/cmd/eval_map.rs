@@ -465,14 +465,7 @@ pub fn run_map(a: &EvalArgs, png: &Path) -> Result<()> {
             })).collect::<Vec<_>>(),
         },
     });
-    println!(
-        "{}",
-        if a.json {
-            out.to_string()
-        } else {
-            serde_json::to_string_pretty(&out)?
-        }
-    );
+    super::up::print_out(&out, a.json);
     Ok(())
 }
 

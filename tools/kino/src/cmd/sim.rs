@@ -353,11 +353,7 @@ fn bus_walk(a: BusWalkArgs) -> anyhow::Result<()> {
         "control": ctl_report.get("loop").cloned().unwrap_or(ctl_report),
         "sim": sim_report,
     });
-    if a.json {
-        println!("{out}");
-    } else {
-        println!("{}", serde_json::to_string_pretty(&out)?);
-    }
+    super::up::print_out(&out, a.json);
     Ok(())
 }
 

@@ -291,7 +291,8 @@ pub fn bench_loop(a: BenchLoopArgs) -> Result<()> {
     Ok(())
 }
 
-fn print_out(v: &serde_json::Value, json: bool) {
+/// One JSON object on a line with `--json`, pretty-printed otherwise.
+pub(crate) fn print_out(v: &serde_json::Value, json: bool) {
     if json {
         println!("{v}");
     } else {
