@@ -1,4 +1,6 @@
 //! The benchmark runs the reference problem for DLS, QP and mink and reports comparable figures.
+// The robot crate's test helpers (paths to ../shared and the venv, a seeded RNG) serve these tests too.
+#[path = "../../../runtime/robot/tests/common/mod.rs"]
 mod common;
 use common::{python, shared};
 

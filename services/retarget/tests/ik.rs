@@ -1,4 +1,6 @@
 //! IK recovers random reachable configurations, respects joint limits, and refuses what it cannot reach.
+// The robot crate's test helpers (paths to ../shared and the venv, a seeded RNG) serve these tests too.
+#[path = "../../../runtime/robot/tests/common/mod.rs"]
 mod common;
 use common::Rng;
 use kino_retarget::glam::{DQuat, DVec3};

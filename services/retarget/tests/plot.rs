@@ -1,4 +1,6 @@
 //! The retargeting figure is drawn: a PNG with the skeleton before and after next to both boxes.
+// The robot crate's test helpers (paths to ../shared and the venv, a seeded RNG) serve these tests too.
+#[path = "../../../runtime/robot/tests/common/mod.rs"]
 mod common;
 use common::shared;
 use kino_retarget::clip::Clip;

@@ -1,4 +1,6 @@
 //! Retargeting whole keyframes: the real box clip moved to another box, root-only placement, the bus handler.
+// The robot crate's test helpers (paths to ../shared and the venv, a seeded RNG) serve these tests too.
+#[path = "../../../runtime/robot/tests/common/mod.rs"]
 mod common;
 use common::shared;
 use kino_retarget::clip::Clip;

@@ -1,4 +1,6 @@
 //! Properties of the box-normalised transform.
+// The robot crate's test helpers (paths to ../shared and the venv, a seeded RNG) serve these tests too.
+#[path = "../../../runtime/robot/tests/common/mod.rs"]
 mod common;
 use common::Rng;
 use kino_retarget::glam::{DQuat, DVec3};

@@ -1,4 +1,4 @@
-//! Shared helpers of the kino_robot tests: paths to the shared data, the Python venv, a small RNG.
+//! Shared helpers of the kino_robot and kino_retarget tests: paths to the shared data, the Python venv, a small RNG.
 #![allow(dead_code)]
 use kino_robot::Model;
 use std::path::PathBuf;
