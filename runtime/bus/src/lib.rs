@@ -322,6 +322,15 @@ impl Bus {
         self.pubsub_service::<T>()?.subscriber()
     }
 
+    /// A subscriber that receives every value of `T` in order: on a latest-value topic a history reader (see
+    /// [`Blackboard::history_subscriber`]), otherwise the queue subscriber.
+    pub fn history_subscriber<T: Message + Default>(&self) -> Result<Subscriber<T>, BusError> {
+        if is_latest_value(T::TOPIC) {
+            return self.blackboard::<T>()?.history_subscriber();
+        }
+        self.pubsub_service::<T>()?.subscriber()
+    }
+
     /// Opens (or creates) the blackboard of a latest-value topic.
     pub fn blackboard<T: Message + Default>(&self) -> Result<Blackboard<T>, BusError> {
         let topic = T::TOPIC;
@@ -342,15 +351,17 @@ impl Bus {
                 Ok(factory) => return Blackboard::checked(factory, service),
                 Err(e) => last = format!("open: {e:?}"),
             }
-            match self
+            let mut creator = self
                 .node
                 .service_builder(&name)
                 .blackboard_creator::<u64>()
                 .max_readers(qos.max_subscribers)
                 .max_nodes(qos.max_nodes)
-                .add_with_default::<T>(0)
-                .create()
-            {
+                .add_with_default::<T>(0);
+            for k in 1..=HISTORY {
+                creator = creator.add_with_default::<T>(k);
+            }
+            match creator.create() {
                 Ok(factory) => return Blackboard::checked(factory, service),
                 Err(e) => last = format!("{last}; create: {e:?}"),
             }
@@ -540,7 +551,12 @@ pub fn is_latest_value(topic: Topic) -> bool {
     topic.touched_by_control_loop()
 }
 
-/// A latest-value topic's blackboard (one entry, key 0).
+/// Values a latest-value topic keeps besides the latest, for readers that must see every sample (the recorder):
+/// the writer also stores sequence number `s` under key `1 + s % HISTORY`. 1024 values are 2 s at 500 Hz and
+/// 0.2 s at ten times that — longer than the scheduling gaps measured on the development VM (≤ 130 ms).
+pub const HISTORY: u64 = 1024;
+
+/// A latest-value topic's blackboard: key 0 holds the latest value, keys 1..=[`HISTORY`] the recent ones.
 pub struct Blackboard<T: Message + Default> {
     factory: BlackboardFactory<Ipc, u64>,
     service: String,
@@ -568,9 +584,13 @@ impl<T: Message + Default> Blackboard<T> {
             match self.factory.writer_builder().create() {
                 Ok(writer) => {
                     let entry = writer.entry::<T>(&0).map_err(|e| self.type_err(e))?;
+                    let history = (1..=HISTORY)
+                        .map(|k| writer.entry::<T>(&k).map_err(|e| self.type_err(e)))
+                        .collect::<Result<Vec<_>, _>>()?;
                     return Ok(Publisher {
                         inner: PubImpl::Latest {
                             entry,
+                            history,
                             _writer: writer,
                         },
                         seq: 0,
@@ -616,6 +636,37 @@ impl<T: Message + Default> Blackboard<T> {
         })
     }
 
+    /// A reader that sees every value in order, from the newest at the time it starts, as long as it falls less
+    /// than [`HISTORY`] values behind (what it missed beyond that counts in [`Subscriber::gaps`]). For the
+    /// recorder; the control loop reads the latest value only.
+    pub fn history_subscriber(&self) -> Result<Subscriber<T>, BusError> {
+        let reader = self
+            .factory
+            .reader_builder()
+            .create()
+            .map_err(|e| BusError::Port {
+                service: self.service.clone(),
+                detail: format!("{e:?}"),
+            })?;
+        let entry = reader.entry::<T>(&0).map_err(|e| self.type_err(e))?;
+        let history = (1..=HISTORY)
+            .map(|k| reader.entry::<T>(&k).map_err(|e| self.type_err(e)))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Subscriber {
+            inner: SubImpl::History {
+                entry,
+                history,
+                last: 0,
+                _reader: reader,
+            },
+            latest: None,
+            received: 0,
+            errors: 0,
+            gaps: 0,
+            service: self.service.clone(),
+        })
+    }
+
     fn type_err(&self, e: impl core::fmt::Debug) -> BusError {
         BusError::IncompatibleTypes {
             service: self.service.clone(),
@@ -633,6 +684,8 @@ enum PubImpl<T: Message> {
     Queue(IoxPublisher<Ipc, T, ()>),
     Latest {
         entry: EntryHandleMut<Ipc, u64, T>,
+        /// Keys 1..=HISTORY, created at start-up (publishing allocates nothing).
+        history: Vec<EntryHandleMut<Ipc, u64, T>>,
         _writer: iceoryx2::port::writer::Writer<Ipc, u64>,
     },
 }
@@ -642,6 +695,13 @@ enum SubImpl<T: Message> {
     Queue(IoxSubscriber<Ipc, T, ()>),
     Latest {
         entry: EntryHandle<Ipc, u64, T>,
+        _reader: iceoryx2::port::reader::Reader<Ipc, u64>,
+    },
+    History {
+        entry: EntryHandle<Ipc, u64, T>,
+        history: Vec<EntryHandle<Ipc, u64, T>>,
+        /// Sequence number of the last value returned (0: none yet).
+        last: u64,
         _reader: iceoryx2::port::reader::Reader<Ipc, u64>,
     },
 }
@@ -749,9 +809,11 @@ impl<T: Message> Publisher<T> {
                     .send()
                     .map_err(|e| send_err(&self.service, e))
             }
-            PubImpl::Latest { entry, .. } => {
+            PubImpl::Latest { entry, history, .. } => {
                 let mut m = *msg;
                 *m.header_mut() = header;
+                // History first: a reader that sees sequence number s as the latest finds s in the history.
+                history[(self.seq % HISTORY) as usize].update_with_copy(m);
                 entry.update_with_copy(m);
                 Ok(1)
             }
@@ -794,6 +856,13 @@ impl<T: Message> Subscriber<T> {
         if let SubImpl::Latest { .. } = self.inner {
             return self.poll_latest().is_some();
         }
+        if let SubImpl::History { .. } = self.inner {
+            let mut any = false;
+            while self.next_in_history().is_some() {
+                any = true;
+            }
+            return any;
+        }
         let SubImpl::Queue(inner) = &self.inner else {
             return false;
         };
@@ -813,6 +882,57 @@ impl<T: Message> Subscriber<T> {
             }
         }
         updated
+    }
+
+    /// The next value of a history reader, in order; values overwritten before it got to them count as gaps.
+    fn next_in_history(&mut self) -> Option<T> {
+        let SubImpl::History {
+            entry,
+            history,
+            last,
+            ..
+        } = &mut self.inner
+        else {
+            return None;
+        };
+        let head = entry.get().header().seq;
+        if head == 0 {
+            return None;
+        }
+        if head < *last {
+            // The writer restarted (its sequence starts again at 1): follow it from its newest value.
+            *last = 0;
+        }
+        if *last == 0 {
+            // A new reader starts with the oldest value still held: what was published just before it started
+            // (a recorder started beside its publishers) is not lost.
+            *last = head.saturating_sub(HISTORY);
+        }
+        if head == *last {
+            return None;
+        }
+        let mut want = *last + 1;
+        if head - want >= HISTORY {
+            self.gaps += head - HISTORY + 1 - want;
+            want = head - HISTORY + 1;
+        }
+        loop {
+            let v: T = *history[(want % HISTORY) as usize].get();
+            let seq = v.header().seq;
+            if seq == want {
+                *last = want;
+                self.latest = Some(v);
+                self.received += 1;
+                return Some(v);
+            }
+            // Overwritten by a later lap while we read: lost; try the next one.
+            self.gaps += 1;
+            *last = want;
+            if want >= head {
+                return None;
+            }
+            want += 1;
+        }
     }
 
     /// A new blackboard value (header sequence number changed), counting skipped values.
@@ -841,6 +961,9 @@ impl<T: Message> Subscriber<T> {
     pub fn next(&mut self) -> Result<Option<T>, BusError> {
         if let SubImpl::Latest { .. } = self.inner {
             return Ok(self.poll_latest());
+        }
+        if let SubImpl::History { .. } = self.inner {
+            return Ok(self.next_in_history());
         }
         let SubImpl::Queue(inner) = &self.inner else {
             return Ok(None);

@@ -493,15 +493,17 @@ fn poll_loop(
     // iceoryx2 ports are single-threaded: the node and its subscribers live in this thread.
     let setup = (|| -> Result<_, kino_bus::BusError> {
         let bus = Bus::new(&cfg.root, &cfg.node_name, ipc_schemas::source::UNKNOWN)?;
+        // History readers on the latest-value topics: every value in order, not only the latest at each poll, so
+        // that a poller descheduled for a while (a busy core, a host stall) loses nothing within kino_bus::HISTORY.
         let subs = (
-            bus.subscriber::<RobotState>()?,
-            bus.subscriber::<ObjectState>()?,
-            bus.subscriber::<JointCommand>()?,
-            bus.subscriber::<Goal>()?,
-            bus.subscriber::<ControlStatus>()?,
+            bus.history_subscriber::<RobotState>()?,
+            bus.history_subscriber::<ObjectState>()?,
+            bus.history_subscriber::<JointCommand>()?,
+            bus.history_subscriber::<Goal>()?,
+            bus.history_subscriber::<ControlStatus>()?,
             bus.pubsub_service::<CameraFrame>()?.subscriber()?,
             bus.subscriber::<PlannerLog>()?,
-            bus.subscriber::<SafetyOverride>()?,
+            bus.history_subscriber::<SafetyOverride>()?,
             bus.subscriber::<VlmRequest>()?,
             bus.subscriber::<VlmReply>()?,
         );

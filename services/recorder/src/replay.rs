@@ -89,6 +89,8 @@ pub enum RawPort<T: ipc_schemas::Message + Default> {
         _factory: iceoryx2::service::port_factory::blackboard::PortFactory<Ipc, u64>,
         _writer: iceoryx2::port::writer::Writer<Ipc, u64>,
         entry: iceoryx2::port::writer::EntryHandleMut<Ipc, u64, T>,
+        /// The topic's history keys (kino_bus::HISTORY), written as the bus's own publisher does.
+        history: Vec<iceoryx2::port::writer::EntryHandleMut<Ipc, u64, T>>,
     },
 }
 
@@ -125,11 +127,15 @@ impl<T: ipc_schemas::Message + Default> RawPort<T> {
             .create()
             .map_err(|e| port_err(&e))?;
         let entry = writer.entry::<T>(&0).map_err(|e| port_err(&e))?;
+        let history = (1..=kino_bus::HISTORY)
+            .map(|k| writer.entry::<T>(&k).map_err(|e| port_err(&e)))
+            .collect::<Result<Vec<_>, _>>()?;
         Ok(Self::Latest {
             _bus_side: bus_side,
             _factory: factory,
             _writer: writer,
             entry,
+            history,
         })
     }
 
@@ -145,7 +151,9 @@ impl<T: ipc_schemas::Message + Default> RawPort<T> {
                         detail: format!("{e:?}"),
                     })
             }
-            Self::Latest { entry, .. } => {
+            Self::Latest { entry, history, .. } => {
+                // History first, under the key of the message's own sequence number (see kino_bus::HISTORY).
+                history[(m.header().seq % kino_bus::HISTORY) as usize].update_with_copy(m);
                 entry.update_with_copy(m);
                 Ok(())
             }
