@@ -76,6 +76,10 @@ pub struct BenchArgs {
     /// Length of each control-loop phase (without, then with the recorder), s; 0 skips them.
     #[arg(long, default_value_t = 5.0)]
     pub loop_seconds: f64,
+    /// Rounds of the two loop phases, interleaved (without, with, without, with, …): the ratios are the medians
+    /// over the rounds, so that one host stall landing in one phase does not decide them.
+    #[arg(long, default_value_t = 3)]
+    pub rounds: usize,
     /// Keep the recording and print its path.
     #[arg(long)]
     pub keep: bool,
@@ -342,11 +346,28 @@ fn loop_phases(
 pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     let mut cfg = bench::BenchConfig::new(a.multiplier, Duration::from_secs_f64(a.duration_s));
     cfg.keep = a.keep;
-    let phases = if a.loop_seconds > 0.0 {
-        Some(loop_phases(a.loop_seconds, &cfg.out_dir, a.keep)?)
-    } else {
-        None
+    let mut rounds = Vec::new();
+    if a.loop_seconds > 0.0 {
+        for _ in 0..a.rounds.max(1) {
+            rounds.push(loop_phases(a.loop_seconds, &cfg.out_dir, a.keep)?);
+        }
+    }
+    let median = |mut v: Vec<f64>| -> f64 {
+        v.sort_by(|x, y| x.total_cmp(y));
+        v[v.len() / 2]
     };
+    let g = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(0.0);
+    let ratio_of = |k: &str, r: &(serde_json::Value, serde_json::Value, serde_json::Value)| {
+        g(&r.1, k) / g(&r.0, k).max(1.0)
+    };
+    // The round whose p99 ratio is the median is the one reported in full.
+    let phases = (!rounds.is_empty()).then(|| {
+        let mut idx: Vec<usize> = (0..rounds.len()).collect();
+        idx.sort_by(|&i, &j| {
+            ratio_of("p99_us", &rounds[i]).total_cmp(&ratio_of("p99_us", &rounds[j]))
+        });
+        rounds[idx[idx.len() / 2]].clone()
+    });
     let r = bench::run(&cfg)?;
     let throughput_met = r.multiplier >= GOAL_MULTIPLIER
         && r.queue_drops == 0
@@ -360,17 +381,32 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     });
     let mut goal_met = serde_json::json!({ "throughput_10x": throughput_met });
     if let Some((without, with, recorder)) = &phases {
-        let p99_ratio = f(with, "p99_us") / f(without, "p99_us").max(1.0);
-        let p50_ratio = f(with, "p50_us") / f(without, "p50_us").max(1.0);
+        let p99_ratio = median(rounds.iter().map(|r| ratio_of("p99_us", r)).collect());
+        let p50_ratio = median(rounds.iter().map(|r| ratio_of("p50_us", r)).collect());
         out["loop_seconds"] = a.loop_seconds.into();
+        out["rounds"] = rounds
+            .iter()
+            .map(|r| {
+                serde_json::json!({
+                    "p50_us": [g(&r.0, "p50_us"), g(&r.1, "p50_us")],
+                    "p99_us": [g(&r.0, "p99_us"), g(&r.1, "p99_us")],
+                    "overruns": [g(&r.0, "overruns"), g(&r.1, "overruns")],
+                    "p99_ratio": ratio_of("p99_us", r),
+                    "p50_ratio": ratio_of("p50_us", r),
+                })
+            })
+            .collect::<Vec<_>>()
+            .into();
+        goal_met["no_loop_allocations"] = rounds
+            .iter()
+            .all(|r| r.0["allocations"] == 0 && r.1["allocations"] == 0)
+            .into();
         out["loop_without_recorder"] = without.clone();
         out["loop_with_recorder"] = with.clone();
         out["loop_recorder"] = recorder.clone();
         out["p99_ratio"] = p99_ratio.into();
         out["p50_ratio"] = p50_ratio.into();
         goal_met["p99_ratio"] = (p99_ratio <= GOAL_P99_RATIO).into();
-        goal_met["no_loop_allocations"] =
-            (without["allocations"] == 0 && with["allocations"] == 0).into();
     }
     out["goal_met"] = goal_met;
     if a.json {
@@ -404,7 +440,8 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
             recorder["received"], recorder["missed"], recorder["queue_drops"]
         );
         println!(
-            "p99 ratio with/without the recorder: {:.3} (goal ≤ {GOAL_P99_RATIO}: {})",
+            "p99 ratio with/without the recorder, median of {} rounds: {:.3} (goal ≤ {GOAL_P99_RATIO}: {})",
+            rounds.len(),
             f(&out, "p99_ratio"),
             if out["goal_met"]["p99_ratio"] == true {
                 "met"
