@@ -559,8 +559,8 @@ pub struct BenchIsolationArgs {
 pub struct FaultHelperArgs {
     #[arg(long)]
     pub root: String,
-    /// churn: open subscribers and publishers on the loop's services; flood: publish planner records as fast as
-    /// possible; hog: burn a CPU.
+    /// churn: open readers of the loop's services and a planner-record publisher; flood: publish planner records
+    /// as fast as possible; hog: burn a CPU.
     pub mode: String,
     #[arg(long)]
     pub cpu: Option<usize>,
@@ -577,18 +577,18 @@ pub fn fault_helper(a: FaultHelperArgs) -> Result<()> {
             let mut s1 = bus.subscriber::<ipc_schemas::RobotState>()?;
             let mut s2 = bus.subscriber::<ipc_schemas::JointCommand>()?;
             let mut s3 = bus.subscriber::<ipc_schemas::ControlStatus>()?;
-            let mut publ = bus.publisher::<ipc_schemas::ObjectState>()?;
-            let mut o = ipc_schemas::ObjectState {
-                valid: 1,
-                quat: ipc_schemas::QUAT_IDENTITY,
-                ..Default::default()
-            };
+            let mut s4 = bus.subscriber::<ipc_schemas::Goal>()?;
+            // A latest-value topic has exactly one writer (the backend owns the object state): the churn publishes
+            // on an event stream, whose connections come and go with it.
+            let mut publ = bus.publisher::<ipc_schemas::PlannerLog>()?;
+            let mut m = ipc_schemas::PlannerLog::default();
+            m.json.set("{\"churn\":true}").ok();
             while !stop.load(std::sync::atomic::Ordering::Relaxed) {
                 s1.poll();
                 s2.poll();
                 s3.poll();
-                o.pos[0] += 0.001;
-                let _ = publ.publish(&o);
+                s4.poll();
+                let _ = publ.publish(&m);
                 std::thread::sleep(Duration::from_micros(500));
             }
         }
