@@ -56,6 +56,9 @@ fn start_up(launch: &Path, state_file: &Path, seconds: u32) -> Child {
         .arg(launch)
         .args(["--seconds", &seconds.to_string(), "--state-file"])
         .arg(state_file)
+        // `kino up` records by default: into the test's scratch directory, not the working directory.
+        .arg("--run-dir")
+        .arg(state_file.with_extension("run"))
         .stdin(Stdio::null())
         .spawn()
         .unwrap()
