@@ -26,6 +26,28 @@ pub fn bin(name: &str) -> PathBuf {
     p
 }
 
+/// Writes `<dir>/launch.toml` for `kino up`: the kinematic plant and a non-real-time `control` on `root`, then
+/// `extra` (more `[[process]]` tables) verbatim.
+pub fn write_launch(dir: &std::path::Path, root: &str, extra: &str) -> PathBuf {
+    let text = format!(
+        r#"root = "{root}"
+restart_backoff_ms = 50
+
+[[process]]
+name = "sim"
+kind = "sim"
+
+[[process]]
+name = "control"
+kind = "control"
+args = ["--priority", "0", "--no-mlock"]
+{extra}"#
+    );
+    let p = dir.join("launch.toml");
+    std::fs::write(&p, text).expect("writing the launch file");
+    p
+}
+
 /// A bus root no other test or run uses.
 pub fn unique_root(tag: &str) -> String {
     format!(

@@ -10,21 +10,10 @@ use ipc_schemas::{source, ControlStatus};
 use kino_bus::Bus;
 use rt_tests::{bin, shm_files_of, unique_root, wait_until};
 
+/// The plant and control, plus a fault helper that is restarted when killed, plus `extra`.
 fn write_launch(dir: &Path, root: &str, extra: &str) -> std::path::PathBuf {
-    let kino = bin("kino");
-    let text = format!(
-        r#"root = "{root}"
-restart_backoff_ms = 50
-
-[[process]]
-name = "sim"
-kind = "sim"
-
-[[process]]
-name = "control"
-kind = "control"
-args = ["--priority", "0", "--no-mlock"]
-
+    let churn = format!(
+        r#"
 [[process]]
 name = "churn"
 kind = "custom"
@@ -32,11 +21,9 @@ binary = "{kino}"
 args = ["fault-helper", "--root", "{root}", "churn"]
 pass_root = false
 {extra}"#,
-        kino = kino.display()
+        kino = bin("kino").display()
     );
-    let p = dir.join("launch.toml");
-    std::fs::write(&p, text).unwrap();
-    p
+    rt_tests::write_launch(dir, root, &churn)
 }
 
 fn state(path: &Path) -> Option<serde_json::Value> {

@@ -556,6 +556,8 @@ pub fn is_latest_value(topic: Topic) -> bool {
 /// 0.2 s at ten times that — longer than the scheduling gaps measured on the development VM (≤ 130 ms).
 pub const HISTORY: u64 = 1024;
 
+type IoxReader = iceoryx2::port::reader::Reader<Ipc, u64>;
+
 /// A latest-value topic's blackboard: key 0 holds the latest value, keys 1..=[`HISTORY`] the recent ones.
 pub struct Blackboard<T: Message + Default> {
     factory: BlackboardFactory<Ipc, u64>,
@@ -614,57 +616,47 @@ impl<T: Message + Default> Blackboard<T> {
     }
 
     pub fn subscriber(&self) -> Result<Subscriber<T>, BusError> {
-        let reader = self
-            .factory
-            .reader_builder()
-            .create()
-            .map_err(|e| BusError::Port {
-                service: self.service.clone(),
-                detail: format!("{e:?}"),
-            })?;
-        let entry = reader.entry::<T>(&0).map_err(|e| self.type_err(e))?;
-        Ok(Subscriber {
-            inner: SubImpl::Latest {
+        let (reader, entry) = self.reader()?;
+        Ok(Subscriber::new(
+            SubImpl::Latest {
                 entry,
                 _reader: reader,
             },
-            latest: None,
-            received: 0,
-            errors: 0,
-            gaps: 0,
-            service: self.service.clone(),
-        })
+            &self.service,
+        ))
     }
 
-    /// A reader that sees every value in order, from the newest at the time it starts, as long as it falls less
-    /// than [`HISTORY`] values behind (what it missed beyond that counts in [`Subscriber::gaps`]). For the
+    /// A reader that sees every value in order, starting with the oldest one still held, as long as it falls
+    /// less than [`HISTORY`] values behind (what it missed beyond that counts in [`Subscriber::gaps`]). For the
     /// recorder; the control loop reads the latest value only.
     pub fn history_subscriber(&self) -> Result<Subscriber<T>, BusError> {
-        let reader = self
-            .factory
-            .reader_builder()
-            .create()
-            .map_err(|e| BusError::Port {
-                service: self.service.clone(),
-                detail: format!("{e:?}"),
-            })?;
-        let entry = reader.entry::<T>(&0).map_err(|e| self.type_err(e))?;
+        let (reader, entry) = self.reader()?;
         let history = (1..=HISTORY)
             .map(|k| reader.entry::<T>(&k).map_err(|e| self.type_err(e)))
             .collect::<Result<Vec<_>, _>>()?;
-        Ok(Subscriber {
-            inner: SubImpl::History {
+        Ok(Subscriber::new(
+            SubImpl::History {
                 entry,
                 history,
                 last: 0,
                 _reader: reader,
             },
-            latest: None,
-            received: 0,
-            errors: 0,
-            gaps: 0,
-            service: self.service.clone(),
-        })
+            &self.service,
+        ))
+    }
+
+    /// A reader port and its handle of the latest value (key 0).
+    fn reader(&self) -> Result<(IoxReader, EntryHandle<Ipc, u64, T>), BusError> {
+        let reader = self
+            .factory
+            .reader_builder()
+            .create()
+            .map_err(|e| BusError::Port {
+                service: self.service.clone(),
+                detail: format!("{e:?}"),
+            })?;
+        let entry = reader.entry::<T>(&0).map_err(|e| self.type_err(e))?;
+        Ok((reader, entry))
     }
 
     fn type_err(&self, e: impl core::fmt::Debug) -> BusError {
@@ -695,14 +687,14 @@ enum SubImpl<T: Message> {
     Queue(IoxSubscriber<Ipc, T, ()>),
     Latest {
         entry: EntryHandle<Ipc, u64, T>,
-        _reader: iceoryx2::port::reader::Reader<Ipc, u64>,
+        _reader: IoxReader,
     },
     History {
         entry: EntryHandle<Ipc, u64, T>,
         history: Vec<EntryHandle<Ipc, u64, T>>,
         /// Sequence number of the last value returned (0: none yet).
         last: u64,
-        _reader: iceoryx2::port::reader::Reader<Ipc, u64>,
+        _reader: IoxReader,
     },
 }
 
@@ -771,14 +763,10 @@ impl<T: Message> PubSubService<T> {
     }
 
     pub fn subscriber(&self) -> Result<Subscriber<T>, BusError> {
-        Ok(Subscriber {
-            inner: SubImpl::Queue(self.raw_subscriber()?),
-            latest: None,
-            received: 0,
-            errors: 0,
-            gaps: 0,
-            service: self.service.clone(),
-        })
+        Ok(Subscriber::new(
+            SubImpl::Queue(self.raw_subscriber()?),
+            &self.service,
+        ))
     }
 }
 
@@ -795,26 +783,29 @@ impl<T: Message> Publisher<T> {
     /// Allocation-free.
     pub fn publish(&mut self, msg: &T) -> Result<usize, BusError> {
         self.seq += 1;
-        let header = ipc_schemas::Header::now(self.seq, self.source);
+        let mut m = *msg;
+        *m.header_mut() = ipc_schemas::Header::now(self.seq, self.source);
+        self.publish_as_is(&m)
+    }
+
+    /// Sends `msg` exactly as given, header included (replaying a recording); this publisher's own sequence is
+    /// left alone. On a latest-value topic the value also goes into the history under its own sequence number.
+    pub fn publish_as_is(&mut self, msg: &T) -> Result<usize, BusError> {
         match &mut self.inner {
             PubImpl::Queue(p) => {
-                let mut m = *msg;
-                *m.header_mut() = header;
                 let sample = match p.loan_uninit() {
                     Ok(s) => s,
                     Err(e) => return Err(send_err(&self.service, e)),
                 };
                 sample
-                    .write_payload(m)
+                    .write_payload(*msg)
                     .send()
                     .map_err(|e| send_err(&self.service, e))
             }
             PubImpl::Latest { entry, history, .. } => {
-                let mut m = *msg;
-                *m.header_mut() = header;
                 // History first: a reader that sees sequence number s as the latest finds s in the history.
-                history[(self.seq % HISTORY) as usize].update_with_copy(m);
-                entry.update_with_copy(m);
+                history[(msg.header().seq % HISTORY) as usize].update_with_copy(*msg);
+                entry.update_with_copy(*msg);
                 Ok(1)
             }
         }
@@ -849,6 +840,17 @@ pub struct Subscriber<T: Message> {
 }
 
 impl<T: Message> Subscriber<T> {
+    fn new(inner: SubImpl<T>, service: &str) -> Self {
+        Self {
+            inner,
+            latest: None,
+            received: 0,
+            errors: 0,
+            gaps: 0,
+            service: service.to_string(),
+        }
+    }
+
     /// Drains the receive buffer; returns true when at least one new sample arrived. Never blocks, never allocates.
     /// A receive error (a peer's connection being torn down) counts in [`Subscriber::errors`] and leaves the latest
     /// sample unchanged: for the control loop, a missing update is handled by the age of its inputs.

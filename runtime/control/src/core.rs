@@ -100,8 +100,12 @@ pub struct ControlCore {
     events: Option<rtrb::Producer<ModeEvent>>,
     events_dropped: u64,
     stationary_ticks: u64,
-    /// Low-passed horizontal base velocity (body frame), for stationarity under a walking policy.
+    /// Low-passed horizontal base velocity (body frame), for stationarity under a walking policy, and the
+    /// filter's per-tick gain (resolved at start-up).
     base_vel_filt: [f32; 2],
+    base_vel_alpha: f32,
+    /// The policy follows only the goal's root, not its joint targets (resolved at start-up).
+    policy_ignores_goal_joints: bool,
     interventions: u64,
     rejected_goals: u64,
     last_override_seq: u64,
@@ -127,6 +131,7 @@ impl ControlCore {
                 cfg.hold_kd[i] = sp.kd[i].clamp(0.0, cfg.max_kd);
             }
         }
+        let policy_ignores_goal_joints = policy.as_ref().is_some_and(|p| !p.tracks_goal_joints());
         Ok(Self {
             mode: ControlMode::Damping,
             reason: mode_reason::STARTUP,
@@ -148,6 +153,8 @@ impl ControlCore {
             events_dropped: 0,
             stationary_ticks: 0,
             base_vel_filt: [0.0; 2],
+            base_vel_alpha: (cfg.dt / POLICY_STATIONARY_TAU_S).min(1.0),
+            policy_ignores_goal_joints,
             interventions: 0,
             rejected_goals: 0,
             last_override_seq: 0,
@@ -433,7 +440,7 @@ impl ControlCore {
         // A walking policy keeps stepping in place (joints and pelvis sway) while the robot stays where it is: under
         // a policy, "stationary" is the base's mean horizontal velocity — low-passed over about a second, several
         // steps — not its instantaneous joint and base speeds.
-        let a = (self.cfg.dt / POLICY_STATIONARY_TAU_S).min(1.0);
+        let a = self.base_vel_alpha;
         for k in 0..2 {
             self.base_vel_filt[k] += a * (v[k] - self.base_vel_filt[k]);
         }
@@ -470,11 +477,8 @@ impl ControlCore {
         st.root_err_m = f32::NAN;
         st.joint_rmse_rad = f32::NAN;
         st.object_err_m = f32::NAN;
-        st.joint_goal_untracked = (self.mode == ControlMode::Policy
-            && self
-                .policy
-                .as_ref()
-                .is_some_and(|p| !p.tracks_goal_joints())) as u8;
+        st.joint_goal_untracked =
+            (self.mode == ControlMode::Policy && self.policy_ignores_goal_joints) as u8;
         if let (Some(g), Some(s)) = (self.goal.as_ref(), state) {
             st.root_err_m = dist(&g.root_pos, &s.root_pos);
             let mut se = 0.0;

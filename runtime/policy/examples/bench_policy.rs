@@ -17,7 +17,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         iters,
         warmup: iters / 10,
         cpu: Some(cpu),
-        skip_ort: false,
     };
     println!("{}", serde_json::to_string(&run(&cfg)?)?);
     Ok(())

@@ -22,8 +22,6 @@ pub struct BenchConfig {
     pub warmup: usize,
     /// CPU to pin the benchmark (and onnxruntime) to.
     pub cpu: Option<usize>,
-    /// Skip the onnxruntime baseline (no venv) — reported as null, never invented.
-    pub skip_ort: bool,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -39,7 +37,7 @@ pub struct Variant {
     pub precision: &'static str,
     pub latency: Latency,
     /// onnxruntime p50 / this p50.
-    pub speedup_vs_ort_p50: Option<f64>,
+    pub speedup_vs_ort_p50: f64,
     pub weight_bytes: usize,
     /// Weight bytes / p50, GB/s.
     pub effective_gb_s: f64,
@@ -58,7 +56,7 @@ pub struct ModelReport {
     pub file: String,
     pub shape: String,
     pub macs: usize,
-    pub onnxruntime: Option<OrtTiming>,
+    pub onnxruntime: OrtTiming,
     pub variants: Vec<Variant>,
 }
 
@@ -169,11 +167,8 @@ fn model_report(
     cfg: &BenchConfig,
     bw: &dyn Fn(usize) -> f64,
 ) -> Result<ModelReport, PolicyError> {
-    let ort = if cfg.skip_ort {
-        None
-    } else {
-        Some(ort_bench(path, cfg.iters, cfg.warmup, cfg.cpu)?)
-    };
+    // The baseline always runs: without the venv the benchmark fails, it never reports a missing comparison.
+    let ort = ort_bench(path, cfg.iters, cfg.warmup, cfg.cpu)?;
     let mut exact = open(WeightPrecision::F32)?;
     let obs = observations(200, exact.obs_dim());
     let reference = actions_of(&mut exact, &obs);
@@ -199,7 +194,7 @@ fn model_report(
         let bound = bytes as f64 / (bw(bytes) * 1e9) * 1e6;
         variants.push(Variant {
             precision: prec.name(),
-            speedup_vs_ort_p50: ort.as_ref().map(|o| o.p50_us / latency.p50_us),
+            speedup_vs_ort_p50: ort.p50_us / latency.p50_us,
             weight_bytes: bytes,
             effective_gb_s: bytes as f64 / (latency.p50_us * 1e-6) / 1e9,
             fraction_of_bandwidth_bound: bound / latency.p50_us,

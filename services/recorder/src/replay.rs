@@ -8,7 +8,7 @@
 use crate::read::{bus_messages, ReadError, Recorded};
 use crate::sink::Sample;
 use ipc_schemas::Topic;
-use kino_bus::{Bus, BusError, Ipc, PubSubService};
+use kino_bus::{Bus, BusError, PubSubService};
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -74,98 +74,46 @@ pub struct ReplayReport {
 /// Lateness after which the schedule moves.
 const LATE: Duration = Duration::from_millis(2);
 
-/// A publisher that sends messages exactly as given (header included), on the topic's bus transport: a
-/// blackboard for latest-value topics, a publish–subscribe queue otherwise. The typed bus publisher re-stamps
-/// headers, which replay must not do.
-// One port per topic, opened once: the blackboard variant's size does not matter.
-#[allow(clippy::large_enum_variant)]
-pub enum RawPort<T: ipc_schemas::Message + Default> {
-    Queue {
-        _service: PubSubService<T>,
-        publisher: iceoryx2::port::publisher::Publisher<Ipc, T, ()>,
-    },
-    Latest {
-        _bus_side: kino_bus::Blackboard<T>,
-        _factory: iceoryx2::service::port_factory::blackboard::PortFactory<Ipc, u64>,
-        _writer: iceoryx2::port::writer::Writer<Ipc, u64>,
-        entry: iceoryx2::port::writer::EntryHandleMut<Ipc, u64, T>,
-        /// The topic's history keys (kino_bus::HISTORY), written as the bus's own publisher does.
-        history: Vec<iceoryx2::port::writer::EntryHandleMut<Ipc, u64, T>>,
-    },
+/// A publisher that sends messages exactly as given (header included) on the topic's bus transport
+/// ([`kino_bus::Publisher::publish_as_is`]): the typed publish re-stamps headers, which replay must not do.
+pub struct RawPort<T: ipc_schemas::Message + Default> {
+    publisher: kino_bus::Publisher<T>,
+    /// The queue's service, to count its subscribers (`None` on a latest-value topic).
+    service: Option<PubSubService<T>>,
 }
 
 impl<T: ipc_schemas::Message + Default> RawPort<T> {
     pub fn open(bus: &Bus) -> Result<Self, BusError> {
-        let service = bus.service_name(T::TOPIC);
-        let port_err = |e: &dyn core::fmt::Debug| BusError::Port {
-            service: service.clone(),
-            detail: format!("{e:?}"),
-        };
-        if !kino_bus::is_latest_value(T::TOPIC) {
-            let svc = bus.pubsub_service::<T>()?;
-            let publisher = svc.raw_publisher()?;
-            return Ok(Self::Queue {
-                _service: svc,
-                publisher,
+        if kino_bus::is_latest_value(T::TOPIC) {
+            return Ok(Self {
+                publisher: bus.publisher()?,
+                service: None,
             });
         }
-        // The bus creates the blackboard with its configuration; this opens the same service for a writer
-        // whose values go out untouched.
-        let bus_side = bus.blackboard::<T>()?;
-        let qos = bus.qos().get(T::TOPIC);
-        let name = iceoryx2::prelude::ServiceName::new(&service).map_err(|e| port_err(&e))?;
-        let factory = bus
-            .node()
-            .service_builder(&name)
-            .blackboard_opener::<u64>()
-            .max_readers(qos.max_subscribers)
-            .max_nodes(qos.max_nodes)
-            .open()
-            .map_err(|e| port_err(&e))?;
-        let writer = factory
-            .writer_builder()
-            .create()
-            .map_err(|e| port_err(&e))?;
-        let entry = writer.entry::<T>(&0).map_err(|e| port_err(&e))?;
-        let history = (1..=kino_bus::HISTORY)
-            .map(|k| writer.entry::<T>(&k).map_err(|e| port_err(&e)))
-            .collect::<Result<Vec<_>, _>>()?;
-        Ok(Self::Latest {
-            _bus_side: bus_side,
-            _factory: factory,
-            _writer: writer,
-            entry,
-            history,
+        let svc = bus.pubsub_service::<T>()?;
+        Ok(Self {
+            publisher: svc.publisher(ipc_schemas::source::UNKNOWN)?,
+            service: Some(svc),
         })
     }
 
     /// Sends `m` as it is.
     pub fn send(&mut self, m: T) -> Result<(), ReplayError> {
-        match self {
-            Self::Queue { publisher, .. } => {
-                publisher
-                    .send_copy(m)
-                    .map(|_| ())
-                    .map_err(|e| ReplayError::Send {
-                        topic: T::TOPIC.name(),
-                        detail: format!("{e:?}"),
-                    })
-            }
-            Self::Latest { entry, history, .. } => {
-                // History first, under the key of the message's own sequence number (see kino_bus::HISTORY).
-                history[(m.header().seq % kino_bus::HISTORY) as usize].update_with_copy(m);
-                entry.update_with_copy(m);
-                Ok(())
-            }
-        }
+        self.publisher
+            .publish_as_is(&m)
+            .map(|_| ())
+            .map_err(|e| ReplayError::Send {
+                topic: T::TOPIC.name(),
+                detail: e.to_string(),
+            })
     }
 
     /// Subscribers (queue) or readers (blackboard) connected; a blackboard reports 1 (its readers are not counted).
     pub fn subscribers(&self) -> usize {
-        match self {
-            Self::Queue { _service, .. } => _service.number_of_subscribers(),
-            Self::Latest { .. } => 1,
-        }
+        self.service
+            .as_ref()
+            .map(|s| s.number_of_subscribers())
+            .unwrap_or(1)
     }
 }
 

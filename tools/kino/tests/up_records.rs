@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 
 use ipc_schemas::Topic;
 use kino_recorder::read;
+use rt_tests::write_launch;
 
 fn kino() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_kino"))
@@ -30,39 +31,11 @@ fn need_binaries() {
 
 /// A private bus root and scratch directory.
 fn scratch(tag: &str) -> (String, PathBuf) {
-    let root = format!(
-        "t-{tag}-{}-{}",
-        std::process::id(),
-        std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .unwrap()
-            .subsec_nanos()
-            % 1_000_000
-    );
+    let root = rt_tests::unique_root(tag);
     let dir = std::env::temp_dir().join(&root);
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     (root, dir)
-}
-
-fn write_launch(dir: &Path, root: &str, extra: &str) -> PathBuf {
-    let text = format!(
-        r#"root = "{root}"
-restart_backoff_ms = 50
-
-[[process]]
-name = "sim"
-kind = "sim"
-
-[[process]]
-name = "control"
-kind = "control"
-args = ["--priority", "0", "--no-mlock"]
-{extra}"#
-    );
-    let p = dir.join("launch.toml");
-    std::fs::write(&p, text).unwrap();
-    p
 }
 
 /// `kino up` with its stderr read line by line on a thread: the lines arrive on the channel and are kept.

@@ -472,6 +472,33 @@ impl Rng {
     }
 }
 
+/// `kino demo --json --no-record ARGS --run-dir DIR` as a subprocess of this binary; its summary object.
+fn demo_subprocess(args: &[String], run_dir: &std::path::Path) -> Result<serde_json::Value> {
+    let out = std::process::Command::new(std::env::current_exe()?)
+        .args(["demo", "--json", "--no-record"])
+        .args(args)
+        .arg("--run-dir")
+        .arg(run_dir)
+        .output()
+        .context("running kino demo")?;
+    serde_json::from_slice(&out.stdout).with_context(|| {
+        let err = String::from_utf8_lossy(&out.stderr);
+        let tail: String = err
+            .chars()
+            .rev()
+            .take(2000)
+            .collect::<Vec<_>>()
+            .into_iter()
+            .rev()
+            .collect();
+        format!(
+            "kino demo printed no summary ({}); stderr: {tail}; logs in {}",
+            out.status,
+            run_dir.display()
+        )
+    })
+}
+
 /// The outcome of one `kino eval` trial.
 pub struct TrialResult {
     pub approach: bool,
@@ -490,25 +517,21 @@ pub fn run_trial(
     run_dir: &std::path::Path,
 ) -> Result<TrialResult> {
     let (obj, target) = (obj_xy, target_xy);
-    let exe = std::env::current_exe()?;
-    let out = std::process::Command::new(exe)
-        .args([
-            "demo",
-            "--json",
-            "--no-record",
-            "--object",
-            object,
-            "--object-at",
-        ])
-        .arg(format!("{},{}", obj[0], obj[1]))
-        .arg("--target")
-        .arg(format!("{},{}", target[0], target[1]))
-        .arg("--run-dir")
-        .arg(run_dir)
-        .output()
-        .context("running a trial")?;
-    let v: serde_json::Value =
-        serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
+    let v = demo_subprocess(
+        &[
+            "--object".into(),
+            object.into(),
+            "--object-at".into(),
+            format!("{},{}", obj[0], obj[1]),
+            "--target".into(),
+            format!("{},{}", target[0], target[1]),
+        ],
+        run_dir,
+    )
+    .unwrap_or_else(|e| {
+        eprintln!("kino eval: trial failed: {e:#}");
+        serde_json::Value::Null
+    });
     let stage_ok = |tag: &str| {
         v["keyframes"].as_array().map(|ks| {
             ks.iter().any(|k| {
@@ -612,36 +635,16 @@ pub fn demo_through_mock(
     cfg.require_thinking_off = protocol == kino_vlm_gateway::testserver::Protocol::Ollama;
     let server = MockServer::start(cfg).context("starting the local VLM test server")?;
     let run_dir = std::env::temp_dir().join(format!("kino-bench-e2e-{tag}-{}", std::process::id()));
-    let out = std::process::Command::new(std::env::current_exe()?)
-        .args([
-            "demo",
-            "--json",
-            "--no-record",
-            "--object",
-            object,
-            "--planner",
-        ])
-        .arg(server.planner_spec("mock-vlm"))
-        .arg("--run-dir")
-        .arg(&run_dir)
-        .output()
-        .context("running kino demo")?;
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).with_context(|| {
-        let err = String::from_utf8_lossy(&out.stderr);
-        let tail: String = err
-            .chars()
-            .rev()
-            .take(2000)
-            .collect::<Vec<_>>()
-            .into_iter()
-            .rev()
-            .collect();
-        format!(
-            "kino demo ({tag}) printed no summary ({}); stderr: {tail}; logs in {}",
-            out.status,
-            run_dir.display()
-        )
-    })?;
+    let v = demo_subprocess(
+        &[
+            "--object".into(),
+            object.into(),
+            "--planner".into(),
+            server.planner_spec("mock-vlm"),
+        ],
+        &run_dir,
+    )
+    .with_context(|| format!("kino demo ({tag})"))?;
     Ok((v, server.requests()))
 }
 

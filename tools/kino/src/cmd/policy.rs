@@ -222,7 +222,6 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
         iters: a.iters,
         warmup: a.warmup,
         cpu: Some(a.cpu),
-        skip_ort: false,
     };
     let r = bench::run(&cfg)?;
     if a.json {

@@ -162,13 +162,7 @@ pub fn run(c: SimCmd) -> anyhow::Result<()> {
 }
 
 fn tilt_of(q: &[f32; 4]) -> f64 {
-    let (x, y) = (f64::from(q[1]), f64::from(q[2]));
-    (1.0 - 2.0 * (x * x + y * y)).clamp(-1.0, 1.0).acos()
-}
-
-fn yaw_of(q: &[f32; 4]) -> f64 {
-    let q = q.map(f64::from);
-    (2.0 * (q[0] * q[3] + q[1] * q[2])).atan2(1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]))
+    kino_sim_mujoco::plant::quat_tilt(&q.map(f64::from))
 }
 
 fn bus_walk(a: BusWalkArgs) -> anyhow::Result<()> {
@@ -236,13 +230,12 @@ fn bus_walk(a: BusWalkArgs) -> anyhow::Result<()> {
     let (x0, y0, yaw0) = (
         f64::from(first.root_pos[0]),
         f64::from(first.root_pos[1]),
-        yaw_of(&first.root_quat),
+        kino_sim::plant::quat_yaw(&first.root_quat),
     );
-    let (c, sn) = ((gyaw * 0.5).cos() as f32, (gyaw * 0.5).sin() as f32);
     let goal = Goal {
         goal_id: 1,
         root_pos: [gx as f32, gy as f32, first.root_pos[2]],
-        root_quat: [c, 0.0, 0.0, sn],
+        root_quat: kino_sim::plant::yaw_quat(gyaw),
         q: first.q,
         ..Default::default()
     };
@@ -330,7 +323,7 @@ fn bus_walk(a: BusWalkArgs) -> anyhow::Result<()> {
         );
     }
     let (x1, y1) = (f64::from(last.root_pos[0]), f64::from(last.root_pos[1]));
-    let mut dyaw = yaw_of(&last.root_quat) - yaw0;
+    let mut dyaw = kino_sim::plant::quat_yaw(&last.root_quat) - yaw0;
     dyaw -= (dyaw / std::f64::consts::TAU).round() * std::f64::consts::TAU;
     let ctl_report = read_json(&ctl_json).unwrap_or(serde_json::Value::Null);
     let sim_report = read_json(&sim_json).unwrap_or(serde_json::Value::Null);
@@ -340,7 +333,7 @@ fn bus_walk(a: BusWalkArgs) -> anyhow::Result<()> {
         "min_pelvis_z_m": min_z,
         "max_tilt_deg": max_tilt.to_degrees(),
         "start": [x0, y0, yaw0],
-        "final_pose": [x1, y1, yaw_of(&last.root_quat)],
+        "final_pose": [x1, y1, kino_sim::plant::quat_yaw(&last.root_quat)],
         "displacement_m": [x1 - x0, y1 - y0],
         "yaw_change_rad": dyaw,
         "distance_to_goal_m": ((gx - x1).powi(2) + (gy - y1).powi(2)).sqrt(),
