@@ -16,20 +16,78 @@ pub const SCHEMA_VERSION: u32 = 1;
 /// Number of actuated joints of the 29-DoF G1 (SDK order).
 pub const NUM_JOINTS: usize = 29;
 
-/// Source ids: who wrote a message (header.source).
-pub mod source {
-    pub const UNKNOWN: u32 = 0;
-    pub const CONTROL: u32 = 1;
-    pub const SIM_KINEMATIC: u32 = 2;
-    pub const SIM_MUJOCO: u32 = 3;
-    pub const G1_BRIDGE: u32 = 4;
-    pub const EXECUTIVE: u32 = 5;
-    pub const RETARGET: u32 = 6;
-    pub const PATH_PLANNER: u32 = 7;
-    pub const VLM_GATEWAY: u32 = 8;
-    pub const SUPERVISOR: u32 = 9;
-    pub const REPLAY: u32 = 10;
-    pub const TEST: u32 = 100;
+pub mod geom;
+pub mod planner;
+
+pub use geom::Pose2;
+pub use planner::{GoalErrors, PlannerContext};
+
+/// A u32 code carried on the wire, also spelt as an enum: `TryFrom<u32>` (the code of an unknown value comes back
+/// as the error), `name()`, and a module of `u32` constants for the message fields, all from one list.
+macro_rules! wire_enum {
+    (
+        $(#[$meta:meta])* $vis:vis enum $name:ident in $module:ident {
+            $($(#[$vmeta:meta])* $variant:ident = $value:literal, $konst:ident, $text:literal;)+
+        }
+    ) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+        #[repr(u32)]
+        $vis enum $name {
+            $($(#[$vmeta])* $variant = $value,)+
+        }
+
+        impl $name {
+            /// Every value, in code order.
+            pub const ALL: &'static [$name] = &[$($name::$variant),+];
+
+            /// The name used in logs and reports.
+            pub fn name(self) -> &'static str {
+                match self {
+                    $($name::$variant => $text,)+
+                }
+            }
+        }
+
+        impl TryFrom<u32> for $name {
+            type Error = u32;
+            fn try_from(v: u32) -> Result<Self, u32> {
+                match v {
+                    $($value => Ok($name::$variant),)+
+                    other => Err(other),
+                }
+            }
+        }
+
+        impl From<$name> for u32 {
+            fn from(v: $name) -> u32 {
+                v as u32
+            }
+        }
+
+        #[doc = concat!("The codes of [`", stringify!($name), "`] as the `u32` message fields carry them.")]
+        pub mod $module {
+            $(pub const $konst: u32 = super::$name::$variant as u32;)+
+        }
+    };
+}
+
+wire_enum! {
+    /// Who wrote a message (`Header::source`).
+    pub enum Source in source {
+        Unknown = 0, UNKNOWN, "unknown";
+        Control = 1, CONTROL, "control";
+        SimKinematic = 2, SIM_KINEMATIC, "sim_kinematic";
+        SimMujoco = 3, SIM_MUJOCO, "sim_mujoco";
+        G1Bridge = 4, G1_BRIDGE, "g1_bridge";
+        Executive = 5, EXECUTIVE, "executive";
+        Retarget = 6, RETARGET, "retarget";
+        PathPlanner = 7, PATH_PLANNER, "path_planner";
+        VlmGateway = 8, VLM_GATEWAY, "vlm_gateway";
+        Supervisor = 9, SUPERVISOR, "supervisor";
+        Replay = 10, REPLAY, "replay";
+        Test = 100, TEST, "test";
+    }
 }
 
 /// Common header of every message.
@@ -126,6 +184,13 @@ pub enum ControlMode {
     HoldPose = 3,
     /// A learned policy drives the joints.
     Policy = 4,
+}
+
+impl TryFrom<u32> for ControlMode {
+    type Error = u32;
+    fn try_from(v: u32) -> Result<Self, u32> {
+        ControlMode::from_u32(v).ok_or(v)
+    }
 }
 
 impl ControlMode {
@@ -242,16 +307,34 @@ pub struct ControlStatus {
     pub compute_max_us: f32,
 }
 
-/// Reasons of [`ControlStatus::mode_reason`].
-pub mod mode_reason {
-    pub const STARTUP: u32 = 0;
-    pub const STATE_STALE: u32 = 1;
-    pub const NON_FINITE: u32 = 2;
-    pub const OPERATOR: u32 = 3;
-    pub const STAND_UP_DONE: u32 = 4;
-    pub const GOAL_RECEIVED: u32 = 5;
-    pub const POLICY_FAULT: u32 = 6;
-    pub const STATE_RECOVERED: u32 = 7;
+wire_enum! {
+    /// Why control entered its current mode ([`ControlStatus::mode_reason`]).
+    pub enum ModeReason in mode_reason {
+        Startup = 0, STARTUP, "startup";
+        StateStale = 1, STATE_STALE, "state_stale";
+        NonFinite = 2, NON_FINITE, "non_finite";
+        Operator = 3, OPERATOR, "operator";
+        StandUpDone = 4, STAND_UP_DONE, "stand_up_done";
+        GoalReceived = 5, GOAL_RECEIVED, "goal_received";
+        PolicyFault = 6, POLICY_FAULT, "policy_fault";
+        StateRecovered = 7, STATE_RECOVERED, "state_recovered";
+    }
+}
+
+impl ModeReason {
+    /// A sentence fragment for the operator's log.
+    pub fn describe(self) -> &'static str {
+        match self {
+            ModeReason::Startup => "startup",
+            ModeReason::StateStale => "robot state stale",
+            ModeReason::NonFinite => "non-finite command",
+            ModeReason::Operator => "operator/supervisor override",
+            ModeReason::StandUpDone => "stand-up finished",
+            ModeReason::GoalReceived => "goal received",
+            ModeReason::PolicyFault => "policy fault",
+            ModeReason::StateRecovered => "robot state fresh again",
+        }
+    }
 }
 
 /// Largest camera image carried on the bus (RGB8): 640 × 480.
@@ -374,18 +457,21 @@ impl core::fmt::Display for TextTooLong {
 
 impl std::error::Error for TextTooLong {}
 
-/// Status codes of planner responses (0 = ok).
-pub mod status {
-    pub const OK: u32 = 0;
-    pub const INVALID_INPUT: u32 = 1;
-    pub const NON_FINITE_INPUT: u32 = 2;
-    pub const UNREACHABLE: u32 = 3;
-    pub const LIMITS_OUT_OF_RANGE: u32 = 4;
-    pub const TOO_MANY_GOALS: u32 = 5;
-    pub const TIMEOUT: u32 = 6;
-    pub const INVALID_REPLY: u32 = 7;
-    pub const UNAVAILABLE: u32 = 8;
-    pub const INTERNAL: u32 = 9;
+wire_enum! {
+    /// Status codes of planner responses (`status` of the retarget, path and VLM replies; 0 = ok). Their names
+    /// are spelt as the constants, as operators read them in error texts.
+    pub enum Status in status {
+        Ok = 0, OK, "OK";
+        InvalidInput = 1, INVALID_INPUT, "INVALID_INPUT";
+        NonFiniteInput = 2, NON_FINITE_INPUT, "NON_FINITE_INPUT";
+        Unreachable = 3, UNREACHABLE, "UNREACHABLE";
+        LimitsOutOfRange = 4, LIMITS_OUT_OF_RANGE, "LIMITS_OUT_OF_RANGE";
+        TooManyGoals = 5, TOO_MANY_GOALS, "TOO_MANY_GOALS";
+        Timeout = 6, TIMEOUT, "TIMEOUT";
+        InvalidReply = 7, INVALID_REPLY, "INVALID_REPLY";
+        Unavailable = 8, UNAVAILABLE, "UNAVAILABLE";
+        Internal = 9, INTERNAL, "INTERNAL";
+    }
 }
 
 /// A whole-body keyframe pose, used in planner requests and responses.
@@ -655,6 +741,7 @@ pub fn validate_root(root: &str) -> Result<(), String> {
 pub const QUAT_IDENTITY: [f32; 4] = [1.0, 0.0, 0.0, 0.0];
 
 /// Monotonic clock in ns (CLOCK_MONOTONIC), the time base of every header.
+#[inline]
 pub fn monotonic_ns() -> u64 {
     let mut ts = libc::timespec {
         tv_sec: 0,
@@ -775,5 +862,37 @@ impl Goal {
             &self.object_quat,
         ];
         arrays.iter().all(|a| a.iter().all(|v| v.is_finite())) && self.duration_s.is_finite()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn check<E: Copy + PartialEq + core::fmt::Debug + TryFrom<u32, Error = u32> + Into<u32>>(
+        all: &[E],
+        name: fn(E) -> &'static str,
+    ) {
+        let mut names: Vec<&str> = all.iter().map(|&e| name(e)).collect();
+        for &e in all {
+            let code: u32 = e.into();
+            assert_eq!(E::try_from(code), Ok(e));
+        }
+        assert_eq!(E::try_from(12345), Err(12345));
+        names.sort();
+        names.dedup();
+        assert_eq!(names.len(), all.len(), "names are unique");
+    }
+
+    #[test]
+    fn every_wire_code_converts_to_its_enum_and_back_and_unknown_codes_are_refused() {
+        check(Source::ALL, Source::name);
+        check(ModeReason::ALL, ModeReason::name);
+        check(Status::ALL, Status::name);
+        assert_eq!(source::SIM_MUJOCO, 3);
+        assert_eq!(mode_reason::STATE_RECOVERED, 7);
+        assert_eq!(status::INTERNAL, 9);
+        assert_eq!(ControlMode::try_from(4), Ok(ControlMode::Policy));
+        assert_eq!(ControlMode::try_from(5), Err(5));
     }
 }

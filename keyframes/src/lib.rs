@@ -145,10 +145,5 @@ pub fn process_clip<K: BodyKinematics>(
     })
 }
 
-/// The reference-data folder for tests and benchmarks: `$KINO_SHARED`, else `shared/` beside the workspace.
-/// The product never reads it.
-pub fn shared_dir() -> PathBuf {
-    std::env::var_os("KINO_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared")))
-}
+/// The reference-data folder for tests and benchmarks (`kino_rt`'s one copy of the `KINO_SHARED` fallback).
+pub use kino_rt::shared_dir;

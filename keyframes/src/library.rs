@@ -514,29 +514,13 @@ pub fn box_distance(o: &ObjectFrame, p: [f64; 3]) -> f64 {
     let n = norm4(o.quat).max(1e-12);
     let [w, x, y, z] = o.quat.map(|v| v / n);
     // R^T d via the conjugate quaternion.
-    let local = rotate([w, -x, -y, -z], d);
+    let local = ipc_schemas::geom::quat_rotate_inv(&[w, x, y, z], &d);
     let mut s = 0.0;
     for (l, h) in local.iter().zip(&o.half_extents) {
         let e = (l.abs() - h).max(0.0);
         s += e * e;
     }
     s.sqrt()
-}
-
-/// Rotate v by the unit quaternion q (w, x, y, z).
-pub fn rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
-    let [w, x, y, z] = q;
-    // t = 2 (u × v); v' = v + w t + u × t
-    let t = [
-        2.0 * (y * v[2] - z * v[1]),
-        2.0 * (z * v[0] - x * v[2]),
-        2.0 * (x * v[1] - y * v[0]),
-    ];
-    [
-        v[0] + w * t[0] + (y * t[2] - z * t[1]),
-        v[1] + w * t[1] + (z * t[0] - x * t[2]),
-        v[2] + w * t[2] + (x * t[1] - y * t[0]),
-    ]
 }
 
 fn parse_one(file: &str, text: &str) -> Result<Vec<Keyframe>, LibraryError> {

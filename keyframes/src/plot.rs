@@ -2,31 +2,26 @@
 //! (2) candidates P_Γ, (3) candidates after the periodic-leg filter P̃_Γ (removed ones crossed), (4) object
 //! height with the object events P_o and T_o.
 //!
-//! Text needs a font file: `KINO_FONT` (a .ttf/.otf path) or one of [`FONT_CANDIDATES`]. Without one the
+//! Text needs a font file: `KINO_FONT` (a .ttf/.otf path) or one of [`kino_plot::FONT_CANDIDATES`]. Without one the
 //! figure is drawn without any text (curves, markers and grid only) and [`PlotReport::labelled`] is false.
 
 use std::path::Path;
-use std::sync::OnceLock;
 
+use kino_plot::colour::{BLUE, GREEN, GREY, GRID, ORANGE, RED};
+use kino_plot::plotters;
+use kino_plot::{DrawError, FONT_FAMILY};
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use crate::saliency::Extraction;
 
-/// Font files tried in order when `KINO_FONT` is not set (Debian/Ubuntu, Fedora, Arch, macOS).
-pub const FONT_CANDIDATES: [&str; 6] = [
-    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/TTF/DejaVuSans.ttf",
-    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
-    "/usr/share/fonts/liberation-sans/LiberationSans-Regular.ttf",
-    "/System/Library/Fonts/Supplemental/Arial.ttf",
-];
+/// Whether a font is registered (`kino_plot`'s lookup), for callers that draw with the same plotters.
+pub use kino_plot::has_font as ensure_font;
 
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
-    #[error("{path}: cannot draw: {message}")]
-    Draw { path: String, message: String },
+    #[error(transparent)]
+    Draw(#[from] DrawError),
 }
 
 /// What was drawn.
@@ -38,32 +33,8 @@ pub struct PlotReport {
     pub height: u32,
 }
 
-/// Register a sans-serif font once per process; `true` if one is available.
-pub fn ensure_font() -> bool {
-    static FONT: OnceLock<bool> = OnceLock::new();
-    *FONT.get_or_init(|| {
-        let env = std::env::var("KINO_FONT").ok();
-        for path in env.iter().map(String::as_str).chain(FONT_CANDIDATES) {
-            if let Ok(bytes) = std::fs::read(path) {
-                // plotters keeps fonts for the process lifetime; leaking the one file read is the intended use.
-                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
-                    return true;
-                }
-            }
-        }
-        false
-    })
-}
-
 type Chart<'a, 'b> =
     ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
-
-const GREY: RGBColor = RGBColor(170, 170, 170);
-const BLUE: RGBColor = RGBColor(31, 119, 180);
-const RED: RGBColor = RGBColor(214, 39, 40);
-const ORANGE: RGBColor = RGBColor(255, 127, 14);
-const GREEN: RGBColor = RGBColor(44, 160, 44);
 
 /// Draw the figure for one extraction into `path` (PNG). `labels = false` draws no text even with a font.
 pub fn plot_extraction(
@@ -74,18 +45,13 @@ pub fn plot_extraction(
 ) -> Result<PlotReport, PlotError> {
     let labelled = labels && ensure_font();
     let (width, height) = (1200u32, 1100u32);
-    let err = |m: String| PlotError::Draw {
-        path: path.display().to_string(),
-        message: m,
+    let err = |m: String| {
+        PlotError::Draw(DrawError {
+            path: path.to_path_buf(),
+            message: m,
+        })
     };
-    let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
-    root.fill(&WHITE).map_err(|x| err(x.to_string()))?;
-    let root = if labelled {
-        root.titled(title, ("sans-serif", 24))
-            .map_err(|x| err(x.to_string()))?
-    } else {
-        root
-    };
+    let root = kino_plot::canvas(path, (width, height), labelled.then_some((title, 24)))?;
     let panels = root.split_evenly((4, 1));
     let t_end = (e.frames.saturating_sub(1)) as f64 / e.fps;
     let ts = |i: usize| i as f64 / e.fps;
@@ -107,7 +73,7 @@ pub fn plot_extraction(
         let mut b = ChartBuilder::on(area);
         b.margin(12);
         if labelled {
-            b.caption(caption, ("sans-serif", 18))
+            b.caption(caption, (FONT_FAMILY, 18))
                 .x_label_area_size(34)
                 .y_label_area_size(60);
         }
@@ -116,7 +82,7 @@ pub fn plot_extraction(
             .map_err(|x| err(x.to_string()))?;
         {
             let mut mesh = chart.configure_mesh();
-            mesh.light_line_style(RGBColor(235, 235, 235));
+            mesh.light_line_style(GRID);
             if labelled {
                 mesh.x_desc("time [s]").y_desc(y_desc);
             } else {

@@ -78,18 +78,14 @@ pub struct SamplingTable {
     pub draws: Vec<Draw>,
 }
 
-/// SplitMix64: small, seedable, good enough for sampling indices.
-struct SplitMix(u64);
-impl SplitMix {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+/// The workspace's seeded generator (PCG) with the two draws the sampler needs.
+struct Draws(rand_pcg::Pcg64);
+impl Draws {
+    fn seeded(seed: u64) -> Self {
+        Draws(rand::SeedableRng::seed_from_u64(seed))
     }
     fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+        rand::RngExt::random::<f64>(&mut self.0)
     }
     fn below(&mut self, n: usize) -> usize {
         (self.unit() * n as f64) as usize % n.max(1)
@@ -147,7 +143,7 @@ impl SamplingTable {
         let next_baseline: Vec<usize> = (0..frames)
             .map(|t| next_after(&baseline, t, last))
             .collect();
-        let mut rng = SplitMix(p.seed ^ 0x6B69_6E6F); // "kino": different streams for seed 0 of other tools
+        let mut rng = Draws::seeded(p.seed ^ 0x6B69_6E6F); // "kino": different streams for seed 0 of other tools
         let mut draws = Vec::with_capacity(p.draws);
         for _ in 0..p.draws {
             // The last frame has no future: draw current frames from 0..T-1.

@@ -3,17 +3,12 @@
 //! pose published on the bus (`kino sim bus-walk`). In real time, the core issue's fault helpers beside the loop
 //! must not change the walk.
 
-use std::path::PathBuf;
 use std::process::Command;
 
 use rt_tests::bin;
 use serde_json::Value;
 
-fn shared() -> PathBuf {
-    std::env::var_os("KINO_SHARED")
-        .map(Into::into)
-        .unwrap_or_else(|| concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared").into())
-}
+use kino_rt::shared_dir as shared;
 
 fn bus_walk(goal: &str, seconds: &str, extra: &[&str]) -> Value {
     let s = shared();
@@ -146,8 +141,7 @@ fn camera_frame_check() {
     let frame = rt_tests::wait_until(std::time::Duration::from_secs(60), || {
         frames.next().ok().flatten()
     });
-    // SAFETY: kill has no memory-safety preconditions; the pid is our live child.
-    unsafe { libc::kill(sim.id() as i32, libc::SIGTERM) };
+    kino_launch::child::terminate(&sim);
     let _ = sim.wait();
     let f = frame.expect("no camera frame within 60 s");
     assert_eq!((f.width, f.height), (160, 120));

@@ -52,8 +52,8 @@ fn start_up(launch: &Path, state_file: &Path, seconds: u32) -> Child {
 }
 
 fn kill9(pid: u32) {
-    // SAFETY: kill has no memory-safety preconditions.
-    assert_eq!(unsafe { libc::kill(pid as i32, libc::SIGKILL) }, 0);
+    use kino_launch::child::{signal, Signal};
+    signal(pid, Signal::SIGKILL).expect("kill -9");
 }
 
 #[test]

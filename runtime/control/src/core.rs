@@ -67,17 +67,8 @@ pub struct ModeEvent {
 
 impl ModeEvent {
     pub fn reason_name(&self) -> &'static str {
-        match self.reason {
-            mode_reason::STARTUP => "startup",
-            mode_reason::STATE_STALE => "robot state stale",
-            mode_reason::NON_FINITE => "non-finite command",
-            mode_reason::OPERATOR => "operator/supervisor override",
-            mode_reason::STAND_UP_DONE => "stand-up finished",
-            mode_reason::GOAL_RECEIVED => "goal received",
-            mode_reason::POLICY_FAULT => "policy fault",
-            mode_reason::STATE_RECOVERED => "robot state fresh again",
-            _ => "unknown",
-        }
+        ipc_schemas::ModeReason::try_from(self.reason)
+            .map_or("unknown", ipc_schemas::ModeReason::describe)
     }
 }
 

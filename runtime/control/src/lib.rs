@@ -17,6 +17,7 @@ pub mod core;
 pub mod policy;
 pub mod run;
 pub mod safety;
+pub mod wbc;
 
 pub use config::ControlConfig;
 pub use core::{ControlCore, Controller, ControllerFault, ModeEvent, StartPose, TickInput};

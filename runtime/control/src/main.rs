@@ -60,37 +60,16 @@ struct Args {
     /// gain may be left empty (`waist=/15`: every joint whose name contains "waist" gets kd 15).
     #[arg(long, requires = "policy")]
     held_gains: Option<String>,
+    /// Realise keyframe goals (pick, lift, place, release, stand) with the whole-body keyframe controller
+    /// (kino_wbc); with --policy the policy walks the path goals and the controller takes over when the robot
+    /// stands still on both feet.
+    #[arg(long)]
+    wbc: bool,
 }
 
-/// One `--held-gains` item: joint-name fragment, kp, kd (None: keep the contract's).
-type HeldGain = (String, Option<f32>, Option<f32>);
-
-/// Parses `FRAGMENT=KP/KD[,…]` (either gain optional, both finite and ≥ 0).
-fn parse_held_gains(spec: &str) -> Result<Vec<HeldGain>> {
-    let mut out = Vec::new();
-    for item in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-        let (frag, gains) = item
-            .split_once('=')
-            .with_context(|| format!("--held-gains {item:?}: expected FRAGMENT=KP/KD"))?;
-        let (kp, kd) = gains.split_once('/').with_context(|| {
-            format!("--held-gains {item:?}: expected KP/KD (either may be empty)")
-        })?;
-        let num = |s: &str| -> Result<Option<f32>> {
-            if s.trim().is_empty() {
-                return Ok(None);
-            }
-            let v: f32 = s
-                .trim()
-                .parse()
-                .with_context(|| format!("--held-gains {item:?}: {s:?} is not a number"))?;
-            anyhow::ensure!(
-                v.is_finite() && v >= 0.0,
-                "--held-gains {item:?}: gains must be finite and ≥ 0"
-            );
-            Ok(Some(v))
-        };
-        out.push((frag.trim().to_string(), num(kp)?, num(kd)?));
-    }
+/// Parses `--held-gains` (`kino_robot::spec`'s one parser): at least one joint-name fragment with kp and/or kd.
+fn parse_held_gains(spec: &str) -> Result<Vec<kino_robot::spec::GainOverride>> {
+    let out = kino_robot::spec::parse_gain_overrides(spec).context("--held-gains")?;
     anyhow::ensure!(!out.is_empty(), "--held-gains {spec:?} names no joint");
     Ok(out)
 }
@@ -122,7 +101,9 @@ fn main() -> Result<()> {
             .with_context(|| format!("loading policy {}", onnx.display()))?;
             let mut p = p;
             if let Some(spec) = &args.held_gains {
-                for (frag, kp, kd) in parse_held_gains(spec)? {
+                for g in parse_held_gains(spec)? {
+                    let (frag, kp, kd) =
+                        (g.pattern, g.kp.map(|v| v as f32), g.kd.map(|v| v as f32));
                     let n = p.override_held_gains(&frag, kp, kd);
                     anyhow::ensure!(
                         n > 0,
@@ -142,6 +123,21 @@ fn main() -> Result<()> {
         }
         None => None,
     };
+    let wbc = if args.wbc {
+        let k = kino_wbc::KeyframeController::new(
+            kino_robot::Model::g1(),
+            kino_wbc::WbcConfig::default(),
+        )
+        .context("building the whole-body controller")?;
+        eprintln!(
+            "control[{}]: whole-body keyframe controller for keyframe goals",
+            args.root
+        );
+        Some(kino_control::wbc::WbcAdapter::new(k, cfg.rate_hz))
+    } else {
+        None
+    };
+    let rate_hz = cfg.rate_hz;
     let stop = kino_rt::signals::install_stop_handlers();
     let max_ticks = match (args.max_ticks, args.seconds) {
         (Some(n), _) => Some(n),
@@ -170,6 +166,13 @@ fn main() -> Result<()> {
                 let mut core = {
                     let policy: Option<Box<dyn kino_control::Controller>> =
                         policy.map(|p| Box::new(p) as Box<dyn kino_control::Controller>);
+                    let policy: Option<Box<dyn kino_control::Controller>> = match (policy, wbc) {
+                        (Some(p), Some(w)) => Some(Box::new(
+                            kino_control::wbc::ManipulationSwitch::new(p, w, rate_hz),
+                        )),
+                        (None, Some(w)) => Some(Box::new(w)),
+                        (p, None) => p,
+                    };
                     ControlCore::new(&cfg2, policy, Some(events_tx)).map_err(|e| e.to_string())?
                 };
                 let rt = kino_rt::apply(&rt_cfg);
@@ -243,22 +246,14 @@ mod tests {
     use super::parse_held_gains;
 
     #[test]
-    fn held_gain_overrides_parse_either_gain_and_refuse_malformed_or_negative_values() {
+    fn held_gain_overrides_need_at_least_one_joint_and_refuse_malformed_values() {
+        let g = parse_held_gains("waist=/15, shoulder=80/2").unwrap();
+        assert_eq!(g.len(), 2);
         assert_eq!(
-            parse_held_gains("waist=/15, shoulder=80/2").unwrap(),
-            vec![
-                ("waist".to_string(), None, Some(15.0)),
-                ("shoulder".to_string(), Some(80.0), Some(2.0))
-            ]
+            (g[0].pattern.as_str(), g[0].kp, g[0].kd),
+            ("waist", None, Some(15.0))
         );
-        for bad in [
-            "waist",
-            "waist=15",
-            "waist=a/1",
-            "waist=-1/2",
-            "waist=/inf",
-            "",
-        ] {
+        for bad in ["waist", "waist=-1/2", "", " , "] {
             assert!(parse_held_gains(bad).is_err(), "{bad:?} accepted");
         }
     }

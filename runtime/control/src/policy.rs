@@ -5,7 +5,8 @@
 //! For a velocity-commanded policy (the released G1 walking policy) the goal's root pose becomes a (vx, vy, wz)
 //! command by pure pursuit in the base frame, within the configured command limits.
 
-use ipc_schemas::{JointCommand, NUM_JOINTS};
+use ipc_schemas::geom::{quat_yaw_f32, to_heading_frame_f32, wrap_pi_f32};
+use ipc_schemas::{Goal, JointCommand, RobotState, NUM_JOINTS};
 use kino_policy::{ActionOutput, GoalInput, ObservationInput, PolicyController, SafetyStatus};
 
 use crate::core::{Controller, ControllerFault, StartPose, TickInput};
@@ -18,6 +19,25 @@ pub struct VelocityLimits {
     pub wz: f32,
     /// Command per metre / radian of error.
     pub gain: f32,
+}
+
+impl VelocityLimits {
+    /// The (vx, vy, wz) command toward the goal's root: proportional pursuit in the base frame (the goal is the
+    /// next waypoint; the executive sends the path planner's goals one after the other), clamped to the limits.
+    /// The one path follower of the workspace; allocation-free.
+    pub fn command(&self, state: &RobotState, goal: &Goal) -> [f32; 3] {
+        let ry = quat_yaw_f32(&state.root_quat);
+        let [bx, by] = to_heading_frame_f32(
+            ry,
+            goal.root_pos[0] - state.root_pos[0],
+            goal.root_pos[1] - state.root_pos[1],
+        );
+        [
+            (self.gain * bx).clamp(-self.vx, self.vx),
+            (self.gain * by).clamp(-self.vy, self.vy),
+            (self.gain * wrap_pi_f32(quat_yaw_f32(&goal.root_quat) - ry)).clamp(-self.wz, self.wz),
+        ]
+    }
 }
 
 impl Default for VelocityLimits {
@@ -55,20 +75,6 @@ impl PolicyAdapter {
             limits,
         }
     }
-}
-
-fn yaw(q: &[f32; 4]) -> f32 {
-    (2.0 * (q[0] * q[3] + q[1] * q[2])).atan2(1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]))
-}
-
-fn wrap(a: f32) -> f32 {
-    let mut a = a % core::f32::consts::TAU;
-    if a > core::f32::consts::PI {
-        a -= core::f32::consts::TAU;
-    } else if a < -core::f32::consts::PI {
-        a += core::f32::consts::TAU;
-    }
-    a
 }
 
 impl Controller for PolicyAdapter {
@@ -129,17 +135,7 @@ impl Controller for PolicyAdapter {
                     object_quat: g.object_quat,
                     has_object: g.has_object != 0,
                 };
-                // Pure pursuit toward the goal root in the base frame.
-                let ry = yaw(&s.root_quat);
-                let (dx, dy) = (g.root_pos[0] - s.root_pos[0], g.root_pos[1] - s.root_pos[1]);
-                let (c, sn) = (ry.cos(), ry.sin());
-                let (bx, by) = (c * dx + sn * dy, -sn * dx + c * dy);
-                let l = &self.limits;
-                i.velocity_command = [
-                    (l.gain * bx).clamp(-l.vx, l.vx),
-                    (l.gain * by).clamp(-l.vy, l.vy),
-                    (l.gain * wrap(yaw(&g.root_quat) - ry)).clamp(-l.wz, l.wz),
-                ];
+                i.velocity_command = self.limits.command(s, g);
             }
             None => {
                 i.goal = GoalInput {

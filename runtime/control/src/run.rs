@@ -58,8 +58,8 @@ pub struct LoopStats {
     pub involuntary_switches: u64,
 }
 
-/// Final report of a run (printed as JSON by the process and the benchmarks).
-#[derive(Debug, Clone, serde::Serialize)]
+/// Final report of a run (printed as JSON by the process and read back by the benchmarks).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct LoopReport {
     pub ticks: u64,
     pub overruns: u64,
@@ -71,10 +71,10 @@ pub struct LoopReport {
     pub involuntary_switches: u64,
     pub safety_interventions: u64,
     pub publish_errors: u64,
-    pub final_mode: &'static str,
+    pub final_mode: std::borrow::Cow<'static, str>,
 }
 
-#[derive(Debug, Clone, Copy, serde::Serialize)]
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
 pub struct Percentiles {
     pub p50: u64,
     pub p99: u64,
@@ -110,7 +110,7 @@ impl LoopStats {
             involuntary_switches: self.involuntary_switches,
             safety_interventions: core.interventions(),
             publish_errors: self.publish_errors,
-            final_mode: core.mode().name(),
+            final_mode: core.mode().name().into(),
         }
     }
 }

@@ -5,11 +5,7 @@ use ipc_schemas::{ControlMode, Goal, Header, RobotState, NUM_JOINTS};
 use kino_control::policy::{PolicyAdapter, VelocityLimits};
 use kino_control::{ControlConfig, ControlCore};
 
-fn shared() -> std::path::PathBuf {
-    std::env::var_os("KINO_SHARED")
-        .map(Into::into)
-        .unwrap_or_else(|| concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared").into())
-}
+use kino_rt::shared_dir as shared;
 
 #[test]
 fn the_walking_policy_drives_the_core_after_stand_up_with_finite_in_limit_commands() {

@@ -40,6 +40,9 @@ pub const SUPPORTED_OPS: &[&str] = &[
     "Tanh",
     "Sigmoid",
     "Clip",
+    "Sqrt",
+    "Pow",
+    "ReduceMean",
     "Identity",
     "Dropout",
     "Reshape",
@@ -404,7 +407,8 @@ impl<'m> Compiler<'m> {
             "Gemm" => self.gemm(node)?,
             "MatMul" => self.matmul(node)?,
             "Add" | "Sub" | "Mul" | "Div" => self.binary(node)?,
-            "Relu" | "Elu" | "Tanh" | "Sigmoid" | "Clip" => self.unary(node)?,
+            "Relu" | "Elu" | "Tanh" | "Sigmoid" | "Clip" | "Sqrt" | "Pow" => self.unary(node)?,
+            "ReduceMean" => self.reduce_mean(node)?,
             "Concat" => self.concat(node)?,
             "Slice" => self.slice(node)?,
             "LSTM" => self.lstm(node)?,
@@ -700,6 +704,20 @@ impl<'m> Compiler<'m> {
             "Elu" => Act::Elu(attr_f(node, "alpha").unwrap_or(1.0)),
             "Tanh" => Act::Tanh,
             "Sigmoid" => Act::Sigmoid,
+            "Sqrt" => Act::Sqrt,
+            "Pow" => match self.input(node, 1)? {
+                Some(Val::Const {
+                    data: ConstData::F32(d),
+                    ..
+                }) if d.len() == 1 => Act::Pow(d[0]),
+                _ => {
+                    return Err(PolicyError::config(
+                        &node.name,
+                        "Pow",
+                        "the exponent must be a constant float32 scalar",
+                    ))
+                }
+            },
             _ => {
                 let bound = |k: usize, attr: &str, dflt: f32| -> Result<f32, PolicyError> {
                     match self.input(node, k)? {
@@ -748,6 +766,85 @@ impl<'m> Compiler<'m> {
             .push(format!("{} {:?} ('{}')", act.name(), shape, node.name));
         self.steps.push(Step::Unary { act, x: region, y });
         self.set(&node.outputs[0], Val::Dyn { shape, region: y });
+        Ok(())
+    }
+
+    /// ReduceMean over one axis (or over all axes), axes from the attribute (opset < 18) or the second input.
+    fn reduce_mean(&mut self, node: &Node) -> Result<(), PolicyError> {
+        let x = self.required(node, 0)?.clone();
+        let Val::Dyn { shape, region } = x else {
+            return Err(PolicyError::config(
+                &node.name,
+                "ReduceMean",
+                "reducing a constant is not supported",
+            ));
+        };
+        let axes = match self.const_ints(node, 1, "axes")? {
+            Some(a) => Some(a),
+            None => attr_ints(node, "axes"),
+        };
+        let keep = attr_i(node, "keepdims").unwrap_or(1) != 0;
+        let axes: Vec<usize> = match axes {
+            Some(a) if !a.is_empty() => a
+                .iter()
+                .map(|&v| norm_axis(node, v, shape.len()))
+                .collect::<Result<_, _>>()?,
+            _ if attr_i(node, "noop_with_empty_axes").unwrap_or(0) != 0 => {
+                return Err(PolicyError::config(
+                    &node.name,
+                    "ReduceMean",
+                    "noop_with_empty_axes = 1 is not supported",
+                ))
+            }
+            _ => (0..shape.len()).collect(),
+        };
+        let (lo, hi) = (
+            *axes.iter().min().unwrap_or(&0),
+            *axes.iter().max().unwrap_or(&0),
+        );
+        // Reduced axes must be one contiguous block (one axis, or all of them).
+        if hi + 1 - lo != axes.len() {
+            return Err(PolicyError::config(
+                &node.name,
+                "ReduceMean",
+                format!("axes {axes:?} are not contiguous"),
+            ));
+        }
+        let (outer, n, inner) = (
+            numel(&shape[..lo]),
+            numel(&shape[lo..=hi]),
+            numel(&shape[hi + 1..]),
+        );
+        let out: Vec<usize> = shape
+            .iter()
+            .enumerate()
+            .filter_map(|(i, &d)| {
+                if i < lo || i > hi {
+                    Some(d)
+                } else if keep {
+                    Some(1)
+                } else {
+                    None
+                }
+            })
+            .collect();
+        let y = self.alloc(outer * inner);
+        self.lines
+            .push(format!("mean {shape:?} -> {out:?} ('{}')", node.name));
+        self.steps.push(Step::Mean {
+            x: region,
+            y,
+            outer,
+            n,
+            inner,
+        });
+        self.set(
+            &node.outputs[0],
+            Val::Dyn {
+                shape: out,
+                region: y,
+            },
+        );
         Ok(())
     }
 

@@ -49,6 +49,14 @@ pub enum TermKind {
     VelocityCommand,
     /// sin, cos of 2π·((t mod period)/period) (2).
     GaitPhase { period: f64 },
+    /// Commanded planar velocity (vx, vy) (2).
+    CommandLinVel,
+    /// Commanded yaw rate wz (1).
+    CommandAngVel,
+    /// sin of the two leg phases of the contract's [`LegPhase`] clock (2).
+    SinPhase,
+    /// cos of the two leg phases of the contract's [`LegPhase`] clock (2).
+    CosPhase,
 }
 
 impl TermKind {
@@ -69,6 +77,10 @@ impl TermKind {
         "goal_object_quat_b",
         "velocity_command",
         "gait_phase",
+        "command_lin_vel",
+        "command_ang_vel",
+        "sin_phase",
+        "cos_phase",
     ];
 
     pub fn name(&self) -> &'static str {
@@ -89,6 +101,10 @@ impl TermKind {
             TermKind::GoalObjectQuatB => "goal_object_quat_b",
             TermKind::VelocityCommand => "velocity_command",
             TermKind::GaitPhase { .. } => "gait_phase",
+            TermKind::CommandLinVel => "command_lin_vel",
+            TermKind::CommandAngVel => "command_ang_vel",
+            TermKind::SinPhase => "sin_phase",
+            TermKind::CosPhase => "cos_phase",
         }
     }
 
@@ -101,7 +117,11 @@ impl TermKind {
             | TermKind::LastAction
             | TermKind::GoalJointPos => n,
             TermKind::ObjectQuatB | TermKind::GoalRootQuatB | TermKind::GoalObjectQuatB => 4,
-            TermKind::GaitPhase { .. } => 2,
+            TermKind::GaitPhase { .. }
+            | TermKind::CommandLinVel
+            | TermKind::SinPhase
+            | TermKind::CosPhase => 2,
+            TermKind::CommandAngVel => 1,
             _ => 3,
         }
     }
@@ -116,6 +136,19 @@ pub struct TermSpec {
     pub clip: Option<(f32, f32)>,
     pub history: usize,
     pub dim: usize,
+}
+
+/// A two-leg gait phase clock advanced once per policy step (holosoma's locomotion phase,
+/// `holosoma_inference/policies/locomotion.py` `update_phase_time`): each step, before the observation is built,
+/// both phases advance by 2π·policy_dt/period and wrap to [−π, π); while the command is below `stand_below`
+/// (‖(vx, vy)‖ and |wz|) both are held at `stand`; on the first step with a command again they restart at `start`.
+/// Reset (controller entry) puts them at `start`, not standing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LegPhase {
+    pub period: f64,
+    pub start: [f64; 2],
+    pub stand: f64,
+    pub stand_below: f64,
 }
 
 /// A joint the policy does not drive, held at `q` with its own gains.
@@ -156,6 +189,8 @@ pub struct PolicyContract {
     pub terms: Vec<TermSpec>,
     pub held: Vec<HeldJoint>,
     pub weight_precision: WeightPrecision,
+    /// The phase clock of the `sin_phase` / `cos_phase` terms (key `leg_phase`).
+    pub leg_phase: Option<LegPhase>,
 }
 
 impl PolicyContract {
@@ -322,6 +357,7 @@ impl PolicyContract {
             None => return Err(p.missing("recurrent")),
         };
         let terms = parse_terms(&p, n)?;
+        let leg_phase = parse_leg_phase(&p, &terms)?;
         let held = parse_held(&p, &joint_sdk)?;
         let weight_precision = match p.m.get("weight_precision") {
             None => WeightPrecision::F32,
@@ -360,6 +396,7 @@ impl PolicyContract {
             terms,
             held,
             weight_precision,
+            leg_phase,
         })
     }
 }
@@ -495,6 +532,10 @@ fn parse_terms(p: &Parser, n: usize) -> Result<Vec<TermSpec>, PolicyError> {
             "goal_object_pos_b" => TermKind::GoalObjectPosB,
             "goal_object_quat_b" => TermKind::GoalObjectQuatB,
             "velocity_command" => TermKind::VelocityCommand,
+            "command_lin_vel" => TermKind::CommandLinVel,
+            "command_ang_vel" => TermKind::CommandAngVel,
+            "sin_phase" => TermKind::SinPhase,
+            "cos_phase" => TermKind::CosPhase,
             "gait_phase" => {
                 let period = t
                     .get("period")
@@ -559,6 +600,56 @@ fn parse_terms(p: &Parser, n: usize) -> Result<Vec<TermSpec>, PolicyError> {
         });
     }
     Ok(out)
+}
+
+fn parse_leg_phase(p: &Parser, terms: &[TermSpec]) -> Result<Option<LegPhase>, PolicyError> {
+    let used = terms
+        .iter()
+        .any(|t| matches!(t.kind, TermKind::SinPhase | TermKind::CosPhase));
+    let v = match p.m.get("leg_phase") {
+        None | Some(Value::Null) if used => return Err(p.missing("leg_phase")),
+        None | Some(Value::Null) => return Ok(None),
+        Some(v) => v,
+    };
+    let num = |k: &str| -> Result<f64, PolicyError> {
+        v.get(k)
+            .and_then(|x| x.as_f64())
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| {
+                PolicyError::bad_key(&format!("leg_phase.{k}"), "missing or not a finite number")
+            })
+    };
+    let period = num("period")?;
+    if period <= 0.0 {
+        return Err(PolicyError::bad_key("leg_phase.period", "must be positive"));
+    }
+    // Read as f64 (the start phases are π and 0; π must stay f64's π).
+    let start = match v.get("start").and_then(|s| s.as_array()).map(|a| {
+        a.iter()
+            .filter_map(|x| x.as_f64().filter(|x| x.is_finite()))
+            .collect::<Vec<f64>>()
+    }) {
+        Some(a) if a.len() == 2 => [a[0], a[1]],
+        _ => {
+            return Err(PolicyError::bad_key(
+                "leg_phase.start",
+                "must be two finite numbers (rad)",
+            ))
+        }
+    };
+    let stand_below = num("stand_below")?;
+    if stand_below < 0.0 {
+        return Err(PolicyError::bad_key(
+            "leg_phase.stand_below",
+            "must not be negative",
+        ));
+    }
+    Ok(Some(LegPhase {
+        period,
+        start,
+        stand: num("stand")?,
+        stand_below,
+    }))
 }
 
 fn parse_held(p: &Parser, driven: &[usize]) -> Result<Vec<HeldJoint>, PolicyError> {
@@ -802,6 +893,33 @@ mod tests {
         let err = PolicyContract::locate(Path::new("/nonexistent/p.onnx"), &md).unwrap_err();
         assert!(
             matches!(err, PolicyError::UnknownTerm(ref t) if t == "command"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn phase_terms_without_a_leg_phase_clock_are_refused_naming_the_key() {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../weights/holosoma_g1_29dof_loco.json"
+        ))
+        .unwrap();
+        let Value::Object(mut m) = serde_json::from_str::<Value>(&text).unwrap() else {
+            panic!("contract is an object")
+        };
+        let c = PolicyContract::from_map(&m, "test").unwrap();
+        let lp = c
+            .leg_phase
+            .expect("the holosoma contract declares its clock");
+        assert_eq!(lp.start, [0.0, std::f64::consts::PI]);
+        assert_eq!(
+            (lp.period, lp.stand, lp.stand_below),
+            (1.0, std::f64::consts::PI, 0.01)
+        );
+        m.remove("leg_phase");
+        let err = PolicyContract::from_map(&m, "test").unwrap_err();
+        assert!(
+            matches!(err, PolicyError::MissingKey { ref key, .. } if key == "leg_phase"),
             "{err}"
         );
     }

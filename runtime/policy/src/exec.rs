@@ -143,6 +143,14 @@ pub(crate) enum Step {
         idx: Vec<u32>,
         y: Region,
     },
+    /// Mean over the middle axis of x viewed as [outer, n, inner] (ReduceMean over one axis or all).
+    Mean {
+        x: Region,
+        y: Region,
+        outer: usize,
+        n: usize,
+        inner: usize,
+    },
     /// Block copies (Concat): (source, source offset, destination offset within y, length).
     Blocks {
         blocks: Vec<(BlockSrc, usize, usize, usize)>,
@@ -275,6 +283,26 @@ impl Step {
                 let s = rd.get(*src);
                 for (o, &i) in out.iter_mut().zip(idx.iter()) {
                     *o = s[i as usize];
+                }
+            }
+            Step::Mean {
+                x,
+                y,
+                outer,
+                n,
+                inner,
+            } => {
+                let (rd, out) = split_out(arena, *y);
+                let xs = rd.get(*x);
+                let (n, inner) = (*n, *inner);
+                for o in 0..*outer {
+                    for i in 0..inner {
+                        let mut acc = 0.0f32;
+                        for k in 0..n {
+                            acc += xs[(o * n + k) * inner + i];
+                        }
+                        out[o * inner + i] = acc / n as f32;
+                    }
                 }
             }
             Step::Blocks { blocks, consts, y } => {

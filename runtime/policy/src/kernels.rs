@@ -443,6 +443,9 @@ pub enum Act {
     Tanh,
     Sigmoid,
     Clip(f32, f32),
+    Sqrt,
+    /// x^e for a constant exponent; e = 2 is computed as x·x (what onnxruntime's Pow does for 2).
+    Pow(f32),
 }
 
 impl Act {
@@ -455,6 +458,9 @@ impl Act {
             Act::Tanh => y.iter_mut().for_each(|v| *v = tanh_f32(*v)),
             Act::Sigmoid => y.iter_mut().for_each(|v| *v = sigmoid_f32(*v)),
             Act::Clip(lo, hi) => y.iter_mut().for_each(|v| *v = v.max(lo).min(hi)),
+            Act::Sqrt => y.iter_mut().for_each(|v| *v = v.sqrt()),
+            Act::Pow(2.0) => y.iter_mut().for_each(|v| *v *= *v),
+            Act::Pow(e) => y.iter_mut().for_each(|v| *v = v.powf(e)),
         }
     }
     pub fn name(self) -> &'static str {
@@ -465,6 +471,8 @@ impl Act {
             Act::Tanh => "tanh",
             Act::Sigmoid => "sigmoid",
             Act::Clip(..) => "clip",
+            Act::Sqrt => "sqrt",
+            Act::Pow(_) => "pow",
         }
     }
 }

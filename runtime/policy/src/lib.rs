@@ -30,15 +30,16 @@
 //! - [`kernels`]: matrix-vector products over f32 / f16 / bf16 weights, portable with an AVX2+FMA variant
 //!   selected at run time on x86-64; vectorisable exp/tanh/sigmoid.
 //! - [`obs`], [`action`], [`controller`]: observation terms with history, action mapping, the controller.
-//! - [`runner`], [`reference`], [`testpolicy`], [`bench`]: CSV evaluation, onnxruntime reference, the
-//!   untrained KINO-layout test policy, the benchmark behind `kino bench policy`.
+//! - [`holosoma`]: where the holosoma-inference G1 29-DoF locomotion ONNX files are installed.
+//! - [`runner`], [`reference`], [`testpolicy`]: CSV evaluation, onnxruntime reference, the untrained
+//!   KINO-layout test policy (`kino bench policy` lives in `kino_benchmarks`).
 pub mod action;
-pub mod bench;
 pub mod compile;
 pub mod contract;
 pub mod controller;
 pub mod error;
 pub mod exec;
+pub mod holosoma;
 pub mod kernels;
 pub mod obs;
 pub mod onnx;
@@ -49,7 +50,7 @@ pub mod testpolicy;
 
 pub use action::{ActionMap, ActionOutput, SafetyStatus, DAMPING_KD};
 pub use compile::{compile, CompileOptions};
-pub use contract::{PolicyContract, TermKind, CONTROL_DT};
+pub use contract::{LegPhase, PolicyContract, TermKind, CONTROL_DT};
 pub use controller::PolicyController;
 pub use error::PolicyError;
 pub use exec::Executor;

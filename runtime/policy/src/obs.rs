@@ -4,7 +4,7 @@
 //! World-frame goal and object poses are converted to the current base frame on every build.
 use kino_robot::NUM_JOINTS;
 
-use crate::contract::{PolicyContract, TermKind, TermSpec};
+use crate::contract::{LegPhase, PolicyContract, TermKind, TermSpec};
 
 /// A keyframe goal in the world frame (quaternions w, x, y, z; joints in SDK order).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -148,6 +148,32 @@ pub struct ObservationBuilder {
     sdk: Vec<usize>,
     default_q: Vec<f32>,
     dim: usize,
+    /// The leg-phase clock, its per-step advance (rad) and state, when the contract declares one.
+    leg: Option<(LegPhase, f64)>,
+    phase: [f64; 2],
+    standing: bool,
+}
+
+/// Advances a [`LegPhase`] clock by one policy step (holosoma `LocomotionPolicy.update_phase_time`).
+fn advance_phase(
+    lp: &LegPhase,
+    dphase: f64,
+    cmd: [f32; 3],
+    phase: &mut [f64; 2],
+    standing: &mut bool,
+) {
+    use std::f64::consts::PI;
+    for p in phase.iter_mut() {
+        *p = (*p + dphase + PI) % (2.0 * PI) - PI;
+    }
+    let lin = f64::from(cmd[0]).hypot(f64::from(cmd[1]));
+    if lin < lp.stand_below && f64::from(cmd[2]).abs() < lp.stand_below {
+        *phase = [lp.stand; 2];
+        *standing = true;
+    } else if *standing {
+        *phase = lp.start;
+        *standing = false;
+    }
 }
 
 impl ObservationBuilder {
@@ -168,7 +194,17 @@ impl ObservationBuilder {
             sdk: c.joint_sdk.clone(),
             default_q: c.default_q.clone(),
             dim: c.obs_dim(),
+            leg: c
+                .leg_phase
+                .map(|lp| (lp, 2.0 * std::f64::consts::PI * c.policy_dt / lp.period)),
+            phase: c.leg_phase.map_or([0.0; 2], |lp| lp.start),
+            standing: false,
         }
+    }
+
+    /// The two leg phases the last build used (rad; zeros without a leg-phase clock).
+    pub fn leg_phase(&self) -> [f64; 2] {
+        self.phase
     }
 
     pub fn dim(&self) -> usize {
@@ -182,12 +218,26 @@ impl ObservationBuilder {
             t.head = 0;
             t.filled = false;
         }
+        if let Some((lp, _)) = &self.leg {
+            self.phase = lp.start;
+        }
+        self.standing = false;
     }
 
     /// Appends one sample of every term and writes the flattened observation into `out` (length [`Self::dim`]).
     /// `last_action` is the previous raw policy output (policy order).
     pub fn build(&mut self, input: &ObservationInput, last_action: &[f32], out: &mut [f32]) {
         assert_eq!(out.len(), self.dim, "observation buffer length");
+        if let Some((lp, dphase)) = &self.leg {
+            advance_phase(
+                lp,
+                *dphase,
+                input.velocity_command,
+                &mut self.phase,
+                &mut self.standing,
+            );
+        }
+        let phase = self.phase;
         let mut off = 0;
         for t in &mut self.terms {
             sample(
@@ -196,6 +246,7 @@ impl ObservationBuilder {
                 last_action,
                 &self.sdk,
                 &self.default_q,
+                phase,
                 &mut t.sample,
             );
             for (k, v) in t.sample.iter_mut().enumerate() {
@@ -232,6 +283,7 @@ fn sample(
     last_action: &[f32],
     sdk: &[usize],
     default_q: &[f32],
+    phase: [f64; 2],
     s: &mut [f32],
 ) {
     let copy3 = |s: &mut [f32], v: [f32; 3]| s.copy_from_slice(&v);
@@ -285,6 +337,16 @@ fn sample(
             }
         }
         TermKind::VelocityCommand => copy3(s, i.velocity_command),
+        TermKind::CommandLinVel => s.copy_from_slice(&i.velocity_command[..2]),
+        TermKind::CommandAngVel => s[0] = i.velocity_command[2],
+        TermKind::SinPhase => {
+            s[0] = phase[0].sin() as f32;
+            s[1] = phase[1].sin() as f32;
+        }
+        TermKind::CosPhase => {
+            s[0] = phase[0].cos() as f32;
+            s[1] = phase[1].cos() as f32;
+        }
         TermKind::GaitPhase { period } => {
             let phase = (i.time_s % period) / period;
             let a = 2.0 * std::f64::consts::PI * phase;

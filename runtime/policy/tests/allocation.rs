@@ -117,3 +117,34 @@ fn policy_steps_and_controller_ticks_allocate_nothing() {
         );
     }
 }
+
+#[test]
+fn the_holosoma_loco_policies_and_their_phase_clock_allocate_nothing() {
+    use kino_policy::holosoma::{contract_path, HolosomaLoco};
+    for v in HolosomaLoco::ALL {
+        let p = Policy::load_with_contract(
+            v.onnx()
+                .expect("holosoma-inference installed by tools/setup"),
+            contract_path(),
+            LoadOptions::default(),
+        )
+        .unwrap();
+        let mut ctl = PolicyController::new(p);
+        let mut input = ObservationInput::default();
+        let mut out = ActionOutput::default();
+        ctl.step(&input, &mut out);
+        // Standing, walking, standing again: every branch of the leg-phase clock.
+        let n = count(|| {
+            for k in 0..3000 {
+                input.velocity_command = if (1000..2000).contains(&k) {
+                    [0.5, 0.0, 0.2]
+                } else {
+                    [0.0; 3]
+                };
+                ctl.step(&input, &mut out);
+            }
+        });
+        assert_eq!(n, 0, "{}: PolicyController::step allocated", v.name());
+        assert_eq!(ctl.policy_steps(), 300);
+    }
+}

@@ -25,8 +25,10 @@
 //! assert!(left_sole.z.abs() < 0.01); // knees-bent stance: the sole is at the floor
 //! ```
 pub mod description;
+pub mod guard;
 pub mod joints;
 pub mod model;
+pub mod spec;
 
 pub use description::{
     g1_extra_sites, BodyDesc, Description, DescriptionError, JointDesc, SiteDesc, G1_29DOF_TOML,

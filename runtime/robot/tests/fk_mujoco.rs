@@ -17,7 +17,7 @@ const TOL_R: f64 = 3e-6;
 #[test]
 fn fk_of_the_shipped_model_matches_mujoco_mj_kinematics_on_the_mjlab_g1() {
     let model = Model::g1();
-    let mut rng = Rng(5);
+    let mut rng = Rng::seeded(5);
     let configs: Vec<Vec<f64>> = (0..1000).map(|_| random_qpos(&model, &mut rng)).collect();
     let bodies: Vec<&str> = model.bodies.iter().map(|b| b.name.as_str()).collect();
     let sites = [

@@ -57,7 +57,7 @@ fn fk_of_the_shipped_model_equals_fk_of_the_unitree_urdf_on_1000_random_configur
     let robot = urdf_rs::read_file(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let model = Model::g1();
     let mut kin = model.kinematics();
-    let mut rng = Rng(5);
+    let mut rng = Rng::seeded(5);
     let (mut worst_p, mut worst_r) = (0.0f64, 0.0f64);
     let mut compared = 0;
     for _ in 0..1000 {

@@ -21,7 +21,7 @@ fn position_and_orientation_jacobians_equal_finite_differences_for_every_ik_fram
     let mut kin = model.kinematics();
     let mut jp = vec![DVec3::ZERO; nv];
     let mut jr = vec![DVec3::ZERO; nv];
-    let mut rng = Rng(11);
+    let mut rng = Rng::seeded(11);
     let h = 1e-6;
     let mut worst = 0.0f64;
     for _ in 0..50 {
@@ -62,7 +62,7 @@ fn columns_outside_a_frames_kinematic_chain_are_zero() {
     let model = Model::g1();
     let fr = G1Frames::new(&model).unwrap();
     let mut kin = model.kinematics();
-    let q = random_qpos(&model, &mut Rng(3));
+    let q = random_qpos(&model, &mut Rng::seeded(3));
     model.forward(&q, &mut kin);
     let mut jp = vec![DVec3::ONE; model.nv()];
     let mut jr = vec![DVec3::ONE; model.nv()];

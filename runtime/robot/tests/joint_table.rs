@@ -1,15 +1,9 @@
 //! The shipped joint table agrees with the facts compiled in ../shared/robots/g1/g1_joints.csv.
 use kino_robot::{joint_index, JOINTS, NUM_JOINTS};
 
-fn shared() -> std::path::PathBuf {
-    std::env::var_os("KINO_SHARED")
-        .map(Into::into)
-        .unwrap_or_else(|| concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared").into())
-}
-
 #[test]
 fn joint_table_matches_the_shared_csv_in_order_and_values() {
-    let path = shared().join("robots/g1/g1_joints.csv");
+    let path = kino_rt::shared_dir().join("robots/g1/g1_joints.csv");
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();

@@ -6,11 +6,13 @@
 
 pub mod alloc;
 pub mod histogram;
+pub mod paths;
 pub mod signals;
 pub mod timer;
 
 pub use alloc::CountingAlloc;
 pub use histogram::Histogram;
+pub use paths::shared_dir;
 pub use timer::{now_ns, PeriodicTimer, Wake};
 
 /// What the process asked of the OS at start-up.
@@ -28,7 +30,7 @@ pub struct RtConfig {
 }
 
 /// The outcome of each request; a refused request is reported and the process continues, flagged.
-#[derive(Debug, Clone, Default, serde::Serialize)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct RtReport {
     pub affinity: Outcome,
     pub fifo: Outcome,
@@ -36,7 +38,7 @@ pub struct RtReport {
     pub prefault_stack_bytes: usize,
 }
 
-#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Outcome {
     /// Not requested.

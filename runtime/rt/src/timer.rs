@@ -1,17 +1,8 @@
 //! Absolute-deadline periodic timer on CLOCK_MONOTONIC: `clock_nanosleep(TIMER_ABSTIME)`, so jitter never
 //! accumulates; an overrun skips the missed ticks and counts them instead of bursting to catch up.
 
-/// CLOCK_MONOTONIC now, ns.
-#[inline]
-pub fn now_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes into the timespec we pass.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
+/// CLOCK_MONOTONIC now, ns: the clock that stamps every message header (one implementation, the vocabulary's).
+pub use ipc_schemas::monotonic_ns as now_ns;
 
 /// What one wait returned.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

@@ -46,34 +46,19 @@ struct Args {
     #[arg(long)]
     config: Option<PathBuf>,
     /// Object centre and yaw: x,y,z,yaw.
-    #[arg(long, value_parser = parse_floats::<4>)]
+    #[arg(long, value_parser = kino_robot::spec::parse_floats::<4>)]
     object: Option<[f64; 4]>,
     /// Object half-extents: hx,hy,hz.
-    #[arg(long, value_parser = parse_floats::<3>)]
+    #[arg(long, value_parser = kino_robot::spec::parse_floats::<3>)]
     object_half: Option<[f64; 3]>,
     /// Initial root pose: x,y,yaw.
-    #[arg(long, value_parser = parse_floats::<3>)]
+    #[arg(long, value_parser = kino_robot::spec::parse_floats::<3>)]
     start: Option<[f64; 3]>,
     #[arg(long)]
     max_steps: Option<u64>,
     /// Write the backend report as JSON to this file on exit.
     #[arg(long)]
     report_json: Option<PathBuf>,
-}
-
-fn parse_floats<const N: usize>(s: &str) -> Result<[f64; N], String> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|p| p.trim().parse::<f64>().map_err(|e| format!("{p:?}: {e}")))
-        .collect::<Result<_, _>>()?;
-    if v.len() != N || v.iter().any(|x| !x.is_finite()) {
-        return Err(format!(
-            "expected {N} finite comma-separated numbers, got {s:?}"
-        ));
-    }
-    let mut a = [0.0; N];
-    a.copy_from_slice(&v);
-    Ok(a)
 }
 
 fn main() -> Result<()> {
@@ -138,7 +123,7 @@ fn run_mujoco_process(args: &Args, opts: &RunOptions) -> Result<BackendReport> {
         scene: scene.clone(),
         robot: args.robot.clone(),
     };
-    let plant = MujocoPlant::load(
+    let mut plant = MujocoPlant::load(
         &spec,
         cfg.clone(),
         PlantOptions {
@@ -147,6 +132,20 @@ fn run_mujoco_process(args: &Args, opts: &RunOptions) -> Result<BackendReport> {
         },
     )
     .with_context(|| format!("loading {}", scene.display()))?;
+    // The layout (robot start on its feet in the knees-bent stance, object pose) is placed once, before physics
+    // starts; afterwards only MuJoCo's integrator moves the object.
+    if args.start.is_some() || args.object.is_some() {
+        let (rp, _) = plant.root_pose();
+        let s = args.start.unwrap_or([rp[0], rp[1], 0.0]);
+        plant
+            .place(&kino_sim_mujoco::Layout {
+                robot_pos: [s[0], s[1], 0.76],
+                robot_yaw: s[2],
+                robot_joints: Some(kino_robot::default_pose()),
+                object: args.object.map(|o| ([o[0], o[1], o[2]], o[3])),
+            })
+            .context("placing the layout")?;
+    }
     let stop = kino_rt::signals::install_stop_handlers();
     let bus = kino_bus::Bus::new(&args.root, "sim", source::SIM_MUJOCO)?;
     let mut io = BackendIo::open(&bus).context("opening the backend's bus ports")?;

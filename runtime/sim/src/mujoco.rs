@@ -15,8 +15,8 @@ use std::time::Duration;
 use ipc_schemas::{state_flags, CameraFrame, JointCommand, ObjectState, RobotState, NUM_JOINTS};
 use kino_sim_mujoco::{Camera, CameraConfig, MujocoPlant, PlantOptions, RobotConfig, SceneSpec};
 
-use crate::plant::CommandCheck;
 use crate::process::Backend;
+use kino_robot::guard::{CommandCheck, CommandGuard};
 
 /// The backend's own damping.
 #[derive(Debug, Clone, Copy)]
@@ -161,11 +161,9 @@ impl CameraFeed {
 pub struct MujocoBackend {
     camera: Option<CameraFeed>,
     plant: MujocoPlant,
-    stale_steps: u64,
-    age_steps: u64,
-    has_cmd: bool,
-    cmd_valid: bool,
-    override_damping: bool,
+    /// Stale / invalid commands and the supervisor's override → damping, on simulated time (steps × dt).
+    guard: CommandGuard,
+    dt_ns: u64,
     damping: bool,
     damp_cmd: JointCommand,
 }
@@ -177,14 +175,15 @@ impl MujocoBackend {
             kd: [cfg.damping_kd; NUM_JOINTS],
             ..Default::default()
         };
+        let dt_ns = (dt * 1e9).round() as u64;
+        // Stale after whole steps: more than ⌈limit / dt⌉ steps without a command. Physics waits for the first
+        // command, so there is nothing to damp before it.
+        let stale_steps = (cfg.command_stale_ms * 1e-3 / dt).ceil() as u64;
         Self {
-            stale_steps: (cfg.command_stale_ms * 1e-3 / dt).ceil() as u64,
+            guard: CommandGuard::new(stale_steps * dt_ns, false),
+            dt_ns,
             plant,
             camera: None,
-            age_steps: 0,
-            has_cmd: false,
-            cmd_valid: true,
-            override_damping: false,
             damping: false,
             damp_cmd,
         }
@@ -231,22 +230,23 @@ impl Backend for MujocoBackend {
     }
 
     fn set_override_damping(&mut self, on: bool) {
-        self.override_damping = on;
+        self.guard.set_override(on);
     }
 
     fn apply_command(&mut self, cmd: &JointCommand) {
-        self.has_cmd = true;
-        self.age_steps = 0;
         // A non-finite command is refused by the plant too (the previous one would stay latched); the backend damps.
-        self.cmd_valid = CommandCheck::of(cmd) == CommandCheck::Valid;
-        if self.cmd_valid {
+        let valid = CommandCheck::of(cmd) == CommandCheck::Valid;
+        self.guard.on_command(self.plant.tick() * self.dt_ns, valid);
+        if valid {
             self.plant.apply_command(cmd);
         }
     }
 
     fn step(&mut self) {
-        let stale = self.has_cmd && self.age_steps > self.stale_steps;
-        let damping = self.override_damping || stale || (self.has_cmd && !self.cmd_valid);
+        let damping = self
+            .guard
+            .damp_cause(self.plant.tick() * self.dt_ns)
+            .is_some();
         if damping {
             self.plant.apply_command(&self.damp_cmd);
         }
@@ -254,9 +254,6 @@ impl Backend for MujocoBackend {
         self.plant.step();
         if let Some(c) = &self.camera {
             c.offer(self.plant.tick(), &self.plant);
-        }
-        if self.has_cmd {
-            self.age_steps += 1;
         }
     }
 

@@ -1,5 +1,6 @@
 //! The kinematic plant (see the crate docs for what it is and is not).
 
+use ipc_schemas::geom::{quat_yaw_of, wrap_pi, yaw_quat_f32};
 use ipc_schemas::{
     goal_kind, state_flags, ControlMode, Goal, JointCommand, ObjectState, RobotState, NUM_JOINTS,
 };
@@ -67,37 +68,9 @@ fn effective_inertia(i: usize) -> f64 {
     link + JOINTS[i].armature
 }
 
-/// Classification of one incoming command (the backends count invalid ones; a valid control never sends one).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum CommandCheck {
-    Valid,
-    NonFinite,
-    TargetOutsideLimits,
-    GainOutOfRange,
-    TorqueOutOfRange,
-}
-
-impl CommandCheck {
-    pub fn of(cmd: &JointCommand) -> Self {
-        if !cmd.is_finite() {
-            return Self::NonFinite;
-        }
-        for (i, j) in JOINTS.iter().enumerate() {
-            if cmd.kp[i] < 0.0 || cmd.kd[i] < 0.0 || cmd.kp[i] > 2000.0 || cmd.kd[i] > 200.0 {
-                return Self::GainOutOfRange;
-            }
-            if cmd.kp[i] > 0.0
-                && (cmd.q[i] < j.lower as f32 - 1e-3 || cmd.q[i] > j.upper as f32 + 1e-3)
-            {
-                return Self::TargetOutsideLimits;
-            }
-            if cmd.tau_ff[i].abs() > j.effort as f32 + 1e-3 {
-                return Self::TorqueOutOfRange;
-            }
-        }
-        Self::Valid
-    }
-}
+/// The command check every backend applies (the backend guard's, in `kino_robot`).
+pub use kino_robot::guard::CommandCheck;
+use kino_robot::guard::CommandGuard;
 
 /// The kinematic plant state.
 #[derive(Debug, Clone)]
@@ -112,8 +85,9 @@ pub struct KinematicPlant {
     root_vel_world: [f64; 3],
     yaw_rate: f64,
     cmd: JointCommand,
-    has_cmd: bool,
-    cmd_age_s: f64,
+    /// Stale / invalid commands and the supervisor's override → damping, on simulated time (`tick × dt`).
+    guard: CommandGuard,
+    dt_ns: u64,
     goal: Option<Goal>,
     object_pos: [f64; 3],
     object_yaw: f64,
@@ -121,28 +95,6 @@ pub struct KinematicPlant {
     attached: Option<([f64; 3], f64)>,
     tick: u64,
     backend_damping: bool,
-    override_damping: bool,
-}
-
-fn wrap(a: f64) -> f64 {
-    let mut a = a % (2.0 * std::f64::consts::PI);
-    if a > std::f64::consts::PI {
-        a -= 2.0 * std::f64::consts::PI;
-    } else if a < -std::f64::consts::PI {
-        a += 2.0 * std::f64::consts::PI;
-    }
-    a
-}
-
-/// Yaw of a w,x,y,z quaternion.
-pub fn quat_yaw(q: &[f32; 4]) -> f64 {
-    let (w, x, y, z) = (q[0] as f64, q[1] as f64, q[2] as f64, q[3] as f64);
-    (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
-}
-
-/// A yaw-only w,x,y,z quaternion.
-pub fn yaw_quat(yaw: f64) -> [f32; 4] {
-    [(yaw / 2.0).cos() as f32, 0.0, 0.0, (yaw / 2.0).sin() as f32]
 }
 
 impl KinematicPlant {
@@ -163,15 +115,14 @@ impl KinematicPlant {
             root_vel_world: [0.0; 3],
             yaw_rate: 0.0,
             cmd: JointCommand::default(),
-            has_cmd: false,
-            cmd_age_s: 0.0,
+            guard: CommandGuard::stale_ms(cfg.command_stale_ms, true),
+            dt_ns: (cfg.dt * 1e9).round() as u64,
             goal: None,
             object_pos: cfg.object_pos,
             object_yaw: cfg.object_yaw,
             attached: None,
             tick: 0,
             backend_damping: true,
-            override_damping: false,
             cfg,
         }
     }
@@ -204,13 +155,15 @@ impl KinematicPlant {
     /// Takes a new joint command (its age restarts at zero).
     pub fn apply_command(&mut self, cmd: &JointCommand) {
         self.cmd = *cmd;
-        self.has_cmd = true;
-        self.cmd_age_s = 0.0;
+        self.guard.on_command(
+            self.tick * self.dt_ns,
+            CommandCheck::of(cmd) == CommandCheck::Valid,
+        );
     }
 
     /// Supervisor override: damping on the backend's own authority until cleared.
     pub fn set_override_damping(&mut self, on: bool) {
-        self.override_damping = on;
+        self.guard.set_override(on);
     }
 
     pub fn set_goal(&mut self, goal: &Goal) {
@@ -230,10 +183,7 @@ impl KinematicPlant {
     pub fn step(&mut self) {
         let dt = self.cfg.dt;
         self.tick += 1;
-        self.cmd_age_s += dt;
-        let stale = !self.has_cmd || self.cmd_age_s * 1000.0 > self.cfg.command_stale_ms;
-        let valid = CommandCheck::of(&self.cmd) == CommandCheck::Valid;
-        self.backend_damping = stale || !valid || self.override_damping;
+        self.backend_damping = self.guard.damp_cause(self.tick * self.dt_ns).is_some();
         for (i, joint) in JOINTS.iter().enumerate() {
             let (kp, kd, qd, dqd, ff) = if self.backend_damping {
                 (0.0, self.cfg.backend_damping_kd, 0.0, 0.0, 0.0)
@@ -288,7 +238,7 @@ impl KinematicPlant {
             goal.root_pos[1] as f64,
             goal.root_pos[2] as f64,
         ];
-        let target_yaw = quat_yaw(&goal.root_quat);
+        let target_yaw = quat_yaw_of(&goal.root_quat);
         let dx = target[0] - self.root[0];
         let dy = target[1] - self.root[1];
         let d = (dx * dx + dy * dy).sqrt();
@@ -303,12 +253,12 @@ impl KinematicPlant {
         if goal.kind != goal_kind::LOCOMOTION || dz.abs() > 0.0 {
             v[2] = dz.clamp(-self.cfg.height_speed * dt, self.cfg.height_speed * dt) / dt;
         }
-        let dyaw = wrap(target_yaw - self.yaw);
+        let dyaw = wrap_pi(target_yaw - self.yaw);
         let yaw_step = dyaw.clamp(-self.cfg.turn_rate * dt, self.cfg.turn_rate * dt);
         for (k, vk) in v.iter().enumerate() {
             self.root[k] += vk * dt;
         }
-        self.yaw = wrap(self.yaw + yaw_step);
+        self.yaw = wrap_pi(self.yaw + yaw_step);
         self.root_vel_world = v;
         self.yaw_rate = yaw_step / dt;
     }
@@ -320,7 +270,7 @@ impl KinematicPlant {
         let dy = g.root_pos[1] as f64 - self.root[1];
         let dz = g.root_pos[2] as f64 - self.root[2];
         let pos_ok = (dx * dx + dy * dy + dz * dz).sqrt() < 0.02;
-        let yaw_ok = wrap(quat_yaw(&g.root_quat) - self.yaw).abs() < 3f64.to_radians();
+        let yaw_ok = wrap_pi(quat_yaw_of(&g.root_quat) - self.yaw).abs() < 3f64.to_radians();
         let mut se = 0.0;
         for i in 0..NUM_JOINTS {
             se += (g.q[i] as f64 - self.q[i]).powi(2);
@@ -352,7 +302,7 @@ impl KinematicPlant {
                             -s * rx + c * ry,
                             self.object_pos[2] - self.root[2],
                         ];
-                        self.attached = Some((rel, wrap(self.object_yaw - self.yaw)));
+                        self.attached = Some((rel, wrap_pi(self.object_yaw - self.yaw)));
                     }
                 } else if g.has_object == 0 && self.attached.is_some() {
                     // Released: the object stays where the hands put it, resting on the floor below.
@@ -364,7 +314,7 @@ impl KinematicPlant {
         if let (Some(_), Some(g)) = (self.attached, self.goal.filter(|g| g.has_object != 0)) {
             // Held by a keyframe that holds it: the hands carry it where that keyframe puts it relative to the
             // root (the retargeted keyframe's palms are on the object's sides), so lifting and lowering move it.
-            let gyaw = quat_yaw(&g.root_quat);
+            let gyaw = quat_yaw_of(&g.root_quat);
             let rx = g.object_pos[0] as f64 - g.root_pos[0] as f64;
             let ry = g.object_pos[1] as f64 - g.root_pos[1] as f64;
             let (cg, sg) = (gyaw.cos(), gyaw.sin());
@@ -373,7 +323,7 @@ impl KinematicPlant {
                 -sg * rx + cg * ry,
                 g.object_pos[2] as f64 - g.root_pos[2] as f64,
             ];
-            let dyaw = wrap(quat_yaw(&g.object_quat) - gyaw);
+            let dyaw = wrap_pi(quat_yaw_of(&g.object_quat) - gyaw);
             self.attached = Some((rel, dyaw));
         }
         if let Some((rel, dyaw)) = self.attached {
@@ -383,7 +333,7 @@ impl KinematicPlant {
                 self.root[1] + s * rel[0] + c * rel[1],
                 self.root[2] + rel[2],
             ];
-            self.object_yaw = wrap(self.yaw + dyaw);
+            self.object_yaw = wrap_pi(self.yaw + dyaw);
         }
     }
 
@@ -404,7 +354,7 @@ impl KinematicPlant {
             v[2] as f32,
         ];
         s.base_ang_vel = [0.0, 0.0, self.yaw_rate as f32];
-        s.imu_quat = yaw_quat(self.yaw);
+        s.imu_quat = yaw_quat_f32(self.yaw);
         s.root_quat = s.imu_quat;
         s.projected_gravity = [0.0, 0.0, -1.0];
         s.accel = [0.0, 0.0, 9.81];
@@ -429,7 +379,7 @@ impl KinematicPlant {
             self.object_pos[1] as f32,
             self.object_pos[2] as f32,
         ];
-        o.quat = yaw_quat(self.object_yaw);
+        o.quat = yaw_quat_f32(self.object_yaw);
         let h = self.cfg.object_half_extents;
         o.half_extents = [h[0] as f32, h[1] as f32, h[2] as f32];
         o.object_id = 1;
@@ -511,7 +461,7 @@ mod tests {
         let goal = Goal {
             goal_id: 1,
             root_pos: [1.2, 0.0, 0.76],
-            root_quat: yaw_quat(0.0),
+            root_quat: yaw_quat_f32(0.0),
             q,
             kind: goal_kind::LOCOMOTION,
             ..Default::default()
@@ -543,11 +493,11 @@ mod tests {
         let mut pick = Goal {
             goal_id: 1,
             root_pos: [0.0, 0.0, 0.76],
-            root_quat: yaw_quat(0.0),
+            root_quat: yaw_quat_f32(0.0),
             q,
             has_object: 1,
             object_pos: [0.5, 0.0, 0.15],
-            object_quat: yaw_quat(0.0),
+            object_quat: yaw_quat_f32(0.0),
             ..Default::default()
         };
         p.set_goal(&pick);

@@ -15,7 +15,7 @@ use kino_rt::{now_ns, PeriodicTimer};
 use crate::plant::{CommandCheck, KinematicPlant};
 
 /// What a backend run saw (printed as JSON on exit).
-#[derive(Debug, Clone, Default, serde::Serialize)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct BackendReport {
     pub steps: u64,
     pub commands_applied: u64,

@@ -4,9 +4,14 @@
      Box: 0.471 x 0.459 x 0.408 m, the box of the holosoma pick-carry-place clip (shared/motions/, README);
      its 2.0 kg mass is this project's choice (the clip records no mass). Bucket: open container 0.5 x 0.5 m,
      0.35 m high, 1.5 kg, made of a bottom and four 1 cm walls. Both stand off the robot's walking lanes
-     (+x, +y, turning in place) so the walking checks run unobstructed. -->
+     (+x, +y, turning in place) so the walking checks run unobstructed.
+     Grasping by contact: elliptic friction cones with impratio 10 (MuJoCo's documented setting for grasping:
+     it makes friction hard instead of soft and slipping), and torsional friction on the box (condim 4, 0.03 m:
+     a squeezed rubber palm's contact patch). Measured with the whole-body controller: with pyramidal cones and
+     impratio 1 the box, held 0.13 m behind its centre of mass, slowly rotates out of the palms during the lift;
+     with these settings it stays held. No equality constraint anywhere: the box is held by friction alone. -->
 <mujoco model="kino_g1_box_bucket">
-  <option timestep="0.002"/>
+  <option timestep="0.002" cone="elliptic" impratio="10"/>
   <statistic center="1.0 0.0 0.8" extent="2.5"/>
   <visual>
     <global offwidth="640" offheight="480" azimuth="135" elevation="-20"/>
@@ -28,7 +33,7 @@
     <attach model="robot" body="pelvis" prefix="g1/"/>
     <body name="box" pos="1.0 -1.2 0.204">
       <freejoint name="box_joint"/>
-      <geom name="box_geom" type="box" size="0.2355 0.2295 0.204" mass="2.0" material="cardboard"/>
+      <geom name="box_geom" type="box" size="0.2355 0.2295 0.204" mass="2.0" condim="4" friction="1 0.03 0.0001" material="cardboard"/>
     </body>
     <body name="bucket" pos="-1.2 1.2 0">
       <freejoint name="bucket_joint"/>

@@ -199,23 +199,10 @@ impl RobotConfig {
     /// Apply a command-line hold-gain list: `PATTERN=KP/KD[,PATTERN=KP/KD…]`, where KP or KD may be left empty to
     /// keep the current value (`waist=/15` sets waist kd 15).
     pub fn apply_hold_spec(&mut self, spec: &str) -> Result<(), SimError> {
-        for item in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-            let (pat, gains) = item
-                .split_once('=')
-                .ok_or_else(|| SimError::Config(format!("`{item}`: expected PATTERN=KP/KD")))?;
-            let (kp, kd) = gains
-                .split_once('/')
-                .ok_or_else(|| SimError::Config(format!("`{item}`: expected PATTERN=KP/KD")))?;
-            let num = |s: &str| -> Result<Option<f64>, SimError> {
-                let s = s.trim();
-                if s.is_empty() {
-                    return Ok(None);
-                }
-                s.parse()
-                    .map(Some)
-                    .map_err(|_| SimError::Config(format!("`{item}`: `{s}` is not a number")))
-            };
-            self.set_hold(pat.trim(), num(kp)?, num(kd)?, None)?;
+        let overrides = kino_robot::spec::parse_gain_overrides(spec)
+            .map_err(|e| SimError::Config(e.to_string()))?;
+        for o in overrides {
+            self.set_hold(&o.pattern, o.kp, o.kd, None)?;
         }
         Ok(())
     }

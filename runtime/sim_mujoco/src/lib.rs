@@ -5,13 +5,10 @@
 //! - [`RobotConfig`]: armature and per-joint hold gains (what the MJCF does not say about the real robot).
 //! - [`Camera`]: offscreen third-person RGB (EGL, Mesa software rendering).
 //! - [`Pacer`]: real-time pacing; lockstep needs none (one step per command).
-//! - [`VelocityFollower`]: path-planner goals → (vx, vy, wz) commands for a velocity-commanded policy.
-//! - [`walk`]: the released walking policy in the loop, lockstep; [`bench`]: its throughput.
-pub mod bench;
+//! - [`walk`]: the released walking policy in the loop, lockstep (its throughput: `kino bench sim`).
 pub mod camera;
 pub mod config;
 mod error;
-pub mod follower;
 pub mod pacing;
 pub mod plant;
 pub mod scene;
@@ -20,9 +17,8 @@ pub mod walk;
 pub use camera::{Camera, CameraConfig};
 pub use config::{Armature, Hold, RobotConfig};
 pub use error::SimError;
-pub use follower::{FollowerConfig, VelocityFollower};
 pub use pacing::{Mode, Pacer};
-pub use plant::{Contacts, MujocoPlant, PlantOptions};
+pub use plant::{Contacts, Layout, MujocoPlant, PlantOptions};
 pub use scene::{scenes_dir, SceneSpec};
 
 /// The MuJoCo version the library was loaded with at run time (e.g. "3.17.0").

@@ -42,6 +42,17 @@ struct ObjectSlot {
     half_extents: [f64; 3],
 }
 
+/// Where things start (see [`MujocoPlant::place`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Layout {
+    pub robot_pos: [f64; 3],
+    pub robot_yaw: f64,
+    /// Joint angles in SDK order; `None` keeps the model's.
+    pub robot_joints: Option<[f64; NUM_JOINTS]>,
+    /// Object centre and yaw; `None` keeps the scene's.
+    pub object: Option<([f64; 3], f64)>,
+}
+
 /// Contacts seen in the last physics step.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Contacts {
@@ -341,6 +352,44 @@ impl MujocoPlant {
         self.tick += 1;
     }
 
+    /// Places the layout before physics starts: the robot's root (position, yaw), optionally its joints, and the
+    /// object (centre, yaw; it stays upright). Refused once physics has stepped — after start-up nothing writes the
+    /// object's state but MuJoCo's integrator.
+    pub fn place(&mut self, layout: &Layout) -> Result<(), SimError> {
+        if self.tick > 0 {
+            return Err(SimError::Config(
+                "the layout can be placed only before the first physics step".into(),
+            ));
+        }
+        let (root, joints) = (self.root, self.joints);
+        let object = self.object;
+        let q = self.data.qpos_mut();
+        let (s, c) = (0.5 * layout.robot_yaw).sin_cos();
+        q[root.qpos..root.qpos + 3].copy_from_slice(&layout.robot_pos);
+        q[root.qpos + 3..root.qpos + 7].copy_from_slice(&[c, 0.0, 0.0, s]);
+        if let Some(jq) = layout.robot_joints {
+            for (i, slot) in joints.iter().enumerate() {
+                if let Some(slot) = slot {
+                    q[slot.qpos] = jq[i];
+                }
+            }
+        }
+        if let (Some((pos, yaw)), Some(o)) = (layout.object, object) {
+            let (s, c) = (0.5 * yaw).sin_cos();
+            q[o.qpos..o.qpos + 3].copy_from_slice(&pos);
+            q[o.qpos + 3..o.qpos + 7].copy_from_slice(&[c, 0.0, 0.0, s]);
+        }
+        self.data.qvel_mut().fill(0.0);
+        self.data.forward();
+        Ok(())
+    }
+
+    /// Whether the compiled model has equality constraints (welds, connects): the task's object must be held
+    /// by contact forces alone, so the project's scenes have none.
+    pub fn equality_constraints(&self) -> usize {
+        self.model.ffi().neq as usize
+    }
+
     /// Torques applied in the last step, SDK order (0 for absent joints).
     pub fn applied_torque(&self) -> &[f64; NUM_JOINTS] {
         &self.tau
@@ -529,39 +578,5 @@ fn f32x<const N: usize>(a: &[f64; N]) -> [f32; N] {
     a.map(|v| v as f32)
 }
 
-/// Hamilton product, w x y z.
-pub fn quat_mul(a: &[f64; 4], b: &[f64; 4]) -> [f64; 4] {
-    [
-        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
-        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
-        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
-        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
-    ]
-}
-
-/// Rotate `v` by the inverse of unit quaternion `q` (world → body).
-pub fn quat_rotate_inv(q: &[f64; 4], v: &[f64; 3]) -> [f64; 3] {
-    let (w, x, y, z) = (q[0], -q[1], -q[2], -q[3]);
-    // v' = v + 2w (u × v) + 2 u × (u × v), u = (x, y, z) of the conjugate.
-    let t = [
-        2.0 * (y * v[2] - z * v[1]),
-        2.0 * (z * v[0] - x * v[2]),
-        2.0 * (x * v[1] - y * v[0]),
-    ];
-    [
-        v[0] + w * t[0] + (y * t[2] - z * t[1]),
-        v[1] + w * t[1] + (z * t[0] - x * t[2]),
-        v[2] + w * t[2] + (x * t[1] - y * t[0]),
-    ]
-}
-
-/// Yaw (rad) of a w x y z quaternion.
-pub fn quat_yaw(q: &[f64; 4]) -> f64 {
-    (2.0 * (q[0] * q[3] + q[1] * q[2])).atan2(1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]))
-}
-
-/// Tilt (rad): angle between the body z axis and the world z axis.
-pub fn quat_tilt(q: &[f64; 4]) -> f64 {
-    let zz = 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]);
-    zz.clamp(-1.0, 1.0).acos()
-}
+// The quaternion helpers live with the vocabulary; re-exported here where the plant's users look for them.
+pub use ipc_schemas::geom::{quat_mul, quat_rotate_inv, quat_tilt, quat_yaw};

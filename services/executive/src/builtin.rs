@@ -3,8 +3,8 @@
 
 use kino_keyframes::library::{Library, Task};
 
-use crate::context::PlannerContext;
 use crate::executive::{Choice, Planner, PlannerError};
+use ipc_schemas::PlannerContext;
 
 /// The stage order of the pick–transport–place tasks (paper, keyframe library section). Each stage is a tag of
 /// the library; `object` says whether the keyframe is realised relative to the object (whole body) or only places

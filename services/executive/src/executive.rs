@@ -4,9 +4,10 @@ use ipc_schemas::{goal_kind, ControlStatus, Goal, ObjectFrame, ObjectState, Robo
 use kino_keyframes::library::Library;
 use serde::Serialize;
 
-use crate::context::{GoalErrors, PlannerContext, Pose2};
 use crate::realize::{RealizeError, Realizer};
 use crate::BuiltinPlanner;
+use ipc_schemas::geom::{quat_mul, quat_rotate, quat_yaw_of, yaw_quat, yaw_quat_f32};
+use ipc_schemas::{GoalErrors, PlannerContext, Pose2};
 
 /// A validated planner choice.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
@@ -81,7 +82,7 @@ impl Default for ExecutiveConfig {
 }
 
 /// What happened to one chosen keyframe.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct StageRecord {
     pub name: String,
     pub start_s: f64,
@@ -97,7 +98,7 @@ pub struct StageRecord {
 }
 
 /// The task's outcome.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct Summary {
     pub task_complete: bool,
     pub success: bool,
@@ -168,11 +169,6 @@ pub struct Executive<R: Realizer> {
     log: Vec<String>,
 }
 
-fn yaw_of(q: &[f32; 4]) -> f64 {
-    let (w, x, y, z) = (q[0] as f64, q[1] as f64, q[2] as f64, q[3] as f64);
-    (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
-}
-
 /// Control's errors as context: non-finite values (no object, no measurement) are absent, not NaN.
 /// A root or joint error control could not measure makes the errors unknown (never zero: that would read as
 /// "reached").
@@ -182,10 +178,6 @@ fn finite_errors(e: [f64; 3]) -> Option<GoalErrors> {
         joint_rmse_rad: e[1],
         object_m: e[2].is_finite().then_some(e[2]),
     })
-}
-
-fn yaw_quat(yaw: f32) -> [f32; 4] {
-    [(yaw / 2.0).cos(), 0.0, 0.0, (yaw / 2.0).sin()]
 }
 
 impl<R: Realizer> Executive<R> {
@@ -263,7 +255,7 @@ impl<R: Realizer> Executive<R> {
                 self.ctx.robot_root = Pose2 {
                     x: s.root_pos[0] as f64,
                     y: s.root_pos[1] as f64,
-                    yaw: yaw_of(&s.root_quat),
+                    yaw: quat_yaw_of(&s.root_quat),
                 };
                 self.ctx.robot_root_z = s.root_pos[2] as f64;
                 self.ctx.robot_root_quat = s.root_quat.map(|v| v as f64);
@@ -282,7 +274,7 @@ impl<R: Realizer> Executive<R> {
             return;
         };
         let p = [o.pos[0] as f64, o.pos[1] as f64, o.pos[2] as f64];
-        self.ctx.object = Some([p[0], p[1], p[2], yaw_of(&o.quat)]);
+        self.ctx.object = Some([p[0], p[1], p[2], quat_yaw_of(&o.quat)]);
         self.ctx.object_held = o.attached != 0;
         if o.half_extents.iter().all(|h| h.is_finite() && *h > 0.0) {
             self.object_half = Some(o.half_extents);
@@ -606,12 +598,12 @@ impl<R: Realizer> Executive<R> {
             let start = [
                 state.root_pos[0],
                 state.root_pos[1],
-                yaw_of(&state.root_quat) as f32,
+                quat_yaw_of(&state.root_quat) as f32,
             ];
             let end = [
                 pose.root_pos[0],
                 pose.root_pos[1],
-                yaw_of(&pose.root_quat) as f32,
+                quat_yaw_of(&pose.root_quat) as f32,
             ];
             let path = match self.realizer.plan(start, end) {
                 Ok(p) => p,
@@ -624,7 +616,7 @@ impl<R: Realizer> Executive<R> {
                 g.root_quat = if i + 1 == path.len() {
                     pose.root_quat
                 } else {
-                    yaw_quat(p[2])
+                    yaw_quat_f32(f64::from(p[2]))
                 };
                 goals.push(g);
             }
@@ -722,19 +714,10 @@ impl<R: Realizer> Executive<R> {
     }
 }
 
-fn quat_mul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
-    [
-        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
-        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
-        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
-        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
-    ]
-}
-
 /// Heading of a box frame: the yaw of whichever of its x / y axes lies closer to the floor plane.
 fn box_heading(q: [f64; 4]) -> f64 {
-    let x = kino_keyframes::library::rotate(q, [1.0, 0.0, 0.0]);
-    let y = kino_keyframes::library::rotate(q, [0.0, 1.0, 0.0]);
+    let x = quat_rotate(&q, &[1.0, 0.0, 0.0]);
+    let y = quat_rotate(&q, &[0.0, 1.0, 0.0]);
     if x[0].hypot(x[1]) >= y[0].hypot(y[1]) {
         x[1].atan2(x[0])
     } else {
@@ -760,7 +743,7 @@ pub fn matched_frame(
     let Some(src) = kf.object.as_ref() else {
         return ObjectFrame {
             pos: centre.map(|v| v as f32),
-            quat: yaw_quat(yaw as f32),
+            quat: yaw_quat_f32(yaw),
             half_extents,
         };
     };
@@ -790,8 +773,7 @@ pub fn matched_frame(
         }
     }
     let d = best.1;
-    let rz = [(d / 2.0).cos(), 0.0, 0.0, (d / 2.0).sin()];
-    let q = quat_mul(rz, src.quat);
+    let q = quat_mul(&yaw_quat(d), &src.quat);
     ObjectFrame {
         pos: centre.map(|v| v as f32),
         quat: q.map(|v| v as f32),
@@ -820,10 +802,9 @@ pub fn carried_frame(
         tgt.pos[1] as f64 + s * rel[0] + c * rel[1],
         tgt.pos[2] as f64 + rel[2],
     ];
-    let rz = [(d / 2.0).cos(), 0.0, 0.0, (d / 2.0).sin()];
     ObjectFrame {
         pos: pos.map(|v| v as f32),
-        quat: quat_mul(rz, src.quat).map(|v| v as f32),
+        quat: quat_mul(&yaw_quat(d), &src.quat).map(|v| v as f32),
         half_extents: tgt.half_extents,
     }
 }

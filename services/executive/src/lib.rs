@@ -12,15 +12,15 @@
 //! state sequences without processes.
 
 pub mod builtin;
-pub mod context;
 pub mod executive;
 pub mod realize;
 pub mod vlm;
 
 pub use builtin::BuiltinPlanner;
-pub use context::{GoalErrors, PlannerContext, Pose2};
+// The planner context is part of the bus vocabulary (it travels as JSON in `VlmRequest`).
 pub use executive::{
     Choice, Executive, ExecutiveConfig, Inputs, Planner, PlannerError, StageRecord, Summary,
 };
+pub use ipc_schemas::{GoalErrors, PlannerContext, Pose2};
 pub use realize::{BusRealizer, RealizeError, Realizer};
 pub use vlm::VlmBusPlanner;

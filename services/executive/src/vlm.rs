@@ -8,8 +8,8 @@ use std::time::Duration;
 use ipc_schemas::{status, Text, VlmReply, VlmRequest};
 use kino_bus::{Bus, BusError, PubSubService, Publisher, Subscriber};
 
-use crate::context::PlannerContext;
 use crate::executive::{Choice, Planner, PlannerError};
+use ipc_schemas::PlannerContext;
 
 /// How long no gateway may be on the bus during a request before it fails (a restart by the supervisor fits in it).
 const GATEWAY_ABSENT_GRACE: Duration = Duration::from_secs(2);
@@ -56,17 +56,7 @@ pub fn reply_error(reply: &VlmReply) -> PlannerError {
 
 /// A readable name of a status code.
 pub fn status_name(code: u32) -> &'static str {
-    match code {
-        status::OK => "OK",
-        status::INVALID_INPUT => "INVALID_INPUT",
-        status::NON_FINITE_INPUT => "NON_FINITE_INPUT",
-        status::UNREACHABLE => "UNREACHABLE",
-        status::TIMEOUT => "TIMEOUT",
-        status::INVALID_REPLY => "INVALID_REPLY",
-        status::UNAVAILABLE => "UNAVAILABLE",
-        status::INTERNAL => "INTERNAL",
-        _ => "UNKNOWN",
-    }
+    ipc_schemas::Status::try_from(code).map_or("UNKNOWN", ipc_schemas::Status::name)
 }
 
 impl Planner for VlmBusPlanner {

@@ -10,7 +10,8 @@ use crate::config::BridgeConfig;
 use crate::dds::{DdsError, DdsTransport};
 use crate::safety::{DampingCause, Decision, Field, Safety, SafetyCounters};
 use crate::translate;
-use ipc_schemas::{monotonic_ns, JointCommand, RobotState};
+use ipc_schemas::{JointCommand, RobotState};
+use kino_rt::now_ns;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
@@ -273,13 +274,13 @@ impl<B: BusPort> Bridge<B> {
         timeout: Option<Duration>,
         stop: &AtomicBool,
     ) -> Result<(), BridgeError> {
-        let start = monotonic_ns();
+        let start = now_ns();
         let mut next_note = start;
         loop {
             if stop.load(Ordering::Relaxed) {
                 return Ok(());
             }
-            let now = monotonic_ns();
+            let now = now_ns();
             if now >= next_note {
                 (self.log)(&format!(
                     "waiting for rt/lowstate (domain {}, interface {})",
@@ -294,7 +295,7 @@ impl<B: BusPort> Bridge<B> {
                 }
             }
             self.dds.wait(50_000_000)?;
-            let now = monotonic_ns();
+            let now = now_ns();
             if self.poll_dds(now)? {
                 // Decide without sending: only whether the robot was accepted matters here.
                 match self.safety.decision(now) {
@@ -328,13 +329,13 @@ impl<B: BusPort> Bridge<B> {
         shutdown_damping: Duration,
     ) -> Result<BridgeStats, BridgeError> {
         let period = ms_ns(self.cfg.rt.period_ms);
-        let mut next = monotonic_ns() + period;
+        let mut next = now_ns() + period;
         while !stop.load(Ordering::Relaxed) {
-            let now = monotonic_ns();
+            let now = now_ns();
             if now < next {
                 self.dds.wait((next - now) as i64)?;
             }
-            let now = monotonic_ns();
+            let now = now_ns();
             let fresh = self.poll_dds(now)?;
             if fresh || now >= next {
                 if let Decision::Refused {
@@ -352,9 +353,9 @@ impl<B: BusPort> Bridge<B> {
         }
         // Leave the robot damped rather than with a last stiff command it would hold on its own.
         if self.safety.mode_machine() != 0 {
-            let end = monotonic_ns() + shutdown_damping.as_nanos() as u64;
+            let end = now_ns() + shutdown_damping.as_nanos() as u64;
             let kd = self.cfg.safety.damping_kd;
-            while monotonic_ns() < end {
+            while now_ns() < end {
                 crate::safety::fill_damping_command(&mut self.out, kd, self.safety.mode_machine());
                 if self.dds.write(&self.out).is_ok() {
                     self.stats.lowcmd_sent += 1;

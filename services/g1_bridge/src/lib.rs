@@ -7,7 +7,6 @@
 //! - [`dds`]: the Cyclone DDS participant (rt/lowstate, rt/secondary_imu in; rt/lowcmd out);
 //! - [`translate`]: LowState → bus RobotState, bus JointCommand → safety targets;
 //! - [`bridge`]: the loop tying them together, and the DDS-only echo used by the benchmark.
-pub mod bench;
 pub mod bridge;
 pub mod codec;
 pub mod config;

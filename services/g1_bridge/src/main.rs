@@ -9,7 +9,7 @@ use kino_g1_bridge::bridge::{run_echo, Bridge, BridgeError, KinoBus};
 use kino_g1_bridge::config::BridgeConfig;
 use kino_g1_bridge::dds::DdsTransport;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 #[derive(Parser)]
@@ -46,58 +46,17 @@ struct Args {
     print_config: bool,
 }
 
-static STOP: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_signal(_: libc::c_int) {
-    STOP.store(true, Ordering::Relaxed);
-}
-
-fn install_signal_handlers() {
-    for sig in [libc::SIGINT, libc::SIGTERM] {
-        // SAFETY: the handler only stores into an atomic, which is async-signal-safe.
-        unsafe {
-            libc::signal(sig, on_signal as *const () as libc::sighandler_t);
-        }
-    }
-}
-
-/// Real-time settings; each failure is reported and the bridge carries on (a development machine may refuse).
+/// Real-time settings through `kino_rt` (the control loop's own facilities); a refused request is reported and the
+/// bridge carries on (a development machine may refuse).
 fn apply_rt(cfg: &kino_g1_bridge::config::RtConfig) {
-    if cfg.mlockall {
-        // SAFETY: mlockall takes flags only.
-        if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
-            eprintln!(
-                "g1_bridge: mlockall failed: {}",
-                std::io::Error::last_os_error()
-            );
-        }
-    }
-    if let Some(cpu) = cfg.cpu {
-        // SAFETY: cpu_set_t is plain data; CPU_SET writes inside it; sched_setaffinity reads `size_of` bytes.
-        let rc = unsafe {
-            let mut set: libc::cpu_set_t = std::mem::zeroed();
-            libc::CPU_SET(cpu, &mut set);
-            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
-        };
-        if rc != 0 {
-            eprintln!(
-                "g1_bridge: pinning to CPU {cpu} failed: {}",
-                std::io::Error::last_os_error()
-            );
-        }
-    }
-    if cfg.fifo_priority > 0 {
-        let p = libc::sched_param {
-            sched_priority: cfg.fifo_priority,
-        };
-        // SAFETY: sched_setscheduler reads the sched_param we pass for the calling thread (pid 0).
-        if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) } != 0 {
-            eprintln!(
-                "g1_bridge: SCHED_FIFO {} refused: {} (needs CAP_SYS_NICE / LimitRTPRIO)",
-                cfg.fifo_priority,
-                std::io::Error::last_os_error()
-            );
-        }
+    let report = kino_rt::apply(&kino_rt::RtConfig {
+        cpu: cfg.cpu,
+        fifo_priority: (cfg.fifo_priority > 0).then_some(cfg.fifo_priority),
+        mlockall: cfg.mlockall,
+        prefault_stack_bytes: 0,
+    });
+    if !report.all_granted() {
+        eprintln!("g1_bridge: real-time settings: {}", report.describe());
     }
 }
 
@@ -137,25 +96,25 @@ fn real_main() -> anyhow::Result<()> {
         print!("{}", toml::to_string_pretty(&cfg)?);
         return Ok(());
     }
-    install_signal_handlers();
+    let stop = kino_rt::signals::install_stop_handlers();
     if let Some(d) = args.duration_s {
         std::thread::spawn(move || {
             std::thread::sleep(Duration::from_secs_f64(d));
-            STOP.store(true, Ordering::Relaxed);
+            stop.store(true, Ordering::Relaxed);
         });
     }
 
     let mut dds = DdsTransport::new(&cfg.dds).context("starting DDS")?;
     if args.echo {
-        let n = run_echo(&mut dds, &STOP, cfg.safety.damping_kd)?;
+        let n = run_echo(&mut dds, stop, cfg.safety.damping_kd)?;
         eprintln!("g1_bridge: echo answered {n} LowState frames");
         return Ok(());
     }
     let bus = KinoBus::open(&cfg.bus.root, &cfg.bus.node_name).context("opening the bus")?;
     apply_rt(&cfg.rt);
     let mut bridge = Bridge::new(cfg, dds, bus, Box::new(|m| eprintln!("g1_bridge: {m}")));
-    bridge.wait_for_robot(args.startup_timeout_s.map(Duration::from_secs_f64), &STOP)?;
-    let stats = bridge.run(&STOP, Duration::from_millis(100))?;
+    bridge.wait_for_robot(args.startup_timeout_s.map(Duration::from_secs_f64), stop)?;
+    let stats = bridge.run(stop, Duration::from_millis(100))?;
     eprintln!("g1_bridge: stats {stats:?}");
     Ok(())
 }

@@ -15,6 +15,7 @@
 
 use crate::codec::{LowCmd, LowState, MotorCmd};
 use crate::config::SafetyConfig;
+use kino_robot::guard::{CommandGuard, DampCause as GuardCause};
 use kino_robot::{JOINTS, NUM_JOINTS};
 
 /// What control asks for, in SDK joint order: the bridge-side view of the bus joint command.
@@ -143,7 +144,8 @@ pub struct Safety {
     cfg: SafetyConfig,
     limits: [Limit; NUM_JOINTS],
     lowstate_timeout_ns: u64,
-    command_timeout_ns: u64,
+    /// The backend guard every backend shares: no command yet, a stale one, an unusable one → damping.
+    guard: CommandGuard,
     phase: Phase,
     mode_machine: u8,
     last_state_ns: u64,
@@ -172,7 +174,7 @@ impl Safety {
         });
         Self {
             lowstate_timeout_ns: ms_to_ns(cfg.lowstate_timeout_ms),
-            command_timeout_ns: ms_to_ns(cfg.command_timeout_ms),
+            guard: CommandGuard::new(ms_to_ns(cfg.command_timeout_ms), true),
             cfg,
             limits,
             phase: Phase::WaitingForState,
@@ -248,6 +250,8 @@ impl Safety {
     /// The latest joint command read from the bus (the same one may be offered again every tick).
     pub fn on_command(&mut self, cmd: &JointTargets) {
         self.command = Some(*cmd);
+        // Age from control's own stamp; control's damping request and the limits are checked in `decision`.
+        self.guard.on_command(cmd.stamp_ns, true);
     }
 
     /// Checks a command against the limits; the first violation found.
@@ -328,15 +332,19 @@ impl Safety {
                 age_ms: state_age as f64 / 1e6,
             });
         }
+        match self.guard.damp_cause(now_ns) {
+            Some(GuardCause::NoCommand) => return Decision::Damping(DampingCause::NoCommand),
+            Some(GuardCause::Stale { age_ns }) => {
+                return Decision::Damping(DampingCause::CommandStale {
+                    age_ms: age_ns as f64 / 1e6,
+                })
+            }
+            // Neither is given to this guard: commands are checked below, with the offending field.
+            Some(GuardCause::Override | GuardCause::Invalid) | None => {}
+        }
         let Some(cmd) = self.command.as_ref() else {
             return Decision::Damping(DampingCause::NoCommand);
         };
-        let cmd_age = now_ns.saturating_sub(cmd.stamp_ns);
-        if cmd_age > self.command_timeout_ns {
-            return Decision::Damping(DampingCause::CommandStale {
-                age_ms: cmd_age as f64 / 1e6,
-            });
-        }
         if cmd.damping {
             return Decision::Damping(DampingCause::Requested);
         }

@@ -267,34 +267,3 @@ fn kill_9_of_control_makes_the_bridge_send_damping_within_10_ms() {
         "{bridge_log}"
     );
 }
-
-#[test]
-fn the_bridge_benchmark_reports_both_round_trips_and_only_valid_commands() {
-    let report = kino_g1_bridge::bench::run(&kino_g1_bridge::bench::BenchOptions {
-        seconds: 4.0,
-        control_bin: Some(control_bin()),
-    })
-    .expect("benchmark ran");
-    println!("bench report: {report}");
-    for phase in ["dds_only", "through_bridge"] {
-        let p = &report[phase];
-        assert!(p["samples"].as_u64().unwrap() > 200, "{phase}: {report}");
-        let (p50, p99, max) = (
-            p["p50_us"].as_f64().unwrap(),
-            p["p99_us"].as_f64().unwrap(),
-            p["max_us"].as_f64().unwrap(),
-        );
-        assert!(0.0 < p50 && p50 <= p99 && p99 <= max, "{phase}: {report}");
-    }
-    assert!(report["added_p99_us"].as_f64().is_some());
-    assert!(
-        report["commands_crc_ok"].as_u64().unwrap() > 400,
-        "{report}"
-    );
-    assert_eq!(report["commands_crc_bad"].as_u64(), Some(0), "{report}");
-    assert_eq!(report["field_errors"].as_u64(), Some(0), "{report}");
-    assert!(
-        report["bridge"]["commands_forwarded"].as_u64().unwrap() > 0,
-        "control's commands went through: {report}"
-    );
-}

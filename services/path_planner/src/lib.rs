@@ -4,7 +4,6 @@
 //! arc-vs-Dubins rule and why the Dubins solver is our own.
 
 pub mod arc;
-pub mod bench;
 pub mod dubins;
 pub mod geom;
 pub mod path;

@@ -8,29 +8,20 @@
 use crate::geom::Pose2;
 use crate::path::Sample;
 use crate::planner::Plan;
+use kino_plot::colour::{DARK, GREEN, GRID, RED};
+use kino_plot::{plotters, DrawError, FONT_FAMILY};
 use plotters::prelude::*;
-use plotters::style::FontStyle;
 use std::path::{Path as FsPath, PathBuf};
-use std::sync::OnceLock;
 
-/// Fonts tried, in order, after `$KINO_FONT`.
-pub const FONT_CANDIDATES: [&str; 6] = [
-    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/TTF/DejaVuSans.ttf",
-    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
-    "/usr/share/fonts/truetype/freefont/FreeSans.ttf",
-    "/usr/share/fonts/gnu-free/FreeSans.ttf",
-];
-
-const FONT_FAMILY: &str = "sans-serif";
+/// The font lookup (`kino_plot`'s).
+pub use kino_plot::font;
 
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
     #[error("plot has no samples to draw")]
     Empty,
-    #[error("drawing {out}: {msg}")]
-    Draw { out: PathBuf, msg: String },
+    #[error(transparent)]
+    Draw(#[from] DrawError),
 }
 
 /// Whether to draw text.
@@ -64,29 +55,6 @@ impl Default for PlotOptions {
 pub struct PlotInfo {
     pub text_rendered: bool,
     pub font: Option<PathBuf>,
-}
-
-/// Registers the first usable font once per process; its path, or `None` when there is none.
-pub fn font() -> Option<&'static PathBuf> {
-    static FONT: OnceLock<Option<PathBuf>> = OnceLock::new();
-    FONT.get_or_init(|| {
-        let env = std::env::var_os("KINO_FONT").map(PathBuf::from);
-        for path in env
-            .into_iter()
-            .chain(FONT_CANDIDATES.iter().map(PathBuf::from))
-        {
-            let Ok(bytes) = std::fs::read(&path) else {
-                continue;
-            };
-            // plotters keeps a &'static reference to the font data; it is loaded once per process.
-            let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-            if plotters::style::register_font(FONT_FAMILY, FontStyle::Normal, bytes).is_ok() {
-                return Some(path);
-            }
-        }
-        None
-    })
-    .as_ref()
 }
 
 /// Equal-scale axis ranges around all points, for a plotting area of `w` × `h` pixels.
@@ -127,14 +95,12 @@ pub fn plot_path(
         return Err(PlotError::Empty);
     }
     let font = match opts.text {
-        TextMode::Auto => font().cloned(),
+        TextMode::Auto => font().map(FsPath::to_path_buf),
         TextMode::Off => None,
     };
     let text = font.is_some();
-    let err = |e: &dyn std::fmt::Display| PlotError::Draw {
-        out: out.to_path_buf(),
-        msg: e.to_string(),
-    };
+    let draw = kino_plot::draw_error(out);
+    let err = |e: &dyn std::fmt::Display| PlotError::Draw(draw(e));
 
     let (margin, x_area, y_area, caption) = if text {
         (15u32, 40u32, 55u32, 40u32)
@@ -177,9 +143,7 @@ pub fn plot_path(
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(|e| err(&e))?;
     let mut mesh = chart.configure_mesh();
-    mesh.x_labels(10)
-        .y_labels(10)
-        .light_line_style(RGBColor(235, 235, 235));
+    mesh.x_labels(10).y_labels(10).light_line_style(GRID);
     if text {
         mesh.x_desc("x [m]")
             .y_desc("y [m]")
@@ -189,8 +153,8 @@ pub fn plot_path(
 
     // A light, wide path under dark sample dots, so the dense samples stay visible.
     let path_color = RGBColor(158, 202, 225);
-    let goal_color = RGBColor(214, 39, 40);
-    let start_color = RGBColor(44, 160, 44);
+    let goal_color = RED;
+    let start_color = GREEN;
     let samples_xy: Vec<(f64, f64)> = samples.iter().map(|s| (s.pose.x, s.pose.y)).collect();
     let line = chart
         .draw_series(LineSeries::new(
@@ -205,15 +169,11 @@ pub fn plot_path(
             });
     }
     let dots = chart
-        .draw_series(
-            samples_xy
-                .iter()
-                .map(|&p| Circle::new(p, 1, RGBColor(40, 40, 40).filled())),
-        )
+        .draw_series(samples_xy.iter().map(|&p| Circle::new(p, 1, DARK.filled())))
         .map_err(|e| err(&e))?;
     if text {
         dots.label("dense samples")
-            .legend(|(x, y)| Circle::new((x + 10, y), 2, RGBColor(40, 40, 40).filled()));
+            .legend(|(x, y)| Circle::new((x + 10, y), 2, DARK.filled()));
     }
 
     // Heading arrows: a shaft along the yaw and two barbs at ±150° from it.

@@ -3,9 +3,9 @@
 use core::f64::consts::{FRAC_PI_2, PI, TAU};
 use dubins_paths::f64::{DubinsPath as RefPath, Intermediate, PosRot};
 use dubins_paths::PathType;
-use kino_path_planner::bench::SplitMix;
 use kino_path_planner::dubins::{self, Normalised, Word};
 use kino_path_planner::{angle_diff, Path, Pose2};
+use rand::{RngExt, SeedableRng};
 
 const TOL: f64 = 1e-8;
 
@@ -140,7 +140,7 @@ fn named_cases_full_loop_half_loop_lrl_and_degenerate_ones_match_the_reference()
 
 #[test]
 fn shortest_paths_match_the_reference_on_thousands_of_random_pairs() {
-    let mut rng = SplitMix(20261212);
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(20261212);
     let mut wins = std::collections::HashMap::new();
     let mut relabelled = 0;
     let n = 6000;
@@ -148,18 +148,22 @@ fn shortest_paths_match_the_reference_on_thousands_of_random_pairs() {
         let rho = if i % 2 == 0 {
             1.0 / 3.0
         } else {
-            rng.range(0.1, 2.0)
+            rng.random_range(0.1..2.0)
         };
         let a = Pose2::new(
-            rng.range(-3.0, 3.0),
-            rng.range(-3.0, 3.0),
-            rng.range(-2.0 * PI, 2.0 * PI),
+            rng.random_range(-3.0..3.0),
+            rng.random_range(-3.0..3.0),
+            rng.random_range(-2.0 * PI..2.0 * PI),
         );
         // A third of the goals within 4ρ, where the CCC words compete.
         let reach = if i % 3 == 0 { 4.0 * rho } else { 6.0 };
-        let r = reach * rng.unit().sqrt();
-        let ang = rng.range(-PI, PI);
-        let b = Pose2::new(a.x + r * ang.cos(), a.y + r * ang.sin(), rng.range(-PI, PI));
+        let r = reach * rng.random::<f64>().sqrt();
+        let ang = rng.random_range(-PI..PI);
+        let b = Pose2::new(
+            a.x + r * ang.cos(),
+            a.y + r * ang.sin(),
+            rng.random_range(-PI..PI),
+        );
         if compare(&a, &b, rho) != Outcome::Same {
             relabelled += 1;
         }
@@ -182,19 +186,19 @@ fn shortest_paths_match_the_reference_on_thousands_of_random_pairs() {
 
 #[test]
 fn each_word_alone_matches_the_reference_on_random_pairs() {
-    let mut rng = SplitMix(7);
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
     for _ in 0..2000 {
         let a = Pose2::new(
-            rng.range(-2.0, 2.0),
-            rng.range(-2.0, 2.0),
-            rng.range(-PI, PI),
+            rng.random_range(-2.0..2.0),
+            rng.random_range(-2.0..2.0),
+            rng.random_range(-PI..PI),
         );
         let b = Pose2::new(
-            rng.range(-2.0, 2.0),
-            rng.range(-2.0, 2.0),
-            rng.range(-PI, PI),
+            rng.random_range(-2.0..2.0),
+            rng.random_range(-2.0..2.0),
+            rng.random_range(-PI..PI),
         );
-        let rho = rng.range(0.2, 1.5);
+        let rho = rng.random_range(0.2..1.5);
         for w in Word::ALL {
             let ours = dubins::path_of_word(&a, &b, rho, w);
             let theirs = RefPath::new(pr(&a), pr(&b), rho, ref_word(w));

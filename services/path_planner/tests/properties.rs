@@ -1,10 +1,10 @@
 //! Properties of whole plans (arc or Dubins, dense samples, greedy goals) on random inputs.
 
 use core::f64::consts::PI;
-use kino_path_planner::bench::SplitMix;
 use kino_path_planner::planner::SELECT_EPS;
 use kino_path_planner::{angle_diff, Limits, PathKind, PlanError, Planner, Pose2, Rigid2, Sample};
 use proptest::prelude::*;
+use rand::{RngExt, SeedableRng};
 
 fn pose() -> impl Strategy<Value = Pose2> {
     (-5.0..5.0f64, -5.0..5.0f64, -4.0..4.0f64).prop_map(|(x, y, yaw)| Pose2::new(x, y, yaw))
@@ -187,21 +187,21 @@ fn a_goal_within_four_radii_behind_is_planned_and_every_rule_holds() {
 fn the_generated_cases_almost_never_exceed_the_goal_capacity() {
     // The properties skip plans refused for needing more than MAX_GOALS goals; make sure that is rare,
     // so they are not vacuous. Same ranges as the strategies.
-    let mut rng = SplitMix(99);
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(99);
     let (mut ok, n) = (0, 2000);
     for _ in 0..n {
         let l = make_limits(
-            rng.range(0.5, 10.0),
-            rng.range(0.005, 0.05),
-            rng.range(30.0, 60.0),
-            rng.range(1.0, 3.0),
-            rng.unit(),
+            rng.random_range(0.5..10.0),
+            rng.random_range(0.005..0.05),
+            rng.random_range(30.0..60.0),
+            rng.random_range(1.0..3.0),
+            rng.random::<f64>(),
         );
         let mut pose = || {
             Pose2::new(
-                rng.range(-5.0, 5.0),
-                rng.range(-5.0, 5.0),
-                rng.range(-4.0, 4.0),
+                rng.random_range(-5.0..5.0),
+                rng.random_range(-5.0..5.0),
+                rng.random_range(-4.0..4.0),
             )
         };
         let (a, b) = (pose(), pose());

@@ -5,10 +5,9 @@
 //! - [`sink`]: the file's channels: JSON per topic (JSON Schema), Foxglove well-known schemas for FK transforms,
 //!   markers and images, and a packed protobuf-wrapped copy of every bus message for bit-exact replay.
 //! - [`read`]: `kino inspect` (also `--recover`), series for `kino plot`; [`replay`]: `kino replay`;
-//!   [`bench`]: `kino bench recorder`.
+//!   `kino bench recorder` lives in `kino_benchmarks`.
 //!
 //! The encoding decision and measured figures are in this crate's README.
-pub mod bench;
 pub mod codec;
 pub mod foxglove;
 pub mod plot;

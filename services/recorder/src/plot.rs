@@ -4,17 +4,9 @@
 //! location. Without one the plot is drawn without labels rather than failing.
 
 use crate::read::Series;
+use kino_plot::{plotters, DrawError, FONT_FAMILY};
 use plotters::prelude::*;
-use plotters::style::FontStyle;
-use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
-
-const FONTS: [&str; 4] = [
-    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/TTF/DejaVuSans.ttf",
-    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
-];
+use std::path::Path;
 
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
@@ -24,26 +16,8 @@ pub enum PlotError {
         field: String,
         skipped: u64,
     },
-    #[error("drawing {out}: {msg}")]
-    Draw { out: PathBuf, msg: String },
-}
-
-fn font() -> bool {
-    static FONT: OnceLock<bool> = OnceLock::new();
-    *FONT.get_or_init(|| {
-        let env = std::env::var_os("KINO_FONT").map(PathBuf::from);
-        for p in env.into_iter().chain(FONTS.iter().map(PathBuf::from)) {
-            let Ok(bytes) = std::fs::read(&p) else {
-                continue;
-            };
-            // plotters keeps a &'static reference to the font; it is loaded once per process.
-            let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-            if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
-                return true;
-            }
-        }
-        false
-    })
+    #[error(transparent)]
+    Draw(#[from] DrawError),
 }
 
 /// Draws `s` into the PNG `out` (width × height pixels). Returns whether labels were drawn.
@@ -55,10 +29,8 @@ pub fn plot_series(s: &Series, out: &Path, width: u32, height: u32) -> Result<bo
             skipped: s.skipped,
         });
     }
-    let err = |e: &dyn std::fmt::Display| PlotError::Draw {
-        out: out.to_path_buf(),
-        msg: e.to_string(),
-    };
+    let draw = kino_plot::draw_error(out);
+    let err = |e: &dyn std::fmt::Display| PlotError::Draw(draw(e));
     let (mut x0, mut x1, mut y0, mut y1) = (
         f64::INFINITY,
         f64::NEG_INFINITY,
@@ -76,13 +48,13 @@ pub fn plot_series(s: &Series, out: &Path, width: u32, height: u32) -> Result<bo
     }
     let pad = ((y1 - y0) * 0.05).max(1e-6);
     let (y0, y1) = (y0 - pad, y1 + pad);
-    let text = font();
+    let text = kino_plot::has_font();
     let root = BitMapBackend::new(out, (width, height)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let mut b = ChartBuilder::on(&root);
     b.margin(15);
     if text {
-        b.caption(format!("{} {}", s.topic, s.field), ("sans-serif", 20))
+        b.caption(format!("{} {}", s.topic, s.field), (FONT_FAMILY, 20))
             .x_label_area_size(35)
             .y_label_area_size(60);
     }

@@ -153,7 +153,7 @@ impl Shared {
 }
 
 /// A snapshot of the recorder's counters.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct RecorderStats {
     pub topics: BTreeMap<String, TopicCounts>,
     pub queue_len: usize,
@@ -174,7 +174,7 @@ pub struct RecorderStats {
 }
 
 /// What a finished recording holds.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct RecordingSummary {
     pub path: PathBuf,
     pub stats: RecorderStats,

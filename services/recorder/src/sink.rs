@@ -145,7 +145,7 @@ impl Default for DerivedRates {
 }
 
 /// Per-topic counters the recorder reports.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct TopicCounts {
     /// Samples taken off the bus.
     pub received: u64,

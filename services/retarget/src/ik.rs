@@ -279,7 +279,8 @@ impl IkSolver {
         };
         self.errors.resize(tasks.len(), 0.0);
         let initial = qpos.to_vec();
-        let mut rng = SplitMix(0x6b69_6e6f);
+        // Seeded, so restarts are reproducible.
+        let mut rng = <rand_pcg::Pcg64 as rand::SeedableRng>::seed_from_u64(0x6b69_6e6f);
         let mut total = 0;
         let mut qp_solves = 0;
         // Best failed attempt: (score, qpos, errors).
@@ -292,7 +293,8 @@ impl IkSolver {
                 let frac = 0.5 * attempt as f64 / opts.restarts as f64;
                 for j in &self.model.joints {
                     if j.lower.is_finite() && j.upper.is_finite() {
-                        let u = j.lower + (j.upper - j.lower) * rng.unit();
+                        let u =
+                            j.lower + (j.upper - j.lower) * rand::RngExt::random::<f64>(&mut rng);
                         qpos[j.qpos] += (u - qpos[j.qpos]) * frac;
                     }
                 }
@@ -638,18 +640,5 @@ impl IkSolver {
         for j in &self.model.joints {
             qpos[j.qpos] = qpos[j.qpos].clamp(j.lower, j.upper);
         }
-    }
-}
-
-/// SplitMix64: seeded, reproducible restarts.
-struct SplitMix(u64);
-
-impl SplitMix {
-    fn unit(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
     }
 }

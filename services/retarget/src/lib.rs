@@ -5,7 +5,7 @@
 //!   free-joint integration, and the same step as a clarabel QP under joint-limit and step-size constraints.
 //! - [`retarget`]: [`Retargeter::retarget`] (typed input/output) and [`Retargeter::handle`] (the bus request →
 //!   response, a pure function of the request); the `retarget` binary serves it.
-//! - [`bench`], [`plot`]: `kino bench retarget` and `kino retarget --plot`.
+//! - [`plot`]: `kino retarget --plot` (`kino bench retarget` lives in `kino_benchmarks`).
 //!
 //! # Default solver: QP
 //! Measured with `kino bench retarget --json` (reference problem, 20 iterations, 100 trials, dev profile on the
@@ -16,7 +16,6 @@
 //! limit is active, and where one is it enforces joint and step limits exactly as constraints instead of the DLS
 //! clamping heuristic; hence it is the default. Both reach ≥ 99 % of random whole-body targets within 1 mm
 //! (tests/ik.rs, with restarts).
-pub mod bench;
 pub mod clip;
 pub mod ik;
 pub mod plot;

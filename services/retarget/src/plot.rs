@@ -4,43 +4,14 @@
 use crate::retarget::Keyframe;
 use crate::transform::BoxFrame;
 use glam::DVec3;
+use kino_plot::colour::{BLUE, GRID, RED};
+use kino_plot::{plotters, DrawError, FONT_FAMILY};
 use kino_robot::Model;
 use plotters::prelude::*;
-use plotters::style::FontStyle;
 use std::path::Path;
-use std::sync::OnceLock;
-
-/// Font files tried for labels (plotters' ab_glyph backend ships none); env `KINO_FONT` first.
-const FONT_CANDIDATES: [&str; 3] = [
-    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/TTF/DejaVuSans.ttf",
-    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
-];
 
 /// Why the figure could not be drawn.
-#[derive(Debug, thiserror::Error)]
-#[error("plot {path}: {message}")]
-pub struct PlotError {
-    pub path: String,
-    pub message: String,
-}
-
-fn ensure_font() -> bool {
-    static FONT: OnceLock<bool> = OnceLock::new();
-    *FONT.get_or_init(|| {
-        let env = std::env::var("KINO_FONT").ok();
-        for p in env.iter().map(String::as_str).chain(FONT_CANDIDATES) {
-            if let Ok(bytes) = std::fs::read(p) {
-                // plotters keeps registered fonts for the whole process; leaking this one file is intended.
-                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
-                    return true;
-                }
-            }
-        }
-        false
-    })
-}
+pub type PlotError = DrawError;
 
 /// Segments (parent → child body origins, plus body → site for the IK sites) of a keyframe's skeleton.
 fn skeleton(model: &Model, k: &Keyframe) -> Vec<(DVec3, DVec3)> {
@@ -100,10 +71,10 @@ pub fn plot_retarget(
     title: &str,
 ) -> Result<(), PlotError> {
     let err = |m: String| PlotError {
-        path: path.display().to_string(),
+        path: path.to_path_buf(),
         message: m,
     };
-    let labelled = ensure_font();
+    let labelled = kino_plot::has_font();
     let sk_before = skeleton(model, before);
     let sk_after = skeleton(model, after);
     let bx_before = source.map(box_edges).unwrap_or_default();
@@ -122,17 +93,10 @@ pub fn plot_retarget(
         + DVec3::splat(0.1);
     let lo = DVec3::new(lo.x, lo.y, lo.z.min(0.0));
 
-    let root = BitMapBackend::new(path, (1400, 700)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-    let root = if labelled {
-        root.titled(title, ("sans-serif", 22))
-            .map_err(|e| err(e.to_string()))?
-    } else {
-        root
-    };
+    let root = kino_plot::canvas(path, (1400, 700), labelled.then_some((title, 22)))?;
     let panels = root.split_evenly((1, 2));
-    const BEFORE: RGBColor = RGBColor(31, 119, 180);
-    const AFTER: RGBColor = RGBColor(214, 39, 40);
+    const BEFORE: RGBColor = BLUE;
+    const AFTER: RGBColor = RED;
     const SRC_BOX: RGBColor = RGBColor(120, 160, 200);
     const DST_BOX: RGBColor = RGBColor(230, 140, 60);
     // Side view: x horizontal, z up. Top view: x horizontal, y up. Equal scales so the body is not distorted.
@@ -156,7 +120,7 @@ pub fn plot_retarget(
         let mut b = ChartBuilder::on(panel);
         b.margin(15);
         if labelled {
-            b.caption(caption, ("sans-serif", 18))
+            b.caption(caption, (FONT_FAMILY, 18))
                 .x_label_area_size(30)
                 .y_label_area_size(45);
         }
@@ -168,7 +132,7 @@ pub fn plot_retarget(
             .map_err(|e| err(e.to_string()))?;
         {
             let mut mesh = chart.configure_mesh();
-            mesh.light_line_style(RGBColor(235, 235, 235));
+            mesh.light_line_style(GRID);
             if !labelled {
                 mesh.x_labels(0).y_labels(0);
             }

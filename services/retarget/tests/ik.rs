@@ -53,7 +53,7 @@ fn convergence_rate(method: Method, n: usize, margin: f64) -> (usize, usize) {
         max_iter: 200,
         ..IkOptions::default()
     };
-    let mut rng = Rng(2024);
+    let mut rng = Rng::seeded(2024);
     let mut ok = 0;
     for _ in 0..n {
         let truth = random_config(&model, &mut rng, margin);
@@ -108,7 +108,7 @@ fn qp_reaches_targets_made_with_joints_at_their_limits_without_leaving_them() {
         max_iter: 300,
         ..IkOptions::default()
     };
-    let mut rng = Rng(77);
+    let mut rng = Rng::seeded(77);
     let (mut ok, n) = (0, 100);
     for _ in 0..n {
         let mut truth = random_config(&model, &mut rng, 0.0);

@@ -41,7 +41,7 @@ fn random_point(rng: &mut Rng) -> DVec3 {
 
 #[test]
 fn the_transform_is_the_identity_when_source_and_target_are_the_same_box() {
-    let mut rng = Rng(1);
+    let mut rng = Rng::seeded(1);
     for _ in 0..200 {
         let b = random_box(&mut rng);
         let t = BoxTransform::new(b, b);
@@ -53,7 +53,7 @@ fn the_transform_is_the_identity_when_source_and_target_are_the_same_box() {
 
 #[test]
 fn a_translated_box_moves_every_target_by_the_same_translation() {
-    let mut rng = Rng(2);
+    let mut rng = Rng::seeded(2);
     for _ in 0..200 {
         let s = random_box(&mut rng);
         let d = DVec3::new(
@@ -75,7 +75,7 @@ fn a_translated_box_moves_every_target_by_the_same_translation() {
 
 #[test]
 fn a_rotated_box_rotates_every_target_about_its_centre() {
-    let mut rng = Rng(3);
+    let mut rng = Rng::seeded(3);
     for _ in 0..200 {
         let s = random_box(&mut rng);
         let r = DQuat::from_rotation_z(rng.uniform(-3.0, 3.0));
@@ -96,7 +96,7 @@ fn a_rotated_box_rotates_every_target_about_its_centre() {
 
 #[test]
 fn a_scaled_box_scales_every_target_along_its_own_axes() {
-    let mut rng = Rng(4);
+    let mut rng = Rng::seeded(4);
     for _ in 0..200 {
         let s = random_box(&mut rng);
         let k = DVec3::new(
@@ -122,7 +122,7 @@ fn a_scaled_box_scales_every_target_along_its_own_axes() {
 
 #[test]
 fn the_root_moves_horizontally_and_keeps_its_height() {
-    let mut rng = Rng(5);
+    let mut rng = Rng::seeded(5);
     for _ in 0..200 {
         let (s, d) = (random_box(&mut rng), random_box(&mut rng));
         let t = BoxTransform::new(s, d);

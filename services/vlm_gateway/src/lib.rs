@@ -10,10 +10,9 @@
 //! - [`Gateway::self_test`] checks the configured server at start-up;
 //! - [`BlockingGateway`] wraps it for code without an async runtime;
 //! - [`testserver`] holds loopback servers that speak the real protocols, with fault modes;
-//! - [`bench::bench_overhead`] measures the gateway's own cost per request;
+//! - its cost per request is measured by `kino bench planner` (`kino_benchmarks`);
 //! - [`serve`] is the bus side: `VlmRequest` in, validated `VlmReply` out.
 
-pub mod bench;
 pub mod config;
 pub mod gateway;
 pub mod http;
@@ -35,5 +34,5 @@ pub use gateway::{
 pub use http::{HttpError, Phase};
 pub use library::{decision_schema, KeyframeInfo};
 pub use reply::{validate_reply, Choice, JsonKind, ReplyError};
-pub use request::{GoalErrors, ImageError, PlannerContext, PlannerRequest, Pose, RgbImage};
+pub use request::{GoalErrors, ImageError, PlannerContext, PlannerRequest, Pose2, RgbImage};
 pub use wire::{EnvelopeError, ServerTiming};

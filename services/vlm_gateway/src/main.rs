@@ -1,6 +1,6 @@
 //! `vlm_gateway`: the planner's gateway process. `serve` is the process the supervisor runs (the
 //! bus side: VlmRequest in, validated VlmReply out); the other subcommands check a server, ask for
-//! one decision, benchmark, or serve a protocol-faithful test server for demos.
+//! one decision, or serve a protocol-faithful test server for demos.
 //!
 //! The supervisor passes `--root R` before the subcommand (`vlm_gateway --root R serve ...`), so
 //! `--root` is a global option.
@@ -13,12 +13,10 @@ use clap::{Parser, Subcommand, ValueEnum};
 use ipc_schemas::source;
 use kino_bus::Bus;
 use kino_keyframes::library::Library;
-use kino_vlm_gateway::bench::{bench_overhead, BenchConfig};
 use kino_vlm_gateway::serve::{ServeOptions, Server};
 use kino_vlm_gateway::testserver::{MockConfig, MockServer, Policy, Protocol};
 use kino_vlm_gateway::{
-    BlockingGateway, Gateway, GatewayConfig, ImageCompression, KeyframeInfo, PlannerContext,
-    PlannerRequest,
+    BlockingGateway, Gateway, GatewayConfig, KeyframeInfo, PlannerContext, PlannerRequest,
 };
 
 #[derive(Parser)]
@@ -81,25 +79,6 @@ enum Command {
         /// The planner context as JSON (default: the first step).
         #[arg(long)]
         context_json: Option<String>,
-    },
-    /// Measure the gateway's own overhead per request against a loopback test server.
-    Bench {
-        #[arg(long, default_value_t = 1000)]
-        requests: usize,
-        #[arg(long, default_value_t = 320)]
-        width: u32,
-        #[arg(long, default_value_t = 240)]
-        height: u32,
-        #[arg(long, default_value_t = 24)]
-        keyframes: usize,
-        #[arg(long, value_enum, default_value_t = ProtocolArg::Ollama)]
-        protocol: ProtocolArg,
-        /// PNG compression: none, fastest, fast, balanced.
-        #[arg(long, default_value = "none")]
-        compression: String,
-        /// Print the report as JSON.
-        #[arg(long)]
-        json: bool,
     },
     /// Serve planner requests on the bus: self-test the server, report ready, then answer
     /// every VlmRequest with a validated VlmReply until SIGINT/SIGTERM.
@@ -261,34 +240,6 @@ fn main() -> Result<()> {
                 "{}",
                 serde_json::json!({"choice": choice, "timing": timing})
             );
-        }
-        Command::Bench {
-            requests,
-            width,
-            height,
-            keyframes,
-            protocol,
-            compression,
-            json,
-        } => {
-            let compression: ImageCompression =
-                serde_json::from_value(serde_json::Value::String(compression))
-                    .context("--compression must be none, fastest, fast or balanced")?;
-            let cfg = BenchConfig {
-                requests,
-                image_width: width,
-                image_height: height,
-                keyframes,
-                protocol: protocol.into(),
-                compression,
-                ..BenchConfig::default()
-            };
-            let report = bench_overhead(&cfg)?;
-            if json {
-                println!("{}", serde_json::to_string_pretty(&report)?);
-            } else {
-                print!("{report}");
-            }
         }
         Command::Mock { protocol, sequence } => {
             let policy = if sequence.is_empty() {

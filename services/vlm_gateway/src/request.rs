@@ -1,47 +1,12 @@
 //! What the executive asks: instruction, planner context, optional camera image; and how the
-//! image and the user message are encoded.
+//! image and the user message are encoded. The planner context is the vocabulary's
+//! ([`ipc_schemas::PlannerContext`]): the model reads the JSON the executive wrote.
 
 use base64::Engine as _;
-use serde::{Deserialize, Serialize};
+pub use ipc_schemas::{GoalErrors, PlannerContext, Pose2};
 use thiserror::Error;
 
 use crate::config::ImageCompression;
-
-/// A pose in the world frame (z up): position in metres, unit quaternion w, x, y, z.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Pose {
-    pub position: [f64; 3],
-    pub orientation_wxyz: [f64; 4],
-}
-
-impl Default for Pose {
-    fn default() -> Self {
-        Pose {
-            position: [0.0; 3],
-            orientation_wxyz: [1.0, 0.0, 0.0, 0.0],
-        }
-    }
-}
-
-/// How far the robot ended from the previous goal (control status).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct GoalErrors {
-    pub root_position_m: f64,
-    pub joint_rmse_rad: f64,
-    pub object_position_m: Option<f64>,
-}
-
-/// The paper's planner context, sent to the model as JSON (field names are explained in the system prompt).
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-pub struct PlannerContext {
-    pub previous_keyframe: Option<String>,
-    pub previous_finished: bool,
-    pub previous_succeeded: bool,
-    pub robot_root_pose: Pose,
-    pub object_pose: Option<Pose>,
-    pub target_object_pose: Option<Pose>,
-    pub goal_errors: Option<GoalErrors>,
-}
 
 /// A packed 8-bit RGB image, row-major, `width * height * 3` bytes.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -241,17 +206,15 @@ mod tests {
             previous_keyframe: Some("walk_to_box".into()),
             previous_finished: true,
             previous_succeeded: false,
-            robot_root_pose: Pose {
-                position: [1.0, 2.0, 0.78],
-                orientation_wxyz: [1.0, 0.0, 0.0, 0.0],
-            },
-            object_pose: Some(Pose::default()),
-            target_object_pose: None,
+            robot_root: Pose2::new(1.0, 2.0, 0.0),
+            robot_root_z: 0.78,
+            object: Some([2.0, 1.0, 0.2, 0.0]),
             goal_errors: Some(GoalErrors {
-                root_position_m: 0.4,
+                root_m: 0.4,
                 joint_rmse_rad: 0.1,
-                object_position_m: None,
+                object_m: None,
             }),
+            ..Default::default()
         };
         let req = PlannerRequest {
             instruction: "  Pick up the box and put it on the table.\n".into(),

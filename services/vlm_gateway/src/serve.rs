@@ -1,7 +1,7 @@
 //! `vlm_gateway serve`: the bus side of the gateway.
 //!
 //! The executive publishes a `VlmRequest` (instruction + its planner context as JSON); this loop attaches the latest
-//! camera frame, converts the context to the model-facing [`PlannerContext`], asks the server through
+//! camera frame, checks that the context is a [`PlannerContext`] (the model reads that JSON), asks the server through
 //! [`Gateway::choose`] and publishes a `VlmReply`. Only validated choices carry `status::OK`; every failure is a typed
 //! status with the error text.
 //!
@@ -19,7 +19,7 @@ use kino_bus::{Bus, BusError, Publisher, Subscriber};
 use crate::gateway::{AttemptError, Gateway, GatewayError, SelfTestReport, VlmTiming};
 use crate::http::HttpError;
 use crate::reply::Choice;
-use crate::request::{GoalErrors, PlannerContext, PlannerRequest, Pose, RgbImage};
+use crate::request::{PlannerContext, PlannerRequest, RgbImage};
 
 /// Why the serve loop could not run.
 #[derive(Debug, thiserror::Error)]
@@ -64,30 +64,6 @@ pub struct ServeStats {
     pub failed: u64,
     pub rejected_busy: u64,
     pub with_image: u64,
-}
-
-/// The model-facing context from the executive's.
-pub fn to_gateway_context(ctx: &kino_executive::PlannerContext) -> PlannerContext {
-    let yaw_pose = |p: &[f64; 4]| Pose {
-        position: [p[0], p[1], p[2]],
-        orientation_wxyz: [(p[3] / 2.0).cos(), 0.0, 0.0, (p[3] / 2.0).sin()],
-    };
-    PlannerContext {
-        previous_keyframe: ctx.previous_keyframe.clone(),
-        previous_finished: ctx.previous_finished,
-        previous_succeeded: ctx.previous_succeeded,
-        robot_root_pose: Pose {
-            position: [ctx.robot_root.x, ctx.robot_root.y, ctx.robot_root_z],
-            orientation_wxyz: ctx.robot_root_quat,
-        },
-        object_pose: ctx.object.as_ref().map(yaw_pose),
-        target_object_pose: ctx.target_object.as_ref().map(yaw_pose),
-        goal_errors: ctx.goal_errors.map(|e| GoalErrors {
-            root_position_m: e.root_m,
-            joint_rmse_rad: e.joint_rmse_rad,
-            object_position_m: e.object_m,
-        }),
-    }
 }
 
 /// The bus status of a failed request.
@@ -178,11 +154,11 @@ pub fn planner_request(
         .context_json
         .as_str()
         .ok_or("the planner context is not valid UTF-8 text")?;
-    let ctx: kino_executive::PlannerContext = serde_json::from_str(json)
+    let context: PlannerContext = serde_json::from_str(json)
         .map_err(|e| format!("the planner context is not the executive's JSON: {e}"))?;
     Ok(PlannerRequest {
         instruction: instruction.to_string(),
-        context: to_gateway_context(&ctx),
+        context,
         image,
     })
 }
@@ -400,51 +376,28 @@ mod tests {
     use crate::reply::ReplyError;
 
     #[test]
-    fn the_executive_context_becomes_the_model_context_field_by_field() {
-        let ctx = kino_executive::PlannerContext {
+    fn the_executive_context_reaches_the_model_unchanged() {
+        let ctx = PlannerContext {
             previous_keyframe: Some("walk_to_box".into()),
             previous_finished: true,
-            previous_succeeded: false,
-            robot_root: kino_executive::Pose2 {
-                x: 1.0,
-                y: 2.0,
-                yaw: 0.5,
-            },
+            robot_root: ipc_schemas::Pose2::new(1.0, 2.0, 0.5),
             robot_root_z: 0.78,
             robot_root_quat: [0.9689, 0.0, 0.0, 0.2474],
             object: Some([3.0, 1.0, 0.2, std::f64::consts::PI]),
             target_object: Some([2.5, 1.0, 0.2, 0.0]),
-            goal_errors: Some(kino_executive::GoalErrors {
+            goal_errors: Some(ipc_schemas::GoalErrors {
                 root_m: 0.4,
                 joint_rmse_rad: 0.1,
                 object_m: None,
             }),
             ..Default::default()
         };
-        let g = to_gateway_context(&ctx);
-        assert_eq!(g.previous_keyframe.as_deref(), Some("walk_to_box"));
-        assert!(g.previous_finished && !g.previous_succeeded);
-        assert_eq!(g.robot_root_pose.position, [1.0, 2.0, 0.78]);
-        assert_eq!(
-            g.robot_root_pose.orientation_wxyz,
-            [0.9689, 0.0, 0.0, 0.2474]
-        );
-        let o = g.object_pose.unwrap();
-        assert_eq!(o.position, [3.0, 1.0, 0.2]);
-        // Yaw π about z: w = cos(π/2) = 0, z = sin(π/2) = 1.
-        assert!(o.orientation_wxyz[0].abs() < 1e-12 && (o.orientation_wxyz[3] - 1.0).abs() < 1e-12);
-        assert_eq!(g.target_object_pose.unwrap().position, [2.5, 1.0, 0.2]);
-        let e = g.goal_errors.unwrap();
-        assert_eq!(
-            (e.root_position_m, e.joint_rmse_rad, e.object_position_m),
-            (0.4, 0.1, None)
-        );
-        let first = to_gateway_context(&kino_executive::PlannerContext::default());
-        assert!(
-            first.goal_errors.is_none()
-                && first.object_pose.is_none()
-                && first.target_object_pose.is_none()
-        );
+        let mut req = VlmRequest::default();
+        req.instruction.set("pick up the box").unwrap();
+        req.context_json
+            .set(&serde_json::to_string(&ctx).unwrap())
+            .unwrap();
+        assert_eq!(planner_request(&req, None).unwrap().context, ctx);
     }
 
     #[test]
@@ -454,7 +407,7 @@ mod tests {
         req.context_json.set("{\"previous_keyframe\": 3}").unwrap();
         let e = planner_request(&req, None).unwrap_err();
         assert!(e.contains("not the executive's JSON"), "{e}");
-        let ok = serde_json::to_string(&kino_executive::PlannerContext::default()).unwrap();
+        let ok = serde_json::to_string(&PlannerContext::default()).unwrap();
         req.context_json.set(&ok).unwrap();
         let pr = planner_request(&req, None).unwrap();
         assert_eq!(pr.instruction, "pick up the box");

@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use kino_vlm_gateway::testserver::{Behaviour, Fault, MockConfig, MockServer, Policy, Protocol};
 use kino_vlm_gateway::{
     AttemptError, BlockingGateway, EnvelopeError, Gateway, GatewayConfig, GatewayError, HttpError,
-    KeyframeInfo, Phase, PlannerContext, PlannerRequest, Pose, ReplyError, RgbImage,
+    KeyframeInfo, Phase, PlannerContext, PlannerRequest, Pose2, ReplyError, RgbImage,
     SELF_TEST_BAIT,
 };
 
@@ -54,16 +54,10 @@ fn request() -> PlannerRequest {
             previous_keyframe: Some("walk_to_box".into()),
             previous_finished: true,
             previous_succeeded: true,
-            robot_root_pose: Pose {
-                position: [0.5, 0.0, 0.78],
-                orientation_wxyz: [1.0, 0.0, 0.0, 0.0],
-            },
-            object_pose: Some(Pose {
-                position: [1.0, 0.0, 0.2],
-                orientation_wxyz: [1.0, 0.0, 0.0, 0.0],
-            }),
-            target_object_pose: None,
-            goal_errors: None,
+            robot_root: Pose2::new(0.5, 0.0, 0.0),
+            robot_root_z: 0.78,
+            object: Some([1.0, 0.0, 0.2, 0.0]),
+            ..Default::default()
         },
         image: Some(image()),
     }

@@ -1,75 +1,35 @@
-//! `kino`: the one command-line entry point of KINO-RT.
-//!
-//! Each area of the runtime owns one module under `cmd/`; this file only dispatches. The heavy lifting
-//! lives in the libraries, so the same code runs from tests, benchmarks and processes.
+//! `kino`: the one command-line entry point of KINO-RT. A thin CLI: [`cli`] holds the clap definitions, each
+//! module under `cmd/` parses, calls the library (`kino_launch`, `kino_benchmarks` and the area crates) and
+//! prints.
 
-use clap::{Parser, Subcommand};
+use clap::Parser;
 
+// Counts allocations of threads that arm it (the benchmarks prove real-time code allocates nothing); unarmed
+// threads pay one thread-local read.
+#[global_allocator]
+static ALLOC: kino_rt::CountingAlloc = kino_rt::CountingAlloc;
+
+mod cli;
 mod cmd;
-mod supervisor;
+mod output;
 
-#[derive(Parser)]
-#[command(
-    name = "kino",
-    version,
-    about = "KINO-RT: keyframe-driven humanoid runtime for the Unitree G1"
-)]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
-
-#[derive(Subcommand)]
-enum Command {
-    /// Supervisor: start the process set of a launch file, restart crashed services, clean shutdown.
-    Up(cmd::up::Args),
-    /// Run a whole task on the microkernel (default: box pick-and-place on the kinematic plant).
-    Demo(cmd::demo::DemoArgs),
-    /// Many randomized trials of the task, with the paper's success table.
-    Eval(cmd::demo::EvalArgs),
-    /// Benchmarks that print their figures (all with --json).
-    #[command(subcommand)]
-    Bench(cmd::bench::Bench),
-    /// Policies: check a policy's contract, run it on a CSV of observations.
-    #[command(subcommand)]
-    Policy(cmd::policy::PolicyCmd),
-    /// MuJoCo sim-to-sim.
-    #[command(subcommand)]
-    Sim(cmd::sim::SimCmd),
-    /// Retarget a library keyframe to an observed object.
-    Retarget(cmd::retarget::Args),
-    /// Path planner: plan and plot arcs / Dubins paths.
-    #[command(subcommand)]
-    Path(cmd::path::PathCmd),
-    /// Keyframe extraction and library checks.
-    #[command(subcommand)]
-    Keyframes(cmd::keyframes::KeyframesCmd),
-    /// Inspect (and recover) an MCAP recording.
-    Inspect(cmd::record::InspectArgs),
-    /// Re-publish a recording on the bus.
-    Replay(cmd::record::ReplayArgs),
-    /// Plot a numeric field of a recorded topic.
-    Plot(cmd::record::PlotArgs),
-    /// A misbehaving bus neighbour for the isolation benchmark and tests (churn, flood, hog).
-    #[command(hide = true)]
-    FaultHelper(cmd::up::FaultHelperArgs),
-}
+use cli::{Cli, Command};
 
 fn main() -> anyhow::Result<()> {
-    let cli = Cli::parse();
-    match cli.command {
+    let Cli { json, command } = Cli::parse();
+    match command {
         Command::Up(a) => cmd::up::run(a),
-        Command::Demo(a) => cmd::demo::run_demo(a),
-        Command::Eval(a) => cmd::demo::run_eval(a),
-        Command::Bench(b) => cmd::bench::run(b),
+        Command::Demo(a) => cmd::demo::run(a, json),
+        Command::Eval(a) => cmd::eval::run(a, json),
+        Command::Bench(b) => cmd::bench::run(b, json),
         Command::Policy(c) => cmd::policy::run(c),
-        Command::Sim(c) => cmd::sim::run(c),
-        Command::Retarget(a) => cmd::retarget::run(a),
-        Command::Path(c) => cmd::path::run(c),
-        Command::Keyframes(c) => cmd::keyframes::run(c),
-        Command::Inspect(a) => cmd::record::inspect(a),
-        Command::Replay(a) => cmd::record::replay(a),
+        Command::Sim(c) => cmd::sim::run(c, json),
+        Command::Retarget(a) => cmd::retarget::run(a, json),
+        Command::Path(c) => cmd::path::run(c, json),
+        Command::Keyframes(c) => cmd::keyframes::run(c, json),
+        Command::Inspect(a) => cmd::record::inspect(a, json),
+        Command::Replay(a) => cmd::record::replay(a, json),
         Command::Plot(a) => cmd::record::plot(a),
-        Command::FaultHelper(a) => cmd::up::fault_helper(a),
+        Command::FaultHelper(a) => cmd::fault::run(a),
     }
 }

@@ -147,8 +147,8 @@ fn kino_up_records_by_default_and_finishes_the_file_on_sigint() {
     up.wait_line("started control", Duration::from_secs(10))
         .unwrap_or_else(|| panic!("control never started:\n{}", up.output()));
     std::thread::sleep(Duration::from_secs(3));
-    // SAFETY: kill has no memory-safety preconditions; the pid is our live child.
-    assert_eq!(unsafe { libc::kill(up.child.id() as i32, libc::SIGINT) }, 0);
+    kino_launch::child::signal(up.child.id(), kino_launch::child::Signal::SIGINT)
+        .expect("SIGINT to kino up");
     let status = up.wait_exit(Duration::from_secs(10));
     let out = up.output();
     assert!(status.success(), "kino up exited with {status}:\n{out}");

@@ -4,12 +4,7 @@ use std::io::Read;
 use std::path::PathBuf;
 
 /// `shared/` beside the repository (override with KINO_SHARED).
-pub fn shared() -> PathBuf {
-    match std::env::var_os("KINO_SHARED") {
-        Some(p) => PathBuf::from(p),
-        None => PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared")),
-    }
-}
+pub use kino_rt::shared_dir as shared;
 
 pub fn walking_dir() -> PathBuf {
     shared().join("policies/g1_locomotion")

@@ -4,9 +4,7 @@ use kino_robot::Model;
 use std::path::PathBuf;
 
 pub fn shared() -> PathBuf {
-    std::env::var_os("KINO_SHARED")
-        .map(Into::into)
-        .unwrap_or_else(|| concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared").into())
+    kino_rt::shared_dir()
 }
 
 /// The workspace's Python (env KINO_PYTHON or `<workspace>/.venv/bin/python`); missing is a failure.
@@ -22,18 +20,16 @@ pub fn python() -> PathBuf {
     p
 }
 
-/// SplitMix64: deterministic, dependency-free randomness for reproducible test configurations.
-pub struct Rng(pub u64);
+/// The workspace's seeded generator (PCG), for reproducible test configurations.
+pub struct Rng(rand_pcg::Pcg64);
 impl Rng {
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+    pub fn seeded(seed: u64) -> Rng {
+        use rand::SeedableRng;
+        Rng(rand_pcg::Pcg64::seed_from_u64(seed))
     }
     pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * ((self.next_u64() >> 11) as f64 / (1u64 << 53) as f64)
+        use rand::RngExt;
+        lo + (hi - lo) * self.0.random::<f64>()
     }
     pub fn normal(&mut self) -> f64 {
         let u1 = self.uniform(1e-12, 1.0);

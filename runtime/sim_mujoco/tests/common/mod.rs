@@ -3,11 +3,7 @@
 use std::path::PathBuf;
 
 /// The shared reference data folder (`KINO_SHARED` overrides).
-pub fn shared() -> PathBuf {
-    std::env::var_os("KINO_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared")))
-}
+pub use kino_rt::shared_dir as shared;
 
 pub fn scene_12dof() -> PathBuf {
     shared().join("robots/g1_12dof/scene.xml")

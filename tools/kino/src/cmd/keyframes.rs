@@ -1,15 +1,15 @@
-//! `kino keyframes extract|check|list` and `kino bench keyframes`.
+//! `kino keyframes extract|check|list|author`.
 //!
-//! The work lives in `kino_keyframes`; this module parses arguments, writes files and prints.
+//! The work lives in `kino_keyframes` (and, for `author`, `kino_launch::author`); this module parses arguments,
+//! writes files and prints.
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use anyhow::{bail, Context};
 use kino_keyframes::bodies::G1Kinematics;
 use kino_keyframes::indicatif::{ProgressBar, ProgressStyle};
 use kino_keyframes::library::{Library, LibraryError};
 use kino_keyframes::saliency::SaliencyParams;
-use kino_keyframes::{clip, plot, process_clip, saliency, ExtractOptions};
+use kino_keyframes::{plot, process_clip, ExtractOptions};
 
 #[derive(clap::Subcommand)]
 pub enum KeyframesCmd {
@@ -19,6 +19,16 @@ pub enum KeyframesCmd {
     Check(CheckArgs),
     /// List the names of a library by task, in file order.
     List(CheckArgs),
+    /// Author the shipped G1 library (keyframes/g1/*.toml): box poses from the box clip's saliency, bucket poses
+    /// by IK, locomotion poses; checked before anything is written.
+    Author(AuthorArgs),
+}
+
+#[derive(clap::Args)]
+pub struct AuthorArgs {
+    /// Output folder (default: keyframes/g1 of the checkout).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -35,9 +45,6 @@ pub struct ExtractArgs {
     /// Frame rate, Hz: required meaning for LAFAN CSVs (default 30); overrides the file's rate otherwise.
     #[arg(long)]
     pub fps: Option<f64>,
-    /// Print one JSON object {clips: [{path, frames, fps, salient, object_events, t_o}]} on stdout.
-    #[arg(long)]
-    pub json: bool,
     /// Saliency parameters (TOML, any subset of the fields of SaliencyParams).
     #[arg(long)]
     pub params: Option<PathBuf>,
@@ -52,25 +59,23 @@ pub struct CheckArgs {
     pub lib: Option<PathBuf>,
 }
 
-#[derive(clap::Args)]
-pub struct BenchArgs {
-    /// Clip to process (default: the box clip NPZ in $KINO_SHARED or ../shared).
-    #[arg(long)]
-    pub clip: Option<PathBuf>,
-    /// Minimum measuring time, s.
-    #[arg(long, default_value_t = 2.0)]
-    pub seconds: f64,
-    /// Print one JSON object.
-    #[arg(long)]
-    pub json: bool,
-}
-
-pub fn run(cmd: KeyframesCmd) -> anyhow::Result<()> {
+/// `--json` (extract): one object {clips: [{path, frames, fps, salient, object_events, t_o}], errors} on stdout.
+pub fn run(cmd: KeyframesCmd, json: bool) -> anyhow::Result<()> {
     match cmd {
-        KeyframesCmd::Extract(a) => extract(a),
+        KeyframesCmd::Extract(a) => extract(a, json),
         KeyframesCmd::Check(a) => check(a),
         KeyframesCmd::List(a) => list(a),
+        KeyframesCmd::Author(a) => author(a),
     }
+}
+
+fn author(a: AuthorArgs) -> anyhow::Result<()> {
+    let out = a
+        .out
+        .unwrap_or_else(|| kino_launch::scenario::checkout_dir().join("keyframes/g1"));
+    let n = kino_launch::author::author_g1_library(&out)?;
+    println!("wrote {n} keyframes to {}", out.display());
+    Ok(())
 }
 
 fn stem(p: &Path) -> String {
@@ -79,7 +84,7 @@ fn stem(p: &Path) -> String {
         .unwrap_or_else(|| "clip".into())
 }
 
-fn extract(a: ExtractArgs) -> anyhow::Result<()> {
+fn extract(a: ExtractArgs, json: bool) -> anyhow::Result<()> {
     let mut opts = ExtractOptions::default();
     opts.load.fps = a.fps;
     if let Some(p) = &a.params {
@@ -131,7 +136,7 @@ fn extract(a: ExtractArgs) -> anyhow::Result<()> {
                     )?;
                     unlabelled_plot |= !rep.labelled;
                 }
-                if !a.json {
+                if !json {
                     bar.println(format!(
                         "{}: {} frames @ {} fps, salient {:?}",
                         path.display(),
@@ -153,7 +158,7 @@ fn extract(a: ExtractArgs) -> anyhow::Result<()> {
     if unlabelled_plot {
         eprintln!("note: no font found (set KINO_FONT to a .ttf); plots were drawn without text");
     }
-    if a.json {
+    if json {
         println!(
             "{}",
             serde_json::json!({ "clips": summaries, "errors": failures })
@@ -207,80 +212,6 @@ fn list(a: CheckArgs) -> anyhow::Result<()> {
             e.task.as_str(),
             e.tags.join(","),
             e.description
-        );
-    }
-    Ok(())
-}
-
-/// Pin the calling thread to one CPU (best effort) so "one core" means one core.
-fn pin_to_one_cpu() -> bool {
-    // SAFETY: cpu_set_t is plain data; sched_setaffinity reads it for the calling thread only.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_SET(0, &mut set);
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
-    }
-}
-
-pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
-    let path = a.clip.unwrap_or_else(|| {
-        kino_keyframes::shared_dir().join("motions/g1_omomo_sub3_largebox_003_w_obj.npz")
-    });
-    if !path.exists() {
-        bail!(
-            "{}: clip not found (set KINO_SHARED or pass --clip)",
-            path.display()
-        );
-    }
-    let pinned = pin_to_one_cpu();
-    let load = clip::LoadOptions::default();
-    let params = SaliencyParams::default();
-    let mut fk = G1Kinematics::new();
-    // Warm-up (page cache, allocator).
-    let warm = clip::load(&path, &load)?;
-    let frames_per_clip = warm.frames();
-    let (mut t_load, mut t_extract) = (0.0f64, 0.0f64);
-    let mut iterations = 0usize;
-    let start = Instant::now();
-    let mut salient = 0;
-    while start.elapsed().as_secs_f64() < a.seconds || iterations < 3 {
-        let t0 = Instant::now();
-        let c = clip::load(&path, &load)?;
-        let t1 = Instant::now();
-        let e = saliency::extract_clip(&c, &mut fk, &params)?;
-        let t2 = Instant::now();
-        salient = e.salient.len();
-        t_load += (t1 - t0).as_secs_f64();
-        t_extract += (t2 - t1).as_secs_f64();
-        iterations += 1;
-    }
-    let frames = (frames_per_clip * iterations) as f64;
-    let total = t_load + t_extract;
-    let fps = frames / total;
-    let out = serde_json::json!({
-        "bench": "keyframes",
-        "clip": path.display().to_string(),
-        "frames_per_clip": frames_per_clip,
-        "iterations": iterations,
-        "threads": 1,
-        "pinned_cpu0": pinned,
-        "frames_per_s": fps,
-        "load_frames_per_s": frames / t_load,
-        "fk_extract_frames_per_s": frames / t_extract,
-        "us_per_clip": total / iterations as f64 * 1e6,
-        "salient_keyframes": salient,
-        "goal_frames_per_s": 100_000.0,
-        "meets_goal": fps >= 100_000.0,
-    });
-    if a.json {
-        println!("{out}");
-    } else {
-        println!(
-            "keyframes: {:.0} frames/s (load {:.0}, FK + extraction {:.0}) over {iterations} runs of {}",
-            fps,
-            frames / t_load,
-            frames / t_extract,
-            path.display()
         );
     }
     Ok(())

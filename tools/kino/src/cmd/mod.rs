@@ -1,8 +1,8 @@
-//! One module per area; each is owned by the library it fronts.
+//! One module per subcommand: parse → call → print.
 pub mod bench;
-pub mod bridge;
 pub mod demo;
-pub mod eval_map;
+pub mod eval;
+pub mod fault;
 pub mod keyframes;
 pub mod path;
 pub mod policy;

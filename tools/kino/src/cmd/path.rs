@@ -1,6 +1,5 @@
-//! `kino path plan|plot` and `kino bench path`: thin wrappers over `kino_path_planner`.
+//! `kino path plan|plot`: thin wrappers over `kino_path_planner`.
 use anyhow::{Context, Result};
-use kino_path_planner::bench::{self, BenchConfig};
 use kino_path_planner::plot::{plot_path, PlotOptions, TextMode};
 use kino_path_planner::{Limits, PlanReport, Planner, Pose2};
 use std::path::PathBuf;
@@ -45,7 +44,7 @@ pub struct LimitArgs {
 }
 
 impl LimitArgs {
-    fn limits(&self) -> Limits {
+    pub fn limits(&self) -> Limits {
         let d = Limits::default();
         Limits {
             max_curvature: self.curvature.unwrap_or(d.max_curvature),
@@ -71,9 +70,6 @@ pub struct PlanArgs {
     to: Pose2,
     #[command(flatten)]
     limits: LimitArgs,
-    /// Print one JSON object: kind, word, segments, length_m, goals.
-    #[arg(long)]
-    json: bool,
 }
 
 #[derive(clap::Args)]
@@ -106,33 +102,14 @@ pub enum PathCmd {
     Plot(PlotArgs),
 }
 
-#[derive(clap::Args)]
-pub struct BenchArgs {
-    /// Random start/goal pairs.
-    #[arg(long, default_value_t = 20_000)]
-    pairs: usize,
-    /// Goals lie within this distance of their start (m).
-    #[arg(long, default_value_t = 5.0)]
-    radius: f64,
-    /// Passes over the pairs.
-    #[arg(long, default_value_t = 3)]
-    passes: usize,
-    #[arg(long, default_value_t = 0x6b69_6e6f)]
-    seed: u64,
-    #[command(flatten)]
-    limits: LimitArgs,
-    /// Print one JSON object.
-    #[arg(long)]
-    json: bool,
-}
-
-pub fn run(c: PathCmd) -> Result<()> {
+/// `--json`: one JSON object (kind, word, segments, length_m, goals).
+pub fn run(c: PathCmd, json: bool) -> Result<()> {
     match c {
         PathCmd::Plan(a) => {
             let mut planner = Planner::new(a.limits.limits()).context("limits")?;
             let plan = planner.plan(&a.from, &a.to).context("planning")?;
             let r = PlanReport::new(&plan);
-            if a.json {
+            if json {
                 println!("{}", serde_json::to_string(&r)?);
             } else {
                 println!(
@@ -171,42 +148,4 @@ pub fn run(c: PathCmd) -> Result<()> {
             Ok(())
         }
     }
-}
-
-pub fn bench(a: BenchArgs) -> Result<()> {
-    let cfg = BenchConfig {
-        pairs: a.pairs,
-        radius_m: a.radius,
-        passes: a.passes,
-        seed: a.seed,
-        limits: a.limits.limits(),
-    };
-    let r = bench::run(&cfg).context("path benchmark")?;
-    if a.json {
-        println!("{}", serde_json::to_string(&r)?);
-    } else {
-        let row = |name: &str, s: &bench::Stats| {
-            println!(
-                "{name:<34} p50 {:>7.3} µs  p99 {:>7.3} µs  max {:>8.3} µs  chunked {:>7.3} µs",
-                s.p50_us, s.p99_us, s.max_us, s.chunk_median_us
-            )
-        };
-        row("plan + sample + select (ours)", &r.full_plan);
-        row("shortest Dubins (ours)", &r.dubins_ours);
-        row("shortest Dubins (dubins_paths)", &r.dubins_reference);
-        row("dubins_paths + sample_many", &r.reference_path_and_samples);
-        println!(
-            "{} arcs, {} Dubins; {:.2} goals, {:.1} samples per plan; words agree {}/{}, max segment diff {:.2e} m",
-            r.arcs, r.dubins, r.mean_goals, r.mean_samples, r.agreement.same_word, r.agreement.compared,
-            r.agreement.max_segment_diff_m
-        );
-        println!(
-            "goal p99 ≤ {} µs: {}; path speed-up vs dubins_paths p50 {:.2}×, chunked {:.2}×",
-            r.goal_full_plan_p99_us,
-            r.meets_full_plan_goal,
-            r.path_speedup_p50,
-            r.path_speedup_chunk_median
-        );
-    }
-    Ok(())
 }

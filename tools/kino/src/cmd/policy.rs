@@ -1,8 +1,7 @@
-//! `kino policy check|run` and `kino bench policy`: thin wrappers over `kino_policy`.
+//! `kino policy check|run`: thin wrappers over `kino_policy`.
 use std::path::PathBuf;
 
 use anyhow::{bail, Context};
-use kino_policy::bench::{self, BenchConfig};
 use kino_policy::runner::{read_csv, run_policy_rows, write_csv, RawRunner};
 use kino_policy::{CompileOptions, LoadOptions, Policy, WeightPrecision};
 
@@ -41,26 +40,6 @@ pub struct RunArgs {
     /// Weight storage (overrides the contract's weight_precision): f32, f16, bf16.
     #[arg(long)]
     pub precision: Option<String>,
-}
-
-#[derive(clap::Args)]
-pub struct BenchArgs {
-    /// Print one JSON object.
-    #[arg(long)]
-    pub json: bool,
-    #[arg(long, default_value_t = 5000)]
-    pub iters: usize,
-    #[arg(long, default_value_t = 500)]
-    pub warmup: usize,
-    /// CPU to pin to.
-    #[arg(long, default_value_t = 1)]
-    pub cpu: usize,
-    /// Walking policy ONNX (default: <shared>/policies/g1_locomotion/g1_motion_lstm.onnx).
-    #[arg(long)]
-    pub walking: Option<PathBuf>,
-    /// Where generated test policies are cached (default <workspace>/.cache/kino_policy).
-    #[arg(long)]
-    pub cache_dir: Option<PathBuf>,
 }
 
 fn precision(p: &Option<String>) -> anyhow::Result<Option<WeightPrecision>> {
@@ -203,31 +182,4 @@ pub fn run(c: PolicyCmd) -> anyhow::Result<()> {
         PolicyCmd::Check(a) => check(a),
         PolicyCmd::Run(a) => run_cmd(a),
     }
-}
-
-pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
-    let shared = std::env::var_os("KINO_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| kino_policy::reference::workspace_root().join("../shared"));
-    let walking = a
-        .walking
-        .unwrap_or_else(|| shared.join("policies/g1_locomotion/g1_motion_lstm.onnx"));
-    let cfg = BenchConfig {
-        walking_contract: kino_policy::reference::workspace_root()
-            .join("weights/unitree_g1_walking.json"),
-        walking_onnx: walking,
-        cache_dir: a
-            .cache_dir
-            .unwrap_or_else(kino_policy::testpolicy::cache_dir),
-        iters: a.iters,
-        warmup: a.warmup,
-        cpu: Some(a.cpu),
-    };
-    let r = bench::run(&cfg)?;
-    if a.json {
-        println!("{}", serde_json::to_string(&r)?);
-    } else {
-        println!("{}", serde_json::to_string_pretty(&r)?);
-    }
-    Ok(())
 }

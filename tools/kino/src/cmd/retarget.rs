@@ -1,4 +1,4 @@
-//! kino retarget, kino bench retarget. The logic lives in `kino_retarget`; this module parses and prints.
+//! `kino retarget`. The logic lives in `kino_retarget`; this module parses and prints.
 use anyhow::{bail, Context};
 use kino_retarget::clip::{Clip, KeyframeFile};
 use kino_retarget::glam::{DQuat, DVec3};
@@ -32,21 +32,9 @@ pub struct Args {
     pub current_root: Option<[f64; 3]>,
     #[arg(long, default_value = "qp")]
     pub method: Method,
-    #[arg(long)]
-    pub json: bool,
     /// Draw before/after skeletons next to the boxes (side and top view) into a PNG.
     #[arg(long)]
     pub plot: Option<PathBuf>,
-}
-
-#[derive(clap::Args)]
-pub struct BenchArgs {
-    #[arg(long)]
-    pub json: bool,
-    #[arg(long, default_value_t = 200)]
-    pub trials: usize,
-    #[arg(long, default_value_t = 20)]
-    pub iterations: usize,
 }
 
 fn parse_floats(s: &str) -> Result<Vec<f64>, String> {
@@ -71,7 +59,7 @@ fn parse_object(s: &str) -> Result<[f64; 7], String> {
 /// shared/motions/README.md).
 const LARGEBOX_HALF: [f64; 3] = [0.2355, 0.2295, 0.204];
 
-pub fn run(a: Args) -> anyhow::Result<()> {
+pub fn run(a: Args, json: bool) -> anyhow::Result<()> {
     let (kf, file_half): (Keyframe, Option<[f64; 3]>) = if let Some(name) = &a.keyframe {
         let lib = kino_keyframes::library::Library::embedded_g1();
         let Some(e) = lib.get(name) else {
@@ -170,7 +158,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let out = match out {
         Ok(o) => o,
         Err(e) => {
-            if a.json {
+            if json {
                 println!(
                     "{}",
                     serde_json::json!({ "ok": false, "error": e.to_string() })
@@ -191,7 +179,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         )?;
     }
     let file = KeyframeFile::from_keyframe(&out.keyframe, target.map(|t| t.half.to_array()));
-    if a.json {
+    if json {
         println!(
             "{}",
             serde_json::json!({ "ok": true, "time_ms": ms, "keyframe": file, "ik": out.ik })
@@ -221,27 +209,6 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         if let Some(p) = &a.plot {
             println!("plot  {}", p.display());
         }
-    }
-    Ok(())
-}
-
-pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
-    let python = kino_retarget::bench::default_python();
-    let mjcf = kino_retarget::bench::default_shared().join("robots/g1/g1_mjlab_nomesh.xml");
-    let r = kino_retarget::bench::run(&python, &mjcf, a.trials, a.iterations)?;
-    if a.json {
-        println!("{}", serde_json::to_string(&r)?);
-    } else {
-        for (name, f) in [("dls", &r.dls), ("qp", &r.qp), ("mink", &r.mink)] {
-            println!(
-                "{name:<5} p50 {:.3} ms  p99 {:.3} ms  max error {:.3} mm",
-                f.p50_ms, f.p99_ms, f.max_err_mm
-            );
-        }
-        println!(
-            "({} trials × {} iterations; QP within limits: {})",
-            r.trials, r.iterations, r.qp_within_limits
-        );
     }
     Ok(())
 }

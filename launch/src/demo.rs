@@ -1,0 +1,254 @@
+//! `kino demo`: a [`Scenario`] under the supervisor, the control loop watched from a thread, and the executive's
+//! summary read back into a [`DemoReport`]. Also the demo as a subprocess ([`demo_subprocess`]), which eval and
+//! the end-to-end planner benchmark run.
+
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use ipc_schemas::{source, ControlMode, ControlStatus};
+
+use crate::report::{
+    read_report, DemoControl, DemoKeyframe, DemoPlanner, DemoReport, ExecutiveSummary, P50P99Max,
+    ReportError, TimelineEntry,
+};
+use crate::scenario::Scenario;
+use crate::spec::{Plan, PlanError};
+use crate::supervise::{self, SuperviseError, UpOptions};
+
+/// The paper's success criterion: the object within this distance of the target.
+pub const SUCCESS_RADIUS_M: f64 = 0.3;
+
+/// Why a demo produced no report.
+#[derive(Debug, thiserror::Error)]
+pub enum DemoError {
+    #[error("creating {}: {source}", dir.display())]
+    RunDir {
+        dir: std::path::PathBuf,
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Plan(#[from] PlanError),
+    #[error(transparent)]
+    Supervise(#[from] SuperviseError),
+    #[error("the executive wrote no summary ({source}); see {logs}")]
+    NoSummary { source: ReportError, logs: String },
+    #[error("running kino demo: {0}")]
+    Spawn(std::io::Error),
+    #[error("kino demo printed no summary ({status}): {source}; stderr: {stderr}; logs in {logs}")]
+    NoOutput {
+        status: std::process::ExitStatus,
+        source: serde_json::Error,
+        stderr: String,
+        logs: String,
+    },
+}
+
+/// The name of a mode reason as the timeline shows it.
+pub fn reason_name(r: u32) -> &'static str {
+    use ipc_schemas::mode_reason as m;
+    match r {
+        m::STARTUP => "startup",
+        m::STATE_STALE => "state_stale",
+        m::NON_FINITE => "non_finite",
+        m::OPERATOR => "operator",
+        m::STAND_UP_DONE => "stand_up_done",
+        m::GOAL_RECEIVED => "goal_received",
+        m::POLICY_FAULT => "policy_fault",
+        m::STATE_RECOVERED => "state_recovered",
+        _ => "other",
+    }
+}
+
+/// One entry per change of (goal, mode, reason), so that a test can see which goal was held, for how long, and
+/// that the loop never fell back to damping after standing up.
+pub fn status_timeline(statuses: &[(f64, ControlStatus)]) -> Vec<TimelineEntry> {
+    let mut out = Vec::new();
+    let mut last: Option<(u64, u32, u32)> = None;
+    for (t, s) in statuses {
+        if last != Some((s.goal_id, s.mode, s.mode_reason)) {
+            last = Some((s.goal_id, s.mode, s.mode_reason));
+            let mode = ControlMode::from_u32(s.mode)
+                .map(|m| format!("{m:?}"))
+                .unwrap_or_else(|| format!("unknown({})", s.mode));
+            out.push(TimelineEntry(
+                *t,
+                s.goal_id,
+                mode,
+                reason_name(s.mode_reason).into(),
+            ));
+        }
+    }
+    out
+}
+
+fn control_of(s: &ControlStatus, timeline: Vec<TimelineEntry>) -> DemoControl {
+    DemoControl {
+        ticks: s.ticks,
+        overruns: s.overruns,
+        skipped_ticks: s.skipped_ticks,
+        wake_us: P50P99Max {
+            p50: s.wake_p50_us,
+            p99: s.wake_p99_us,
+            max: s.wake_max_us,
+        },
+        compute_us: P50P99Max {
+            p50: s.compute_p50_us,
+            p99: s.compute_p99_us,
+            max: s.compute_max_us,
+        },
+        loop_allocations: s.loop_allocations,
+        safety_interventions: s.safety_interventions,
+        rt_ok: s.rt_ok != 0,
+        timeline: Some(timeline),
+    }
+}
+
+/// Watches the loop's status on `root` until stopped; returns what it saw, stamped from `t0`.
+fn watch(root: String, stop: Arc<AtomicBool>, t0: Instant) -> Vec<(f64, ControlStatus)> {
+    let mut seen = Vec::new();
+    let Ok(bus) = kino_bus::Bus::new(&root, "demo-watch", source::TEST) else {
+        return seen;
+    };
+    let Ok(mut st) = bus.subscriber::<ControlStatus>() else {
+        return seen;
+    };
+    while !stop.load(Ordering::Relaxed) {
+        if st.poll() {
+            if let Some(s) = st.latest() {
+                seen.push((t0.elapsed().as_secs_f64(), *s));
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    seen
+}
+
+/// Runs the scenario to its end (the executive's exit, or its timeout + 30 s). `watch_executive`: the
+/// executive's output goes to the terminal, the others' to `<run dir>/logs`.
+pub fn run_demo(sc: &Scenario, watch_executive: bool) -> Result<DemoReport, DemoError> {
+    std::fs::create_dir_all(&sc.run_dir).map_err(|source| DemoError::RunDir {
+        dir: sc.run_dir.clone(),
+        source,
+    })?;
+    let summary_path = sc.summary_path();
+    let _ = std::fs::remove_file(&summary_path);
+    let plan = Plan::validate(sc.launch_file())?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let t0 = Instant::now();
+    let watcher = {
+        let (root, stop) = (sc.root.clone(), stop.clone());
+        std::thread::spawn(move || watch(root, stop, t0))
+    };
+    let opts = UpOptions {
+        seconds: Some(sc.timeout_s + 30.0),
+        log_dir: Some(sc.run_dir.join("logs")),
+        inherit_output: if watch_executive {
+            vec!["executive".into()]
+        } else {
+            vec![]
+        },
+        exit_with: Some("executive".into()),
+        ..Default::default()
+    };
+    let ran = supervise::run(&plan, &opts);
+    stop.store(true, Ordering::Relaxed);
+    let statuses = watcher.join().unwrap_or_default();
+    ran?;
+    let summary: ExecutiveSummary =
+        read_report(&summary_path).map_err(|source| DemoError::NoSummary {
+            source,
+            logs: format!("{}/logs", sc.run_dir.display()),
+        })?;
+    let control = statuses
+        .last()
+        .map(|(_, s)| control_of(s, status_timeline(&statuses)));
+    Ok(DemoReport {
+        instruction: sc.instruction.clone(),
+        object: sc.object.name().into(),
+        task_complete: summary.task_complete,
+        success: summary.success,
+        object_error_m: summary.object_error_m,
+        success_radius_m: SUCCESS_RADIUS_M,
+        recording: sc.recording_path().map(|p| p.display().to_string()),
+        keyframes: summary.keyframes.iter().map(DemoKeyframe::from).collect(),
+        planner: DemoPlanner {
+            kind: sc.planner.clone(),
+            requests: summary.planner_requests,
+            p50_ms: summary.planner_p50_ms,
+            max_ms: summary.planner_max_ms,
+            invalid_replies: summary.invalid_replies,
+            failures: summary.planner_failures,
+            fallback_used: summary.fallback_used,
+        },
+        control,
+        wall_s: t0.elapsed().as_secs_f64(),
+        run_dir: sc.run_dir.display().to_string(),
+    })
+}
+
+/// `KINO demo --json --no-record ARGS --run-dir DIR` as a subprocess (`kino` is the CLI binary); its summary.
+pub fn demo_subprocess(
+    kino: &Path,
+    args: &[String],
+    run_dir: &Path,
+) -> Result<DemoReport, DemoError> {
+    let out = std::process::Command::new(kino)
+        .args(["demo", "--json", "--no-record"])
+        .args(args)
+        .arg("--run-dir")
+        .arg(run_dir)
+        .output()
+        .map_err(DemoError::Spawn)?;
+    serde_json::from_slice(&out.stdout).map_err(|source| {
+        let err = String::from_utf8_lossy(&out.stderr);
+        let tail: String = err
+            .chars()
+            .rev()
+            .take(2000)
+            .collect::<Vec<_>>()
+            .into_iter()
+            .rev()
+            .collect();
+        DemoError::NoOutput {
+            status: out.status,
+            source,
+            stderr: tail,
+            logs: run_dir.display().to_string(),
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_timeline_has_one_entry_per_change_of_goal_mode_or_reason() {
+        let st = |goal_id, mode: ControlMode, reason| ControlStatus {
+            goal_id,
+            mode: mode as u32,
+            mode_reason: reason,
+            ..Default::default()
+        };
+        use ipc_schemas::mode_reason as m;
+        let seen = [
+            (0.0, st(0, ControlMode::Damping, m::STARTUP)),
+            (0.1, st(0, ControlMode::Damping, m::STARTUP)),
+            (0.2, st(0, ControlMode::HoldPose, m::STAND_UP_DONE)),
+            (0.3, st(1, ControlMode::HoldPose, m::GOAL_RECEIVED)),
+            (0.4, st(1, ControlMode::HoldPose, m::GOAL_RECEIVED)),
+        ];
+        let tl = status_timeline(&seen);
+        assert_eq!(tl.len(), 3);
+        assert_eq!(
+            tl[1],
+            TimelineEntry(0.2, 0, "HoldPose".into(), "stand_up_done".into())
+        );
+        assert_eq!(
+            serde_json::to_string(&tl[2]).unwrap(),
+            r#"[0.3,1,"HoldPose","goal_received"]"#
+        );
+    }
+}

@@ -1,0 +1,345 @@
+//! Scenarios: backend × task × planner → a launch file. `kino demo` runs one under the supervisor.
+
+use std::path::{Path, PathBuf};
+
+use crate::recording::{recorder_process, RECORDING_NAME};
+use crate::spec::{LaunchFile, ProcessKind, ProcessSpec};
+
+/// The robot backend of a scenario.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Backend {
+    /// The kinematic plant (the embedded default).
+    Kinematic,
+    /// MuJoCo physics, with a learned policy in `control`.
+    Mujoco,
+}
+
+/// The object of the task.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Object {
+    /// Two-handed box.
+    Box,
+    /// One-handed bucket.
+    Bucket,
+}
+
+impl Object {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Box => "box",
+            Self::Bucket => "bucket",
+        }
+    }
+
+    /// The keyframe library's task of this object.
+    pub fn task(self) -> kino_keyframes::library::Task {
+        match self {
+            Self::Box => kino_keyframes::library::Task::Box,
+            Self::Bucket => kino_keyframes::library::Task::Bucket,
+        }
+    }
+
+    /// Half-extents (m) of the library's source objects (the box of the motion clip, the bucket the bucket
+    /// keyframes were authored for).
+    pub fn half_extents(self) -> [f64; 3] {
+        match self {
+            Self::Box => [0.2355, 0.2295, 0.204],
+            Self::Bucket => [0.15, 0.15, 0.17],
+        }
+    }
+}
+
+/// MuJoCo backend files, all checked to exist.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MujocoFiles {
+    pub scene: PathBuf,
+    pub robot: PathBuf,
+    pub policy: PathBuf,
+    pub policy_contract: PathBuf,
+}
+
+/// A file a scenario needs that is not there.
+#[derive(Debug, thiserror::Error)]
+#[error("{} does not exist", .0.display())]
+pub struct MissingFile(pub PathBuf);
+
+/// The checkout this crate was built from.
+pub fn checkout_dir() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+}
+
+/// `$KINO_SHARED`, else `../shared` beside the checkout.
+pub fn shared_dir() -> PathBuf {
+    std::env::var_os("KINO_SHARED")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| checkout_dir().join("../shared"))
+}
+
+impl MujocoFiles {
+    /// Each file given, else its default: the box-and-bucket scene, the 12-DoF G1, the released walking policy
+    /// and its contract.
+    pub fn resolve(
+        scene: Option<PathBuf>,
+        robot: Option<PathBuf>,
+        policy: Option<PathBuf>,
+        policy_contract: Option<PathBuf>,
+    ) -> Result<Self, MissingFile> {
+        let shared = shared_dir();
+        let pick = |p: Option<PathBuf>, default: PathBuf| {
+            let p = p.unwrap_or(default);
+            if p.is_file() {
+                Ok(p)
+            } else {
+                Err(MissingFile(p))
+            }
+        };
+        Ok(Self {
+            scene: pick(
+                scene,
+                kino_sim_mujoco::scenes_dir().join("g1_box_bucket.xml"),
+            )?,
+            robot: pick(robot, shared.join("robots/g1_12dof/g1_12dof.xml"))?,
+            policy: pick(
+                policy,
+                shared.join("policies/g1_locomotion/g1_motion_lstm.onnx"),
+            )?,
+            policy_contract: pick(
+                policy_contract,
+                checkout_dir().join("weights/unitree_g1_walking.json"),
+            )?,
+        })
+    }
+}
+
+/// Backend × task × planner, and where the run goes.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    pub root: String,
+    pub instruction: String,
+    pub object: Object,
+    /// `builtin`, or `ollama:URL#MODEL` / `openai:URL#MODEL` through the `vlm_gateway` process.
+    pub planner: String,
+    pub target: [f64; 2],
+    /// Kinematic plant only: where the object starts (MuJoCo: where the scene puts it).
+    pub object_at: [f64; 2],
+    pub object_half: [f64; 3],
+    /// `None`: the kinematic plant.
+    pub mujoco: Option<MujocoFiles>,
+    pub timeout_s: f64,
+    pub run_dir: PathBuf,
+    pub record: bool,
+    /// CPUs of this machine (control is pinned to the last when there are several).
+    pub ncpu: usize,
+}
+
+fn s(v: &str) -> String {
+    v.to_string()
+}
+
+impl Scenario {
+    /// Where the executive writes its summary.
+    pub fn summary_path(&self) -> PathBuf {
+        self.run_dir.join("summary.json")
+    }
+
+    /// The recording the scenario writes, if it records.
+    pub fn recording_path(&self) -> Option<PathBuf> {
+        self.record.then(|| self.run_dir.join(RECORDING_NAME))
+    }
+
+    /// The launch file: backend, control, retarget, path planner, the gateway for a VLM planner, the recorder,
+    /// and the executive last (not restarted: the run ends with it).
+    pub fn launch_file(&self) -> LaunchFile {
+        let mut control = ProcessSpec::new(
+            "control",
+            ProcessKind::Control,
+            vec![s("--priority"), s("80")],
+        );
+        if self.ncpu > 1 {
+            control
+                .args
+                .extend([s("--cpu"), (self.ncpu - 1).to_string()]);
+        }
+        let path = |p: &Path| p.display().to_string();
+        let sim_args = match &self.mujoco {
+            Some(m) => {
+                control.args.extend([
+                    s("--policy"),
+                    path(&m.policy),
+                    s("--policy-contract"),
+                    path(&m.policy_contract),
+                    s("--config"),
+                    path(&kino_sim_mujoco::scenes_dir().join("control_sim.toml")),
+                ]);
+                // The third-person image the VLM planner sees with each request: --camera-hz 1.
+                vec![
+                    s("--backend"),
+                    s("mujoco"),
+                    s("--scene"),
+                    path(&m.scene),
+                    s("--robot"),
+                    path(&m.robot),
+                    s("--camera-hz"),
+                    s("1"),
+                ]
+            }
+            None => {
+                let (o, h) = (self.object_at, self.object_half);
+                vec![
+                    s("--object"),
+                    format!("{},{},{},0", o[0], o[1], h[2]),
+                    s("--object-half"),
+                    format!("{},{},{}", h[0], h[1], h[2]),
+                ]
+            }
+        };
+        let mut processes = vec![
+            ProcessSpec::new("sim", ProcessKind::Sim, sim_args),
+            control,
+            ProcessSpec::new("retarget", ProcessKind::Retarget, vec![]),
+            ProcessSpec::new("path_planner", ProcessKind::PathPlanner, vec![]),
+        ];
+        let builtin = self.planner == "builtin";
+        if !builtin {
+            processes.push(ProcessSpec::new(
+                "vlm_gateway",
+                ProcessKind::VlmGateway,
+                vec![s("serve"), s("--planner"), self.planner.clone()],
+            ));
+        }
+        if self.record {
+            processes.push(recorder_process("recorder", &self.run_dir, vec![], true));
+        }
+        let mut exec = ProcessSpec::new(
+            "executive",
+            ProcessKind::Executive,
+            vec![
+                s("--instruction"),
+                self.instruction.clone(),
+                s("--task"),
+                s(self.object.name()),
+                s("--planner"),
+                s(if builtin { "builtin" } else { "vlm" }),
+                s("--target"),
+                format!("{},{}", self.target[0], self.target[1]),
+                s("--timeout-s"),
+                self.timeout_s.to_string(),
+                s("--summary-json"),
+                path(&self.summary_path()),
+            ],
+        );
+        exec.restart = false;
+        processes.push(exec);
+        LaunchFile {
+            restart_budget: 5,
+            process: processes,
+            ..LaunchFile::new(self.root.clone())
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scenario() -> Scenario {
+        Scenario {
+            root: "demo-1".into(),
+            instruction: "Pick up the box.".into(),
+            object: Object::Bucket,
+            planner: "builtin".into(),
+            target: [2.5, 1.0],
+            object_at: [1.5, 0.0],
+            object_half: Object::Bucket.half_extents(),
+            mujoco: None,
+            timeout_s: 60.0,
+            run_dir: "/tmp/run".into(),
+            record: false,
+            ncpu: 4,
+        }
+    }
+
+    fn args<'a>(f: &'a LaunchFile, name: &str) -> &'a [String] {
+        &f.process.iter().find(|p| p.name == name).unwrap().args
+    }
+
+    #[test]
+    fn a_kinematic_scenario_places_the_object_and_pins_control_to_the_last_cpu() {
+        let f = scenario().launch_file();
+        let names: Vec<&str> = f.process.iter().map(|p| p.name.as_str()).collect();
+        assert_eq!(
+            names,
+            ["sim", "control", "retarget", "path_planner", "executive"]
+        );
+        assert_eq!(
+            args(&f, "sim"),
+            [
+                "--object",
+                "1.5,0,0.17,0",
+                "--object-half",
+                "0.15,0.15,0.17"
+            ]
+        );
+        assert_eq!(args(&f, "control"), ["--priority", "80", "--cpu", "3"]);
+        let ex = args(&f, "executive");
+        assert!(ex.windows(2).any(|w| w == ["--task", "bucket"]));
+        assert!(ex
+            .windows(2)
+            .any(|w| w == ["--summary-json", "/tmp/run/summary.json"]));
+        assert!(
+            !f.process.last().unwrap().restart,
+            "the run ends with the executive"
+        );
+        assert_eq!(f.restart_budget, 5);
+    }
+
+    #[test]
+    fn a_vlm_planner_adds_the_gateway_and_recording_adds_the_recorder() {
+        let mut sc = scenario();
+        sc.planner = "ollama:http://h:1#m".into();
+        sc.record = true;
+        sc.ncpu = 1;
+        let f = sc.launch_file();
+        assert_eq!(
+            args(&f, "vlm_gateway"),
+            ["serve", "--planner", "ollama:http://h:1#m"]
+        );
+        assert!(args(&f, "executive")
+            .windows(2)
+            .any(|w| w == ["--planner", "vlm"]));
+        assert!(f.process.iter().any(|p| p.is_recorder()));
+        assert_eq!(
+            args(&f, "control"),
+            ["--priority", "80"],
+            "one CPU: not pinned"
+        );
+        assert_eq!(
+            sc.recording_path(),
+            Some(PathBuf::from("/tmp/run/recording.mcap"))
+        );
+    }
+
+    #[test]
+    fn a_mujoco_scenario_runs_the_policy_in_control_and_the_camera_in_sim() {
+        let mut sc = scenario();
+        sc.mujoco = Some(MujocoFiles {
+            scene: "/s.xml".into(),
+            robot: "/r.xml".into(),
+            policy: "/p.onnx".into(),
+            policy_contract: "/c.json".into(),
+        });
+        let f = sc.launch_file();
+        let sim = args(&f, "sim");
+        assert_eq!(&sim[..4], ["--backend", "mujoco", "--scene", "/s.xml"]);
+        assert!(sim.windows(2).any(|w| w == ["--camera-hz", "1"]));
+        assert!(args(&f, "control")
+            .windows(2)
+            .any(|w| w == ["--policy", "/p.onnx"]));
+    }
+
+    #[test]
+    fn a_missing_mujoco_file_is_named() {
+        let e = MujocoFiles::resolve(Some("/no/scene.xml".into()), None, None, None).unwrap_err();
+        assert_eq!(e.0, PathBuf::from("/no/scene.xml"));
+    }
+}

@@ -1,0 +1,308 @@
+//! The whole-body keyframe controller ([`kino_wbc`]) in the controller slot, alone or beside a locomotion policy.
+//!
+//! [`WbcAdapter`] turns the bus messages (robot state, goal, object state) into the controller's inputs and its
+//! targets, gains and feed-forward torques into the joint command. [`ManipulationSwitch`] runs a locomotion
+//! policy for the path planner's goals and the whole-body controller for keyframe goals, as GR00T's decoupled
+//! whole-body control and Unitree's arm-SDK split do: it hands over only when the robot stands still on both feet,
+//! starting the whole-body reference from the measured pose and fading the previous targets into it (no jump in
+//! the commanded targets); while the policy walks with the object held, the arms keep the whole-body
+//! controller's last grasp targets and squeeze. Allocation-free per tick.
+
+use glam::DVec3;
+use ipc_schemas::{goal_kind, JointCommand, NUM_JOINTS};
+use kino_wbc::controller::{WbcGoal, WbcObject};
+use kino_wbc::{KeyframeController, Stage, WbcInput};
+
+use crate::core::{Controller, ControllerFault, StartPose, TickInput};
+
+/// First SDK index of the arms (left shoulder pitch); the arms are 15..29.
+const ARMS: usize = 15;
+/// Horizontal base speed under which the robot counts as standing still, m/s, and for how long, ticks.
+const STILL_SPEED: f32 = 0.05;
+const STILL_TICKS: u32 = 250;
+
+pub struct WbcAdapter {
+    wbc: KeyframeController,
+    dt: f64,
+    qpos: [f64; 36],
+    dq: [f64; NUM_JOINTS],
+    goal: WbcGoal,
+    object: WbcObject,
+}
+
+impl WbcAdapter {
+    pub fn new(wbc: KeyframeController, rate_hz: f64) -> Self {
+        Self {
+            wbc,
+            dt: 1.0 / rate_hz,
+            qpos: [0.0; 36],
+            dq: [0.0; NUM_JOINTS],
+            goal: WbcGoal {
+                id: 0,
+                root_pos: DVec3::ZERO,
+                q: [0.0; NUM_JOINTS],
+                object_pos: DVec3::ZERO,
+                has_object: false,
+                duration_s: 0.0,
+            },
+            object: WbcObject {
+                pos: DVec3::ZERO,
+                quat: [1.0, 0.0, 0.0, 0.0],
+                half_extents: DVec3::ZERO,
+            },
+        }
+    }
+
+    pub fn controller(&self) -> &KeyframeController {
+        &self.wbc
+    }
+
+    fn read_state(&mut self, input: &TickInput) {
+        let s = input.state;
+        for k in 0..3 {
+            self.qpos[k] = f64::from(s.root_pos[k]);
+        }
+        for k in 0..4 {
+            self.qpos[3 + k] = f64::from(s.root_quat[k]);
+        }
+        for j in 0..NUM_JOINTS {
+            self.qpos[7 + j] = f64::from(s.q[j]);
+            self.dq[j] = f64::from(s.dq[j]);
+        }
+    }
+
+    /// Enters from another controller whose last targets were `last` (faded into the reference).
+    pub fn enter_from(&mut self, input: &TickInput, last: Option<&[f32; NUM_JOINTS]>) {
+        self.read_state(input);
+        let mut t = [0.0f64; NUM_JOINTS];
+        if let Some(l) = last {
+            for j in 0..NUM_JOINTS {
+                t[j] = f64::from(l[j]);
+            }
+        }
+        self.wbc.enter(&self.qpos, last.map(|_| &t));
+    }
+
+    /// The current stage's trajectory has ended.
+    pub fn stage_done(&self) -> bool {
+        let st = self.wbc.status();
+        st.stage == Stage::Hold || st.progress >= 1.0
+    }
+
+    pub fn holding(&self) -> bool {
+        self.wbc.status().holding
+    }
+}
+
+fn f32x(v: &[f64; NUM_JOINTS], out: &mut [f32; NUM_JOINTS]) {
+    for (o, x) in out.iter_mut().zip(v.iter()) {
+        *o = *x as f32;
+    }
+}
+
+impl Controller for WbcAdapter {
+    fn name(&self) -> &'static str {
+        "wbc"
+    }
+
+    fn enter(&mut self, input: &TickInput) {
+        self.enter_from(input, None);
+    }
+
+    fn tick(&mut self, input: &TickInput, cmd: &mut JointCommand) -> Result<(), ControllerFault> {
+        self.read_state(input);
+        let goal_in = input.goal.filter(|g| g.kind == goal_kind::KEYFRAME);
+        if let Some(g) = goal_in {
+            self.goal = WbcGoal {
+                id: g.goal_id,
+                root_pos: DVec3::new(
+                    f64::from(g.root_pos[0]),
+                    f64::from(g.root_pos[1]),
+                    f64::from(g.root_pos[2]),
+                ),
+                q: {
+                    let mut q = [0.0; NUM_JOINTS];
+                    for (o, x) in q.iter_mut().zip(g.q.iter()) {
+                        *o = f64::from(*x);
+                    }
+                    q
+                },
+                object_pos: DVec3::new(
+                    f64::from(g.object_pos[0]),
+                    f64::from(g.object_pos[1]),
+                    f64::from(g.object_pos[2]),
+                ),
+                has_object: g.has_object != 0,
+                duration_s: f64::from(g.duration_s),
+            };
+        }
+        let object_in = input.object.filter(|o| o.valid != 0);
+        if let Some(o) = object_in {
+            self.object = WbcObject {
+                pos: DVec3::new(
+                    f64::from(o.pos[0]),
+                    f64::from(o.pos[1]),
+                    f64::from(o.pos[2]),
+                ),
+                quat: [
+                    f64::from(o.quat[0]),
+                    f64::from(o.quat[1]),
+                    f64::from(o.quat[2]),
+                    f64::from(o.quat[3]),
+                ],
+                half_extents: DVec3::new(
+                    f64::from(o.half_extents[0]),
+                    f64::from(o.half_extents[1]),
+                    f64::from(o.half_extents[2]),
+                ),
+            };
+        }
+        let out = self.wbc.tick(&WbcInput {
+            qpos: &self.qpos,
+            dq: &self.dq,
+            goal: goal_in.map(|_| &self.goal),
+            object: object_in.map(|_| &self.object),
+            dt: self.dt,
+        });
+        if !(out.q.iter().chain(out.tau.iter()).all(|v| v.is_finite())) {
+            return Err(ControllerFault {
+                reason: "whole-body controller output is not finite",
+            });
+        }
+        f32x(&out.q, &mut cmd.q);
+        f32x(&out.dq, &mut cmd.dq);
+        f32x(&out.kp, &mut cmd.kp);
+        f32x(&out.kd, &mut cmd.kd);
+        f32x(&out.tau, &mut cmd.tau_ff);
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Active {
+    Locomotion,
+    WholeBody,
+}
+
+/// A locomotion policy for path goals, the whole-body controller for keyframe goals.
+pub struct ManipulationSwitch {
+    loco: Box<dyn Controller>,
+    wbc: WbcAdapter,
+    active: Active,
+    speed_lp: f32,
+    still_ticks: u32,
+    alpha: f32,
+    last_q: [f32; NUM_JOINTS],
+    /// The arms' grasp command (targets, gains, feed-forward) kept while walking with the object.
+    arm_cmd: JointCommand,
+    switches: u64,
+}
+
+impl ManipulationSwitch {
+    pub fn new(loco: Box<dyn Controller>, wbc: WbcAdapter, rate_hz: f64) -> Self {
+        Self {
+            loco,
+            wbc,
+            active: Active::Locomotion,
+            speed_lp: 0.0,
+            still_ticks: 0,
+            // Base speed low-passed with τ = 0.5 s: a step's sway must not count as standing still.
+            alpha: (1.0 / (0.5 * rate_hz)) as f32,
+            last_q: [0.0; NUM_JOINTS],
+            arm_cmd: JointCommand::default(),
+            switches: 0,
+        }
+    }
+
+    /// Hand-overs so far (either way).
+    pub fn switches(&self) -> u64 {
+        self.switches
+    }
+
+    fn still(&mut self, input: &TickInput) -> bool {
+        let v = input.state.base_lin_vel;
+        let speed = (v[0] * v[0] + v[1] * v[1]).sqrt();
+        self.speed_lp += self.alpha * (speed - self.speed_lp);
+        let both_feet = input.state.foot_contact == [1, 1];
+        if self.speed_lp < STILL_SPEED && both_feet {
+            self.still_ticks = self.still_ticks.saturating_add(1);
+        } else {
+            self.still_ticks = 0;
+        }
+        self.still_ticks >= STILL_TICKS
+    }
+}
+
+impl Controller for ManipulationSwitch {
+    fn name(&self) -> &'static str {
+        match self.active {
+            Active::Locomotion => self.loco.name(),
+            Active::WholeBody => "wbc",
+        }
+    }
+
+    fn enter(&mut self, input: &TickInput) {
+        self.active = Active::Locomotion;
+        self.loco.enter(input);
+        self.still_ticks = 0;
+        self.speed_lp = 0.0;
+    }
+
+    fn tick(&mut self, input: &TickInput, cmd: &mut JointCommand) -> Result<(), ControllerFault> {
+        let still = self.still(input);
+        let keyframe = input.goal.is_some_and(|g| g.kind == goal_kind::KEYFRAME);
+        let path = input.goal.is_some_and(|g| g.kind == goal_kind::LOCOMOTION);
+        match self.active {
+            Active::Locomotion if keyframe && still => {
+                self.wbc.enter_from(input, Some(&self.last_q));
+                self.active = Active::WholeBody;
+                self.switches += 1;
+            }
+            Active::WholeBody if path && self.wbc.stage_done() => {
+                self.arm_cmd = *cmd;
+                self.arm_cmd.q = self.last_q;
+                self.loco.enter(input);
+                self.active = Active::Locomotion;
+                self.switches += 1;
+            }
+            _ => {}
+        }
+        match self.active {
+            Active::Locomotion => {
+                // A keyframe goal is no walking target: the policy stands (zero command) until the hand-over. A
+                // pursuit command toward it never drops under the gait's stand threshold (holosoma: 0.01 m/s,
+                // i.e. 1 cm of error at gain 1), so the feet would keep stepping and the hand-over never come.
+                let walk = if keyframe {
+                    TickInput {
+                        goal: None,
+                        ..*input
+                    }
+                } else {
+                    *input
+                };
+                self.loco.tick(&walk, cmd)?;
+                if self.wbc.holding() {
+                    cmd.q[ARMS..].copy_from_slice(&self.arm_cmd.q[ARMS..]);
+                    cmd.kp[ARMS..].copy_from_slice(&self.arm_cmd.kp[ARMS..]);
+                    cmd.kd[ARMS..].copy_from_slice(&self.arm_cmd.kd[ARMS..]);
+                    cmd.dq[ARMS..].fill(0.0);
+                    cmd.tau_ff[ARMS..].copy_from_slice(&self.arm_cmd.tau_ff[ARMS..]);
+                }
+            }
+            Active::WholeBody => {
+                self.wbc.tick(input, cmd)?;
+                self.arm_cmd = *cmd;
+            }
+        }
+        self.last_q = cmd.q;
+        Ok(())
+    }
+
+    fn start_pose(&self) -> Option<StartPose> {
+        self.loco.start_pose()
+    }
+
+    fn tracks_goal_joints(&self) -> bool {
+        self.active == Active::WholeBody
+    }
+}

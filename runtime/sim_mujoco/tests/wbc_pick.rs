@@ -1,0 +1,196 @@
+//! The whole-body keyframe controller in MuJoCo physics, in process and lockstep: the 29-DoF G1 stands in front
+//! of the task's box, picks it up by pressing its side faces, lifts it, puts it down and lets go. Every figure is
+//! measured from MuJoCo's state (the box pose is the simulator's free joint, written only by its integrator).
+
+use glam::DVec3;
+use ipc_schemas::JointCommand;
+use kino_robot::{Model, NUM_JOINTS};
+use kino_sim_mujoco::{scenes_dir, Layout, MujocoPlant, PlantOptions, RobotConfig, SceneSpec};
+use kino_wbc::controller::{WbcGoal, WbcObject};
+use kino_wbc::{KeyframeController, Stage, WbcConfig, WbcInput};
+
+const BOX_HALF: [f64; 3] = [0.2355, 0.2295, 0.204];
+
+fn plant(box_at: [f64; 3]) -> MujocoPlant {
+    let robot = kino_rt::paths::shared_dir().join("robots/g1/g1_mjlab_nomesh.xml");
+    let scene = SceneSpec::with_robot(scenes_dir().join("g1_box_bucket.xml"), robot);
+    let mut p = MujocoPlant::load(&scene, RobotConfig::default(), PlantOptions::default()).unwrap();
+    p.place(&Layout {
+        robot_pos: [0.0, 0.0, 0.76],
+        robot_yaw: 0.0,
+        robot_joints: Some(kino_robot::default_pose()),
+        object: Some((box_at, 0.0)),
+    })
+    .unwrap();
+    p
+}
+
+/// What a run did, from the simulator's state.
+#[derive(Debug, Default)]
+struct Run {
+    box_lift_max: f64,
+    pelvis_min: f64,
+    tilt_max_deg: f64,
+    box_final: DVec3,
+    held_after_pick: bool,
+    stages: Vec<(Stage, f64)>,
+    box_jump_max: f64,
+}
+
+fn object(p: &MujocoPlant) -> WbcObject {
+    let o = p.object_state().unwrap();
+    WbcObject {
+        pos: DVec3::new(o.pos[0] as f64, o.pos[1] as f64, o.pos[2] as f64),
+        quat: [
+            o.quat[0] as f64,
+            o.quat[1] as f64,
+            o.quat[2] as f64,
+            o.quat[3] as f64,
+        ],
+        half_extents: DVec3::from(BOX_HALF),
+    }
+}
+
+fn run(box_at: [f64; 3]) -> Run {
+    let mut p = plant(box_at);
+    let mut wbc = KeyframeController::new(Model::g1(), WbcConfig::default()).unwrap();
+    let dt = p.timestep();
+    let mut qpos = [0.0; 36];
+    let read = |p: &MujocoPlant, qpos: &mut [f64; 36]| {
+        let (rp, rq) = p.root_pose();
+        let (q, dq) = p.joint_state();
+        qpos[..3].copy_from_slice(&rp);
+        qpos[3..7].copy_from_slice(&rq);
+        qpos[7..].copy_from_slice(&q);
+        dq
+    };
+    read(&p, &mut qpos);
+    wbc.enter(&qpos, None);
+    let z0 = box_at[2];
+    let mut r = Run {
+        pelvis_min: f64::MAX,
+        ..Default::default()
+    };
+    let stand_q = kino_robot::default_pose();
+    let goals = [
+        (true, z0, 4.5),        // pick
+        (true, z0 + 0.40, 2.5), // lift
+        (true, z0, 2.5),        // place
+        (false, z0, 2.5),       // release
+        (false, z0, 2.0),       // stand
+    ];
+    let mut gi = 0usize;
+    let mut goal = None::<WbcGoal>;
+    let mut settle = 0.0;
+    let mut prev_box = object(&p).pos;
+    let mut cmd = JointCommand::default();
+    let steps = (40.0 / dt) as usize;
+    for _ in 0..steps {
+        let dq = read(&p, &mut qpos);
+        let obj = object(&p);
+        // Next goal once the stage's trajectory is done and has settled for 0.5 s.
+        let st = wbc.status();
+        if goal.is_none()
+            || (st.progress >= 1.0 && {
+                settle += dt;
+                settle > 0.5
+            })
+        {
+            if gi == goals.len() {
+                break;
+            }
+            if gi == 1 {
+                r.held_after_pick = st.holding;
+            }
+            let (has, oz, d) = goals[gi];
+            goal = Some(WbcGoal {
+                id: gi as u64 + 1,
+                root_pos: DVec3::new(0.0, 0.0, 0.76),
+                q: stand_q,
+                object_pos: DVec3::new(obj.pos.x, obj.pos.y, oz),
+                has_object: has,
+                duration_s: d,
+            });
+            gi += 1;
+            settle = 0.0;
+        }
+        let out = wbc.tick(&WbcInput {
+            qpos: &qpos,
+            dq: &dq,
+            goal: goal.as_ref(),
+            object: Some(&obj),
+            dt,
+        });
+        for j in 0..NUM_JOINTS {
+            cmd.q[j] = out.q[j] as f32;
+            cmd.dq[j] = out.dq[j] as f32;
+            cmd.kp[j] = out.kp[j] as f32;
+            cmd.kd[j] = out.kd[j] as f32;
+            cmd.tau_ff[j] = out.tau[j] as f32;
+        }
+        assert!(p.apply_command(&cmd));
+        p.step();
+        let st = wbc.status();
+        if r.stages.last().map(|s| s.0) != Some(st.stage) {
+            r.stages.push((st.stage, p.time()));
+        }
+        let b = object(&p).pos;
+        r.box_jump_max = r.box_jump_max.max((b - prev_box).length());
+        prev_box = b;
+        r.box_lift_max = r.box_lift_max.max(b.z - z0);
+        r.pelvis_min = r.pelvis_min.min(qpos[2]);
+        let (_, rq) = p.root_pose();
+        // Tilt of the pelvis z axis from vertical.
+        let zz = 1.0 - 2.0 * (rq[1] * rq[1] + rq[2] * rq[2]);
+        r.tilt_max_deg = r.tilt_max_deg.max(zz.clamp(-1.0, 1.0).acos().to_degrees());
+        r.box_final = b;
+        if std::env::var_os("KINO_TRACE").is_some() && p.tick().is_multiple_of(250) {
+            eprintln!(
+                "t={:5.2} {:?} prog={:.2} hold={} pelvis_z={:.3} box=({:.3},{:.3},{:.3}) hand_err={:.3} com_err={:.3} tilt={:.1} pelvis_x={:.3} ref_z={:.3}",
+                p.time(), st.stage, st.progress, st.holding, qpos[2], b.x, b.y, b.z, st.hand_err_m, st.com_err_m, (1.0 - 2.0 * (qpos[4] * qpos[4] + qpos[5] * qpos[5])).clamp(-1.0, 1.0).acos().to_degrees(), qpos[0], wbc.reference()[2]
+            );
+        }
+    }
+    r
+}
+
+#[test]
+fn the_g1_picks_up_the_box_by_squeezing_it_lifts_it_and_puts_it_down_in_physics() {
+    let start = [0.52, 0.0, BOX_HALF[2]];
+    let r = run(start);
+    eprintln!("{r:?}");
+    assert!(r.held_after_pick, "grasp made after the pick: {r:?}");
+    assert!(r.box_lift_max >= 0.10, "box lifted ≥ 0.1 m: {r:?}");
+    assert!(
+        r.pelvis_min > 0.30 && r.tilt_max_deg < 40.0,
+        "never falls: {r:?}"
+    );
+    let moved = (r.box_final - DVec3::from(start)).truncate().length();
+    // Resting on the floor on one of its faces (the box, held 0.13 m behind its centre of mass, may turn in the
+    // palms on the way down; the paper's success criterion is its position).
+    let on_floor = BOX_HALF.iter().any(|h| (r.box_final.z - h).abs() < 0.03);
+    assert!(
+        moved < 0.3 && on_floor,
+        "box back on the floor near its start: {r:?}"
+    );
+    // A contact-held box moves continuously: no step larger than 2 m/s × dt.
+    assert!(r.box_jump_max < 0.004, "no teleport: {r:?}");
+}
+
+#[test]
+fn the_task_scene_holds_the_box_by_contact_alone_and_refuses_to_move_it_once_physics_runs() {
+    let mut p = plant([0.52, 0.0, BOX_HALF[2]]);
+    assert_eq!(
+        p.equality_constraints(),
+        0,
+        "no weld or connect constraint in the task scene"
+    );
+    p.step();
+    let again = p.place(&Layout {
+        robot_pos: [0.0, 0.0, 0.76],
+        robot_yaw: 0.0,
+        robot_joints: None,
+        object: Some(([2.0, 0.0, BOX_HALF[2]], 0.0)),
+    });
+    assert!(again.is_err(), "the layout is placed at start-up only");
+}

@@ -1,0 +1,701 @@
+//! The keyframe controller: a keyframe goal becomes a stage (reach and squeeze, move the held object, release,
+//! posture); each stage is a min-jerk trajectory of task targets from where the reference is; every tick one IK
+//! step moves the reference, and the joints track it by PD with feed-forward torques.
+
+use glam::{DMat3, DVec3};
+use kino_robot::{Model, JOINTS, NUM_JOINTS};
+
+use crate::grasp::{GraspFrame, GraspGeometry};
+use crate::ik::{TaskIk, TaskTargets, Weights};
+use crate::model::{WholeBody, NQ};
+use crate::WbcError;
+
+/// Tunables, with the values measured to work in MuJoCo with the 29-DoF G1.
+#[derive(Debug, Clone, Copy)]
+pub struct WbcConfig {
+    /// PD gains per joint group: legs (hips, knees), ankles, waist, shoulders and elbows, wrists.
+    pub kp: [f64; NUM_JOINTS],
+    pub kd: [f64; NUM_JOINTS],
+    pub weights: Weights,
+    pub grasp: GraspGeometry,
+    /// The payload the feed-forward assumes once the object is held, kg (the task's box: 2 kg).
+    pub object_mass_kg: f64,
+    /// Feed-forward squeeze per hand, N (with μ = 1 two hands at 40 N hold 8 kg; the wrists' 5 N·m limit the
+    /// force a hand can press with at its 0.1 m lever).
+    pub squeeze_n: f64,
+    /// Centre of mass target ahead of the middle of the feet, m.
+    pub com_ahead_m: f64,
+    /// Balance correction: the reference's centre of mass moves against the measured error, gain and limit.
+    pub balance_gain: f64,
+    pub balance_limit_m: f64,
+    /// Lowest pelvis height the IK may choose, m.
+    pub pelvis_min_z: f64,
+    /// The knees stay this far behind the object's near face, m.
+    pub knee_clearance_m: f64,
+    /// Highest lift of the object's centre above where it was grasped, m.
+    pub max_lift_m: f64,
+    /// Forward shift of a lifted object, so that its lower edge clears the knees as the legs straighten, m.
+    pub lift_forward_m: f64,
+    /// Distance of a palm from its squeeze target within which a grasp counts as made, m.
+    pub grasp_tolerance_m: f64,
+    /// Transition from the previous controller's targets, s.
+    pub blend_s: f64,
+}
+
+impl Default for WbcConfig {
+    fn default() -> Self {
+        let mut kp = [0.0; NUM_JOINTS];
+        let mut kd = [0.0; NUM_JOINTS];
+        for (i, j) in JOINTS.iter().enumerate() {
+            let n = j.name;
+            let (p, d) = if n.contains("ankle") {
+                (150.0, 4.0)
+            } else if n.contains("hip") || n.contains("knee") || n.contains("waist") {
+                (250.0, 6.0)
+            } else if n.contains("wrist") {
+                (20.0, 1.0)
+            } else {
+                (80.0, 2.5)
+            };
+            kp[i] = p;
+            kd[i] = d;
+        }
+        Self {
+            kp,
+            kd,
+            weights: Weights::default(),
+            grasp: GraspGeometry::default(),
+            object_mass_kg: 2.0,
+            squeeze_n: 40.0,
+            com_ahead_m: 0.03,
+            balance_gain: 0.5,
+            balance_limit_m: 0.04,
+            pelvis_min_z: 0.40,
+            knee_clearance_m: 0.07,
+            max_lift_m: 0.45,
+            lift_forward_m: 0.08,
+            grasp_tolerance_m: 0.12,
+            blend_s: 0.5,
+        }
+    }
+}
+
+/// What the controller is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Stage {
+    /// No goal yet: hold the pose it was entered in.
+    Hold = 0,
+    /// Hands around the object, then pressing its faces.
+    Pick = 1,
+    /// Moving the held object (lift, place).
+    MoveObject = 2,
+    /// Letting go: hands outward, then back.
+    Release = 3,
+    /// Whole-body posture without an object.
+    Posture = 4,
+}
+
+impl Stage {
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Hold => "hold",
+            Stage::Pick => "pick",
+            Stage::MoveObject => "move_object",
+            Stage::Release => "release",
+            Stage::Posture => "posture",
+        }
+    }
+}
+
+/// A keyframe goal in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WbcGoal {
+    pub id: u64,
+    pub root_pos: DVec3,
+    pub q: [f64; NUM_JOINTS],
+    pub object_pos: DVec3,
+    pub has_object: bool,
+    pub duration_s: f64,
+}
+
+/// The observed object.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WbcObject {
+    pub pos: DVec3,
+    pub quat: [f64; 4],
+    pub half_extents: DVec3,
+}
+
+/// One tick's inputs: the measured configuration (root pose and joints) and joint rates, the goal, the object.
+pub struct WbcInput<'a> {
+    pub qpos: &'a [f64; NQ],
+    pub dq: &'a [f64; NUM_JOINTS],
+    pub goal: Option<&'a WbcGoal>,
+    pub object: Option<&'a WbcObject>,
+    /// Loop period, s.
+    pub dt: f64,
+}
+
+/// Joint targets, gains and feed-forward torques, SDK order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WbcCommand {
+    pub q: [f64; NUM_JOINTS],
+    pub dq: [f64; NUM_JOINTS],
+    pub kp: [f64; NUM_JOINTS],
+    pub kd: [f64; NUM_JOINTS],
+    pub tau: [f64; NUM_JOINTS],
+}
+
+impl Default for WbcCommand {
+    fn default() -> Self {
+        Self {
+            q: [0.0; NUM_JOINTS],
+            dq: [0.0; NUM_JOINTS],
+            kp: [0.0; NUM_JOINTS],
+            kd: [0.0; NUM_JOINTS],
+            tau: [0.0; NUM_JOINTS],
+        }
+    }
+}
+
+/// What the controller reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WbcStatus {
+    pub stage: Stage,
+    /// 0..1 through the current stage's trajectory.
+    pub progress: f64,
+    /// The hands hold the object (grasp made and not yet released).
+    pub holding: bool,
+    /// Largest distance of a palm from its target, m (hand stages).
+    pub hand_err_m: f64,
+    /// Measured centre of mass minus its target, horizontal norm, m.
+    pub com_err_m: f64,
+    /// Goal id the stage belongs to.
+    pub goal_id: u64,
+}
+
+/// Task values that are interpolated between stage start and end.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Waypoint {
+    com_xy: [f64; 2],
+    pelvis_z: f64,
+    torso_pitch: f64,
+    wrists: [DVec3; 2],
+}
+
+fn lerp(a: f64, b: f64, s: f64) -> f64 {
+    a + (b - a) * s
+}
+
+fn min_jerk(s: f64) -> f64 {
+    let s = s.clamp(0.0, 1.0);
+    s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+}
+
+impl Waypoint {
+    fn blend(&self, o: &Waypoint, s: f64) -> Waypoint {
+        Waypoint {
+            com_xy: [
+                lerp(self.com_xy[0], o.com_xy[0], s),
+                lerp(self.com_xy[1], o.com_xy[1], s),
+            ],
+            pelvis_z: lerp(self.pelvis_z, o.pelvis_z, s),
+            torso_pitch: lerp(self.torso_pitch, o.torso_pitch, s),
+            wrists: [
+                self.wrists[0].lerp(o.wrists[0], s),
+                self.wrists[1].lerp(o.wrists[1], s),
+            ],
+        }
+    }
+}
+
+/// Up to four waypoints per stage, each with its end time and the task weights of the segment leading to it.
+#[derive(Debug, Clone, Copy)]
+struct Segment {
+    end_s: f64,
+    to: Waypoint,
+    /// Whether the hands are position-controlled in this segment.
+    hands: bool,
+    w_pelvis_z: f64,
+}
+
+const MAX_SEGMENTS: usize = 4;
+
+/// The whole-body keyframe controller.
+pub struct KeyframeController {
+    pub cfg: WbcConfig,
+    wb: WholeBody,
+    ik: TaskIk,
+    stage: Stage,
+    goal_id: u64,
+    t: f64,
+    start: Waypoint,
+    segments: [Option<Segment>; MAX_SEGMENTS],
+    feet: [(DVec3, DMat3); 2],
+    heading: DMat3,
+    posture: [f64; NUM_JOINTS],
+    /// Posture at the stage's start and end: interpolated like the task targets (a posture reached in one step
+    /// would swing the arms at the step limit, 10 rad/s, and tip the robot).
+    posture_from: [f64; NUM_JOINTS],
+    posture_to: [f64; NUM_JOINTS],
+    holding: bool,
+    /// The object's grasp frame when the grasp was made (local grasp points are the squeeze points).
+    grasp: Option<GraspFrame>,
+    knee_plane: Option<(DVec3, f64)>,
+    /// Previous controller's targets minus the reference at entry, faded out over `blend_s`.
+    entry_offset: [f64; NUM_JOINTS],
+    since_entry: f64,
+    squeeze: f64,
+    status: WbcStatus,
+    cmd: WbcCommand,
+    measured: [f64; NQ],
+}
+
+fn yaw_frame(r: DMat3) -> DMat3 {
+    let x = r.col(0);
+    let yaw = x.y.atan2(x.x);
+    DMat3::from_rotation_z(yaw)
+}
+
+impl KeyframeController {
+    pub fn new(model: Model, cfg: WbcConfig) -> Result<Self, WbcError> {
+        if !(cfg.object_mass_kg.is_finite() && cfg.object_mass_kg >= 0.0) {
+            return Err(WbcError::Config(format!(
+                "object_mass_kg must be finite and non-negative, got {}",
+                cfg.object_mass_kg
+            )));
+        }
+        let wb = WholeBody::new(model)?;
+        let mut q = [0.0; NQ];
+        q[3] = 1.0;
+        let wp = Waypoint {
+            com_xy: [0.0; 2],
+            pelvis_z: 0.0,
+            torso_pitch: 0.0,
+            wrists: [DVec3::ZERO; 2],
+        };
+        Ok(Self {
+            cfg,
+            wb,
+            ik: TaskIk::new(q, cfg.weights),
+            stage: Stage::Hold,
+            goal_id: 0,
+            t: 0.0,
+            start: wp,
+            segments: [None; MAX_SEGMENTS],
+            feet: [(DVec3::ZERO, DMat3::IDENTITY); 2],
+            heading: DMat3::IDENTITY,
+            posture: kino_robot::default_pose(),
+            posture_from: kino_robot::default_pose(),
+            posture_to: kino_robot::default_pose(),
+            holding: false,
+            grasp: None,
+            knee_plane: None,
+            entry_offset: [0.0; NUM_JOINTS],
+            since_entry: 0.0,
+            squeeze: 0.0,
+            status: WbcStatus {
+                stage: Stage::Hold,
+                progress: 0.0,
+                holding: false,
+                hand_err_m: 0.0,
+                com_err_m: 0.0,
+                goal_id: 0,
+            },
+            cmd: WbcCommand::default(),
+            measured: q,
+        })
+    }
+
+    pub fn status(&self) -> WbcStatus {
+        self.status
+    }
+
+    /// The reference configuration the IK integrates.
+    pub fn reference(&self) -> &[f64; NQ] {
+        &self.ik.q
+    }
+
+    /// Takes over from another controller: the reference starts at the measured configuration, the feet are held
+    /// where they stand, and the previous targets (`last_targets`) fade into the reference over `blend_s` so the
+    /// commanded targets do not jump. The grasp state is kept (a carry hands the box over).
+    pub fn enter(&mut self, qpos: &[f64; NQ], last_targets: Option<&[f64; NUM_JOINTS]>) {
+        let (mid0, heading0) = (self.feet_mid(), self.heading);
+        self.ik.q = *qpos;
+        self.wb.forward(qpos);
+        for s in 0..2 {
+            let b = self.wb.frames.feet[s];
+            self.feet[s] = (self.wb.body_pos(b), self.wb.body_rot(b));
+        }
+        self.heading = yaw_frame(self.feet[0].1 + self.feet[1].1);
+        // A held object was carried with the robot (the arms kept their grasp targets while walking): its grasp
+        // frame moves with the feet, so that a later place puts it down here, not where it was picked up.
+        if let (true, Some(g)) = (self.holding, self.grasp.as_mut()) {
+            let r = self.heading * heading0.transpose();
+            let mid = 0.5 * (self.feet[0].0 + self.feet[1].0);
+            let c = r * (g.center - mid0) + mid;
+            g.center = DVec3::new(c.x, c.y, g.center.z);
+            g.a = r * g.a;
+            g.b = r * g.b;
+            self.knee_plane = Some((g.a, g.near_face_offset() - self.cfg.knee_clearance_m));
+        }
+        for j in 0..NUM_JOINTS {
+            self.posture[j] = qpos[7 + j];
+            self.posture_from[j] = qpos[7 + j];
+            self.posture_to[j] = qpos[7 + j];
+            self.entry_offset[j] = last_targets.map_or(0.0, |t| t[j] - qpos[7 + j]);
+        }
+        self.since_entry = 0.0;
+        self.stage = Stage::Hold;
+        self.goal_id = 0;
+        self.segments = [None; MAX_SEGMENTS];
+        self.start = self.current_waypoint();
+        self.t = 0.0;
+    }
+
+    fn feet_mid(&self) -> DVec3 {
+        0.5 * (self.feet[0].0 + self.feet[1].0)
+    }
+
+    fn com_target(&self) -> [f64; 2] {
+        let c = self.feet_mid() + self.heading.col(0) * self.cfg.com_ahead_m;
+        [c.x, c.y]
+    }
+
+    /// The task values of the reference as it is now.
+    fn current_waypoint(&mut self) -> Waypoint {
+        self.wb.forward(&self.ik.q);
+        let c = self.wb.com();
+        let pz = self.wb.body_pos(self.wb.frames.pelvis).z;
+        let tr = self.heading.transpose() * self.wb.body_rot(self.wb.frames.torso);
+        let pitch = (-tr.col(0).z).asin();
+        Waypoint {
+            com_xy: [c.x, c.y],
+            pelvis_z: pz,
+            torso_pitch: pitch,
+            wrists: [
+                self.wb.body_pos(self.wb.frames.wrists[0]),
+                self.wb.body_pos(self.wb.frames.wrists[1]),
+            ],
+        }
+    }
+
+    /// Wrist-centre targets that put the palms at `palms` with the hands pointing along the approach.
+    fn wrists_for(&self, palms: [DVec3; 2], dir: DVec3) -> [DVec3; 2] {
+        // The palm site is 0.08 m along the hand from the wrist centre (the G1 MJCF's left/right_palm sites).
+        [palms[0] - 0.08 * dir, palms[1] - 0.08 * dir]
+    }
+
+    fn plan(&mut self, goal: &WbcGoal, object: Option<&WbcObject>) {
+        self.start = self.current_waypoint();
+        // Stages with hand tasks keep the posture regulariser where it was; a posture stage starts it from the
+        // reference itself, so the arms leave their last hand targets smoothly.
+        self.posture_from = self.posture;
+        self.posture_to = self.posture;
+        self.t = 0.0;
+        self.segments = [None; MAX_SEGMENTS];
+        let cfg = self.cfg;
+        let com = self.com_target();
+        let dir = self.heading.col(0);
+        let stand_z = goal.root_pos.z.clamp(cfg.pelvis_min_z, 0.76);
+        let frame =
+            object.map(|o| GraspFrame::of_box(o.pos, o.quat, o.half_extents, self.feet_mid()));
+        let cur = self.start;
+        let seg = |end_s, to, hands, w_pelvis_z| {
+            Some(Segment {
+                end_s,
+                to,
+                hands,
+                w_pelvis_z,
+            })
+        };
+        let dur = goal.duration_s.max(0.0);
+        self.stage = match (goal.has_object, self.holding, frame) {
+            (true, false, Some(f)) => {
+                // Reach: hands wide and above the box first, so they come down outside its faces; then press.
+                let g = &cfg.grasp;
+                let pre = f.palm_points(g, g.clearance);
+                let press = f.palm_points(g, -g.squeeze);
+                let wide = [
+                    f.point(DVec3::new(
+                        -f.half.x - 0.05,
+                        f.half.y + g.clearance + 0.05,
+                        f.half.z + 0.25,
+                    )),
+                    f.point(DVec3::new(
+                        -f.half.x - 0.05,
+                        -f.half.y - g.clearance - 0.05,
+                        f.half.z + 0.25,
+                    )),
+                ];
+                let t_reach = (dur * 0.7).max(3.5);
+                let wp = |wrists, pelvis_z, torso_pitch| Waypoint {
+                    com_xy: com,
+                    pelvis_z,
+                    torso_pitch,
+                    wrists,
+                };
+                self.knee_plane = Some((f.a, f.near_face_offset() - cfg.knee_clearance_m));
+                self.segments = [
+                    seg(
+                        t_reach * 0.4,
+                        wp(self.wrists_for(wide, dir), 0.70, 0.0),
+                        true,
+                        2.0,
+                    ),
+                    seg(
+                        t_reach,
+                        wp(self.wrists_for(pre, dir), cfg.pelvis_min_z + 0.05, 0.3),
+                        true,
+                        0.5,
+                    ),
+                    seg(
+                        t_reach + 1.0,
+                        wp(self.wrists_for(press, dir), cfg.pelvis_min_z + 0.05, 0.3),
+                        true,
+                        0.5,
+                    ),
+                    seg(
+                        t_reach + 1.5,
+                        wp(self.wrists_for(press, dir), cfg.pelvis_min_z + 0.05, 0.3),
+                        true,
+                        0.5,
+                    ),
+                ];
+                self.grasp = Some(f);
+                Stage::Pick
+            }
+            (true, true, _) => {
+                let g0 = self.grasp.unwrap_or_else(|| frame.unwrap());
+                // Vertical from the goal, horizontal from where the box was grasped (the feet do not move).
+                let lift = (goal.object_pos.z - g0.center.z).clamp(-0.5, cfg.max_lift_m);
+                let up = lift > 0.05;
+                let mut c = g0.center + DVec3::Z * lift;
+                if up {
+                    c += g0.a * cfg.lift_forward_m;
+                }
+                // Never below resting on the floor.
+                c.z = c.z.max(g0.half.z);
+                let moved = g0.moved_to(c);
+                let press = moved.palm_points(&cfg.grasp, -cfg.grasp.squeeze);
+                let (pz, w_z, pitch) = if up {
+                    (stand_z.max(0.68), 5.0, 0.1)
+                } else {
+                    (cfg.pelvis_min_z + 0.05, 0.5, 0.3)
+                };
+                self.segments[0] = seg(
+                    dur.max(2.5),
+                    Waypoint {
+                        com_xy: com,
+                        pelvis_z: pz,
+                        torso_pitch: pitch,
+                        wrists: self.wrists_for(press, dir),
+                    },
+                    true,
+                    w_z,
+                );
+                Stage::MoveObject
+            }
+            (false, true, _) => {
+                let f = frame.or(self.grasp).unwrap();
+                let open = f.palm_points(&cfg.grasp, cfg.grasp.clearance);
+                let back = [
+                    open[0] - f.a * 0.15 + DVec3::Z * 0.1,
+                    open[1] - f.a * 0.15 + DVec3::Z * 0.1,
+                ];
+                self.segments[0] = seg(
+                    1.0,
+                    Waypoint {
+                        wrists: self.wrists_for(open, dir),
+                        ..cur
+                    },
+                    true,
+                    0.5,
+                );
+                self.segments[1] = seg(
+                    dur.max(2.5),
+                    Waypoint {
+                        com_xy: com,
+                        pelvis_z: stand_z,
+                        torso_pitch: 0.0,
+                        wrists: self.wrists_for(back, dir),
+                    },
+                    true,
+                    5.0,
+                );
+                Stage::Release
+            }
+            _ => {
+                self.knee_plane = None;
+                self.grasp = None;
+                for j in 0..NUM_JOINTS {
+                    self.posture_from[j] = self.ik.q[7 + j];
+                }
+                self.posture_to = goal.q;
+                self.segments[0] = seg(
+                    dur.max(2.0),
+                    Waypoint {
+                        com_xy: com,
+                        pelvis_z: stand_z,
+                        torso_pitch: 0.0,
+                        ..cur
+                    },
+                    false,
+                    20.0,
+                );
+                Stage::Posture
+            }
+        };
+        self.goal_id = goal.id;
+    }
+
+    fn segment_at(&self, t: f64) -> (Waypoint, Option<Segment>, f64) {
+        let mut from = self.start;
+        let mut t0 = 0.0;
+        for s in self.segments.iter().flatten() {
+            if t <= s.end_s {
+                let u = min_jerk((t - t0) / (s.end_s - t0).max(1e-9));
+                return (from.blend(&s.to, u), Some(*s), u);
+            }
+            from = s.to;
+            t0 = s.end_s;
+        }
+        let last = self.segments.iter().flatten().last().copied();
+        (from, last, 1.0)
+    }
+
+    fn total_s(&self) -> f64 {
+        self.segments
+            .iter()
+            .flatten()
+            .last()
+            .map_or(0.0, |s| s.end_s)
+    }
+
+    /// One control tick. Allocation-free.
+    pub fn tick(&mut self, input: &WbcInput) -> &WbcCommand {
+        self.measured = *input.qpos;
+        if let Some(g) = input.goal {
+            if g.id != self.goal_id {
+                self.plan(g, input.object);
+            }
+        }
+        self.t += input.dt;
+        self.since_entry += input.dt;
+        let (wp, seg, _) = self.segment_at(self.t);
+        let total = self.total_s();
+        let progress = if total > 0.0 {
+            (self.t / total).min(1.0)
+        } else {
+            1.0
+        };
+        let u = min_jerk(progress);
+        for j in 0..NUM_JOINTS {
+            self.posture[j] = lerp(self.posture_from[j], self.posture_to[j], u);
+        }
+
+        // Balance: the measured centre of mass against the reference's.
+        self.wb.forward(&self.measured);
+        let c_meas = self.wb.com();
+        let palms_meas = [self.wb.palm_pos(0), self.wb.palm_pos(1)];
+        self.wb.forward(&self.ik.q);
+        let c_ref = self.wb.com();
+        let lim = self.cfg.balance_limit_m;
+        let corr = [
+            (self.cfg.balance_gain * (c_meas.x - c_ref.x)).clamp(-lim, lim),
+            (self.cfg.balance_gain * (c_meas.y - c_ref.y)).clamp(-lim, lim),
+        ];
+        let heading = self.heading;
+        let pitch_rot = heading * DMat3::from_rotation_y(wp.torso_pitch);
+        let hands = seg.is_some_and(|s| s.hands);
+        let targets = TaskTargets {
+            feet: self.feet,
+            com_xy: [wp.com_xy[0] - corr[0], wp.com_xy[1] - corr[1]],
+            pelvis_z: wp.pelvis_z,
+            w_pelvis_z: seg.map_or(20.0, |s| s.w_pelvis_z),
+            pelvis_min_z: self.cfg.pelvis_min_z,
+            pelvis_rot: heading,
+            torso_rot: pitch_rot,
+            wrists: if hands { Some(wp.wrists) } else { None },
+            hand_dir: heading.col(0),
+            w_hand_dir: 1.0,
+            knee_plane: self.knee_plane,
+            posture: self.posture,
+            w_posture: 0.02,
+        };
+        if self.stage != Stage::Hold {
+            self.ik.step(&mut self.wb, &targets);
+        }
+
+        // The grasp is made when the pressing segment ends with both palms near their targets.
+        let mut hand_err = 0.0f64;
+        if hands {
+            let dir = heading.col(0);
+            for (s, p) in palms_meas.iter().enumerate() {
+                hand_err = hand_err.max((*p - (wp.wrists[s] + 0.08 * dir)).length());
+            }
+        }
+        match self.stage {
+            Stage::Pick
+                if progress >= 1.0 && !self.holding && hand_err < self.cfg.grasp_tolerance_m =>
+            {
+                self.holding = true;
+            }
+            Stage::Release
+                if self.holding && self.segments[0].is_some_and(|s| self.t >= s.end_s) =>
+            {
+                self.holding = false;
+                self.grasp = None;
+            }
+            _ => {}
+        }
+        // Squeeze from the pressing segment on, while holding; off while letting go.
+        let pressing = match self.stage {
+            Stage::Pick => self.segments[1].is_some_and(|s| self.t > s.end_s),
+            Stage::MoveObject => self.holding,
+            _ => false,
+        };
+        let target_squeeze = if pressing { 1.0 } else { 0.0 };
+        self.squeeze += (target_squeeze - self.squeeze).clamp(-2.0 * input.dt, 2.0 * input.dt);
+
+        // Feed-forward at the measured configuration.
+        self.wb.forward(&self.measured);
+        let mut tau = [0.0; NUM_JOINTS];
+        let load = if self.holding {
+            input.object.map(|o| (self.cfg.object_mass_kg, o.pos))
+        } else {
+            None
+        };
+        self.wb.gravity_compensation(load, &mut tau);
+        if self.squeeze > 0.0 {
+            let b = self.grasp.map_or(heading.col(1), |g| g.b);
+            let f = self.cfg.squeeze_n * self.squeeze;
+            self.wb.palm_force_torques([-b * f, b * f], &mut tau);
+        }
+
+        let fade = if self.cfg.blend_s > 0.0 {
+            (1.0 - self.since_entry / self.cfg.blend_s).max(0.0)
+        } else {
+            0.0
+        };
+        for j in 0..NUM_JOINTS {
+            self.cmd.q[j] = self.ik.q[7 + j] + fade * self.entry_offset[j];
+            self.cmd.dq[j] = 0.0;
+            self.cmd.kp[j] = self.cfg.kp[j];
+            self.cmd.kd[j] = self.cfg.kd[j];
+            let lim = JOINTS[j].effort;
+            self.cmd.tau[j] = tau[j].clamp(-lim, lim);
+        }
+        let ct = targets.com_xy;
+        self.status = WbcStatus {
+            stage: self.stage,
+            progress,
+            holding: self.holding,
+            hand_err_m: hand_err,
+            com_err_m: ((c_meas.x - ct[0]).powi(2) + (c_meas.y - ct[1]).powi(2)).sqrt(),
+            goal_id: self.goal_id,
+        };
+        &self.cmd
+    }
+}

@@ -1,0 +1,54 @@
+//! `kino bench …`: every benchmark prints one JSON object with --json. The harnesses live in
+//! `kino_benchmarks`; these modules parse, call and print.
+
+mod core;
+mod recorder;
+mod runtime;
+mod services;
+
+use clap::Subcommand;
+
+#[derive(Subcommand)]
+pub enum Bench {
+    /// Control loop + kinematic plant: wake latency, compute time, overruns, allocations, context switches.
+    Loop(core::LoopArgs),
+    /// Round trip of a 1 KiB message: typed bus vs raw iceoryx2 vs Unix socket.
+    Ipc(core::IpcArgs),
+    /// Loop statistics without and with misbehaving neighbours.
+    Isolation(core::IsolationArgs),
+    /// Policy step latency next to onnxruntime.
+    Policy(runtime::PolicyArgs),
+    /// Lockstep physics steps per second with the policy in the loop.
+    Sim(runtime::SimArgs),
+    /// Whole-body keyframe controller: compute per tick while it picks up the box in MuJoCo, allocations.
+    Wbc(runtime::WbcArgs),
+    /// IK timing (DLS, QP) next to mink.
+    Retarget(services::RetargetArgs),
+    /// Plan + sample + select timing next to an independent Dubins implementation.
+    Path(services::PathArgs),
+    /// Keyframe extraction throughput.
+    Keyframes(services::KeyframesArgs),
+    /// Gateway overhead per request and executive decision latency.
+    Planner(core::PlannerArgs),
+    /// Recorder throughput and its effect on the loop.
+    Recorder(recorder::Args),
+    /// LowState → LowCmd latency through the G1 bridge.
+    Bridge(services::BridgeArgs),
+}
+
+pub fn run(b: Bench, json: bool) -> anyhow::Result<()> {
+    match b {
+        Bench::Loop(a) => core::bench_loop(a, json),
+        Bench::Ipc(a) => core::bench_ipc(a, json),
+        Bench::Isolation(a) => core::bench_isolation(a, json),
+        Bench::Policy(a) => runtime::policy(a, json),
+        Bench::Sim(a) => runtime::sim(a, json),
+        Bench::Wbc(a) => runtime::wbc(a, json),
+        Bench::Retarget(a) => services::retarget(a, json),
+        Bench::Path(a) => services::path(a, json),
+        Bench::Keyframes(a) => services::keyframes(a, json),
+        Bench::Planner(a) => core::bench_planner(a, json),
+        Bench::Recorder(a) => recorder::run(a, json),
+        Bench::Bridge(a) => services::bridge(a, json),
+    }
+}

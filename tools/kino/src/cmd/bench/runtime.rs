@@ -1,0 +1,124 @@
+//! `kino bench policy | sim | wbc`: the runtime components' own figures.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use kino_benchmarks::{policy as policybench, sim as simbench, wbc as wbcbench};
+use kino_launch::scenario::{checkout_dir, shared_dir};
+use kino_sim_mujoco::{RobotConfig, SceneSpec};
+
+use crate::output::print;
+
+#[derive(clap::Args)]
+pub struct PolicyArgs {
+    #[arg(long, default_value_t = 5000)]
+    pub iters: usize,
+    #[arg(long, default_value_t = 500)]
+    pub warmup: usize,
+    /// CPU to pin to.
+    #[arg(long, default_value_t = 1)]
+    pub cpu: usize,
+    /// Walking policy ONNX (default: <shared>/policies/g1_locomotion/g1_motion_lstm.onnx).
+    #[arg(long)]
+    pub walking: Option<PathBuf>,
+    /// Where generated test policies are cached (default <workspace>/.cache/kino_policy).
+    #[arg(long)]
+    pub cache_dir: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+pub struct SimArgs {
+    /// Simulated seconds per robot.
+    #[arg(long, default_value_t = 10.0)]
+    seconds: f64,
+    /// Reference data folder with robots/ and policies/ (default: $KINO_SHARED, else ../shared of the checkout).
+    #[arg(long)]
+    shared: Option<PathBuf>,
+    /// Policy ONNX (default: <shared>/policies/g1_locomotion/g1_motion_lstm.onnx).
+    #[arg(long)]
+    policy: Option<PathBuf>,
+    /// Policy contract (default: weights/unitree_g1_walking.json of the checkout).
+    #[arg(long)]
+    meta: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+pub struct WbcArgs {
+    /// CPU to pin the timed thread to.
+    #[arg(long, default_value_t = 1)]
+    cpu: usize,
+    /// The 29-DoF G1 MJCF (default: <shared>/robots/g1/g1_mjlab_nomesh.xml).
+    #[arg(long)]
+    robot: Option<PathBuf>,
+}
+
+pub fn wbc(a: WbcArgs, json: bool) -> Result<()> {
+    let cfg = wbcbench::WbcBenchConfig {
+        robot: a
+            .robot
+            .unwrap_or_else(|| shared_dir().join("robots/g1/g1_mjlab_nomesh.xml")),
+        cpu: Some(a.cpu),
+    };
+    print(&wbcbench::run(&cfg)?, json)
+}
+
+pub fn policy(a: PolicyArgs, json: bool) -> Result<()> {
+    let cfg = policybench::BenchConfig {
+        walking_contract: checkout_dir().join("weights/unitree_g1_walking.json"),
+        walking_onnx: a
+            .walking
+            .unwrap_or_else(|| shared_dir().join("policies/g1_locomotion/g1_motion_lstm.onnx")),
+        cache_dir: a
+            .cache_dir
+            .unwrap_or_else(kino_policy::testpolicy::cache_dir),
+        iters: a.iters,
+        warmup: a.warmup,
+        cpu: Some(a.cpu),
+    };
+    print(&policybench::run(&cfg)?, json)
+}
+
+pub fn sim(a: SimArgs, json: bool) -> Result<()> {
+    let shared = a.shared.unwrap_or_else(shared_dir);
+    let case = |name: &str, scene, robot| simbench::BenchCase {
+        name: name.into(),
+        scene,
+        robot,
+    };
+    let cfg = simbench::BenchConfig {
+        cases: vec![
+            case(
+                "g1_12dof",
+                SceneSpec::file(shared.join("robots/g1_12dof/scene.xml")),
+                RobotConfig::default(),
+            ),
+            case(
+                "g1_29dof",
+                SceneSpec::with_robot(
+                    kino_sim_mujoco::scenes_dir().join("g1_flat.xml"),
+                    shared.join("robots/g1/g1_mjlab_nomesh.xml"),
+                ),
+                RobotConfig::default().with_stiff_waist(),
+            ),
+        ],
+        policy: a
+            .policy
+            .unwrap_or_else(|| shared.join("policies/g1_locomotion/g1_motion_lstm.onnx")),
+        meta: a
+            .meta
+            .unwrap_or_else(|| checkout_dir().join("weights/unitree_g1_walking.json")),
+        seconds: a.seconds,
+    };
+    let r = simbench::run(&cfg)?;
+    if json {
+        return print(&r, true);
+    }
+    for c in &r.results {
+        println!(
+            "{:10} {:>9.0} steps/s with policy ({:.1}× real time wall clock, {:.1}× per CPU second), {:>9.0} steps/s physics only{}",
+            c.name, c.steps_per_s, c.realtime_factor, c.realtime_factor_cpu, c.physics_only_steps_per_s,
+            if c.fell { "  (FELL)" } else { "" }
+        );
+    }
+    Ok(())
+}

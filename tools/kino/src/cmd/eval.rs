@@ -1,0 +1,89 @@
+//! `kino eval`: random trials of the task (`kino_launch::eval`), or with `--map-out` the success-rate map over a
+//! grid of placement targets.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use kino_launch::eval::{self, map};
+use kino_launch::scenario::Object;
+
+use crate::output::{kino_exe, print};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Number of trials.
+    #[arg(long, default_value_t = 10)]
+    pub trials: usize,
+    /// Random seed of the trial layouts.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[arg(long, value_enum, default_value_t = Object::Box)]
+    pub object: Object,
+    /// Success-rate map: instead of the random trials (--trials, --seed are then unused), run --trials-per-cell
+    /// trials at each cell of a --grid × --grid grid of placement targets covering ±2 m around the object, which
+    /// starts at (1.5, 0) (cells whose centre is not 0.2–2.0 m from it are not run), and draw the map to this PNG.
+    /// The JSON's rates and results are then the grid's, and it gains `map: {png, grid, cells}`.
+    #[arg(long)]
+    pub map_out: Option<PathBuf>,
+    /// Cells per side of the map (--map-out); each trial takes ~17 s on the kinematic plant.
+    #[arg(long, default_value_t = 5)]
+    pub grid: usize,
+    /// Trials per cell of the map (--map-out).
+    #[arg(long, default_value_t = 1)]
+    pub trials_per_cell: usize,
+}
+
+pub fn run(a: Args, json: bool) -> Result<()> {
+    let kino = kino_exe()?;
+    let report = match &a.map_out {
+        None => eval::run_random(&kino, a.object, a.trials, a.seed, |trial, l, r| {
+            if !json {
+                let (o, t) = (l.object, l.target);
+                eprintln!(
+                    "trial {trial}: object ({:.2}, {:.2}) target ({:.2}, {:.2}) → success {}",
+                    o[0], o[1], t[0], t[1], r.success
+                );
+            }
+        }),
+        Some(png) => {
+            if a.grid == 0 {
+                bail!("--grid must be at least 1");
+            }
+            if a.trials_per_cell == 0 {
+                bail!("--trials-per-cell must be at least 1");
+            }
+            if let Some(dir) = png.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("creating {}", dir.display()))?;
+            }
+            if !json {
+                let o = map::MAP_OBJECT_AT;
+                eprintln!(
+                    "kino eval: success-rate map, {}×{} grid × {} trial(s), object at ({:.1}, {:.1})",
+                    a.grid, a.grid, a.trials_per_cell, o[0], o[1]
+                );
+            }
+            map::run_map(
+                &kino,
+                a.object,
+                a.grid,
+                a.trials_per_cell,
+                png,
+                |trial, l, ok, dir| {
+                    if !json {
+                        let logs = if ok {
+                            String::new()
+                        } else {
+                            format!(" (logs: {})", dir.display())
+                        };
+                        eprintln!(
+                            "trial {trial}: target ({:.2}, {:.2}) → success {ok}{logs}",
+                            l.target[0], l.target[1]
+                        );
+                    }
+                },
+            )?
+        }
+    };
+    print(&report, json)
+}
