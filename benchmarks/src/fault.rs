@@ -70,10 +70,11 @@ pub fn run_helper(mode: FaultMode, root: &str, cpu: Option<usize>) -> Result<()>
             }
         }
         FaultMode::Hog => {
-            let mut x = 0u64;
+            // Busy arithmetic the optimiser cannot drop.
+            use rand::{Rng, SeedableRng};
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(0);
             while running() {
-                x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
-                std::hint::black_box(x);
+                std::hint::black_box(rng.next_u64());
             }
         }
     }

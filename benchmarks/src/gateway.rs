@@ -109,15 +109,12 @@ impl fmt::Display for BenchReport {
 /// A camera-like synthetic frame: smooth shading, a few flat regions and sensor noise, so PNG
 /// compression sees neither a trivial nor an incompressible image.
 pub fn synthetic_image(width: u32, height: u32, seed: u64) -> RgbImage {
-    let mut state = seed | 1;
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
     let mut data = Vec::with_capacity(width as usize * height as usize * 3);
     for y in 0..height {
         for x in 0..width {
-            // xorshift64: cheap deterministic noise.
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            let noise = (state & 7) as u8;
+            let noise = (rng.next_u32() & 7) as u8;
             let in_box = (x / 40 + y / 30) % 5 == 0;
             let base = if in_box {
                 [180u8, 120, 60]

@@ -91,20 +91,12 @@ fn percentiles(mut t: Vec<f64>) -> Latency {
     }
 }
 
-/// Deterministic pseudo-random observations (xorshift), roughly unit scale.
+/// Deterministic pseudo-random observations (the workspace's seeded PCG), uniform in [-1, 1).
 fn observations(n: usize, dim: usize) -> Vec<Vec<f32>> {
-    let mut s: u64 = 0x9e37_79b9_7f4a_7c15;
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(0);
     (0..n)
-        .map(|_| {
-            (0..dim)
-                .map(|_| {
-                    s ^= s << 13;
-                    s ^= s >> 7;
-                    s ^= s << 17;
-                    ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-                })
-                .collect()
-        })
+        .map(|_| (0..dim).map(|_| rng.random_range(-1.0f32..1.0)).collect())
         .collect()
 }
 

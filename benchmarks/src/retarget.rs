@@ -246,5 +246,5 @@ pub fn default_python() -> PathBuf {
 }
 
 pub fn default_shared() -> PathBuf {
-    kino_launch::scenario::shared_dir()
+    kino_rt::shared_dir()
 }

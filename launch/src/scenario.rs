@@ -68,13 +68,6 @@ pub fn checkout_dir() -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
 }
 
-/// `$KINO_SHARED`, else `../shared` beside the checkout.
-pub fn shared_dir() -> PathBuf {
-    std::env::var_os("KINO_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| checkout_dir().join("../shared"))
-}
-
 impl MujocoFiles {
     /// Each file given, else its default: the box-and-bucket scene, the 12-DoF G1, the released walking policy
     /// and its contract.
@@ -84,7 +77,7 @@ impl MujocoFiles {
         policy: Option<PathBuf>,
         policy_contract: Option<PathBuf>,
     ) -> Result<Self, MissingFile> {
-        let shared = shared_dir();
+        let shared = kino_rt::shared_dir();
         let pick = |p: Option<PathBuf>, default: PathBuf| {
             let p = p.unwrap_or(default);
             if p.is_file() {

@@ -200,7 +200,11 @@ fn refused(launch_text: &str) -> String {
 #[test]
 fn bad_launch_files_are_refused_at_start_up_naming_the_problem() {
     let e = refused("root = \"ROOT\"\n[[process]]\nname = \"x\"\nkind = \"teleporter\"\n");
-    assert!(e.contains("unknown kind \"teleporter\""), "{e}");
+    // The kind is an enum: the parser names the value, its line and the kinds there are.
+    assert!(
+        e.contains("`teleporter`") && e.contains("expected one of") && e.contains("line 4"),
+        "{e}"
+    );
     let e = refused("root = \"ROOT\"\n[[process]]\nname = \"x\"\nkind = \"custom\"\nbinary = \"/nonexistent/bin\"\n");
     assert!(e.contains("/nonexistent/bin does not exist"), "{e}");
     let e = refused(

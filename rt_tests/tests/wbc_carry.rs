@@ -9,7 +9,10 @@
 //! asserted (measured 2026-12-17): once the whole-body controller takes over from the holosoma policy's stance
 //! the robot falls backwards within ~2-4 s of the pick's reach (pelvis 0.76 -> 0.08 m, 0.7 m behind the
 //! stand-off pose), also with the robot started at the stand-off pose (no walk); so lift, carry, place and
-//! release are not reached. The rest of the script stays below so the failure is reproducible with
+//! release are not reached. After the hand-over was made torque-continuous (kino_wbc `enter`), the robot stands
+//! after the switch (pelvis 0.762 m at +1.6 s) and starts the reach, then drifts backwards while crouching
+//! (pelvis x −0.07 m by 0.54 m height, −0.2 m by 0.35 m) and falls at ≈ +5 s; the approach had stopped 0.08 m
+//! short, so the box is 0.55–0.58 m away instead of the 0.52 m the reach is tuned for. The rest of the script stays below so the failure is reproducible with
 //! `KINO_WBC_CARRY_FULL=1` (prints the figures; asserts nothing beyond the approach and hand-over).
 
 use std::path::PathBuf;

@@ -72,15 +72,17 @@ impl WbcAdapter {
     }
 
     /// Enters from another controller whose last targets were `last` (faded into the reference).
-    pub fn enter_from(&mut self, input: &TickInput, last: Option<&[f32; NUM_JOINTS]>) {
+    /// Enters from another controller whose last command was `last` (its targets and gains set the first command).
+    pub fn enter_from(&mut self, input: &TickInput, last: Option<&JointCommand>) {
         self.read_state(input);
-        let mut t = [0.0f64; NUM_JOINTS];
+        let (mut t, mut kp) = ([0.0f64; NUM_JOINTS], [0.0f64; NUM_JOINTS]);
         if let Some(l) = last {
             for j in 0..NUM_JOINTS {
-                t[j] = f64::from(l[j]);
+                t[j] = f64::from(l.q[j]);
+                kp[j] = f64::from(l.kp[j]);
             }
         }
-        self.wbc.enter(&self.qpos, last.map(|_| &t));
+        self.wbc.enter(&self.qpos, last.map(|_| (&t, &kp)));
     }
 
     /// The current stage's trajectory has ended.
@@ -192,7 +194,8 @@ pub struct ManipulationSwitch {
     speed_lp: f32,
     still_ticks: u32,
     alpha: f32,
-    last_q: [f32; NUM_JOINTS],
+    /// The last command sent (its targets and gains hand over to the whole-body controller).
+    last_cmd: JointCommand,
     /// The arms' grasp command (targets, gains, feed-forward) kept while walking with the object.
     arm_cmd: JointCommand,
     switches: u64,
@@ -208,7 +211,7 @@ impl ManipulationSwitch {
             still_ticks: 0,
             // Base speed low-passed with τ = 0.5 s: a step's sway must not count as standing still.
             alpha: (1.0 / (0.5 * rate_hz)) as f32,
-            last_q: [0.0; NUM_JOINTS],
+            last_cmd: JointCommand::default(),
             arm_cmd: JointCommand::default(),
             switches: 0,
         }
@@ -254,13 +257,13 @@ impl Controller for ManipulationSwitch {
         let path = input.goal.is_some_and(|g| g.kind == goal_kind::LOCOMOTION);
         match self.active {
             Active::Locomotion if keyframe && still => {
-                self.wbc.enter_from(input, Some(&self.last_q));
+                self.wbc.enter_from(input, Some(&self.last_cmd));
                 self.active = Active::WholeBody;
                 self.switches += 1;
             }
             Active::WholeBody if path && self.wbc.stage_done() => {
                 self.arm_cmd = *cmd;
-                self.arm_cmd.q = self.last_q;
+                self.arm_cmd.q = self.last_cmd.q;
                 self.loco.enter(input);
                 self.active = Active::Locomotion;
                 self.switches += 1;
@@ -294,7 +297,7 @@ impl Controller for ManipulationSwitch {
                 self.arm_cmd = *cmd;
             }
         }
-        self.last_q = cmd.q;
+        self.last_cmd = *cmd;
         Ok(())
     }
 

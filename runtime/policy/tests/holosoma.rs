@@ -68,14 +68,16 @@ fn read_rows(path: &Path) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// Deterministic values in [lo, hi) (xorshift).
-struct Rng(u64);
+/// Deterministic values in [lo, hi) from the workspace's seeded generator (PCG).
+struct Rng(rand_pcg::Pcg64);
 impl Rng {
+    fn seeded(seed: u64) -> Rng {
+        use rand::SeedableRng;
+        Rng(rand_pcg::Pcg64::seed_from_u64(seed))
+    }
     fn next(&mut self, lo: f64, hi: f64) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
+        use rand::RngExt;
+        lo + (hi - lo) * self.0.random::<f64>()
     }
 }
 
@@ -189,7 +191,7 @@ fn parity(v: HolosomaLoco, rows: &[Vec<f64>], tag: &str) -> (f64, f64, f64) {
 fn both_variants_match_onnxruntime_within_1e5_on_plausible_observations() {
     let c = PolicyContract::from_file(&contract_path()).unwrap();
     for (k, v) in HolosomaLoco::ALL.into_iter().enumerate() {
-        let rows = plausible_observations(&c, 60, &mut Rng(0x5eed + k as u64));
+        let rows = plausible_observations(&c, 60, &mut Rng::seeded(0x5eed + k as u64));
         let (abs, _, _) = parity(v, &rows, "plausible");
         assert!(abs <= 1e-5, "{}: {abs:e}", v.name());
     }
@@ -201,7 +203,7 @@ fn both_variants_match_onnxruntime_within_2e5_relative_on_arbitrary_inputs() {
     // ~50) and its tanh output is scaled by up to 12.8: f32 rounding (different summation orders, our and MLAS's
     // exp approximations) grows with the output, hence relative, and measured at 1.0e-5 here.
     for (k, v) in HolosomaLoco::ALL.into_iter().enumerate() {
-        let mut rng = Rng(0x9e37_79b9_7f4a_7c15 + k as u64);
+        let mut rng = Rng::seeded(k as u64);
         let rows: Vec<Vec<f64>> = (0..40)
             .map(|_| {
                 (0..100)
@@ -229,7 +231,7 @@ fn the_observation_builder_matches_the_packages_own_observation_and_phase_code()
     let c = PolicyContract::from_file(&contract_path()).unwrap();
     let mut b = ObservationBuilder::new(&c);
     b.reset();
-    let mut rng = Rng(12345);
+    let mut rng = Rng::seeded(12345);
     let mut states = Vec::new();
     let mut ours = Vec::new();
     let mut phases = Vec::new();

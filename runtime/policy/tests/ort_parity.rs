@@ -8,19 +8,12 @@ use kino_policy::runner::{read_csv, write_csv, RawRunner};
 use kino_policy::testpolicy::KinoTestPolicySpec;
 use kino_policy::CompileOptions;
 
+/// Rows uniform in [-2, 2) from the workspace's seeded generator (PCG).
 fn random_rows(n: usize, len: usize, seed: u64) -> Vec<Vec<f32>> {
-    let mut s = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
     (0..n)
-        .map(|_| {
-            (0..len)
-                .map(|_| {
-                    s ^= s << 13;
-                    s ^= s >> 7;
-                    s ^= s << 17;
-                    ((s >> 40) as f32 / (1u64 << 24) as f32) * 4.0 - 2.0
-                })
-                .collect()
-        })
+        .map(|_| (0..len).map(|_| rng.random_range(-2.0f32..2.0)).collect())
         .collect()
 }
 

@@ -318,9 +318,13 @@ impl KeyframeController {
     }
 
     /// Takes over from another controller: the reference starts at the measured configuration, the feet are held
-    /// where they stand, and the previous targets (`last_targets`) fade into the reference over `blend_s` so the
-    /// commanded targets do not jump. The grasp state is kept (a carry hands the box over).
-    pub fn enter(&mut self, qpos: &[f64; NQ], last_targets: Option<&[f64; NUM_JOINTS]>) {
+    /// where they stand, and the previous controller's last targets and gains (`last`) set the first command so
+    /// that the motor torque does not jump; the difference fades over `blend_s`. The grasp state is kept (a carry hands the box over).
+    pub fn enter(
+        &mut self,
+        qpos: &[f64; NQ],
+        last: Option<(&[f64; NUM_JOINTS], &[f64; NUM_JOINTS])>,
+    ) {
         let (mid0, heading0) = (self.feet_mid(), self.heading);
         self.ik.q = *qpos;
         self.wb.forward(qpos);
@@ -340,11 +344,22 @@ impl KeyframeController {
             g.b = r * g.b;
             self.knee_plane = Some((g.a, g.near_face_offset() - self.cfg.knee_clearance_m));
         }
+        self.posture.copy_from_slice(&qpos[7..]);
+        self.posture_from = self.posture;
+        self.posture_to = self.posture;
+        // Hand-over without a torque jump: the previous controller's PD torque kp_prev·(q_prev − q) is what the
+        // motors apply now; the first command reproduces it with this controller's gains and feed-forward
+        // (kp·offset + τ_g), and the offset then fades out. (Fading the raw target offset instead would scale it
+        // by kp/kp_prev — 2.5–6× for a walking policy's gains — and add τ_g on top: the robot was pushed over.)
+        let mut tau_g = [0.0; NUM_JOINTS];
+        self.wb.gravity_compensation(None, &mut tau_g);
         for j in 0..NUM_JOINTS {
-            self.posture[j] = qpos[7 + j];
-            self.posture_from[j] = qpos[7 + j];
-            self.posture_to[j] = qpos[7 + j];
-            self.entry_offset[j] = last_targets.map_or(0.0, |t| t[j] - qpos[7 + j]);
+            self.entry_offset[j] = match last {
+                Some((t, kp)) if self.cfg.kp[j] > 0.0 => {
+                    (kp[j] * (t[j] - qpos[7 + j]) - tau_g[j]) / self.cfg.kp[j]
+                }
+                _ => 0.0,
+            };
         }
         self.since_entry = 0.0;
         self.stage = Stage::Hold;

@@ -9,7 +9,7 @@ use std::io::Write as _;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context as _, Result};
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
 use ipc_schemas::source;
 use kino_bus::Bus;
 use kino_keyframes::library::Library;
@@ -48,21 +48,6 @@ struct Target {
     keyframe: Vec<String>,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
-enum ProtocolArg {
-    Ollama,
-    Openai,
-}
-
-impl From<ProtocolArg> for Protocol {
-    fn from(p: ProtocolArg) -> Protocol {
-        match p {
-            ProtocolArg::Ollama => Protocol::Ollama,
-            ProtocolArg::Openai => Protocol::OpenAi,
-        }
-    }
-}
-
 #[derive(Subcommand)]
 enum Command {
     /// Run the start-up self-test against the configured server.
@@ -95,8 +80,8 @@ enum Command {
     },
     /// Serve a protocol-faithful test server on 127.0.0.1 until killed.
     Mock {
-        #[arg(long, value_enum, default_value_t = ProtocolArg::Ollama)]
-        protocol: ProtocolArg,
+        #[arg(long, value_enum, default_value_t = Protocol::Ollama)]
+        protocol: Protocol,
         /// Keyframes to walk through, `name` or `name:object` (advances on success).
         #[arg(long, value_delimiter = ',')]
         sequence: Vec<String>,
@@ -250,7 +235,7 @@ fn main() -> Result<()> {
                     None => (s.clone(), false),
                 }))
             };
-            let server = MockServer::start(MockConfig::new(protocol.into(), policy))?;
+            let server = MockServer::start(MockConfig::new(protocol, policy))?;
             println!("{}", server.planner_spec("mock-model"));
             loop {
                 std::thread::park();

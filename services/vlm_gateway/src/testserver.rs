@@ -33,10 +33,11 @@ use serde_json::{json, Value};
 
 use crate::request::{parse_user_context, parse_user_instruction, PlannerContext};
 
-/// Which protocol the server speaks.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which protocol the server speaks (also the `--protocol` option of `vlm_gateway mock` and `kino bench planner`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Protocol {
     Ollama,
+    #[value(name = "openai")]
     OpenAi,
 }
 

@@ -5,22 +5,9 @@ use kino_path_planner::{Limits, PlanReport, Planner, Pose2};
 use std::path::PathBuf;
 
 /// A pose "x,y,yaw" (metres, metres, radians).
-fn parse_pose(s: &str) -> Result<Pose2, String> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|t| {
-            t.trim()
-                .parse::<f64>()
-                .map_err(|e| format!("{t:?} in {s:?}: {e}"))
-        })
-        .collect::<Result<_, _>>()?;
-    match v[..] {
-        [x, y, yaw] => Ok(Pose2::new(x, y, yaw)),
-        _ => Err(format!(
-            "expected x,y,yaw (3 numbers), got {} in {s:?}",
-            v.len()
-        )),
-    }
+fn parse_pose(s: &str) -> Result<Pose2, kino_robot::spec::SpecError> {
+    let [x, y, yaw] = kino_robot::spec::parse_floats::<3>(s)?;
+    Ok(Pose2::new(x, y, yaw))
 }
 
 /// Planner limits; each one left out takes the paper's default.

@@ -3,6 +3,7 @@ use anyhow::{bail, Context};
 use kino_retarget::clip::{Clip, KeyframeFile};
 use kino_retarget::glam::{DQuat, DVec3};
 use kino_retarget::{BoxFrame, Keyframe, Method, RetargetInput, Retargeter};
+use kino_robot::spec::parse_floats;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -19,40 +20,22 @@ pub struct Args {
     #[arg(long)]
     pub frame: Option<usize>,
     /// Half-extents of the keyframe's own object when its file does not carry them: hx,hy,hz.
-    #[arg(long, value_parser = parse_vec3)]
+    #[arg(long, value_parser = parse_floats::<3>)]
     pub source_half: Option<[f64; 3]>,
     /// The observed object: x,y,z,yaw,hx,hy,hz (yaw: heading in degrees; the keyframe object's tilt is kept).
-    #[arg(long, value_parser = parse_object)]
+    #[arg(long, value_parser = parse_floats::<7>)]
     pub object: Option<[f64; 7]>,
     /// Only place the root (object flag false).
     #[arg(long)]
     pub no_object: bool,
     /// Robot's current root: x,y,yaw(deg) (used when only the root is placed without an object).
-    #[arg(long, value_parser = parse_vec3)]
+    #[arg(long, value_parser = parse_floats::<3>)]
     pub current_root: Option<[f64; 3]>,
     #[arg(long, default_value = "qp")]
     pub method: Method,
     /// Draw before/after skeletons next to the boxes (side and top view) into a PNG.
     #[arg(long)]
     pub plot: Option<PathBuf>,
-}
-
-fn parse_floats(s: &str) -> Result<Vec<f64>, String> {
-    s.split(',')
-        .map(|t| t.trim().parse::<f64>().map_err(|e| format!("{t:?}: {e}")))
-        .collect()
-}
-
-fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
-    parse_floats(s)?
-        .try_into()
-        .map_err(|v: Vec<f64>| format!("need 3 numbers, got {}", v.len()))
-}
-
-fn parse_object(s: &str) -> Result<[f64; 7], String> {
-    parse_floats(s)?
-        .try_into()
-        .map_err(|v: Vec<f64>| format!("need x,y,z,yaw,hx,hy,hz (7 numbers), got {}", v.len()))
 }
 
 /// Default half-extents of the box in the shared box clip (mesh bounding box 0.471 × 0.459 × 0.408 m,

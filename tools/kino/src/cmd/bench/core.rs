@@ -4,6 +4,7 @@ use anyhow::Result;
 use kino_benchmarks::planner::EndToEnd;
 use kino_benchmarks::{control_loop, ipc, isolation, planner};
 use kino_launch::scenario::Object;
+use kino_vlm_gateway::testserver::Protocol;
 
 use crate::output::{kino_exe, print};
 
@@ -26,13 +27,6 @@ pub struct IsolationArgs {
     pub seconds: f64,
 }
 
-/// The protocol of the end-to-end VLM server.
-#[derive(Clone, Copy, clap::ValueEnum)]
-pub enum ProtocolArg {
-    Ollama,
-    Openai,
-}
-
 #[derive(clap::Args)]
 pub struct PlannerArgs {
     /// Requests per protocol.
@@ -48,8 +42,8 @@ pub struct PlannerArgs {
     #[arg(long, default_value_t = 3)]
     pub stall_at: usize,
     /// Protocol of the end-to-end server.
-    #[arg(long, value_enum, default_value_t = ProtocolArg::Ollama)]
-    pub protocol: ProtocolArg,
+    #[arg(long, value_enum, default_value_t = Protocol::Ollama)]
+    pub protocol: Protocol,
     #[arg(long, value_enum, default_value_t = Object::Box)]
     pub object: Object,
 }
@@ -67,14 +61,10 @@ pub fn bench_isolation(a: IsolationArgs, json: bool) -> Result<()> {
 }
 
 pub fn bench_planner(a: PlannerArgs, json: bool) -> Result<()> {
-    use kino_vlm_gateway::testserver::Protocol;
     let e2e = a.end_to_end.then_some(EndToEnd {
         stall_s: a.stall_s,
         stall_at: a.stall_at,
-        protocol: match a.protocol {
-            ProtocolArg::Ollama => Protocol::Ollama,
-            ProtocolArg::Openai => Protocol::OpenAi,
-        },
+        protocol: a.protocol,
         object: a.object,
     });
     print(

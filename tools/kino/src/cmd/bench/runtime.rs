@@ -4,7 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use kino_benchmarks::{policy as policybench, sim as simbench, wbc as wbcbench};
-use kino_launch::scenario::{checkout_dir, shared_dir};
+use kino_launch::scenario::checkout_dir;
+use kino_rt::shared_dir;
 use kino_sim_mujoco::{RobotConfig, SceneSpec};
 
 use crate::output::print;

@@ -4,6 +4,7 @@
 mod bus_walk;
 
 use anyhow::{bail, Context};
+use clap::builder::TypedValueParser;
 use kino_policy::{LoadOptions, Policy};
 use kino_sim_mujoco::walk::{run_schedule, Segment, Walker};
 use kino_sim_mujoco::{
@@ -41,9 +42,10 @@ pub struct ModelArgs {
 pub struct SceneArgs {
     #[command(flatten)]
     files: ModelArgs,
-    /// Armature source, overriding the configuration: `model` or `joint_table`.
-    #[arg(long)]
-    armature: Option<String>,
+    /// Armature source, overriding the configuration.
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(["model", "joint_table"])
+        .map(|s| if s == "model" { Armature::Model } else { Armature::JointTable }))]
+    armature: Option<Armature>,
     /// Hold-gain overrides for joints the policy does not drive: PATTERN=KP/KD[,…] (`waist=/15`).
     #[arg(long)]
     hold_gains: Option<String>,
@@ -59,11 +61,8 @@ impl SceneArgs {
             Some(p) => RobotConfig::from_file(p)?,
             None => RobotConfig::default(),
         };
-        match self.armature.as_deref() {
-            None => {}
-            Some("model") => cfg.armature = Armature::Model,
-            Some("joint_table") => cfg.armature = Armature::JointTable,
-            Some(o) => bail!("--armature {o}: expected `model` or `joint_table`"),
+        if let Some(a) = self.armature {
+            cfg.armature = a;
         }
         if let Some(h) = &self.hold_gains {
             cfg.apply_hold_spec(h)?;
