@@ -76,16 +76,7 @@ pub fn run(cfg: &WbcBenchConfig) -> anyhow::Result<WbcBenchReport> {
     })?;
     let mut wbc = KeyframeController::new(Model::g1(), WbcConfig::default())?;
     let dt = p.timestep();
-    let mut qpos = [0.0; 36];
-    let read = |p: &MujocoPlant, qpos: &mut [f64; 36]| {
-        let (rp, rq) = p.root_pose();
-        let (q, dq) = p.joint_state();
-        qpos[..3].copy_from_slice(&rp);
-        qpos[3..7].copy_from_slice(&rq);
-        qpos[7..].copy_from_slice(&q);
-        dq
-    };
-    read(&p, &mut qpos);
+    let (mut qpos, _) = p.configuration();
     wbc.enter(&qpos, None);
     // (has object, object z, duration, start time s).
     let z0 = box_at[2];
@@ -115,7 +106,8 @@ pub fn run(cfg: &WbcBenchConfig) -> anyhow::Result<WbcBenchReport> {
             has_object: has,
             duration_s: d,
         };
-        let dq = read(&p, &mut qpos);
+        let (q_now, dq) = p.configuration();
+        qpos = q_now;
         let o = p
             .object_state()
             .ok_or_else(|| anyhow::anyhow!("the scene has no object"))?;

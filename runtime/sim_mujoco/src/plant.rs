@@ -419,6 +419,18 @@ impl MujocoPlant {
         (q, dq)
     }
 
+    /// The floating-base configuration in the project's layout — root position, root quaternion (w x y z), 29
+    /// joint angles in SDK order — and the joint rates: what a whole-body controller reads (ground truth).
+    pub fn configuration(&self) -> ([f64; 7 + NUM_JOINTS], [f64; NUM_JOINTS]) {
+        let (rp, rq) = self.root_pose();
+        let (q, dq) = self.joint_state();
+        let mut qpos = [0.0; 7 + NUM_JOINTS];
+        qpos[..3].copy_from_slice(&rp);
+        qpos[3..7].copy_from_slice(&rq);
+        qpos[7..].copy_from_slice(&q);
+        (qpos, dq)
+    }
+
     /// Pelvis IMU: orientation (w x y z, world) and gyro (rad/s, IMU frame), from the current qpos/qvel.
     pub fn imu(&self) -> ([f64; 4], [f64; 3]) {
         let (_, root_q) = self.root_pose();

@@ -55,16 +55,7 @@ fn run(box_at: [f64; 3]) -> Run {
     let mut p = plant(box_at);
     let mut wbc = KeyframeController::new(Model::g1(), WbcConfig::default()).unwrap();
     let dt = p.timestep();
-    let mut qpos = [0.0; 36];
-    let read = |p: &MujocoPlant, qpos: &mut [f64; 36]| {
-        let (rp, rq) = p.root_pose();
-        let (q, dq) = p.joint_state();
-        qpos[..3].copy_from_slice(&rp);
-        qpos[3..7].copy_from_slice(&rq);
-        qpos[7..].copy_from_slice(&q);
-        dq
-    };
-    read(&p, &mut qpos);
+    let (mut qpos, _) = p.configuration();
     wbc.enter(&qpos, None);
     let z0 = box_at[2];
     let mut r = Run {
@@ -86,7 +77,8 @@ fn run(box_at: [f64; 3]) -> Run {
     let mut cmd = JointCommand::default();
     let steps = (40.0 / dt) as usize;
     for _ in 0..steps {
-        let dq = read(&p, &mut qpos);
+        let (q_now, dq) = p.configuration();
+        qpos = q_now;
         let obj = object(&p);
         // Next goal once the stage's trajectory is done and has settled for 0.5 s.
         let st = wbc.status();
