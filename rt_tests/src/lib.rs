@@ -48,6 +48,31 @@ args = ["--priority", "0", "--no-mlock"]
     p
 }
 
+/// Child processes of a test, stopped when it ends however it ends: SIGTERM (a clean shutdown that removes their
+/// bus files), then SIGKILL after 5 s.
+pub struct Children(pub Vec<std::process::Child>);
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = std::process::Command::new("kill")
+                .args(["-TERM", &c.id().to_string()])
+                .status();
+        }
+        for c in &mut self.0 {
+            let deadline = Instant::now() + Duration::from_secs(5);
+            while Instant::now() < deadline {
+                if let Ok(Some(_)) = c.try_wait() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
 /// A bus root no other test or run uses.
 pub fn unique_root(tag: &str) -> String {
     format!(

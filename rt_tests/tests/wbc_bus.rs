@@ -2,36 +2,13 @@
 //! the bus, lockstep: keyframe goals (pick, lift, place, release, stand) published as the executive would publish
 //! them; the box's pose is read from the backend's object state (MuJoCo's free joint), never from a goal.
 
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use ipc_schemas::{goal_kind, source, ControlStatus, Goal, Header, ObjectState, RobotState};
-use rt_tests::{bin, unique_root};
+use rt_tests::{bin, unique_root, Children};
 
 const BOX_Z: f32 = 0.204;
-
-struct Procs(Vec<Child>);
-
-impl Drop for Procs {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = Command::new("kill")
-                .args(["-TERM", &c.id().to_string()])
-                .status();
-        }
-        for c in &mut self.0 {
-            let deadline = Instant::now() + Duration::from_secs(5);
-            while Instant::now() < deadline {
-                if let Ok(Some(_)) = c.try_wait() {
-                    break;
-                }
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
 
 fn goal(id: u64, has_object: bool, object_z: f32, duration_s: f32) -> Goal {
     let mut q = [0.0f32; 29];
@@ -54,26 +31,9 @@ fn goal(id: u64, has_object: bool, object_z: f32, duration_s: f32) -> Goal {
     }
 }
 
-/// The G1's knees-bent default pose (SDK order; the same numbers as kino_robot's joint table).
+/// The G1's knees-bent default pose (SDK order) from the project's joint table.
 fn kino_robot_default() -> [f32; 29] {
-    let mut q = [0.0f32; 29];
-    for (i, v) in [
-        (0, -0.312),
-        (3, 0.669),
-        (4, -0.363),
-        (6, -0.312),
-        (9, 0.669),
-        (10, -0.363),
-        (15, 0.2),
-        (16, 0.2),
-        (18, 0.6),
-        (22, 0.2),
-        (23, -0.2),
-        (25, 0.6),
-    ] {
-        q[i] = v;
-    }
-    q
+    kino_robot::default_pose().map(|v| v as f32)
 }
 
 #[test]
@@ -106,7 +66,7 @@ fn the_control_process_picks_up_the_box_in_mujoco_with_the_whole_body_controller
         .stdout(Stdio::null())
         .spawn()
         .expect("starting control");
-    let _procs = Procs(vec![sim, control]);
+    let _procs = Children(vec![sim, control]);
 
     let bus = kino_bus::Bus::new(&root, "test", source::EXECUTIVE).unwrap();
     let mut goals = bus.publisher::<Goal>().unwrap();

@@ -16,11 +16,11 @@
 //! `KINO_WBC_CARRY_FULL=1` (prints the figures; asserts nothing beyond the approach and hand-over).
 
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use ipc_schemas::{goal_kind, source, ControlStatus, Goal, Header, ObjectState, RobotState};
-use rt_tests::{bin, unique_root};
+use rt_tests::{bin, unique_root, Children};
 
 const BOX_Z: f32 = 0.204;
 /// The box, and the stand-off pose facing it (pelvis 0.52 m behind its centre: the reach the controller is
@@ -30,49 +30,9 @@ const STANDOFF_X: f32 = BOX_X - 0.52;
 /// The carry: 1 m forward.
 const CARRY_M: f32 = 1.0;
 
-struct Procs(Vec<Child>);
-
-impl Drop for Procs {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = Command::new("kill")
-                .args(["-TERM", &c.id().to_string()])
-                .status();
-        }
-        for c in &mut self.0 {
-            let deadline = Instant::now() + Duration::from_secs(5);
-            while Instant::now() < deadline {
-                if let Ok(Some(_)) = c.try_wait() {
-                    break;
-                }
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
-/// The G1's knees-bent default pose (SDK order; the same numbers as kino_robot's joint table).
+/// The G1's knees-bent default pose (SDK order) from the project's joint table.
 fn default_pose() -> [f32; 29] {
-    let mut q = [0.0f32; 29];
-    for (i, v) in [
-        (0, -0.312),
-        (3, 0.669),
-        (4, -0.363),
-        (6, -0.312),
-        (9, 0.669),
-        (10, -0.363),
-        (15, 0.2),
-        (16, 0.2),
-        (18, 0.6),
-        (22, 0.2),
-        (23, -0.2),
-        (25, 0.6),
-    ] {
-        q[i] = v;
-    }
-    q
+    kino_robot::default_pose().map(|v| v as f32)
 }
 
 /// A goal at pelvis `(x, 0)` facing +x. A keyframe goal's root is where the robot stands, so that the walking
@@ -150,7 +110,7 @@ fn the_control_process_walks_to_the_box_picks_it_up_carries_it_a_metre_and_puts_
         .stdout(Stdio::null())
         .spawn()
         .expect("starting control");
-    let _procs = Procs(vec![sim, control]);
+    let _procs = Children(vec![sim, control]);
 
     let bus = kino_bus::Bus::new(&root, "test", source::EXECUTIVE).unwrap();
     let mut goals = bus.publisher::<Goal>().unwrap();
