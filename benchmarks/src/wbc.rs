@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use glam::DVec3;
 use ipc_schemas::JointCommand;
-use kino_robot::{Model, NUM_JOINTS};
+use kino_robot::Model;
 use kino_sim_mujoco::{scenes_dir, Layout, MujocoPlant, PlantOptions, RobotConfig, SceneSpec};
 use kino_wbc::controller::{WbcGoal, WbcObject};
 use kino_wbc::{KeyframeController, WbcConfig, WbcInput};
@@ -135,13 +135,7 @@ pub fn run(cfg: &WbcBenchConfig) -> anyhow::Result<WbcBenchReport> {
         allocations += kino_rt::alloc::armed_allocations() - a0;
         kino_rt::alloc::disarm();
         compute.push(el.as_secs_f64() * 1e6);
-        for j in 0..NUM_JOINTS {
-            cmd.q[j] = out.q[j] as f32;
-            cmd.dq[j] = out.dq[j] as f32;
-            cmd.kp[j] = out.kp[j] as f32;
-            cmd.kd[j] = out.kd[j] as f32;
-            cmd.tau_ff[j] = out.tau[j] as f32;
-        }
+        out.write_into(&mut cmd);
         p.apply_command(&cmd);
         let t1 = Instant::now();
         p.step();

@@ -96,12 +96,6 @@ impl WbcAdapter {
     }
 }
 
-fn f32x(v: &[f64; NUM_JOINTS], out: &mut [f32; NUM_JOINTS]) {
-    for (o, x) in out.iter_mut().zip(v.iter()) {
-        *o = *x as f32;
-    }
-}
-
 impl Controller for WbcAdapter {
     fn name(&self) -> &'static str {
         "wbc"
@@ -166,16 +160,11 @@ impl Controller for WbcAdapter {
             object: object_in.map(|_| &self.object),
             dt: self.dt,
         });
-        if !(out.q.iter().chain(out.tau.iter()).all(|v| v.is_finite())) {
+        if !out.write_into(cmd) {
             return Err(ControllerFault {
                 reason: "whole-body controller output is not finite",
             });
         }
-        f32x(&out.q, &mut cmd.q);
-        f32x(&out.dq, &mut cmd.dq);
-        f32x(&out.kp, &mut cmd.kp);
-        f32x(&out.kd, &mut cmd.kd);
-        f32x(&out.tau, &mut cmd.tau_ff);
         Ok(())
     }
 }

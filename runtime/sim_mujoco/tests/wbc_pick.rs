@@ -4,7 +4,7 @@
 
 use glam::DVec3;
 use ipc_schemas::JointCommand;
-use kino_robot::{Model, NUM_JOINTS};
+use kino_robot::Model;
 use kino_sim_mujoco::{scenes_dir, Layout, MujocoPlant, PlantOptions, RobotConfig, SceneSpec};
 use kino_wbc::controller::{WbcGoal, WbcObject};
 use kino_wbc::{KeyframeController, Stage, WbcConfig, WbcInput};
@@ -113,13 +113,7 @@ fn run(box_at: [f64; 3]) -> Run {
             object: Some(&obj),
             dt,
         });
-        for j in 0..NUM_JOINTS {
-            cmd.q[j] = out.q[j] as f32;
-            cmd.dq[j] = out.dq[j] as f32;
-            cmd.kp[j] = out.kp[j] as f32;
-            cmd.kd[j] = out.kd[j] as f32;
-            cmd.tau_ff[j] = out.tau[j] as f32;
-        }
+        out.write_into(&mut cmd);
         assert!(p.apply_command(&cmd));
         p.step();
         let st = wbc.status();

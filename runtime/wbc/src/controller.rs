@@ -159,6 +159,30 @@ impl Default for WbcCommand {
     }
 }
 
+impl WbcCommand {
+    /// Writes targets, gains and feed-forward into a bus joint command (f32, SDK order); false when any value is
+    /// not finite (nothing is written then).
+    pub fn write_into(&self, cmd: &mut ipc_schemas::JointCommand) -> bool {
+        let all = [&self.q, &self.dq, &self.kp, &self.kd, &self.tau];
+        if !all.iter().all(|a| a.iter().all(|v| v.is_finite())) {
+            return false;
+        }
+        let out = [
+            &mut cmd.q,
+            &mut cmd.dq,
+            &mut cmd.kp,
+            &mut cmd.kd,
+            &mut cmd.tau_ff,
+        ];
+        for (src, dst) in all.into_iter().zip(out) {
+            for (d, s) in dst.iter_mut().zip(src.iter()) {
+                *d = *s as f32;
+            }
+        }
+        true
+    }
+}
+
 /// What the controller reports.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WbcStatus {
@@ -426,8 +450,10 @@ impl KeyframeController {
             })
         };
         let dur = goal.duration_s.max(0.0);
-        self.stage = match (goal.has_object, self.holding, frame) {
-            (true, false, Some(f)) => {
+        // The grasp frame exists exactly while the object is held (set by the pick, cleared by the release).
+        let held = self.grasp.filter(|_| self.holding);
+        self.stage = match (goal.has_object, held, frame) {
+            (true, None, Some(f)) => {
                 // Reach: hands wide and above the box first, so they come down outside its faces; then press.
                 let g = &cfg.grasp;
                 let pre = f.palm_points(g, g.clearance);
@@ -481,8 +507,7 @@ impl KeyframeController {
                 self.grasp = Some(f);
                 Stage::Pick
             }
-            (true, true, _) => {
-                let g0 = self.grasp.unwrap_or_else(|| frame.unwrap());
+            (true, Some(g0), _) => {
                 // Vertical from the goal, horizontal from where the box was grasped (the feet do not move).
                 let lift = (goal.object_pos.z - g0.center.z).clamp(-0.5, cfg.max_lift_m);
                 let up = lift > 0.05;
@@ -512,8 +537,8 @@ impl KeyframeController {
                 );
                 Stage::MoveObject
             }
-            (false, true, _) => {
-                let f = frame.or(self.grasp).unwrap();
+            (false, Some(held), _) => {
+                let f = frame.unwrap_or(held);
                 let open = f.palm_points(&cfg.grasp, cfg.grasp.clearance);
                 let back = [
                     open[0] - f.a * 0.15 + DVec3::Z * 0.1,
