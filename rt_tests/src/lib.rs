@@ -73,6 +73,44 @@ impl Drop for Children {
     }
 }
 
+/// The task's physics on the bus, as the whole-body tests run it: `sim` (MuJoCo task scene with the 29-DoF G1,
+/// lockstep, the box placed at `object` = x,y,z,yaw, the robot at the origin) and `control --wbc` (lockstep,
+/// not real-time, the sim-to-sim control configuration) with `control_args` added.
+pub fn spawn_task_physics(
+    root: &str,
+    object: &str,
+    control_args: &[std::ffi::OsString],
+) -> Children {
+    let ws = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let sim = std::process::Command::new(bin("sim"))
+        .args(["--root", root, "--backend", "mujoco", "--lockstep"])
+        .arg("--scene")
+        .arg(format!("{ws}/runtime/sim_mujoco/scenes/g1_box_bucket.xml"))
+        .arg("--robot")
+        .arg(kino_rt::shared_dir().join("robots/g1/g1_mjlab_nomesh.xml"))
+        .args(["--object", object, "--start", "0,0,0"])
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .expect("starting sim");
+    let control = std::process::Command::new(bin("control"))
+        .args([
+            "--root",
+            root,
+            "--lockstep",
+            "--priority",
+            "0",
+            "--no-mlock",
+            "--wbc",
+        ])
+        .arg("--config")
+        .arg(format!("{ws}/runtime/sim_mujoco/scenes/control_sim.toml"))
+        .args(control_args)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .expect("starting control");
+    Children(vec![sim, control])
+}
+
 /// A bus root no other test or run uses.
 pub fn unique_root(tag: &str) -> String {
     format!(

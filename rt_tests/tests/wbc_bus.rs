@@ -2,11 +2,10 @@
 //! the bus, lockstep: keyframe goals (pick, lift, place, release, stand) published as the executive would publish
 //! them; the box's pose is read from the backend's object state (MuJoCo's free joint), never from a goal.
 
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use ipc_schemas::{goal_kind, source, ControlStatus, Goal, Header, ObjectState, RobotState};
-use rt_tests::{bin, unique_root, Children};
+use rt_tests::unique_root;
 
 const BOX_Z: f32 = 0.204;
 
@@ -39,34 +38,7 @@ fn kino_robot_default() -> [f32; 29] {
 #[test]
 fn the_control_process_picks_up_the_box_in_mujoco_with_the_whole_body_controller() {
     let root = unique_root("wbc");
-    let ws = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
-    let robot = kino_rt::shared_dir().join("robots/g1/g1_mjlab_nomesh.xml");
-    let sim = Command::new(bin("sim"))
-        .args(["--root", &root, "--backend", "mujoco", "--lockstep"])
-        .arg("--scene")
-        .arg(format!("{ws}/runtime/sim_mujoco/scenes/g1_box_bucket.xml"))
-        .arg("--robot")
-        .arg(&robot)
-        .args(["--object", "0.52,0,0.204,0", "--start", "0,0,0"])
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("starting sim");
-    let control = Command::new(bin("control"))
-        .args([
-            "--root",
-            &root,
-            "--lockstep",
-            "--priority",
-            "0",
-            "--no-mlock",
-            "--wbc",
-        ])
-        .arg("--config")
-        .arg(format!("{ws}/runtime/sim_mujoco/scenes/control_sim.toml"))
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("starting control");
-    let _procs = Children(vec![sim, control]);
+    let _procs = rt_tests::spawn_task_physics(&root, "0.52,0,0.204,0", &[]);
 
     let bus = kino_bus::Bus::new(&root, "test", source::EXECUTIVE).unwrap();
     let mut goals = bus.publisher::<Goal>().unwrap();

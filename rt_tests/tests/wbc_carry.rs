@@ -16,11 +16,10 @@
 //! `KINO_WBC_CARRY_FULL=1` (prints the figures; asserts nothing beyond the approach and hand-over).
 
 use std::path::PathBuf;
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use ipc_schemas::{goal_kind, source, ControlStatus, Goal, Header, ObjectState, RobotState};
-use rt_tests::{bin, unique_root, Children};
+use rt_tests::unique_root;
 
 const BOX_Z: f32 = 0.204;
 /// The box, and the stand-off pose facing it (pelvis 0.52 m behind its centre: the reach the controller is
@@ -70,47 +69,21 @@ enum Phase {
 fn the_control_process_walks_to_the_box_picks_it_up_carries_it_a_metre_and_puts_it_down() {
     let root = unique_root("wbc_carry");
     let ws = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
-    let robot = kino_rt::shared_dir().join("robots/g1/g1_mjlab_nomesh.xml");
     let holosoma = PathBuf::from(
         std::env::var("KINO_HOLOSOMA_DIR").expect("KINO_HOLOSOMA_DIR (source .cache/env.sh)"),
     );
     let onnx = holosoma.join("models/loco/g1_29dof/fastsac_g1_29dof.onnx");
     assert!(onnx.is_file(), "holosoma policy at {}", onnx.display());
-    let sim = Command::new(bin("sim"))
-        .args(["--root", &root, "--backend", "mujoco", "--lockstep"])
-        .arg("--scene")
-        .arg(format!("{ws}/runtime/sim_mujoco/scenes/g1_box_bucket.xml"))
-        .arg("--robot")
-        .arg(&robot)
-        .args([
-            "--object",
-            &format!("{BOX_X},0,{BOX_Z},0"),
-            "--start",
-            "0,0,0",
-        ])
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("starting sim");
-    let control = Command::new(bin("control"))
-        .args([
-            "--root",
-            &root,
-            "--lockstep",
-            "--priority",
-            "0",
-            "--no-mlock",
-            "--wbc",
-        ])
-        .arg("--config")
-        .arg(format!("{ws}/runtime/sim_mujoco/scenes/control_sim.toml"))
-        .arg("--policy")
-        .arg(&onnx)
-        .arg("--policy-contract")
-        .arg(format!("{ws}/weights/holosoma_g1_29dof_loco.json"))
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("starting control");
-    let _procs = Children(vec![sim, control]);
+    let _procs = rt_tests::spawn_task_physics(
+        &root,
+        &format!("{BOX_X},0,{BOX_Z},0"),
+        &[
+            "--policy".into(),
+            onnx.into_os_string(),
+            "--policy-contract".into(),
+            format!("{ws}/weights/holosoma_g1_29dof_loco.json").into(),
+        ],
+    );
 
     let bus = kino_bus::Bus::new(&root, "test", source::EXECUTIVE).unwrap();
     let mut goals = bus.publisher::<Goal>().unwrap();
