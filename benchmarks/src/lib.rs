@@ -6,7 +6,9 @@
 
 pub mod bridge;
 pub mod control_loop;
+pub mod estimator;
 pub mod fault;
+pub mod foxglove;
 pub mod gateway;
 pub mod ipc;
 pub mod isolation;

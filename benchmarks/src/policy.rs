@@ -10,9 +10,9 @@ use crate::stats::Spread;
 
 use kino_policy::kernels::WeightPrecision;
 use kino_policy::policy::{LoadOptions, Policy};
-use kino_policy::reference::{ort_bench, OrtTiming};
-use kino_policy::testpolicy::KinoTestPolicySpec;
 use kino_policy::PolicyError;
+use kino_policy_reference::reference::{ort_bench, OrtTiming};
+use kino_policy_reference::testpolicy::KinoTestPolicySpec;
 
 /// Benchmark settings.
 #[derive(Debug, Clone)]

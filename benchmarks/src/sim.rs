@@ -1,7 +1,7 @@
 //! `kino bench sim`: lockstep throughput of the MuJoCo plant with the walking policy in the loop.
 use kino_policy::{LoadOptions, Policy};
-use kino_sim_mujoco::walk::{run_schedule, Segment, Walker};
-use kino_sim_mujoco::{Mode, MujocoPlant, PlantOptions, RobotConfig, SceneSpec, SimError};
+use kino_sim::walk::{run_schedule, Segment, WalkError, Walker};
+use kino_sim_mujoco::{Mode, MujocoPlant, PlantOptions, RobotConfig, SceneSpec};
 use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -56,12 +56,12 @@ pub struct BenchReport {
 }
 
 /// Run every case once (single thread).
-pub fn run(cfg: &BenchConfig) -> Result<BenchReport, SimError> {
+pub fn run(cfg: &BenchConfig) -> Result<BenchReport, WalkError> {
     let mut results = Vec::new();
     let mut dt = 0.0;
     for case in &cfg.cases {
         let policy = Policy::load_with_contract(&cfg.policy, &cfg.meta, LoadOptions::default())
-            .map_err(|e| SimError::Policy(e.to_string()))?;
+            .map_err(|e| WalkError::Policy(e.to_string()))?;
         let plant = MujocoPlant::load(&case.scene, case.robot.clone(), PlantOptions::default())?;
         dt = plant.timestep();
         let (nq, nv) = (

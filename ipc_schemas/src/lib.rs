@@ -113,6 +113,9 @@ pub mod state_flags {
     pub const BACKEND_DAMPING: u32 = 1 << 2;
     /// A torso IMU reading is present in `torso_imu_quat` / `torso_gyro`.
     pub const HAS_TORSO_IMU: u32 = 1 << 3;
+    /// Root pose, base linear velocity and foot contacts come from the state estimator (kino_estimator), fed
+    /// with this state's own IMU and encoder readings; absent when the estimate is stale or was refused.
+    pub const ESTIMATED: u32 = 1 << 4;
 }
 
 /// Robot state: backend → control, executive, recorder.

@@ -5,6 +5,7 @@
 //!   `nix`, unique bus roots), used by the supervisor, the demo, the benchmarks and the multi-process tests;
 //! - [`supervise`]: the supervisor (restart with backoff, the control-death override, shutdown);
 //! - [`recording`]: the recorder added to a launch file;
+//! - [`foxglove`]: the live Foxglove view added to a launch file, or started beside a replay;
 //! - [`scenario`] and [`demo`]: backend × task × planner → a launch file, run under the supervisor;
 //! - [`report`]: the processes' reports and the demo's summary as typed structs;
 //! - [`eval`]: trial layouts, trials, the success-rate map;
@@ -16,6 +17,7 @@ pub mod bus_walk;
 pub mod child;
 pub mod demo;
 pub mod eval;
+pub mod foxglove;
 pub mod recording;
 pub mod report;
 pub mod scenario;

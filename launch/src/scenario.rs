@@ -121,6 +121,8 @@ pub struct Scenario {
     pub timeout_s: f64,
     pub run_dir: PathBuf,
     pub record: bool,
+    /// Serve the live Foxglove view on this address (`kino demo --foxglove`).
+    pub foxglove: Option<String>,
     /// CPUs of this machine (control is pinned to the last when there are several).
     pub ncpu: usize,
 }
@@ -203,6 +205,14 @@ impl Scenario {
         if self.record {
             processes.push(recorder_process("recorder", &self.run_dir, vec![], true));
         }
+        if let Some(addr) = &self.foxglove {
+            let cpus = (0..self.ncpu.saturating_sub(1)).collect();
+            processes.push(crate::foxglove::bridge_process(
+                addr,
+                Some(self.target),
+                cpus,
+            ));
+        }
         let mut exec = ProcessSpec::new(
             "executive",
             ProcessKind::Executive,
@@ -248,6 +258,7 @@ mod tests {
             timeout_s: 60.0,
             run_dir: "/tmp/run".into(),
             record: false,
+            foxglove: None,
             ncpu: 4,
         }
     }
@@ -328,6 +339,21 @@ mod tests {
         assert!(args(&f, "control")
             .windows(2)
             .any(|w| w == ["--policy", "/p.onnx"]));
+    }
+
+    #[test]
+    fn a_foxglove_address_adds_the_bridge_off_the_control_cpu_drawing_the_target() {
+        let mut sc = scenario();
+        sc.foxglove = Some("127.0.0.1:8765".into());
+        let f = sc.launch_file();
+        let b = f
+            .process
+            .iter()
+            .find(|p| p.kind == ProcessKind::Foxglove)
+            .unwrap();
+        assert_eq!(b.args, ["--bind", "127.0.0.1:8765", "--target", "2.5,1"]);
+        assert_eq!(b.cpus, vec![0, 1, 2]);
+        assert_eq!(f.process.last().unwrap().name, "executive");
     }
 
     #[test]

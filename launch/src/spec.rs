@@ -19,13 +19,15 @@ pub enum ProcessKind {
     Executive,
     Recorder,
     G1Bridge,
+    /// The live Foxglove view (`foxglove_bridge`).
+    Foxglove,
     /// Any other program, named by `binary`.
     Custom,
 }
 
 impl ProcessKind {
     /// The kinds that run a project binary.
-    pub const PROJECT: [ProcessKind; 8] = [
+    pub const PROJECT: [ProcessKind; 9] = [
         Self::Control,
         Self::Sim,
         Self::Retarget,
@@ -34,6 +36,7 @@ impl ProcessKind {
         Self::Executive,
         Self::Recorder,
         Self::G1Bridge,
+        Self::Foxglove,
     ];
 
     /// The name in launch files, which is also the binary's name.
@@ -47,6 +50,7 @@ impl ProcessKind {
             Self::Executive => "executive",
             Self::Recorder => "recorder",
             Self::G1Bridge => "g1_bridge",
+            Self::Foxglove => "foxglove_bridge",
             Self::Custom => "custom",
         }
     }

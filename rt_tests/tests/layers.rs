@@ -25,16 +25,24 @@ const LAYERS: &[(&str, u32, u32)] = &[
     ("kino_rt", 1, 0),
     ("kino_bus", 1, 0),
     ("kino_plot", 1, 0),
-    // 2: runtime, in the order robot < keyframes < policy < wbc < sim_mujoco < sim < control: the robot model,
-    // data on it, the policy executor, the whole-body controller, the physics, the backend processes on it, and
-    // the loop that drives a backend (whose tests run against the kinematic backend).
+    // 2: runtime, in the order robot < keyframes < wbc < estimator < sim_mujoco < policy < policy_reference < sim
+    // < control: the robot model, data on it, the whole-body controller, the base-state estimator (below every
+    // backend and the loop, which feed it), the physics (whose tests drive that controller), the policy executor, its Python references (onnxruntime, the generated test policy, the holosoma lookup: beside
+    // the executor, never linked by the loop), the backend processes with the in-process walk harness (physics +
+    // policy), and the loop that drives a backend (whose tests run against the kinematic backend). The physics
+    // sits below the policy, so it cannot come to depend on it again.
     ("kino_robot", 2, 0),
     ("kino_keyframes", 2, 1),
-    ("kino_policy", 2, 2),
-    ("kino_wbc", 2, 3),
+    ("kino_wbc", 2, 2),
+    ("kino_estimator", 2, 3),
     ("kino_sim_mujoco", 2, 4),
-    ("kino_sim", 2, 5),
-    ("kino_control", 2, 6),
+    ("kino_policy", 2, 5),
+    ("kino_policy_reference", 2, 6),
+    ("kino_sim", 2, 7),
+    ("kino_control", 2, 8),
+    // The robot as Foxglove messages (FK frames, markers, URDF) for the recorder and the live view: it depends on
+    // the robot model only, and sits last so that no runtime crate comes to depend on it.
+    ("kino_viz", 2, 9),
     // 3: services, side by side: none depends on another.
     ("kino_retarget", 3, 0),
     ("kino_path_planner", 3, 0),
@@ -42,6 +50,7 @@ const LAYERS: &[(&str, u32, u32)] = &[
     ("kino_executive", 3, 0),
     ("kino_recorder", 3, 0),
     ("kino_g1_bridge", 3, 0),
+    ("kino_foxglove", 3, 0),
     // 4: orchestration, and the benchmarks that run through it.
     ("kino_launch", 4, 0),
     ("kino_benchmarks", 4, 1),
@@ -167,7 +176,12 @@ fn the_layer_rule_refuses_upward_and_sideways_edges_and_allows_downward_ones() {
     assert!(violation("kino_robot", "kino_policy", "normal").is_some());
     assert!(violation("rt_tests", "kino_sim", "normal").is_some());
     assert!(violation("kino_control", "kino_policy", "normal").is_none());
+    assert!(violation("kino_policy", "kino_policy_reference", "dev").is_some());
+    assert!(violation("kino_sim_mujoco", "kino_policy", "normal").is_some());
+    assert!(violation("kino_sim", "kino_policy", "normal").is_none());
     assert!(violation("kino_control", "kino_sim", "dev").is_none());
+    assert!(violation("kino_estimator", "kino_sim_mujoco", "dev").is_some());
+    assert!(violation("kino_sim", "kino_estimator", "normal").is_none());
     assert!(violation("kino_executive", "kino_keyframes", "normal").is_none());
     assert!(violation("kino", "rt_tests", "dev").is_none());
     assert!(violation("rt_tests", "kino_sim", "dev").is_none());

@@ -4,16 +4,16 @@
 //! forward carrying it, place it, let go and stand. Everything measured comes from the bus (RobotState,
 //! ObjectState — MuJoCo's free joint — and ControlStatus).
 //!
-//! What passes today, and is asserted: the walk to the stand-off pose, and the hand-over conditions (with a
-//! keyframe goal the walking policy stands: both feet down, base still). NOT YET WORKING, and therefore not
-//! asserted (measured 2026-12-17): once the whole-body controller takes over from the holosoma policy's stance
-//! the robot falls backwards within ~2-4 s of the pick's reach (pelvis 0.76 -> 0.08 m, 0.7 m behind the
-//! stand-off pose), also with the robot started at the stand-off pose (no walk); so lift, carry, place and
-//! release are not reached. After the hand-over was made torque-continuous (kino_wbc `enter`), the robot stands
-//! after the switch (pelvis 0.762 m at +1.6 s) and starts the reach, then drifts backwards while crouching
-//! (pelvis x −0.07 m by 0.54 m height, −0.2 m by 0.35 m) and falls at ≈ +5 s; the approach had stopped 0.08 m
-//! short, so the box is 0.55–0.58 m away instead of the 0.52 m the reach is tuned for. The rest of the script stays below so the failure is reproducible with
-//! `KINO_WBC_CARRY_FULL=1` (prints the figures; asserts nothing beyond the approach and hand-over).
+//! Measured 2026-12-17 (lockstep, so the figures repeat to a few mm): the walk to the stand-off pose (2.6 cm
+//! off), the hand-over (with a keyframe goal the walking policy stands: both feet down, base still), the pick
+//! (the whole-body controller with its ankle strategy), the lift to a nearly straight stance (box ≈ 0.35 m up),
+//! the hand-over back to the policy (a 1 s blend of the leg targets; the whole-body controller keeps waist and
+//! arms, the policy sees them at its default pose and walks at 0.4 × its speed limits), the carry (≈ 0.95 m at
+//! 0.2–0.45 m/s, the box ≥ 0.34 m off the floor), the brake (with a keyframe goal while carrying, the policy is
+//! steered against its velocity until a double support hands over), the place, the release and the stand-up.
+//! What is poor: the place lands the box ≈ 0.45 m past the target, because the robot brakes only once the place
+//! goal arrives (≈ 0.6 m at 0.45 m/s) and the whole-body controller puts the box down at arm's length from
+//! where it stopped.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -66,7 +66,8 @@ enum Phase {
 }
 
 #[test]
-fn the_control_process_walks_to_the_box_picks_it_up_carries_it_a_metre_and_puts_it_down() {
+fn the_control_process_walks_to_the_box_picks_it_up_carries_it_puts_it_on_the_floor_and_stands_up()
+{
     let root = unique_root("wbc_carry");
     let ws = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
     let holosoma = PathBuf::from(
@@ -98,15 +99,17 @@ fn the_control_process_walks_to_the_box_picks_it_up_carries_it_a_metre_and_puts_
     let mut t_policy = None::<f64>;
     let mut id = 0u64;
     let mut pelvis_min = f32::MAX;
+    let mut pelvis_min_carry = f32::MAX;
     let mut lift_max = 0.0f32;
     let mut carry_min_z = f32::MAX;
     let mut pelvis_at_pick = [0.0f32; 3];
     let mut box_at_lift = [0.0f32; 3];
     let mut box_before_place = [0.0f32; 3];
     let mut last_obj = None::<ObjectState>;
+    let mut last_pelvis_z = 0.0f32;
     let mut last_t = 0.0;
     let mut report_t = 0.0;
-    let full = std::env::var_os("KINO_WBC_CARRY_FULL").is_some();
+    let (mut box_at_stand, mut pelvis_at_stand) = ([0.0f32; 3], 0.0f32);
     // Approach and hand-over figures: pelvis error at the stand-off pose, lowest pelvis until the pick goal, and
     // the longest run of ticks with both feet down and the base slower than 0.05 m/s after the pick goal.
     let (mut approach_err, mut pelvis_min_walk) = (f32::NAN, f32::MAX);
@@ -145,6 +148,7 @@ fn the_control_process_walks_to_the_box_picks_it_up_carries_it_a_metre_and_puts_
             continue;
         };
         last_obj = Some(o);
+        last_pelvis_z = s.root_pos[2];
         pelvis_min = pelvis_min.min(s.root_pos[2]);
         let since = t - phase_t.unwrap_or(t);
         let speed = (s.base_lin_vel[0].powi(2) + s.base_lin_vel[1].powi(2)).sqrt();
@@ -172,13 +176,13 @@ fn the_control_process_walks_to_the_box_picks_it_up_carries_it_a_metre_and_puts_
                 still_run = 0;
             }
         }
-        if phase == Phase::Pick && since >= 2.0 && !full {
-            break;
+        if phase == Phase::Carry {
+            pelvis_min_carry = pelvis_min_carry.min(s.root_pos[2]);
         }
         match phase {
             Phase::Approach => {
                 let err = (s.root_pos[0] - STANDOFF_X).hypot(s.root_pos[1]);
-                if (err < 0.08 && since > 3.0) || since > 15.0 {
+                if (err < 0.07 && speed < 0.05 && since > 8.0) || since > 25.0 {
                     pelvis_at_pick = s.root_pos;
                     approach_err = err;
                     id += 1;
@@ -222,6 +226,8 @@ fn the_control_process_walks_to_the_box_picks_it_up_carries_it_a_metre_and_puts_
                 next(Phase::Release, g, &mut phase);
             }
             Phase::Release if since > 3.5 => {
+                box_at_stand = o.pos;
+                pelvis_at_stand = s.root_pos[2];
                 id += 1;
                 let g = goal(id, goal_kind::KEYFRAME, s.root_pos[0], false, o.pos, 2.0);
                 next(Phase::Stand, g, &mut phase);
@@ -268,8 +274,41 @@ fn the_control_process_walks_to_the_box_picks_it_up_carries_it_a_metre_and_puts_
         still_best >= 250,
         "stood still on both feet for the hand-over: {still_best} ticks"
     );
-    // NOT ASSERTED (fails, see the module comment): lift ≥ 0.1 m, held during the carry, box near the carry
-    // target, pelvis ≥ 0.3 m throughout.
+    assert!(lift_max >= 0.1, "lifted the box ≥ 0.1 m: {lift_max}");
+    let carried = box_before_place[0] - box_at_lift[0];
+    assert!(
+        carried >= 0.5 && carry_min_z >= 0.1,
+        "carried the box ≥ 0.5 m ({carried}) held ≥ 0.1 m off the floor all the way ({carry_min_z})"
+    );
+    assert!(
+        pelvis_min_carry > 0.6,
+        "did not fall while carrying: pelvis ≥ {pelvis_min_carry}"
+    );
+    assert_eq!(phase, Phase::Done, "the script ran to its end");
+    assert!(
+        o.pos[2] - BOX_Z < 0.05,
+        "the box was put down on the floor: centre {:.3} m, {:.3} m when it stood there",
+        o.pos[2],
+        BOX_Z
+    );
+    let moved = (0..3)
+        .map(|i| (o.pos[i] - box_at_stand[i]).powi(2))
+        .sum::<f32>()
+        .sqrt();
+    let pelvis_end = last_pelvis_z;
+    assert!(
+        moved < 0.01 && pelvis_end - pelvis_at_stand > 0.15,
+        "the hands let go: the box stayed put ({moved:.3} m) while the robot stood up ({pelvis_at_stand:.3} → \
+         {pelvis_end:.3} m)"
+    );
+    assert!(
+        pelvis_end > 0.7,
+        "stands at the end: pelvis {pelvis_end:.3} m"
+    );
+    assert!(
+        final_err < 0.6,
+        "the box lies within 0.6 m of the place target: {final_err:.3} m"
+    );
     let st = status.latest().expect("control status");
     assert_eq!(st.loop_allocations, 0, "no allocation in the loop");
 }

@@ -54,6 +54,10 @@ pub trait Controller: Send {
     fn tracks_goal_joints(&self) -> bool {
         true
     }
+    /// Carrying: another controller drives the waist and arms (holding an object) and the walk is slower. A walking
+    /// policy then sees them at its default pose, at rest, as when it was trained, and scales its speed limits by
+    /// `speed_scale`; a controller that does not walk ignores it.
+    fn set_carrying(&mut self, _carrying: bool, _speed_scale: f32) {}
 }
 
 /// A mode transition, reported to a non-real-time thread.

@@ -51,6 +51,9 @@ impl Default for VelocityLimits {
     }
 }
 
+/// First SDK index of the waist; waist and arms (12..29) are another controller's while carrying.
+const WAIST: usize = 12;
+
 pub struct PolicyAdapter {
     ctl: PolicyController,
     input: ObservationInput,
@@ -60,6 +63,8 @@ pub struct PolicyAdapter {
     t0_tick: u64,
     tick_s: f64,
     limits: VelocityLimits,
+    speed_scale: f32,
+    carrying: bool,
 }
 
 impl PolicyAdapter {
@@ -73,6 +78,8 @@ impl PolicyAdapter {
             t0_tick: 0,
             tick_s,
             limits,
+            speed_scale: 1.0,
+            carrying: false,
         }
     }
 }
@@ -100,6 +107,15 @@ impl Controller for PolicyAdapter {
         })
     }
 
+    fn set_carrying(&mut self, carrying: bool, speed_scale: f32) {
+        self.carrying = carrying;
+        self.speed_scale = if carrying {
+            speed_scale.clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+    }
+
     fn enter(&mut self, input: &TickInput) {
         self.ctl.reset();
         self.t0_tick = input.tick;
@@ -114,6 +130,12 @@ impl Controller for PolicyAdapter {
         i.imu_quat = s.imu_quat;
         i.q = s.q;
         i.dq = s.dq;
+        if self.carrying {
+            // Waist and arms hold the object for another controller: the policy sees them where it keeps them.
+            let d = self.ctl.default_output();
+            i.q[WAIST..].copy_from_slice(&d.q_target[WAIST..]);
+            i.dq[WAIST..].fill(0.0);
+        }
         i.root_pos = s.root_pos;
         i.root_quat = s.root_quat;
         match t.object.filter(|o| o.valid != 0) {
@@ -135,7 +157,14 @@ impl Controller for PolicyAdapter {
                     object_quat: g.object_quat,
                     has_object: g.has_object != 0,
                 };
-                i.velocity_command = self.limits.command(s, g);
+                let k = self.speed_scale;
+                let lim = VelocityLimits {
+                    vx: self.limits.vx * k,
+                    vy: self.limits.vy * k,
+                    wz: self.limits.wz * k,
+                    ..self.limits
+                };
+                i.velocity_command = lim.command(s, g);
             }
             None => {
                 i.goal = GoalInput {

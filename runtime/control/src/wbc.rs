@@ -9,7 +9,8 @@
 //! controller's last grasp targets and squeeze. Allocation-free per tick.
 
 use glam::DVec3;
-use ipc_schemas::{goal_kind, JointCommand, NUM_JOINTS};
+use ipc_schemas::geom::quat_yaw_f32;
+use ipc_schemas::{goal_kind, Goal, JointCommand, NUM_JOINTS};
 use kino_wbc::controller::{WbcGoal, WbcObject};
 use kino_wbc::{KeyframeController, Stage, WbcInput};
 
@@ -17,9 +18,22 @@ use crate::core::{Controller, ControllerFault, StartPose, TickInput};
 
 /// First SDK index of the arms (left shoulder pitch); the arms are 15..29.
 const ARMS: usize = 15;
+/// First SDK index of the waist (yaw, roll, pitch: 12..15).
+const WAIST: usize = 12;
 /// Horizontal base speed under which the robot counts as standing still, m/s, and for how long, ticks.
 const STILL_SPEED: f32 = 0.05;
 const STILL_TICKS: u32 = 250;
+const CARRY_STILL_SPEED: f32 = 0.15;
+const CARRY_STILL_TICKS: u32 = 40;
+/// Braking while carrying: the pursuit target lies this many seconds of motion behind the base (gain 1: the
+/// command is −0.5 × the velocity).
+const BRAKE_S: f32 = 0.5;
+/// Hand-over from the whole-body controller to the walking policy: the command fades from the whole-body
+/// controller's last one into the policy's over this many ticks (1 s at 500 Hz), so the legs rise from the lift's
+/// stance to the policy's instead of jumping.
+const BLEND_TICKS: u32 = 500;
+/// Walking-speed scale while the object is held (0.5 m/s → 0.2 m/s): a carry is slow.
+const CARRY_SPEED_SCALE: f32 = 0.4;
 
 pub struct WbcAdapter {
     wbc: KeyframeController,
@@ -187,6 +201,11 @@ pub struct ManipulationSwitch {
     last_cmd: JointCommand,
     /// The arms' grasp command (targets, gains, feed-forward) kept while walking with the object.
     arm_cmd: JointCommand,
+    /// The whole-body controller's last command at the hand-over to the policy, and the ticks since.
+    from_cmd: JointCommand,
+    blend_tick: u32,
+    /// The braking target while carrying towards a keyframe goal (rewritten every tick).
+    brake_goal: Goal,
     switches: u64,
 }
 
@@ -202,6 +221,9 @@ impl ManipulationSwitch {
             alpha: (1.0 / (0.5 * rate_hz)) as f32,
             last_cmd: JointCommand::default(),
             arm_cmd: JointCommand::default(),
+            from_cmd: JointCommand::default(),
+            blend_tick: BLEND_TICKS,
+            brake_goal: Goal::default(),
             switches: 0,
         }
     }
@@ -216,12 +238,19 @@ impl ManipulationSwitch {
         let speed = (v[0] * v[0] + v[1] * v[1]).sqrt();
         self.speed_lp += self.alpha * (speed - self.speed_lp);
         let both_feet = input.state.foot_contact == [1, 1];
-        if self.speed_lp < STILL_SPEED && both_feet {
+        // Carrying, the walking policy does not come to rest at zero command (the load makes it step on):
+        // the whole-body controller takes over in the next double support at walking-pace speed.
+        let (speed, ticks) = if self.wbc.holding() {
+            (CARRY_STILL_SPEED, CARRY_STILL_TICKS)
+        } else {
+            (STILL_SPEED, STILL_TICKS)
+        };
+        if self.speed_lp < speed && both_feet {
             self.still_ticks = self.still_ticks.saturating_add(1);
         } else {
             self.still_ticks = 0;
         }
-        self.still_ticks >= STILL_TICKS
+        self.still_ticks >= ticks
     }
 }
 
@@ -251,8 +280,9 @@ impl Controller for ManipulationSwitch {
                 self.switches += 1;
             }
             Active::WholeBody if path && self.wbc.stage_done() => {
-                self.arm_cmd = *cmd;
-                self.arm_cmd.q = self.last_cmd.q;
+                self.arm_cmd = self.last_cmd;
+                self.from_cmd = self.last_cmd;
+                self.blend_tick = 0;
                 self.loco.enter(input);
                 self.active = Active::Locomotion;
                 self.switches += 1;
@@ -264,21 +294,62 @@ impl Controller for ManipulationSwitch {
                 // A keyframe goal is no walking target: the policy stands (zero command) until the hand-over. A
                 // pursuit command toward it never drops under the gait's stand threshold (holosoma: 0.01 m/s,
                 // i.e. 1 cm of error at gain 1), so the feet would keep stepping and the hand-over never come.
-                let walk = if keyframe {
-                    TickInput {
+                let holding = self.wbc.holding();
+                let walk = match (keyframe, holding, input.goal) {
+                    // Carrying, zero command does not stop the walking policy (the load makes it step on): it
+                    // gets a pursuit target behind its motion, i.e. a command against its velocity, until the
+                    // next double support hands over.
+                    (true, true, Some(g)) => {
+                        let s = input.state;
+                        let yaw = quat_yaw_f32(&s.root_quat);
+                        let (sn, cs) = yaw.sin_cos();
+                        let v = s.base_lin_vel;
+                        let vw = [cs * v[0] - sn * v[1], sn * v[0] + cs * v[1]];
+                        self.brake_goal = *g;
+                        self.brake_goal.root_pos[0] = s.root_pos[0] - BRAKE_S * vw[0];
+                        self.brake_goal.root_pos[1] = s.root_pos[1] - BRAKE_S * vw[1];
+                        self.brake_goal.root_quat = s.root_quat;
+                        TickInput {
+                            goal: Some(&self.brake_goal),
+                            ..*input
+                        }
+                    }
+                    (true, _, _) => TickInput {
                         goal: None,
                         ..*input
-                    }
+                    },
+                    _ => *input,
+                };
+                self.loco.set_carrying(holding, CARRY_SPEED_SCALE);
+                // While the legs rise into the policy's stance the policy stands (no walking target yet).
+                let walk = if self.blend_tick < BLEND_TICKS {
+                    TickInput { goal: None, ..walk }
                 } else {
-                    *input
+                    walk
                 };
                 self.loco.tick(&walk, cmd)?;
-                if self.wbc.holding() {
-                    cmd.q[ARMS..].copy_from_slice(&self.arm_cmd.q[ARMS..]);
-                    cmd.kp[ARMS..].copy_from_slice(&self.arm_cmd.kp[ARMS..]);
-                    cmd.kd[ARMS..].copy_from_slice(&self.arm_cmd.kd[ARMS..]);
-                    cmd.dq[ARMS..].fill(0.0);
-                    cmd.tau_ff[ARMS..].copy_from_slice(&self.arm_cmd.tau_ff[ARMS..]);
+                if self.blend_tick < BLEND_TICKS {
+                    self.blend_tick += 1;
+                    let s = self.blend_tick as f32 / BLEND_TICKS as f32;
+                    let f = &self.from_cmd;
+                    for j in 0..ARMS {
+                        cmd.q[j] = f.q[j] + s * (cmd.q[j] - f.q[j]);
+                        cmd.kp[j] = f.kp[j] + s * (cmd.kp[j] - f.kp[j]);
+                        cmd.kd[j] = f.kd[j] + s * (cmd.kd[j] - f.kd[j]);
+                        cmd.tau_ff[j] = f.tau_ff[j] + s * (cmd.tau_ff[j] - f.tau_ff[j]);
+                        cmd.dq[j] *= s;
+                    }
+                }
+                // Carrying, the whole-body controller keeps the arms (grasp targets and squeeze) and the waist (the
+                // lift's lean back against the load): with the waist given back to the policy the load tipped the
+                // robot forward and it ran at 0.6–0.9 m/s for a 0.2 m/s command until it fell.
+                if holding {
+                    let a = &self.arm_cmd;
+                    cmd.q[WAIST..].copy_from_slice(&a.q[WAIST..]);
+                    cmd.kp[WAIST..].copy_from_slice(&a.kp[WAIST..]);
+                    cmd.kd[WAIST..].copy_from_slice(&a.kd[WAIST..]);
+                    cmd.dq[WAIST..].fill(0.0);
+                    cmd.tau_ff[WAIST..].copy_from_slice(&a.tau_ff[WAIST..]);
                 }
             }
             Active::WholeBody => {

@@ -1,9 +1,10 @@
-//! Where the holosoma-inference 0.1.3 G1 29-DoF locomotion policies live. The ONNX files are not part of the
-//! repository: `tools/setup` installs the PyPI package into the project venv (`--no-deps`; only the model files
-//! are used) and writes its folder to `.cache/env.sh` as `KINO_HOLOSOMA_DIR`. Their contract is
-//! `weights/holosoma_g1_29dof_loco.json` (facts and sources in `weights/README.md`).
-use std::path::PathBuf;
-use std::process::Command;
+//! The holosoma-inference 0.1.3 G1 29-DoF locomotion policies: their variants, where the ONNX files sit inside
+//! the installed package, and the project's contract for them. The ONNX files are not part of the repository:
+//! `tools/setup` installs the PyPI package into the project venv (`--no-deps`; only the model files are used) and
+//! writes its folder to `.cache/env.sh` as `KINO_HOLOSOMA_DIR`. This crate takes that folder as a path; finding
+//! it (the variable, else asking the venv's Python) is `kino_policy_reference::holosoma`, outside the crates the
+//! loop links. Their contract is `weights/holosoma_g1_29dof_loco.json` (facts and sources in `weights/README.md`).
+use std::path::{Path, PathBuf};
 
 use crate::PolicyError;
 
@@ -24,9 +25,9 @@ impl HolosomaLoco {
         }
     }
 
-    /// Path of the ONNX file inside the installed package.
-    pub fn onnx(self) -> Result<PathBuf, PolicyError> {
-        let p = package_dir()?
+    /// Path of the ONNX file inside the installed package folder `package_dir`; an error when it is not there.
+    pub fn onnx_in(self, package_dir: &Path) -> Result<PathBuf, PolicyError> {
+        let p = package_dir
             .join("models/loco/g1_29dof")
             .join(format!("{}_g1_29dof.onnx", self.name()));
         if p.is_file() {
@@ -50,35 +51,4 @@ fn workspace_root() -> PathBuf {
 /// The project's contract for both variants.
 pub fn contract_path() -> PathBuf {
     workspace_root().join("weights/holosoma_g1_29dof_loco.json")
-}
-
-/// The installed `holosoma_inference` package folder: `KINO_HOLOSOMA_DIR`, else asked of the venv's Python
-/// (`KINO_PYTHON` or `<workspace>/.venv/bin/python`).
-pub fn package_dir() -> Result<PathBuf, PolicyError> {
-    if let Some(d) = std::env::var_os("KINO_HOLOSOMA_DIR") {
-        return Ok(PathBuf::from(d));
-    }
-    let py = std::env::var_os("KINO_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| workspace_root().join(".venv/bin/python"));
-    // find_spec locates the package without importing it (its imports need dependencies not installed).
-    let out = Command::new(&py)
-        .args([
-            "-c",
-            "import importlib.util, os; s = importlib.util.find_spec('holosoma_inference'); \
-             print(os.path.dirname(s.origin) if s else '')",
-        ])
-        .output()
-        .map_err(|source| PolicyError::Io {
-            path: py.clone(),
-            source,
-        })?;
-    let dir = String::from_utf8_lossy(&out.stdout).trim().to_string();
-    if !out.status.success() || dir.is_empty() {
-        return Err(PolicyError::Reference(format!(
-            "holosoma_inference is not installed in {} (run tools/setup, or set KINO_HOLOSOMA_DIR)",
-            py.display()
-        )));
-    }
-    Ok(PathBuf::from(dir))
 }

@@ -1,14 +1,17 @@
 //! Real-time facilities for the control process: CPU affinity, SCHED_FIFO, mlockall, stack prefaulting, an
 //! absolute-deadline periodic timer, preallocated latency histograms, per-thread context-switch counts and a
-//! counting global allocator that proves the loop allocates nothing.
+//! counting global allocator that proves the loop allocates nothing; and the host's real-time readiness check
+//! (`kino rt check`: [`check`], with the wake-up latency measurement of [`wake`]).
 //!
 //! Everything here is Linux-specific (the G1's onboard computer and the development machines run Linux).
 
 pub mod alloc;
+pub mod check;
 pub mod histogram;
 pub mod paths;
 pub mod signals;
 pub mod timer;
+pub mod wake;
 
 pub use alloc::CountingAlloc;
 pub use histogram::Histogram;

@@ -4,7 +4,8 @@
 //! kinematically toward the goal's root pose at walking speed; an object attaches to the hands when a manipulation
 //! keyframe holding it is reached and detaches when a keyframe without it is reached.
 //!
-//! MuJoCo physics lives in `kino_sim_mujoco`; the `sim` process runs either backend on the bus.
+//! MuJoCo physics lives in `kino_sim_mujoco`; the `sim` process runs either backend on the bus. [`walk`] puts a
+//! walking policy in the loop with the MuJoCo plant, in process and lockstep (`kino sim walk`, `kino bench sim`).
 
 // Per-joint loops index several parallel 29-element arrays (targets, gains, limits) at once; an index reads
 // clearer than zipping five iterators.
@@ -13,5 +14,6 @@
 pub mod mujoco;
 pub mod plant;
 pub mod process;
+pub mod walk;
 
 pub use plant::{CommandCheck, KinematicPlant, PlantConfig};

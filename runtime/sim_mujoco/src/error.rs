@@ -25,8 +25,6 @@ pub enum SimError {
     Timestep(f64),
     #[error("renderer: {0}")]
     Render(String),
-    #[error("policy: {0}")]
-    Policy(String),
     #[error("image buffer holds {got} bytes, {want} needed")]
     BufferSize { got: usize, want: usize },
     #[error("PNG: {0}")]

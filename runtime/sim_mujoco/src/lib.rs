@@ -5,14 +5,15 @@
 //! - [`RobotConfig`]: armature and per-joint hold gains (what the MJCF does not say about the real robot).
 //! - [`Camera`]: offscreen third-person RGB (EGL, Mesa software rendering).
 //! - [`Pacer`]: real-time pacing; lockstep needs none (one step per command).
-//! - [`walk`]: the released walking policy in the loop, lockstep (its throughput: `kino bench sim`).
+//!
+//! The walking policy in the loop with this plant (`walk::Walker`) is `kino_sim::walk`: this crate does not
+//! depend on the policy runtime.
 pub mod camera;
 pub mod config;
 mod error;
 pub mod pacing;
 pub mod plant;
 pub mod scene;
-pub mod walk;
 
 pub use camera::{Camera, CameraConfig};
 pub use config::{Armature, Hold, RobotConfig};

@@ -140,11 +140,20 @@ fn run(box_at: [f64; 3]) -> Run {
     r
 }
 
+/// The box 0.50 and 0.52 m ahead of the feet: the range the whole sequence is measured to handle (pick, lift and
+/// the return to the floor; 0.47–0.54 m pick and lift, but at 0.47–0.48 and 0.53–0.54 m the robot falls in the
+/// place or the release), so the approach must end within 1–2 cm of the stand-off pose.
 #[test]
 fn the_g1_picks_up_the_box_by_squeezing_it_lifts_it_and_puts_it_down_in_physics() {
-    let start = [0.52, 0.0, BOX_HALF[2]];
+    for x in [0.50, 0.52] {
+        pick_lift_place(x);
+    }
+}
+
+fn pick_lift_place(x: f64) {
+    let start = [x, 0.0, BOX_HALF[2]];
     let r = run(start);
-    eprintln!("{r:?}");
+    eprintln!("box {x} m ahead: {r:?}");
     assert!(r.held_after_pick, "grasp made after the pick: {r:?}");
     assert!(r.box_lift_max >= 0.10, "box lifted ≥ 0.1 m: {r:?}");
     assert!(

@@ -27,6 +27,10 @@ pub struct WbcConfig {
     pub com_ahead_m: f64,
     /// Balance correction: the reference's centre of mass moves against the measured error, gain and limit.
     pub balance_gain: f64,
+    /// Ankle strategy: ankle pitch torque per metre of centre-of-mass error ahead of its target and per m/s of
+    /// its velocity, both ankles together (positive pitch torque pushes the body back over the feet).
+    pub ankle_kp: f64,
+    pub ankle_kd: f64,
     pub balance_limit_m: f64,
     /// Lowest pelvis height the IK may choose, m.
     pub pelvis_min_z: f64,
@@ -34,8 +38,14 @@ pub struct WbcConfig {
     pub knee_clearance_m: f64,
     /// Highest lift of the object's centre above where it was grasped, m.
     pub max_lift_m: f64,
-    /// Forward shift of a lifted object, so that its lower edge clears the knees as the legs straighten, m.
-    pub lift_forward_m: f64,
+    /// A lifted object's centre ends this far ahead of the middle of the feet, along the approach, m (close to the
+    /// body: less moment for the walking policy to balance; the 0.48–0.52 m picks put it at 0.40–0.44 m).
+    pub carry_ahead_m: f64,
+    /// Pelvis height, its task weight and torso pitch at the end of a lift: standing nearly straight, leaning
+    /// back a little against the load, so that the walking policy takes over from a pose close to its own.
+    pub lift_pelvis_z: f64,
+    pub lift_pelvis_weight: f64,
+    pub lift_torso_pitch: f64,
     /// Distance of a palm from its squeeze target within which a grasp counts as made, m.
     pub grasp_tolerance_m: f64,
     /// Transition from the previous controller's targets, s.
@@ -69,12 +79,20 @@ impl Default for WbcConfig {
             squeeze_n: 40.0,
             com_ahead_m: 0.03,
             balance_gain: 0.5,
+            // Measured in MuJoCo (box 0.48–0.52 m ahead): without it the crouched robot, a compliant inverted
+            // pendulum under joint PD, falls backwards once its centre of mass drifts 5 cm; 700/100 holds at
+            // 0.50–0.52 m only, 1500/300 over the whole range.
+            ankle_kp: 1500.0,
+            ankle_kd: 300.0,
             balance_limit_m: 0.04,
             pelvis_min_z: 0.40,
             knee_clearance_m: 0.07,
             max_lift_m: 0.45,
-            lift_forward_m: 0.08,
-            grasp_tolerance_m: 0.12,
+            lift_pelvis_z: 0.74,
+            lift_pelvis_weight: 20.0,
+            lift_torso_pitch: -0.1,
+            carry_ahead_m: 0.42,
+            grasp_tolerance_m: 0.16,
             blend_s: 0.5,
         }
     }
@@ -246,6 +264,9 @@ struct Segment {
 
 const MAX_SEGMENTS: usize = 4;
 
+/// SDK indices of the ankle pitch joints (left, right).
+const ANKLE_PITCH: [usize; 2] = [4, 10];
+
 /// The whole-body keyframe controller.
 pub struct KeyframeController {
     pub cfg: WbcConfig,
@@ -274,6 +295,10 @@ pub struct KeyframeController {
     status: WbcStatus,
     cmd: WbcCommand,
     measured: [f64; NQ],
+    /// Measured centre of mass at the previous tick and its low-passed velocity (the ankle strategy's D term).
+    com_prev: DVec3,
+    com_vel: DVec3,
+    have_com: bool,
 }
 
 fn yaw_frame(r: DMat3) -> DMat3 {
@@ -329,6 +354,9 @@ impl KeyframeController {
             },
             cmd: WbcCommand::default(),
             measured: q,
+            com_prev: DVec3::ZERO,
+            com_vel: DVec3::ZERO,
+            have_com: false,
         })
     }
 
@@ -386,6 +414,8 @@ impl KeyframeController {
             };
         }
         self.since_entry = 0.0;
+        self.have_com = false;
+        self.com_vel = DVec3::ZERO;
         self.stage = Stage::Hold;
         self.goal_id = 0;
         self.segments = [None; MAX_SEGMENTS];
@@ -508,19 +538,27 @@ impl KeyframeController {
                 Stage::Pick
             }
             (true, Some(g0), _) => {
-                // Vertical from the goal, horizontal from where the box was grasped (the feet do not move).
+                // Vertical from the goal. Horizontally a lift ends at one carrying point ahead of the feet, whatever
+                // the reach of the pick was (the lift's stance, and the walking policy's load, are then the same
+                // every time); a lowering stays above where the box was grasped (the feet do not move).
                 let lift = (goal.object_pos.z - g0.center.z).clamp(-0.5, cfg.max_lift_m);
                 let up = lift > 0.05;
                 let mut c = g0.center + DVec3::Z * lift;
                 if up {
-                    c += g0.a * cfg.lift_forward_m;
+                    let mid = self.feet_mid();
+                    let p = mid + g0.a * cfg.carry_ahead_m;
+                    c = DVec3::new(p.x, p.y, c.z);
                 }
                 // Never below resting on the floor.
                 c.z = c.z.max(g0.half.z);
                 let moved = g0.moved_to(c);
                 let press = moved.palm_points(&cfg.grasp, -cfg.grasp.squeeze);
                 let (pz, w_z, pitch) = if up {
-                    (stand_z.max(0.68), 5.0, 0.1)
+                    (
+                        stand_z.max(cfg.lift_pelvis_z),
+                        cfg.lift_pelvis_weight,
+                        cfg.lift_torso_pitch,
+                    )
                 } else {
                     (cfg.pelvis_min_z + 0.05, 0.5, 0.3)
                 };
@@ -641,17 +679,41 @@ impl KeyframeController {
         let palms_meas = [self.wb.palm_pos(0), self.wb.palm_pos(1)];
         self.wb.forward(&self.ik.q);
         let c_ref = self.wb.com();
+        // Measured centre-of-mass velocity, low-passed (τ = 20 ms): the derivative term of the balance feedback.
+        let c_vel = if self.have_com {
+            (c_meas - self.com_prev) / input.dt
+        } else {
+            DVec3::ZERO
+        };
+        self.com_prev = c_meas;
+        self.have_com = true;
+        let a = (input.dt / 0.02).min(1.0);
+        self.com_vel = self.com_vel + (c_vel - self.com_vel) * a;
         let lim = self.cfg.balance_limit_m;
+        let kb = self.cfg.balance_gain;
         let corr = [
-            (self.cfg.balance_gain * (c_meas.x - c_ref.x)).clamp(-lim, lim),
-            (self.cfg.balance_gain * (c_meas.y - c_ref.y)).clamp(-lim, lim),
+            (kb * (c_meas.x - c_ref.x)).clamp(-lim, lim),
+            (kb * (c_meas.y - c_ref.y)).clamp(-lim, lim),
         ];
+        // A held object moves the robot-and-object centre of mass towards it: the robot's own centre of mass is
+        // placed so that the combined one is on the target.
+        let held_shift = match (self.holding, input.object) {
+            (true, Some(o)) => {
+                let m = self.cfg.object_mass_kg;
+                let k = m / self.wb.mass;
+                [k * (o.pos.x - wp.com_xy[0]), k * (o.pos.y - wp.com_xy[1])]
+            }
+            _ => [0.0; 2],
+        };
         let heading = self.heading;
         let pitch_rot = heading * DMat3::from_rotation_y(wp.torso_pitch);
         let hands = seg.is_some_and(|s| s.hands);
         let targets = TaskTargets {
             feet: self.feet,
-            com_xy: [wp.com_xy[0] - corr[0], wp.com_xy[1] - corr[1]],
+            com_xy: [
+                wp.com_xy[0] - corr[0] - held_shift[0],
+                wp.com_xy[1] - corr[1] - held_shift[1],
+            ],
             pelvis_z: wp.pelvis_z,
             w_pelvis_z: seg.map_or(20.0, |s| s.w_pelvis_z),
             pelvis_min_z: self.cfg.pelvis_min_z,
@@ -714,6 +776,19 @@ impl KeyframeController {
             self.wb.palm_force_torques([-b * f, b * f], &mut tau);
         }
 
+        // Ankle strategy: the joints' PD makes the crouched robot a compliant inverted pendulum whose slow
+        // divergence the reference alone does not stop; the ankles add a torque against the measured centre of
+        // mass error and velocity (heading frame), split over both feet.
+        {
+            let fwd = heading.col(0);
+            let des = [wp.com_xy[0] - held_shift[0], wp.com_xy[1] - held_shift[1]];
+            let ex = (c_meas.x - des[0]) * fwd.x + (c_meas.y - des[1]) * fwd.y;
+            let vx = self.com_vel.x * fwd.x + self.com_vel.y * fwd.y;
+            let t_ank = (self.cfg.ankle_kp * ex + self.cfg.ankle_kd * vx) * 0.5;
+            for &j in &ANKLE_PITCH {
+                tau[j] += t_ank;
+            }
+        }
         let fade = if self.cfg.blend_s > 0.0 {
             (1.0 - self.since_entry / self.cfg.blend_s).max(0.0)
         } else {

@@ -385,8 +385,17 @@ pub struct Series {
     pub skipped: u64,
 }
 
-/// The values of `field` (a JSON path such as `q[3]` or `header.seq`) on the JSON channel `topic` (`/goal` or
-/// `goal`).
+/// JSON channels, and the protobuf channels of the Foxglove schemas `kino_viz` decodes.
+fn plottable(c: &mcap::Channel) -> bool {
+    c.message_encoding == "json"
+        || (c.message_encoding == "protobuf"
+            && c.schema
+                .as_ref()
+                .is_some_and(|s| s.name.starts_with("foxglove.")))
+}
+
+/// The values of `field` (a JSON path such as `q[3]` or `header.seq`) on the channel `topic` (`/goal` or `goal`;
+/// a JSON channel, or a Foxglove one such as `/tf` read by its schema's field names).
 pub fn series(path: &Path, topic: &str, field: &str) -> Result<Series, ReadError> {
     let steps = parse_path(field).ok_or_else(|| ReadError::Decode {
         path: path.to_path_buf(),
@@ -405,11 +414,19 @@ pub fn series(path: &Path, topic: &str, field: &str) -> Result<Series, ReadError
     let mut skipped = 0;
     let mut found = false;
     for m in &msgs {
-        if m.channel.topic != want || m.channel.message_encoding != "json" {
+        if m.channel.topic != want || !plottable(&m.channel) {
             continue;
         }
         found = true;
-        let value = serde_json::from_slice::<serde_json::Value>(&m.data).ok();
+        let value = match m.channel.message_encoding.as_str() {
+            "json" => serde_json::from_slice::<serde_json::Value>(&m.data).ok(),
+            // The Foxglove channels (SDK types, protobuf): decoded and read by the schema's field names.
+            _ => m
+                .channel
+                .schema
+                .as_ref()
+                .and_then(|s| kino_viz::json_of(&s.name, &m.data)),
+        };
         match value
             .as_ref()
             .and_then(|v| lookup(v, &steps))
@@ -422,7 +439,7 @@ pub fn series(path: &Path, topic: &str, field: &str) -> Result<Series, ReadError
     if !found {
         let mut available: Vec<String> = msgs
             .iter()
-            .filter(|m| m.channel.message_encoding == "json")
+            .filter(|m| plottable(&m.channel))
             .map(|m| m.channel.topic.clone())
             .collect();
         available.sort();

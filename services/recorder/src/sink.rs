@@ -3,13 +3,13 @@
 //! copy replay uses.
 
 use crate::codec::{self, json_str, Field};
-use crate::foxglove::{self, Arrow, Cube, Entity, Transform};
-use glam::{DQuat, DVec3};
+use crate::foxglove;
 use ipc_schemas::{
     CameraFrame, ControlStatus, Goal, JointCommand, Message, ObjectState, PlannerLog, RobotState,
     SafetyOverride, Topic, VlmReply, VlmRequest,
 };
-use kino_robot::{Kinematics, Model};
+use kino_viz::foxglove::messages::{FrameTransforms, RawImage, SceneUpdate};
+use kino_viz::RobotView;
 use mcap::records::{MessageHeader, Metadata};
 use std::collections::{BTreeMap, VecDeque};
 use std::fmt::Write as _;
@@ -176,10 +176,10 @@ pub struct Sink<W: Write + Seek> {
     vlm_latency: u16,
     stats: u16,
     rates: DerivedRates,
-    model: Model,
-    kin: Kinematics,
-    qpos: Vec<f64>,
-    tfs: Vec<Transform>,
+    /// FK of the G1 into the SDK's `FrameTransforms`.
+    view: RobotView,
+    /// Half-extents of the object last seen (the goal marker draws the held object at that size).
+    object_half: Option<[f32; 3]>,
     last_tf: Option<u64>,
     last_goal_marker: Option<u64>,
     last_object_marker: Option<u64>,
@@ -187,6 +187,8 @@ pub struct Sink<W: Write + Seek> {
     camera_ring: VecDeque<Box<CameraFrame>>,
     text: String,
     wrapped: Vec<u8>,
+    /// Protobuf bytes of the derived (Foxglove) channels.
+    proto: Vec<u8>,
     /// Messages written, per channel kind: all channels together.
     pub messages: u64,
     /// Uncompressed message bytes written.
@@ -288,22 +290,24 @@ impl<W: Write + Seek> Sink<W> {
                     serde_json::to_string(&v).unwrap().as_bytes(),
                 )
             };
+        // The channels a person looks at carry the Foxglove SDK's well-known types, with the SDK's own protobuf
+        // schemas (FileDescriptorSets), written into this crash-safe writer like every other channel.
+        let sdk_schema = |w: &mut mcap::Writer<W>, s: kino_viz::foxglove::Schema| {
+            w.add_schema(&s.name, &s.encoding, &s.data)
+        };
         let none = BTreeMap::new();
-        let s = json_schema(&mut w, foxglove::frame_transforms_schema())?;
-        let tf = w.add_channel(s, "/tf", "json", &none)?;
-        let s = json_schema(&mut w, foxglove::scene_update_schema())?;
-        let markers = w.add_channel(s, "/markers", "json", &none)?;
-        let s = json_schema(&mut w, foxglove::raw_image_schema())?;
-        let camera = w.add_channel(s, "/camera/image", "json", &none)?;
-        let vlm_image = w.add_channel(s, "/vlm/image", "json", &none)?;
+        let s = sdk_schema(&mut w, kino_viz::schema_of::<FrameTransforms>())?;
+        let tf = w.add_channel(s, "/tf", "protobuf", &none)?;
+        let s = sdk_schema(&mut w, kino_viz::schema_of::<SceneUpdate>())?;
+        let markers = w.add_channel(s, "/markers", "protobuf", &none)?;
+        let s = sdk_schema(&mut w, kino_viz::schema_of::<RawImage>())?;
+        let camera = w.add_channel(s, "/camera/image", "protobuf", &none)?;
+        let vlm_image = w.add_channel(s, "/vlm/image", "protobuf", &none)?;
         let s = json_schema(&mut w, latency_schema())?;
         let vlm_latency = w.add_channel(s, "/vlm/latency", "json", &none)?;
         let s = json_schema(&mut w, stats_schema())?;
         let stats = w.add_channel(s, "/recorder/stats", "json", &none)?;
 
-        let model = Model::g1();
-        let kin = model.kinematics();
-        let qpos = model.qpos_zero();
         Ok(Self {
             w,
             topics,
@@ -314,10 +318,8 @@ impl<W: Write + Seek> Sink<W> {
             vlm_latency,
             stats,
             rates,
-            model,
-            kin,
-            qpos,
-            tfs: Vec::new(),
+            view: RobotView::g1(""),
+            object_half: None,
             last_tf: None,
             last_goal_marker: None,
             last_object_marker: None,
@@ -325,6 +327,7 @@ impl<W: Write + Seek> Sink<W> {
             camera_ring: VecDeque::with_capacity(CAMERA_RING),
             text: String::with_capacity(8192),
             wrapped: Vec::with_capacity(1024),
+            proto: Vec::with_capacity(8192),
             messages: 0,
             payload_bytes: 0,
             derived_seq: 0,
@@ -355,6 +358,21 @@ impl<W: Write + Seek> Sink<W> {
         let text = std::mem::take(&mut self.text);
         let r = self.put(channel_id, sequence, log_time, text.as_bytes());
         self.text = text;
+        r
+    }
+
+    /// Encodes a Foxglove SDK message and writes it on `channel_id`.
+    fn put_proto<T: kino_viz::foxglove::Encode>(
+        &mut self,
+        channel_id: u16,
+        sequence: u32,
+        log_time: u64,
+        m: &T,
+    ) -> mcap::McapResult<()> {
+        let mut buf = std::mem::take(&mut self.proto);
+        kino_viz::encode(m, &mut buf);
+        let r = self.put(channel_id, sequence, log_time, &buf);
+        self.proto = buf;
         r
     }
 
@@ -412,30 +430,28 @@ impl<W: Write + Seek> Sink<W> {
                 self.write_tf(m, t)?;
             }
             Sample::Goal(m) if Self::due(&mut self.last_goal_marker, t, self.rates.markers_hz) => {
-                let e = goal_entity(m);
-                foxglove::scene_update_json(t, &[e], &mut self.text);
+                let e = kino_viz::goal_entity(m, self.object_half, kino_viz::timestamp(t));
                 let seq = self.next_derived_seq();
-                self.put_text(self.markers, seq, t)?;
+                self.put_proto(self.markers, seq, t, &kino_viz::scene_update(vec![e]))?;
             }
-            Sample::ObjectState(m)
-                if Self::due(&mut self.last_object_marker, t, self.rates.markers_hz) =>
-            {
-                let e = object_entity(m);
-                foxglove::scene_update_json(t, &[e], &mut self.text);
-                let seq = self.next_derived_seq();
-                self.put_text(self.markers, seq, t)?;
+            Sample::ObjectState(m) => {
+                self.object_half = Some(m.half_extents);
+                if Self::due(&mut self.last_object_marker, t, self.rates.markers_hz) {
+                    let e = kino_viz::object_entity(m, kino_viz::timestamp(t));
+                    let seq = self.next_derived_seq();
+                    self.put_proto(self.markers, seq, t, &kino_viz::scene_update(vec![e]))?;
+                }
             }
             Sample::Camera(frame) => {
                 if Self::due(&mut self.last_camera, t, self.rates.camera_hz) {
-                    foxglove::raw_image_json(
-                        t,
+                    let img = kino_viz::raw_image(
+                        kino_viz::timestamp(t),
                         "camera",
                         frame.width,
                         frame.height,
                         frame.pixels(),
-                        &mut self.text,
                     );
-                    self.put_text(self.camera, seq, t)?;
+                    self.put_proto(self.camera, seq, t, &img)?;
                 }
                 if self.camera_ring.len() == CAMERA_RING {
                     self.camera_ring.pop_front();
@@ -449,11 +465,14 @@ impl<W: Write + Seek> Sink<W> {
                     .iter()
                     .find(|f| f.header.seq == m.camera_seq)
                 {
-                    let (w, hgt) = (f.width, f.height);
-                    let mut text = std::mem::take(&mut self.text);
-                    foxglove::raw_image_json(t, "camera", w, hgt, f.pixels(), &mut text);
-                    self.text = text;
-                    self.put_text(self.vlm_image, seq, t)?;
+                    let img = kino_viz::raw_image(
+                        kino_viz::timestamp(t),
+                        "camera",
+                        f.width,
+                        f.height,
+                        f.pixels(),
+                    );
+                    self.put_proto(self.vlm_image, seq, t, &img)?;
                 }
             }
             Sample::VlmReply(m) => {
@@ -479,64 +498,16 @@ impl<W: Write + Seek> Sink<W> {
     }
 
     /// FK of the G1 at this state: world → root from the state estimate, then every body in its parent and every
-    /// site in its body.
+    /// site in its body (a non-finite state cannot be drawn; its JSON channel still shows it).
     fn write_tf(&mut self, m: &RobotState, t: u64) -> mcap::McapResult<()> {
-        for i in 0..3 {
-            self.qpos[i] = m.root_pos[i] as f64;
-        }
-        let quat_ok =
-            m.root_quat.iter().all(|v| v.is_finite()) && m.root_quat.iter().any(|v| *v != 0.0);
-        for i in 0..4 {
-            self.qpos[3 + i] = if quat_ok {
-                m.root_quat[i] as f64
-            } else {
-                ipc_schemas::QUAT_IDENTITY[i] as f64
-            };
-        }
-        if !m.root_pos.iter().chain(m.q.iter()).all(|v| v.is_finite()) {
-            // A non-finite state cannot be drawn; the JSON channel still shows it.
+        let Some(tfs) = self
+            .view
+            .transforms(m.root_pos, m.root_quat, &m.q, kino_viz::timestamp(t))
+        else {
             return Ok(());
-        }
-        for (i, q) in m.q.iter().enumerate() {
-            self.qpos[7 + i] = *q as f64;
-        }
-        self.model.forward(&self.qpos, &mut self.kin);
-        self.tfs.clear();
-        for (i, b) in self.model.bodies.iter().enumerate() {
-            let (pos, rot) = (self.kin.body_pos[i], self.kin.body_rot[i]);
-            let (parent, translation, rotation) = match b.parent {
-                Some(p) => {
-                    let (tr, q) =
-                        foxglove::relative(self.kin.body_pos[p], self.kin.body_rot[p], pos, rot);
-                    (self.model.bodies[p].name.clone(), tr, q)
-                }
-                None => ("world".to_string(), pos, DQuat::from_mat3(&rot).normalize()),
-            };
-            self.tfs.push(Transform {
-                parent,
-                child: b.name.clone(),
-                translation,
-                rotation,
-            });
-        }
-        for (i, site) in self.model.sites.iter().enumerate() {
-            let b = site.body;
-            let (tr, q) = foxglove::relative(
-                self.kin.body_pos[b],
-                self.kin.body_rot[b],
-                self.kin.site_pos[i],
-                self.kin.site_rot[i],
-            );
-            self.tfs.push(Transform {
-                parent: self.model.bodies[b].name.clone(),
-                child: site.name.clone(),
-                translation: tr,
-                rotation: q,
-            });
-        }
-        foxglove::frame_transforms_json(t, &self.tfs, &mut self.text);
+        };
         let seq = self.next_derived_seq();
-        self.put_text(self.tf, seq, t)
+        self.put_proto(self.tf, seq, t, &tfs)
     }
 
     /// Writes the recorder's own counters (`/recorder/stats`).
@@ -601,67 +572,6 @@ fn planner_log_json(m: &PlannerLog, out: &mut String) {
         None => out.push_str(",\"record\":null,\"text\":null"),
     }
     out.push('}');
-}
-
-fn quat(q: [f32; 4]) -> DQuat {
-    let q = DQuat::from_xyzw(q[1] as f64, q[2] as f64, q[3] as f64, q[0] as f64);
-    if q.is_finite() && q.length() > 1e-9 {
-        q.normalize()
-    } else {
-        DQuat::IDENTITY
-    }
-}
-
-fn v3(v: [f32; 3]) -> DVec3 {
-    DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64)
-}
-
-fn goal_entity(g: &Goal) -> Entity {
-    let mut cubes = Vec::new();
-    if g.has_object != 0 {
-        cubes.push(Cube {
-            pos: v3(g.object_pos),
-            rot: quat(g.object_quat),
-            size: DVec3::splat(0.1),
-            rgba: [0.2, 0.9, 0.2, 0.5],
-        });
-    }
-    Entity {
-        id: "goal".into(),
-        cubes,
-        arrows: vec![Arrow {
-            pos: v3(g.root_pos),
-            rot: quat(g.root_quat),
-            length: 0.4,
-            rgba: [0.2, 0.9, 0.2, 1.0],
-        }],
-        text: Some((
-            v3(g.root_pos) + DVec3::Z * 0.5,
-            format!("goal {}", g.goal_id),
-        )),
-    }
-}
-
-fn object_entity(o: &ObjectState) -> Entity {
-    let rgba = match (o.valid != 0, o.attached != 0) {
-        (false, _) => [0.5, 0.5, 0.5, 0.3],
-        (true, false) => [0.9, 0.6, 0.1, 0.9],
-        (true, true) => [0.9, 0.2, 0.2, 0.9],
-    };
-    Entity {
-        id: "object".into(),
-        cubes: vec![Cube {
-            pos: v3(o.pos),
-            rot: quat(o.quat),
-            size: v3(o.half_extents) * 2.0,
-            rgba,
-        }],
-        arrows: Vec::new(),
-        text: Some((
-            v3(o.pos) + DVec3::Z * 0.3,
-            format!("object {}", o.object_id),
-        )),
-    }
 }
 
 fn latency_schema() -> serde_json::Value {

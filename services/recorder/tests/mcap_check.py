@@ -1,7 +1,7 @@
 """Independent reader check of a KINO-RT recording, with the PyPI `mcap` package (no code from this project).
 
-Decodes every message: JSON channels with json.loads, protobuf channels through the file's own
-FileDescriptorSet (google.protobuf), and the packed bus bytes with the Python struct format the channel
+Decodes every message: JSON channels with json.loads, protobuf channels (the packed bus messages and the
+Foxglove SDK's well-known types) through the file's own FileDescriptorSet (google.protobuf), and the packed bus bytes with the Python struct format the channel
 metadata declares. Cross-checks each packed message against the JSON message of the same topic and
 sequence number. Prints one JSON object with the counts and checks.
 
@@ -18,8 +18,20 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 def proto_class(schema):
     fds = descriptor_pb2.FileDescriptorSet.FromString(schema.data)
     pool = descriptor_pool.DescriptorPool()
-    for f in fds.file:
+    files = {f.name: f for f in fds.file}
+    added = set()
+
+    def add(f):  # dependencies first (a set need not list them in that order)
+        if f.name in added:
+            return
+        for d in f.dependency:
+            if d in files:
+                add(files[d])
         pool.Add(f)
+        added.add(f.name)
+
+    for f in fds.file:
+        add(f)
     return message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
 
 
@@ -35,6 +47,8 @@ def main(path):
     js = {}       # (topic, seq) -> decoded JSON
     errors = []
     q_sum = 0.0
+    decoded = {}  # Foxglove channels: topic -> messages decoded under their own schema
+    tf_last = None
     with open(path, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
@@ -47,6 +61,20 @@ def main(path):
                 topic = channel.metadata.get("kino.topic")
                 if topic:
                     js[(topic, v["header"]["seq"])] = v
+            elif channel.message_encoding == "protobuf" and "kino.struct_format" not in channel.metadata:
+                # A Foxglove well-known type (the SDK's schema): decoded through the file's descriptor set.
+                cls = classes.get(schema.id)
+                if cls is None:
+                    cls = classes[schema.id] = proto_class(schema)
+                m = cls.FromString(message.data)
+                decoded[channel.topic] = decoded.get(channel.topic, 0) + 1
+                if schema.name == "foxglove.FrameTransforms":
+                    t = m.transforms[0]
+                    tf_last = {"parent": t.parent_frame_id, "child": t.child_frame_id,
+                               "z": t.translation.z, "stamp_ns": t.timestamp.seconds * 10**9 + t.timestamp.nanos,
+                               "log_time": message.log_time, "count": len(m.transforms)}
+                elif schema.name == "foxglove.RawImage" and len(m.data) != m.step * m.height:
+                    errors.append(f"{channel.topic}: image of {len(m.data)} bytes, step*height {m.step * m.height}")
             elif channel.message_encoding == "protobuf":
                 cls = classes.get(schema.id)
                 if cls is None:
@@ -87,6 +115,8 @@ def main(path):
         "counts": counts,
         "schemas": schemas,
         "packed_checked": checked,
+        "foxglove_decoded": decoded,
+        "tf_last": tf_last,
         "q_sum": q_sum,
         "has_summary": summary is not None,
         "summary_counts": {summary.channels[c].topic: n

@@ -180,6 +180,22 @@ fn a_recorded_run_reads_back_identically_with_the_project_reader_and_the_indepen
         "{py}"
     );
     assert_eq!(py["packed_checked"].as_u64().unwrap(), msgs.len() as u64);
+    // The Foxglove channels (the SDK's types and schemas) decode in the independent reader too, every message,
+    // and the last world → pelvis transform carries the last state's root height.
+    for t in ["/tf", "/markers", "/camera/image", "/vlm/image"] {
+        assert_eq!(
+            py["foxglove_decoded"][t].as_u64(),
+            Some(topic(t).count),
+            "{t}: {py}"
+        );
+    }
+    let tf = &py["tf_last"];
+    assert_eq!(
+        (tf["parent"].as_str(), tf["child"].as_str()),
+        (Some("world"), Some("pelvis"))
+    );
+    assert!((tf["z"].as_f64().unwrap() - last_state.unwrap().root_pos[2] as f64).abs() < 1e-6);
+    assert_eq!(tf["stamp_ns"], tf["log_time"]);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

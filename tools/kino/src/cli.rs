@@ -33,6 +33,9 @@ pub enum Command {
     /// Policies: check a policy's contract, run it on a CSV of observations.
     #[command(subcommand)]
     Policy(cmd::policy::PolicyCmd),
+    /// The host's real-time readiness (`kino rt check`).
+    #[command(subcommand)]
+    Rt(cmd::rt::RtCmd),
     /// MuJoCo sim-to-sim.
     #[command(subcommand)]
     Sim(cmd::sim::SimCmd),

@@ -23,6 +23,7 @@ fn main() -> anyhow::Result<()> {
         Command::Eval(a) => cmd::eval::run(a, json),
         Command::Bench(b) => cmd::bench::run(b, json),
         Command::Policy(c) => cmd::policy::run(c),
+        Command::Rt(c) => cmd::rt::run(c, json),
         Command::Sim(c) => cmd::sim::run(c, json),
         Command::Retarget(a) => cmd::retarget::run(a, json),
         Command::Path(c) => cmd::path::run(c, json),

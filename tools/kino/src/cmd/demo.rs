@@ -55,6 +55,10 @@ pub struct Args {
     /// Do not record the run.
     #[arg(long)]
     pub no_record: bool,
+    /// Serve the live Foxglove view (WebSocket) on ADDR:PORT, default 127.0.0.1:8765 (another address exposes the
+    /// robot's data to that network). Layout: services/foxglove_bridge/layout/kino.json.
+    #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = kino_launch::foxglove::DEFAULT_ADDR)]
+    pub foxglove: Option<String>,
 }
 
 fn scenario(a: Args) -> Result<Scenario> {
@@ -89,6 +93,7 @@ fn scenario(a: Args) -> Result<Scenario> {
         timeout_s: a.timeout_s,
         run_dir: a.run_dir.unwrap_or_else(|| default_run_dir("demo")),
         record: !a.no_record && kino_launch::bin_dir().join("recorder").is_file(),
+        foxglove: a.foxglove,
         ncpu: kino_rt::num_cpus(),
     })
 }
@@ -99,6 +104,9 @@ pub fn run(a: Args, json: bool) -> Result<()> {
         eprintln!("kino demo: run directory {}", sc.run_dir.display());
         if let Some(r) = sc.recording_path() {
             eprintln!("kino demo: recording to {}", r.display());
+        }
+        if let Some(f) = &sc.foxglove {
+            eprintln!("kino demo: Foxglove live view on ws://{f}");
         }
     }
     let out = run_demo(&sc, !json)?;

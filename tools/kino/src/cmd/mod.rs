@@ -8,5 +8,6 @@ pub mod path;
 pub mod policy;
 pub mod record;
 pub mod retarget;
+pub mod rt;
 pub mod sim;
 pub mod up;

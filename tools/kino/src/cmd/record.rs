@@ -38,6 +38,13 @@ pub struct ReplayArgs {
     /// Wait up to this many seconds for a subscriber on every replayed topic.
     #[arg(long, default_value_t = 0.0)]
     pub wait_s: f64,
+    /// Serve the replay to the live Foxglove view on ADDR:PORT (default 127.0.0.1:8765); the replay starts once
+    /// a client connected (or after --foxglove-wait-s).
+    #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = kino_launch::foxglove::DEFAULT_ADDR)]
+    pub foxglove: Option<String>,
+    /// With --foxglove: how long to wait for the first client, s.
+    #[arg(long, default_value_t = 30.0)]
+    pub foxglove_wait_s: f64,
 }
 
 #[derive(clap::Args)]
@@ -137,7 +144,28 @@ pub fn replay(a: ReplayArgs, json: bool) -> anyhow::Result<()> {
             .collect::<anyhow::Result<Vec<_>>>()?;
         cfg.topics = Some(topics);
     }
-    let r = replay::replay(&a.file, &cfg, stop)?;
+    let bridge = match &a.foxglove {
+        Some(addr) => {
+            let b = kino_launch::foxglove::BridgeChild::start(&a.root, addr, &[])?;
+            eprintln!(
+                "kino replay: open {} in Foxglove; waiting for a client",
+                b.url
+            );
+            if !b.wait_for_client(Duration::from_secs_f64(a.foxglove_wait_s.max(0.0))) {
+                eprintln!(
+                    "kino replay: no client after {} s; replaying anyway",
+                    a.foxglove_wait_s
+                );
+            }
+            Some(b)
+        }
+        None => None,
+    };
+    let r = replay::replay(&a.file, &cfg, stop);
+    if let Some(b) = bridge {
+        b.stop();
+    }
+    let r = r?;
     if json {
         println!("{}", serde_json::to_string(&r)?);
     } else {

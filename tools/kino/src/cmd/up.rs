@@ -1,9 +1,11 @@
 //! `kino up`: the supervisor with a launch file (`kino_launch::supervise`). Records by default: a `recorder`
-//! process writing `<run dir>/recording.mcap` is added unless the launch file has one or `--no-record` is given.
+//! process writing `<run dir>/recording.mcap` is added unless the launch file has one or `--no-record` is given;
+//! `--foxglove` adds the live view.
 
 use std::path::PathBuf;
 
 use anyhow::Result;
+use kino_launch::foxglove::with_foxglove;
 use kino_launch::recording::{default_run_dir, finished_mcap, with_recorder};
 use kino_launch::{bin_dir, supervise, Plan, UpOptions};
 
@@ -30,6 +32,10 @@ pub struct Args {
     /// Run directory of the recording (default: runs/up-<unix seconds>).
     #[arg(long)]
     pub run_dir: Option<PathBuf>,
+    /// Serve the live Foxglove view (WebSocket) on ADDR:PORT, default 127.0.0.1:8765 (another address exposes the
+    /// robot's data to that network): adds a `foxglove_bridge` process unless the launch file has one.
+    #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = kino_launch::foxglove::DEFAULT_ADDR)]
+    pub foxglove: Option<String>,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -64,6 +70,10 @@ pub fn run(a: Args) -> Result<()> {
         eprintln!("kino up: run directory {}", run_dir.display());
         eprintln!("kino up: recording to {}", path.display());
         recording = Some(path);
+    }
+    if let Some(addr) = &a.foxglove {
+        plan = Plan::validate(with_foxglove(plan.file.clone(), addr, kino_rt::num_cpus()))?;
+        eprintln!("kino up: Foxglove live view on ws://{addr} (layout: services/foxglove_bridge/layout/kino.json)");
     }
     let opts = UpOptions {
         seconds: a.seconds,

@@ -2,6 +2,8 @@
 //! `kino_benchmarks`; these modules parse, call and print.
 
 mod core;
+mod estimator;
+mod foxglove;
 mod recorder;
 mod runtime;
 mod services;
@@ -20,6 +22,8 @@ pub enum Bench {
     Policy(runtime::PolicyArgs),
     /// Lockstep physics steps per second with the policy in the loop.
     Sim(runtime::SimArgs),
+    /// Base-state estimator against MuJoCo's ground truth: velocity RMSE, drift, yaw drift, update time.
+    Estimator(estimator::EstimatorArgs),
     /// Whole-body keyframe controller: compute per tick while it picks up the box in MuJoCo, allocations.
     Wbc(runtime::WbcArgs),
     /// IK timing (DLS, QP) next to mink.
@@ -34,6 +38,8 @@ pub enum Bench {
     Recorder(recorder::Args),
     /// LowState → LowCmd latency through the G1 bridge.
     Bridge(services::BridgeArgs),
+    /// The live Foxglove view: messages and bytes served, the loop's p99 with a reading and a stalled client.
+    Foxglove(foxglove::Args),
 }
 
 pub fn run(b: Bench, json: bool) -> anyhow::Result<()> {
@@ -44,11 +50,13 @@ pub fn run(b: Bench, json: bool) -> anyhow::Result<()> {
         Bench::Policy(a) => runtime::policy(a, json),
         Bench::Sim(a) => runtime::sim(a, json),
         Bench::Wbc(a) => runtime::wbc(a, json),
+        Bench::Estimator(a) => estimator::run_bench(a, json),
         Bench::Retarget(a) => services::retarget(a, json),
         Bench::Path(a) => services::path(a, json),
         Bench::Keyframes(a) => services::keyframes(a, json),
         Bench::Planner(a) => core::bench_planner(a, json),
         Bench::Recorder(a) => recorder::run(a, json),
         Bench::Bridge(a) => services::bridge(a, json),
+        Bench::Foxglove(a) => foxglove::run(a, json),
     }
 }

@@ -71,7 +71,7 @@ pub fn policy(a: PolicyArgs, json: bool) -> Result<()> {
             .unwrap_or_else(|| shared_dir().join("policies/g1_locomotion/g1_motion_lstm.onnx")),
         cache_dir: a
             .cache_dir
-            .unwrap_or_else(kino_policy::testpolicy::cache_dir),
+            .unwrap_or_else(kino_policy_reference::testpolicy::cache_dir),
         iters: a.iters,
         warmup: a.warmup,
         cpu: Some(a.cpu),

@@ -1,12 +1,12 @@
 //! `kino sim walk`, `kino sim render`, `kino sim bus-walk`: MuJoCo sim-to-sim. Thin: the logic is in
-//! kino_sim_mujoco (walk, camera) and kino_launch (the bus walk).
+//! kino_sim (walk), kino_sim_mujoco (camera) and kino_launch (the bus walk).
 
 mod bus_walk;
 
 use anyhow::{bail, Context};
 use clap::builder::TypedValueParser;
 use kino_policy::{LoadOptions, Policy};
-use kino_sim_mujoco::walk::{run_schedule, Segment, Walker};
+use kino_sim::walk::{run_schedule, Segment, Walker};
 use kino_sim_mujoco::{
     camera, Armature, Camera, CameraConfig, Mode, MujocoPlant, PlantOptions, RobotConfig, SceneSpec,
 };

@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 
 use serde_json::json;
 
-use crate::kernels::WeightPrecision;
+use kino_policy::{PolicyError, WeightPrecision};
+
 use crate::reference::{generator_script, run_python};
-use crate::PolicyError;
 
 /// Joint order of a policy export.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use crate::PolicyError;
+use kino_policy::PolicyError;
 
 const ORT_SCRIPT: &str = include_str!("../py/ort_reference.py");
 
@@ -15,12 +15,17 @@ pub fn workspace_root() -> PathBuf {
     }
 }
 
-/// The venv's Python interpreter; an error that says to run `tools/setup` when it is missing.
-pub fn python() -> Result<PathBuf, PolicyError> {
-    let p = match std::env::var_os("KINO_PYTHON") {
+/// Where the venv's Python interpreter should be: `KINO_PYTHON`, else `<workspace>/.venv/bin/python`.
+pub fn python_path() -> PathBuf {
+    match std::env::var_os("KINO_PYTHON") {
         Some(p) => PathBuf::from(p),
         None => workspace_root().join(".venv/bin/python"),
-    };
+    }
+}
+
+/// The venv's Python interpreter; an error that says to run `tools/setup` when it is missing.
+pub fn python() -> Result<PathBuf, PolicyError> {
+    let p = python_path();
     if p.is_file() {
         Ok(p)
     } else {

@@ -1,8 +1,8 @@
 //! Joint-name mapping: the same network exported in Isaac Lab order and in SDK order yields the same
 //! SDK-order targets and gains.
 mod common;
-use kino_policy::testpolicy::{JointOrder, KinoTestPolicySpec};
 use kino_policy::{ActionOutput, ObservationInput, Policy, PolicyController, WeightPrecision};
+use kino_policy_reference::testpolicy::{JointOrder, KinoTestPolicySpec};
 
 fn spec(order: JointOrder) -> KinoTestPolicySpec {
     KinoTestPolicySpec {

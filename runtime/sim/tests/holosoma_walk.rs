@@ -4,16 +4,18 @@
 //! applied as PD by the backend every 2 ms, the policy at 50 Hz. Issue 15 quotes, for the same model and MuJoCo
 //! 3.17 (a separate Python loop), vx 0.5 m/s for 10 s then stop 5 s: fastsac 3.98 m, ppo 3.66 m, tilt ≤ 3.4°,
 //! pelvis ≥ 0.737 m, ≤ 0.14 m drift after the stop.
+// The MuJoCo crate's test helpers (paths to the scenes and policies in ../shared) serve these tests too.
+#[path = "../../sim_mujoco/tests/common/mod.rs"]
 mod common;
 use common::*;
 use kino_policy::holosoma::{contract_path, HolosomaLoco};
 use kino_policy::{LoadOptions, Policy};
-use kino_sim_mujoco::walk::{run_schedule, Segment, WalkReport, Walker};
+use kino_sim::walk::{run_schedule, Segment, WalkReport, Walker};
 use kino_sim_mujoco::{scenes_dir, Mode, MujocoPlant, PlantOptions, RobotConfig, SceneSpec};
 
 fn walker(v: HolosomaLoco) -> Walker {
     let policy = Policy::load_with_contract(
-        v.onnx()
+        kino_policy_reference::holosoma::onnx(v)
             .expect("holosoma-inference installed by tools/setup"),
         contract_path(),
         LoadOptions::default(),

@@ -3,10 +3,10 @@
 mod common;
 use std::path::Path;
 
-use kino_policy::reference::{generator_script, ort_run, python, run_python};
 use kino_policy::runner::{read_csv, write_csv, RawRunner};
-use kino_policy::testpolicy::KinoTestPolicySpec;
 use kino_policy::CompileOptions;
+use kino_policy_reference::reference::{generator_script, ort_run, python, run_python};
+use kino_policy_reference::testpolicy::KinoTestPolicySpec;
 
 /// Rows uniform in [-2, 2) from the workspace's seeded generator (PCG).
 fn random_rows(n: usize, len: usize, seed: u64) -> Vec<Vec<f32>> {

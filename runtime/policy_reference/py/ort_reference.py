@@ -1,4 +1,4 @@
-"""onnxruntime as the reference runtime of kino_policy (run by the Rust side through the project's venv).
+"""onnxruntime as the reference runtime of kino_policy (run by kino_policy_reference through the project's venv).
 
 run:   feed the rows of a CSV (non-recurrent inputs flattened in graph order, header optional) one step each;
        each input `X_in` is fed from output `X_out` of the previous step (zeros first); writes a CSV with a

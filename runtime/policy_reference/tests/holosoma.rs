@@ -11,24 +11,13 @@ use kino_policy::onnx::OnnxModel;
 use kino_policy::{
     projected_gravity, LoadOptions, ObservationBuilder, ObservationInput, Policy, PolicyContract,
 };
+use kino_policy_reference::holosoma::onnx;
 
 const N: usize = 29;
 
 fn python() -> PathBuf {
-    let p = std::env::var_os("KINO_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(concat!(
-                env!("CARGO_MANIFEST_DIR"),
-                "/../../.venv/bin/python"
-            ))
-        });
-    assert!(
-        p.is_file(),
-        "the project venv is required: run tools/setup ({})",
-        p.display()
-    );
-    p
+    kino_policy_reference::reference::python()
+        .unwrap_or_else(|e| panic!("the project venv is required: {e}"))
 }
 
 fn reference(args: &[&std::ffi::OsStr]) {
@@ -82,7 +71,7 @@ impl Rng {
 }
 
 fn load(v: HolosomaLoco) -> Policy {
-    Policy::load_with_contract(v.onnx().unwrap(), contract_path(), LoadOptions::default())
+    Policy::load_with_contract(onnx(v).unwrap(), contract_path(), LoadOptions::default())
         .unwrap_or_else(|e| panic!("{}: {e}", v.name()))
 }
 
@@ -93,7 +82,7 @@ fn the_contract_agrees_with_the_onnx_metadata_of_both_variants() {
     // dof_names is the SDK order: policy joint i is SDK joint i.
     assert_eq!(c.joint_sdk, (0..N).collect::<Vec<_>>());
     for v in HolosomaLoco::ALL {
-        let m = OnnxModel::load(&v.onnx().unwrap()).unwrap();
+        let m = OnnxModel::load(&onnx(v).unwrap()).unwrap();
         let md = |k: &str| -> serde_json::Value {
             let (_, s) = m.metadata.iter().find(|(key, _)| key == k).unwrap();
             serde_json::from_str(s).unwrap()
@@ -154,7 +143,7 @@ fn parity(v: HolosomaLoco, rows: &[Vec<f64>], tag: &str) -> (f64, f64, f64) {
         dir.join(format!("{}.{tag}.ort.csv", v.name())),
     );
     write_rows(&inp, rows);
-    let model = v.onnx().unwrap();
+    let model = onnx(v).unwrap();
     reference(&[
         "ort".as_ref(),
         "--model".as_ref(),

@@ -1,10 +1,12 @@
 //! The released walking policy in the loop with MuJoCo, lockstep: the 12-DoF reference scene against the
 //! reference run, the 29-DoF G1 with the upper body PD-held, and the reference trace's observations.
 //! Reference figures: shared/policies/g1_locomotion/{validation_summary.json, sim2sim_29dof.json}.
+// The MuJoCo crate's test helpers (paths to the scenes and policies in ../shared) serve these tests too.
+#[path = "../../sim_mujoco/tests/common/mod.rs"]
 mod common;
 use common::*;
 use kino_policy::{LoadOptions, Policy};
-use kino_sim_mujoco::walk::{run_schedule, Segment, WalkReport, Walker};
+use kino_sim::walk::{run_schedule, Segment, WalkReport, Walker};
 use kino_sim_mujoco::{
     scenes_dir, Armature, Mode, MujocoPlant, PlantOptions, RobotConfig, SceneSpec,
 };

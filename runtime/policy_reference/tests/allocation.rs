@@ -4,10 +4,10 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use kino_policy::testpolicy::KinoTestPolicySpec;
 use kino_policy::{
     ActionOutput, LoadOptions, ObservationInput, Policy, PolicyController, WeightPrecision,
 };
+use kino_policy_reference::testpolicy::KinoTestPolicySpec;
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
@@ -123,7 +123,7 @@ fn the_holosoma_loco_policies_and_their_phase_clock_allocate_nothing() {
     use kino_policy::holosoma::{contract_path, HolosomaLoco};
     for v in HolosomaLoco::ALL {
         let p = Policy::load_with_contract(
-            v.onnx()
+            kino_policy_reference::holosoma::onnx(v)
                 .expect("holosoma-inference installed by tools/setup"),
             contract_path(),
             LoadOptions::default(),

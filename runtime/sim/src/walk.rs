@@ -3,12 +3,26 @@
 //! contract) the observation is built from the robot state and the policy runs. Same order as the reference
 //! loop of the released policy (shared/policies/g1_locomotion/README.md): PD → mj_step → counter++, and on every
 //! 10th count obs → policy → targets; the first 10 steps command the default pose.
-use crate::plant::{quat_tilt, quat_yaw};
-use crate::{Mode, MujocoPlant, Pacer, SimError};
+//!
+//! It lives here, above both the physics (`kino_sim_mujoco`) and the policy runtime (`kino_policy`) in the
+//! runtime order, so that the physics crate does not depend on the policy's.
+use ipc_schemas::geom::{quat_tilt, quat_yaw};
 use ipc_schemas::{ControlMode, JointCommand, RobotState, NUM_JOINTS};
 use kino_policy::{ActionOutput, ObservationInput, Policy, PolicyController};
+use kino_sim_mujoco::{Mode, MujocoPlant, Pacer, SimError};
 use serde::Serialize;
 use std::time::{Duration, Instant};
+
+/// Why a walk could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum WalkError {
+    /// The policy does not fit the plant (its period, its joints), or could not be loaded.
+    #[error("policy: {0}")]
+    Policy(String),
+    /// The MuJoCo plant failed (loading the scene).
+    #[error(transparent)]
+    Sim(#[from] SimError),
+}
 
 /// The plant, the policy controller and the command between them.
 pub struct Walker {
@@ -27,11 +41,11 @@ impl Walker {
     /// Put `policy` in the loop with `plant` (starting from the plant's current state, normally just reset).
     /// Joints the policy does not drive are held with the plant's robot configuration (its hold gains and
     /// targets), not the contract's: the scene decides how the simulated upper body is held.
-    pub fn new(plant: MujocoPlant, policy: Policy) -> Result<Self, SimError> {
+    pub fn new(plant: MujocoPlant, policy: Policy) -> Result<Self, WalkError> {
         let c = policy.contract();
         let expect = c.decimation as f64 * plant.timestep();
         if (expect - c.policy_dt).abs() > 1e-9 {
-            return Err(SimError::Policy(format!(
+            return Err(WalkError::Policy(format!(
                 "policy period {} s is not decimation {} × physics dt {} s",
                 c.policy_dt,
                 c.decimation,
@@ -43,7 +57,7 @@ impl Walker {
             driven[i] = true;
         }
         if let Some(missing) = c.joint_sdk.iter().find(|&&i| !plant.has_joint(i)) {
-            return Err(SimError::Policy(format!(
+            return Err(WalkError::Policy(format!(
                 "the policy drives SDK joint {missing}, which the model lacks"
             )));
         }

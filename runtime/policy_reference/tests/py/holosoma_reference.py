@@ -1,4 +1,4 @@
-"""Reference side of the holosoma tests (runtime/policy/tests/holosoma.rs), run with the project venv.
+"""Reference side of the holosoma tests (runtime/policy_reference/tests/holosoma.rs), run with the project venv.
 
   ort --model M.onnx --in obs.csv --out act.csv   onnxruntime on each row of observations (input 'actor_obs')
   obs --in states.csv --out obs.csv               observations built by holosoma_inference 0.1.3's own code
