@@ -17,6 +17,8 @@
 //!   "new" when its header sequence number changed; a reader may skip values (like a depth-1 queue) and counts the gap.
 //! - Event streams (planner records, requests, camera frames) stay publish–subscribe with a bounded queue.
 //!
+//! - [`tap`]: every topic the off-loop readers (recorder, live view) take, through one set of readers.
+//!
 //! Facts about iceoryx2's behaviour are in `shared/notes/machine_and_crates.md` §4–6.
 
 use core::marker::PhantomData;
@@ -35,6 +37,8 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFac
 use iceoryx2::service::port_factory::request_response::PortFactory as ReqRespFactory;
 
 pub use ipc_schemas::{self as schemas, Message, Topic};
+
+pub mod tap;
 
 /// The iceoryx2 service flavour: inter-process, single-threaded ports (no internal locking across threads).
 pub type Ipc = ipc::Service;

@@ -1,6 +1,6 @@
-//! The bridge: a **poller** thread reads the bus (latest values of the state, object and command topics; history
-//! readers for the goal, control status and safety override, so no goal of the path and no mode change is
-//! missed; the event queues) into a bounded drop-oldest queue (counted), and a **publisher** thread turns samples
+//! The bridge: a **poller** thread reads the bus through the off-loop readers the recorder uses too
+//! ([`kino_bus::tap`]: history readers, so no goal of the path and no mode change is missed) into a bounded
+//! drop-oldest queue (counted), and a **publisher** thread turns samples
 //! into the Foxglove SDK's messages at the view's rates and logs them on the SDK server's channels. Clients are
 //! served by the SDK's WebSocket server behind per-client outboxes ([`crate::outbox`]).
 //!
@@ -11,11 +11,8 @@ use crate::outbox::{Outbox, OutboxCounter, OutboxCounts, OutboxLimits};
 use foxglove::messages::{FrameTransforms, JointStates, Log, RawImage, SceneUpdate};
 use foxglove::websocket::{ChannelView, Client, ServerListener};
 use foxglove::{Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
-use ipc_schemas::{
-    CameraFrame, ControlMode, ControlStatus, Goal, JointCommand, Message, ModeReason, ObjectState,
-    PlannerLog, RobotState, SafetyOverride, VlmReply, VlmRequest,
-};
-use kino_bus::{Bus, Subscriber};
+use ipc_schemas::{ControlMode, ControlStatus, Goal, ModeReason};
+use kino_bus::tap::{Sample, Tap, TAPPED};
 use kino_viz::{LogLevel, RobotView, UnixClock};
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::net::SocketAddr;
@@ -105,7 +102,7 @@ impl BridgeConfig {
 }
 
 /// The bus topics the bridge reads, in a fixed order (index into the counters).
-pub const READ: [&str; 10] = [
+pub const READ: [&str; TAPPED] = [
     "robot_state",
     "object_state",
     "joint_command",
@@ -164,20 +161,6 @@ struct Counters {
     published: [AtomicU64; CHANNELS.len()],
     published_bytes: AtomicU64,
     queue_drops: AtomicU64,
-}
-
-/// One sample taken off the bus.
-enum Sample {
-    State(RobotState),
-    Object(ObjectState),
-    Command(JointCommand),
-    Goal(Goal),
-    Status(ControlStatus),
-    Camera(Box<CameraFrame>),
-    PlannerLog(Box<PlannerLog>),
-    Safety(SafetyOverride),
-    VlmRequest(Box<VlmRequest>),
-    VlmReply(Box<VlmReply>),
 }
 
 /// The poller → publisher queue: bounded, the oldest sample dropped (and counted) when full.
@@ -517,20 +500,6 @@ fn stats_of(c: &Counters, outbox: OutboxCounts) -> BridgeStats {
     }
 }
 
-fn drain<T: Message>(
-    sub: &mut Subscriber<T>,
-    index: usize,
-    c: &Counters,
-    q: &DropOldest,
-    wrap: impl Fn(T) -> Sample,
-) {
-    // A receive error (a publisher's connection torn down) ends this round for the topic; the next retries.
-    while let Ok(Some(m)) = sub.next() {
-        c.received[index].fetch_add(1, Ordering::Relaxed);
-        q.push(wrap(m), &c.queue_drops);
-    }
-}
-
 fn poll_loop(
     cfg: &BridgeConfig,
     stop: &AtomicBool,
@@ -538,27 +507,11 @@ fn poll_loop(
     q: &DropOldest,
     ready: std::sync::mpsc::SyncSender<Result<(), kino_bus::BusError>>,
 ) {
-    // iceoryx2 ports are single-threaded: the node and its subscribers live in this thread.
-    let setup = (|| -> Result<_, kino_bus::BusError> {
-        let bus = Bus::new(&cfg.root, &cfg.node_name, ipc_schemas::source::UNKNOWN)?;
-        let subs = (
-            bus.subscriber::<RobotState>()?,
-            bus.subscriber::<ObjectState>()?,
-            bus.subscriber::<JointCommand>()?,
-            bus.history_subscriber::<Goal>()?,
-            bus.history_subscriber::<ControlStatus>()?,
-            bus.pubsub_service::<CameraFrame>()?.subscriber()?,
-            bus.subscriber::<PlannerLog>()?,
-            bus.history_subscriber::<SafetyOverride>()?,
-            bus.subscriber::<VlmRequest>()?,
-            bus.subscriber::<VlmReply>()?,
-        );
-        Ok((bus, subs))
-    })();
-    let (_bus, mut s) = match setup {
-        Ok(v) => {
+    // iceoryx2 ports are single-threaded: the node and its readers live in this thread.
+    let mut tap = match Tap::open(&cfg.root, &cfg.node_name) {
+        Ok(t) => {
             let _ = ready.send(Ok(()));
-            v
+            t
         }
         Err(e) => {
             let _ = ready.send(Err(e));
@@ -567,16 +520,10 @@ fn poll_loop(
         }
     };
     while !stop.load(Ordering::SeqCst) {
-        drain(&mut s.0, 0, c, q, Sample::State);
-        drain(&mut s.1, 1, c, q, Sample::Object);
-        drain(&mut s.2, 2, c, q, Sample::Command);
-        drain(&mut s.3, 3, c, q, Sample::Goal);
-        drain(&mut s.4, 4, c, q, Sample::Status);
-        drain(&mut s.5, 5, c, q, |m| Sample::Camera(Box::new(m)));
-        drain(&mut s.6, 6, c, q, |m| Sample::PlannerLog(Box::new(m)));
-        drain(&mut s.7, 7, c, q, Sample::Safety);
-        drain(&mut s.8, 8, c, q, |m| Sample::VlmRequest(Box::new(m)));
-        drain(&mut s.9, 9, c, q, |m| Sample::VlmReply(Box::new(m)));
+        tap.drain(|s| {
+            c.received[s.index()].fetch_add(1, Ordering::Relaxed);
+            q.push(s, &c.queue_drops);
+        });
         std::thread::sleep(cfg.poll_period);
     }
     q.close();
@@ -751,7 +698,7 @@ impl Publisher {
         let mono = ipc_schemas::monotonic_ns();
         let stamp_of = |h: &ipc_schemas::Header| if h.stamp_ns != 0 { h.stamp_ns } else { mono };
         match s {
-            Sample::State(m) => {
+            Sample::RobotState(m) => {
                 let t = self.clock.unix_ns(stamp_of(&m.header));
                 let ts = kino_viz::timestamp(t);
                 if due(&mut self.last[TF], mono, self.rates.tf_hz) && self.chans[TF].has_sinks() {
@@ -770,7 +717,7 @@ impl Publisher {
                     );
                 }
             }
-            Sample::Command(m) => {
+            Sample::JointCommand(m) => {
                 let t = self.clock.unix_ns(stamp_of(&m.header));
                 if due(&mut self.last[COMMAND], mono, self.rates.joints_hz)
                     && self.chans[COMMAND].has_sinks()
@@ -779,7 +726,7 @@ impl Publisher {
                     self.put(COMMAND, &js, t, None);
                 }
             }
-            Sample::Object(m) => {
+            Sample::ObjectState(m) => {
                 self.object_half = Some(m.half_extents);
                 let t = self.clock.unix_ns(stamp_of(&m.header));
                 if due(&mut self.last_object, mono, self.rates.markers_hz) {
@@ -788,7 +735,7 @@ impl Publisher {
                 }
             }
             Sample::Goal(g) => self.goal(&g, stamp_of(&g.header)),
-            Sample::Status(m) => self.status(&m, stamp_of(&m.header), mono),
+            Sample::ControlStatus(m) => self.status(&m, stamp_of(&m.header), mono),
             Sample::Camera(f) => {
                 let t = self.clock.unix_ns(stamp_of(&f.header));
                 if due(&mut self.last[CAMERA], mono, self.rates.camera_hz)
@@ -814,7 +761,7 @@ impl Publisher {
                     .unwrap_or_else(|| text.to_string());
                 self.log(LogLevel::Info, "executive", line, t);
             }
-            Sample::Safety(m) => {
+            Sample::SafetyOverride(m) => {
                 let t = self.clock.unix_ns(stamp_of(&m.header));
                 let mode = ControlMode::from_u32(m.mode).map_or("unknown", ControlMode::name);
                 let reason = m.reason.as_str().unwrap_or("");

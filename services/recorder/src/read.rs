@@ -320,7 +320,7 @@ pub fn bus_messages(path: &Path, topics: Option<&[Topic]>) -> Result<Vec<Recorde
                 m.channel.topic
             ),
         })?;
-        let sample = Sample::from_packed(topic, packed).map_err(|e| ReadError::Decode {
+        let sample = crate::sink::from_packed(topic, packed).map_err(|e| ReadError::Decode {
             path: path.to_path_buf(),
             detail: format!(
                 "{} (was the file written with another schema version?): {e}",

@@ -7,11 +7,7 @@
 //! the latest sample, so a single thread would miss every sample published while it compresses.
 
 use crate::sink::{DerivedRates, FileOptions, Sample, Sink, TopicCounts, RECORDED};
-use ipc_schemas::{
-    CameraFrame, ControlStatus, Goal, JointCommand, Message, ObjectState, PlannerLog, RobotState,
-    SafetyOverride, VlmReply, VlmRequest,
-};
-use kino_bus::Bus;
+use kino_bus::tap::Tap;
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, Seek, Write};
@@ -450,7 +446,7 @@ struct Poller {
 
 impl Poller {
     fn offer(&mut self, s: Sample) {
-        let i = crate::sink::topic_index(s.topic()).expect("recorded topic");
+        let i = crate::sink::topic_index(crate::sink::topic(&s)).expect("recorded topic");
         self.shared.received[i].fetch_add(1, Ordering::Relaxed);
         let missed = self.seq[i].missed(s.header().seq);
         if missed > 0 {
@@ -471,17 +467,6 @@ impl Poller {
     }
 }
 
-fn drain<T: Message>(
-    sub: &mut kino_bus::Subscriber<T>,
-    p: &mut Poller,
-    wrap: impl Fn(T) -> Sample,
-) {
-    // A receive error (a publisher's connection torn down) ends this round for the topic; the next round retries.
-    while let Ok(Some(m)) = sub.next() {
-        p.offer(wrap(m));
-    }
-}
-
 fn poll_loop(
     cfg: RecorderConfig,
     stop: Arc<AtomicBool>,
@@ -490,29 +475,11 @@ fn poll_loop(
     ready: mpsc::SyncSender<Result<(), kino_bus::BusError>>,
 ) {
     lower_priority(&cfg);
-    // iceoryx2 ports are single-threaded: the node and its subscribers live in this thread.
-    let setup = (|| -> Result<_, kino_bus::BusError> {
-        let bus = Bus::new(&cfg.root, &cfg.node_name, ipc_schemas::source::UNKNOWN)?;
-        // History readers on the latest-value topics: every value in order, not only the latest at each poll, so
-        // that a poller descheduled for a while (a busy core, a host stall) loses nothing within kino_bus::HISTORY.
-        let subs = (
-            bus.history_subscriber::<RobotState>()?,
-            bus.history_subscriber::<ObjectState>()?,
-            bus.history_subscriber::<JointCommand>()?,
-            bus.history_subscriber::<Goal>()?,
-            bus.history_subscriber::<ControlStatus>()?,
-            bus.pubsub_service::<CameraFrame>()?.subscriber()?,
-            bus.subscriber::<PlannerLog>()?,
-            bus.history_subscriber::<SafetyOverride>()?,
-            bus.subscriber::<VlmRequest>()?,
-            bus.subscriber::<VlmReply>()?,
-        );
-        Ok((bus, subs))
-    })();
-    let (_bus, mut subs) = match setup {
-        Ok(v) => {
+    // iceoryx2 ports are single-threaded: the node and its readers live in this thread.
+    let mut tap = match Tap::open(&cfg.root, &cfg.node_name) {
+        Ok(t) => {
             let _ = ready.send(Ok(()));
-            v
+            t
         }
         Err(e) => {
             let _ = ready.send(Err(e));
@@ -537,16 +504,7 @@ fn poll_loop(
         if gap > 2_000_000 {
             p.shared.long_round_gaps.fetch_add(1, Ordering::Relaxed);
         }
-        drain(&mut subs.0, &mut p, Sample::RobotState);
-        drain(&mut subs.1, &mut p, Sample::ObjectState);
-        drain(&mut subs.2, &mut p, Sample::JointCommand);
-        drain(&mut subs.3, &mut p, Sample::Goal);
-        drain(&mut subs.4, &mut p, Sample::ControlStatus);
-        drain(&mut subs.5, &mut p, |m| Sample::Camera(Box::new(m)));
-        drain(&mut subs.6, &mut p, |m| Sample::PlannerLog(Box::new(m)));
-        drain(&mut subs.7, &mut p, Sample::SafetyOverride);
-        drain(&mut subs.8, &mut p, |m| Sample::VlmRequest(Box::new(m)));
-        drain(&mut subs.9, &mut p, |m| Sample::VlmReply(Box::new(m)));
+        tap.drain(|s| p.offer(s));
         if last_round || p.disconnected {
             break;
         }

@@ -227,7 +227,7 @@ pub fn replay(
     let bus = Bus::new(&cfg.root, &cfg.node_name, ipc_schemas::source::REPLAY)?;
     let mut ports = Ports::default();
     for m in &msgs {
-        ports.open_for(&bus, m.sample.topic())?;
+        ports.open_for(&bus, crate::sink::topic(&m.sample))?;
     }
     let wait_until = Instant::now() + cfg.wait_for_subscribers;
     while Instant::now() < wait_until && ports.subscribers().contains(&0) {
@@ -278,7 +278,7 @@ pub fn replay(
         }
         ports.send(&m.sample, shift)?;
         *published
-            .entry(m.sample.topic().name().to_string())
+            .entry(crate::sink::topic(&m.sample).name().to_string())
             .or_default() += 1;
     }
     Ok(ReplayReport {

@@ -5,7 +5,7 @@
 use crate::codec::{self, json_str, Field};
 use crate::foxglove;
 use ipc_schemas::{
-    CameraFrame, ControlStatus, Goal, JointCommand, Message, ObjectState, PlannerLog, RobotState,
+    CameraFrame, ControlStatus, Goal, JointCommand, ObjectState, PlannerLog, RobotState,
     SafetyOverride, Topic, VlmReply, VlmRequest,
 };
 use kino_viz::foxglove::messages::{FrameTransforms, RawImage, SceneUpdate};
@@ -43,84 +43,55 @@ pub const META_FORMAT: &str = "kino.struct_format";
 /// Topic prefix of the packed channels.
 pub const RAW_PREFIX: &str = "/raw/";
 
-/// One sample taken off the bus, with the time the recorder received it.
-#[derive(Debug, Clone)]
-pub enum Sample {
-    RobotState(RobotState),
-    ObjectState(ObjectState),
-    JointCommand(JointCommand),
-    Goal(Goal),
-    ControlStatus(ControlStatus),
-    // Large messages travel boxed so the queue's slots stay small.
-    Camera(Box<CameraFrame>),
-    PlannerLog(Box<PlannerLog>),
-    SafetyOverride(SafetyOverride),
-    VlmRequest(Box<VlmRequest>),
-    VlmReply(Box<VlmReply>),
+/// One sample taken off the bus (the off-loop readers' type, shared with the live view).
+pub use kino_bus::tap::Sample;
+
+/// The recorder's topic of a sample.
+pub fn topic(s: &Sample) -> Topic {
+    match s {
+        Sample::RobotState(_) => Topic::RobotState,
+        Sample::ObjectState(_) => Topic::ObjectState,
+        Sample::JointCommand(_) => Topic::JointCommand,
+        Sample::Goal(_) => Topic::Goal,
+        Sample::ControlStatus(_) => Topic::ControlStatus,
+        Sample::Camera(_) => Topic::Camera,
+        Sample::PlannerLog(_) => Topic::PlannerLog,
+        Sample::SafetyOverride(_) => Topic::SafetyOverride,
+        Sample::VlmRequest(_) => Topic::VlmRequest,
+        Sample::VlmReply(_) => Topic::VlmReply,
+    }
 }
 
-impl Sample {
-    pub fn topic(&self) -> Topic {
-        match self {
-            Sample::RobotState(_) => Topic::RobotState,
-            Sample::ObjectState(_) => Topic::ObjectState,
-            Sample::JointCommand(_) => Topic::JointCommand,
-            Sample::Goal(_) => Topic::Goal,
-            Sample::ControlStatus(_) => Topic::ControlStatus,
-            Sample::Camera(_) => Topic::Camera,
-            Sample::PlannerLog(_) => Topic::PlannerLog,
-            Sample::SafetyOverride(_) => Topic::SafetyOverride,
-            Sample::VlmRequest(_) => Topic::VlmRequest,
-            Sample::VlmReply(_) => Topic::VlmReply,
-        }
-    }
+/// The packed bytes (camera frames have no packed form: they are recorded as images only).
+pub fn packed(s: &Sample) -> Option<Vec<u8>> {
+    Some(match s {
+        Sample::RobotState(m) => codec::encode(m),
+        Sample::ObjectState(m) => codec::encode(m),
+        Sample::JointCommand(m) => codec::encode(m),
+        Sample::Goal(m) => codec::encode(m),
+        Sample::ControlStatus(m) => codec::encode(m),
+        Sample::Camera(_) => return None,
+        Sample::PlannerLog(m) => codec::encode(m.as_ref()),
+        Sample::SafetyOverride(m) => codec::encode(m),
+        Sample::VlmRequest(m) => codec::encode(m.as_ref()),
+        Sample::VlmReply(m) => codec::encode(m.as_ref()),
+    })
+}
 
-    pub fn header(&self) -> &ipc_schemas::Header {
-        match self {
-            Sample::RobotState(m) => m.header(),
-            Sample::ObjectState(m) => m.header(),
-            Sample::JointCommand(m) => m.header(),
-            Sample::Goal(m) => m.header(),
-            Sample::ControlStatus(m) => m.header(),
-            Sample::Camera(m) => &m.header,
-            Sample::PlannerLog(m) => m.header(),
-            Sample::SafetyOverride(m) => m.header(),
-            Sample::VlmRequest(m) => m.header(),
-            Sample::VlmReply(m) => m.header(),
-        }
-    }
-
-    /// The packed bytes (camera frames have no packed form: they are recorded as images only).
-    pub fn packed(&self) -> Option<Vec<u8>> {
-        Some(match self {
-            Sample::RobotState(m) => codec::encode(m),
-            Sample::ObjectState(m) => codec::encode(m),
-            Sample::JointCommand(m) => codec::encode(m),
-            Sample::Goal(m) => codec::encode(m),
-            Sample::ControlStatus(m) => codec::encode(m),
-            Sample::Camera(_) => return None,
-            Sample::PlannerLog(m) => codec::encode(m.as_ref()),
-            Sample::SafetyOverride(m) => codec::encode(m),
-            Sample::VlmRequest(m) => codec::encode(m.as_ref()),
-            Sample::VlmReply(m) => codec::encode(m.as_ref()),
-        })
-    }
-
-    /// Decodes the packed bytes of a message of `topic`.
-    pub fn from_packed(topic: Topic, bytes: &[u8]) -> Result<Sample, codec::CodecError> {
-        Ok(match topic {
-            Topic::RobotState => Sample::RobotState(codec::decode(bytes)?),
-            Topic::ObjectState => Sample::ObjectState(codec::decode(bytes)?),
-            Topic::JointCommand => Sample::JointCommand(codec::decode(bytes)?),
-            Topic::Goal => Sample::Goal(codec::decode(bytes)?),
-            Topic::ControlStatus => Sample::ControlStatus(codec::decode(bytes)?),
-            Topic::PlannerLog => Sample::PlannerLog(Box::new(codec::decode(bytes)?)),
-            Topic::SafetyOverride => Sample::SafetyOverride(codec::decode(bytes)?),
-            Topic::VlmRequest => Sample::VlmRequest(Box::new(codec::decode(bytes)?)),
-            Topic::VlmReply => Sample::VlmReply(Box::new(codec::decode(bytes)?)),
-            other => return Err(codec::CodecError::Unsupported(other.name())),
-        })
-    }
+/// Decodes the packed bytes of a message of `topic`.
+pub fn from_packed(topic: Topic, bytes: &[u8]) -> Result<Sample, codec::CodecError> {
+    Ok(match topic {
+        Topic::RobotState => Sample::RobotState(codec::decode(bytes)?),
+        Topic::ObjectState => Sample::ObjectState(codec::decode(bytes)?),
+        Topic::JointCommand => Sample::JointCommand(codec::decode(bytes)?),
+        Topic::Goal => Sample::Goal(codec::decode(bytes)?),
+        Topic::ControlStatus => Sample::ControlStatus(codec::decode(bytes)?),
+        Topic::PlannerLog => Sample::PlannerLog(Box::new(codec::decode(bytes)?)),
+        Topic::SafetyOverride => Sample::SafetyOverride(codec::decode(bytes)?),
+        Topic::VlmRequest => Sample::VlmRequest(Box::new(codec::decode(bytes)?)),
+        Topic::VlmReply => Sample::VlmReply(Box::new(codec::decode(bytes)?)),
+        other => return Err(codec::CodecError::Unsupported(other.name())),
+    })
 }
 
 /// Rates of the derived channels.
@@ -400,8 +371,8 @@ impl<W: Write + Seek> Sink<W> {
         let h = *s.header();
         let t = if h.stamp_ns != 0 { h.stamp_ns } else { recv_ns };
         let seq = h.seq as u32;
-        let idx = topic_index(s.topic()).expect("every sample's topic is recorded");
-        if let Some(packed) = s.packed() {
+        let idx = topic_index(topic(s)).expect("every sample's topic is recorded");
+        if let Some(packed) = packed(s) {
             let mut wrapped = std::mem::take(&mut self.wrapped);
             foxglove::packed_message(&packed, &mut wrapped);
             let r = self.put(self.topics[idx].raw, seq, t, &wrapped);

@@ -7,7 +7,7 @@ use ipc_schemas::Topic;
 use kino_recorder::read::{self, Recorded};
 use kino_recorder::recorder::{spawn, spawn_with, RecorderConfig, RecorderError};
 use kino_recorder::replay::{self, ReplayConfig, StampMode};
-use kino_recorder::sink::Sample;
+use kino_recorder::sink::{self, Sample};
 use std::collections::BTreeMap;
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::Path;
@@ -25,9 +25,9 @@ fn test_config(root: &str, dir: &Path) -> RecorderConfig {
 fn by_topic(msgs: &[Recorded]) -> BTreeMap<&'static str, Vec<Vec<u8>>> {
     let mut m: BTreeMap<&'static str, Vec<Vec<u8>>> = BTreeMap::new();
     for r in msgs {
-        m.entry(r.sample.topic().name())
+        m.entry(sink::topic(&r.sample).name())
             .or_default()
-            .push(r.sample.packed().unwrap());
+            .push(sink::packed(&r.sample).unwrap());
     }
     m
 }
@@ -518,7 +518,7 @@ fn replay_reproduces_the_recorded_sequence_on_the_bus_in_order_and_byte_for_byte
     // topic overwrote before the second recorder polled (a loaded machine): those are exactly its sequence gaps.
     let seq = |v: &[Recorded]| {
         v.iter()
-            .map(|r| (r.sample.topic(), r.sample.packed().unwrap()))
+            .map(|r| (sink::topic(&r.sample), sink::packed(&r.sample).unwrap()))
             .collect::<Vec<_>>()
     };
     let (sa, sb) = (seq(&recorded_a), seq(&recorded_b));
@@ -558,7 +558,7 @@ fn replay_reproduces_the_recorded_sequence_on_the_bus_in_order_and_byte_for_byte
     let recorded_c = read::bus_messages(&c.path, None).unwrap();
     let only = |v: &[Recorded], t: Topic| {
         v.iter()
-            .filter(|r| r.sample.topic() == t)
+            .filter(|r| sink::topic(&r.sample) == t)
             .map(|r| r.sample.clone())
             .collect::<Vec<_>>()
     };
