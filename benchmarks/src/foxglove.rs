@@ -32,7 +32,15 @@ pub const CAMERA: (u32, u32, f64) = (640, 480, 30.0);
 fn with_camera<T>(root: &str, f: impl FnOnce() -> Result<T>) -> Result<T> {
     let stop = Arc::new(AtomicBool::new(false));
     let (w, h, hz) = CAMERA;
-    let feed = camera_feed(root, w, h, hz, stop.clone()).context("starting the camera feed")?;
+    let feed = camera_feed(
+        root,
+        ipc_schemas::camera_id::THIRD_PERSON,
+        w,
+        h,
+        hz,
+        stop.clone(),
+    )
+    .context("starting the camera feed")?;
     let out = f();
     stop.store(true, Ordering::Relaxed);
     let frames = feed

@@ -343,14 +343,35 @@ impl ModeReason {
 /// Largest camera image carried on the bus (RGB8): 640 × 480.
 pub const CAMERA_MAX_BYTES: usize = 640 * 480 * 3;
 
-/// Camera frame: sim / camera → vlm_gateway, executive, recorder. RGB8, row-major, `width * 3` bytes per row.
+/// Which camera a [`CameraFrame`] is from.
+pub mod camera_id {
+    /// The third-person view of the scene (simulation only): what the VLM planner is shown.
+    pub const THIRD_PERSON: u32 = 0;
+    /// The G1's head camera (the RealSense D435 on the torso link, `d435_link` of the description).
+    pub const HEAD: u32 = 1;
+
+    /// Short name (channel and file names).
+    pub fn name(id: u32) -> &'static str {
+        match id {
+            THIRD_PERSON => "third_person",
+            HEAD => "head",
+            _ => "unknown",
+        }
+    }
+}
+
+/// Camera frame: sim / camera → vlm_gateway, executive, recorder, live view. RGB8, row-major, `width * 3` bytes
+/// per row. Every camera shares the topic; `camera` ([`camera_id`]) says which one a frame is from.
 #[derive(Clone, Copy, ZeroCopySend)]
-#[type_name("kino::CameraFrame::v1")]
+#[type_name("kino::CameraFrame::v2")]
 #[repr(C)]
 pub struct CameraFrame {
     pub header: Header,
     pub width: u32,
     pub height: u32,
+    /// [`camera_id`].
+    pub camera: u32,
+    pub _reserved: u32,
     pub data: [u8; CAMERA_MAX_BYTES],
 }
 
@@ -368,6 +389,8 @@ impl Default for CameraFrame {
             header: Header::default(),
             width: 0,
             height: 0,
+            camera: camera_id::THIRD_PERSON,
+            _reserved: 0,
             data: [0; CAMERA_MAX_BYTES],
         }
     }
@@ -378,6 +401,7 @@ impl core::fmt::Debug for CameraFrame {
         f.debug_struct("CameraFrame")
             .field("header", &self.header)
             .field("width", &self.width)
+            .field("camera", &self.camera)
             .field("height", &self.height)
             .finish_non_exhaustive()
     }

@@ -166,7 +166,8 @@ impl Scenario {
                     s("--config"),
                     path(&kino_sim_mujoco::scenes_dir().join("control_sim.toml")),
                 ]);
-                // The third-person image the VLM planner sees with each request: --camera-hz 1.
+                // The third-person image the VLM planner sees with each request, and the head camera (recorded,
+                // on the live view): --camera-hz 1 each.
                 vec![
                     s("--backend"),
                     s("mujoco"),
@@ -176,6 +177,7 @@ impl Scenario {
                     path(&m.robot),
                     s("--camera-hz"),
                     s("1"),
+                    s("--head-camera"),
                 ]
             }
             None => {
@@ -336,6 +338,7 @@ mod tests {
         let sim = args(&f, "sim");
         assert_eq!(&sim[..4], ["--backend", "mujoco", "--scene", "/s.xml"]);
         assert!(sim.windows(2).any(|w| w == ["--camera-hz", "1"]));
+        assert!(sim.iter().any(|a| a == "--head-camera"));
         assert!(args(&f, "control")
             .windows(2)
             .any(|w| w == ["--policy", "/p.onnx"]));

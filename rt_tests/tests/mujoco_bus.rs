@@ -111,7 +111,7 @@ fn killing_planner_processes_a_flood_and_a_cpu_hog_beside_a_real_time_walk_chang
 }
 
 #[test]
-fn the_mujoco_backend_publishes_the_third_person_camera_on_the_bus() {
+fn the_mujoco_backend_publishes_the_third_person_and_the_head_camera_on_the_bus() {
     // A camera frame is ~1 MB by value: run where the stack has room for a few.
     std::thread::Builder::new()
         .stack_size(64 << 20)
@@ -134,16 +134,33 @@ fn camera_frame_check() {
         ))
         .arg("--robot")
         .arg(shared().join("robots/g1_12dof/g1_12dof.xml"))
-        .args(["--camera-hz", "2", "--camera-size", "160x120"])
+        .args([
+            "--camera-hz",
+            "2",
+            "--camera-size",
+            "160x120",
+            "--head-camera",
+        ])
         .stderr(std::process::Stdio::null())
         .spawn()
         .expect("starting sim");
-    let frame = rt_tests::wait_until(std::time::Duration::from_secs(60), || {
-        frames.next().ok().flatten()
+    // Both cameras share the topic, each frame tagged with its camera.
+    let mut third = None;
+    let mut head = false;
+    let _ = rt_tests::wait_until(std::time::Duration::from_secs(60), || {
+        while let Ok(Some(f)) = frames.next() {
+            match f.camera {
+                ipc_schemas::camera_id::THIRD_PERSON => third = Some(f),
+                ipc_schemas::camera_id::HEAD => head = true,
+                other => panic!("a frame of unknown camera {other}"),
+            }
+        }
+        (third.is_some() && head).then_some(())
     });
     kino_launch::child::terminate(&sim);
     let _ = sim.wait();
-    let f = frame.expect("no camera frame within 60 s");
+    assert!(head, "no head camera frame within 60 s");
+    let f = third.expect("no third-person camera frame within 60 s");
     assert_eq!((f.width, f.height), (160, 120));
     let px = f.pixels();
     assert_eq!(px.len(), 160 * 120 * 3);

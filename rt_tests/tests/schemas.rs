@@ -23,7 +23,7 @@ fn message_layouts_match_the_pinned_sizes_of_schema_version_1() {
         ("JointCommand", core::mem::size_of::<JointCommand>(), 632),
         ("Goal", core::mem::size_of::<Goal>(), 224),
         ("ControlStatus", core::mem::size_of::<ControlStatus>(), 128),
-        ("CameraFrame", core::mem::size_of::<CameraFrame>(), 921_632),
+        ("CameraFrame", core::mem::size_of::<CameraFrame>(), 921_640),
         ("PlannerLog", core::mem::size_of::<PlannerLog>(), 4128),
         (
             "SafetyOverride",

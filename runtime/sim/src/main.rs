@@ -36,6 +36,9 @@ struct Args {
     /// MuJoCo: publish the third-person camera on the camera topic at this rate (simulated time, Hz; 0 = off).
     #[arg(long, default_value_t = 0.0)]
     camera_hz: f64,
+    /// MuJoCo: also publish the G1's head camera (the D435 on the torso), at the same rate and size.
+    #[arg(long)]
+    head_camera: bool,
     /// MuJoCo: camera image size WIDTHxHEIGHT.
     #[arg(long, default_value = "320x240")]
     camera_size: String,
@@ -165,23 +168,37 @@ fn run_mujoco_process(args: &Args, opts: &RunOptions) -> Result<BackendReport> {
                     args.camera_size
                 )
             })?;
-        let cam_cfg = kino_sim_mujoco::CameraConfig {
+        let third = kino_sim_mujoco::CameraConfig {
             width: w,
             height: h,
             ..Default::default()
         };
+        let mut cams = vec![third];
+        if args.head_camera {
+            cams.push(kino_sim_mujoco::CameraConfig {
+                view: kino_sim_mujoco::CameraView::Head,
+                ..third
+            });
+        }
         let feed = kino_sim::mujoco::CameraFeed::start(
             &args.root,
             spec.clone(),
             cfg,
-            cam_cfg,
+            cams,
             args.camera_hz,
             dt,
         )
         .map_err(|e| anyhow::anyhow!("camera: {e}"))?;
         eprintln!(
-            "sim[{}]: camera {w}x{h} at {} Hz on the camera topic",
-            args.root, args.camera_hz
+            "sim[{}]: {} camera{} {w}x{h} at {} Hz on the camera topic",
+            args.root,
+            if args.head_camera {
+                "third-person and head"
+            } else {
+                "third-person"
+            },
+            if args.head_camera { "s" } else { "" },
+            args.camera_hz
         );
         backend.set_camera(feed);
     }

@@ -36,7 +36,8 @@ impl Default for MujocoBackendConfig {
     }
 }
 
-/// The third-person camera published on the camera topic at a low rate for the VLM. It renders in its own thread
+/// The cameras (the third-person view for the VLM, optionally the head camera) published on the camera topic at a
+/// low rate, each frame tagged with its camera. They render in their own thread
 /// from its own copy of the scene (software rendering takes milliseconds, which would stall physics): the physics
 /// loop only copies `qpos` into a shared buffer when the lock is free (never waits for it).
 pub struct CameraFeed {
@@ -53,7 +54,7 @@ impl CameraFeed {
         root: &str,
         scene: SceneSpec,
         robot: RobotConfig,
-        cfg: CameraConfig,
+        cams: Vec<CameraConfig>,
         hz: f64,
         dt: f64,
     ) -> Result<Self, String> {
@@ -78,16 +79,20 @@ impl CameraFeed {
                 let setup = || -> Result<_, String> {
                     let mut plant = MujocoPlant::load(&scene, robot, PlantOptions::default())
                         .map_err(|e| e.to_string())?;
-                    let cam = Camera::new(&plant, cfg).map_err(|e| e.to_string())?;
+                    let cams = cams
+                        .iter()
+                        .map(|c| Camera::new(&plant, *c))
+                        .collect::<Result<Vec<_>, _>>()
+                        .map_err(|e| e.to_string())?;
                     let bus =
                         kino_bus::Bus::new(&root, "sim-camera", ipc_schemas::source::SIM_MUJOCO)
                             .map_err(|e| e.to_string())?;
                     let publ = bus.publisher::<CameraFrame>().map_err(|e| e.to_string())?;
                     *q2.lock().unwrap_or_else(|p| p.into_inner()) = plant.data().qpos().to_vec();
                     plant.data_mut().forward();
-                    Ok((plant, cam, bus, publ))
+                    Ok((plant, cams, bus, publ))
                 };
-                let (mut plant, mut cam, _bus, mut publ) = match setup() {
+                let (mut plant, mut cams, _bus, mut publ) = match setup() {
                     Ok(v) => {
                         let _ = ready_tx.send(Ok(()));
                         v
@@ -111,10 +116,12 @@ impl CameraFeed {
                         plant.data_mut().qpos_mut().copy_from_slice(&q);
                     }
                     plant.data_mut().forward();
-                    cam.render_frame(&mut plant, &mut frame)
-                        .map_err(|e| e.to_string())?;
-                    if publ.publish(&frame).is_ok() {
-                        published += 1;
+                    for cam in &mut cams {
+                        cam.render_frame(&mut plant, &mut frame)
+                            .map_err(|e| e.to_string())?;
+                        if publ.publish(&frame).is_ok() {
+                            published += 1;
+                        }
                     }
                 }
                 Ok(published)

@@ -1,19 +1,32 @@
-//! Third-person RGB camera, rendered offscreen by MuJoCo's renderer (mujoco-rs `renderer`: a headless EGL
-//! context; on a machine without a GPU Mesa's llvmpipe software rasteriser draws it). Published on the camera
-//! topic at a low rate for the VLM.
+//! RGB cameras rendered offscreen by MuJoCo's renderer (mujoco-rs `renderer`: a headless EGL context; on a
+//! machine without a GPU Mesa's llvmpipe software rasteriser draws it), published on the camera topic at a low
+//! rate: the third-person view (for the VLM) and the G1's head camera (the D435 on the torso link, placed by the
+//! project's description: site `d435_link`).
 //!
 //! The renderer is `!Send` (its GL context is current on the thread that made it): build the [`Camera`] on the
 //! thread that renders. Set `LP_NUM_THREADS=1` in the environment of the sim process so llvmpipe does not
 //! compete with the control loop for cores (shared/notes/mujoco_rendering.md §6).
 use crate::{MujocoPlant, SimError};
-use ipc_schemas::{CameraFrame, CAMERA_MAX_BYTES};
+use ipc_schemas::{camera_id, CameraFrame, CAMERA_MAX_BYTES};
+use kino_robot::{Frame, Kinematics, Model};
 use mujoco_rs::prelude::MjvCamera;
 use mujoco_rs::renderer::MjRenderer;
 use std::path::Path;
 
-/// Size and placement of the third-person camera (a free camera that follows the pelvis).
+/// Which view a [`Camera`] renders.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CameraView {
+    /// A free camera that follows the pelvis (distance, azimuth, elevation, look-at offset below).
+    ThirdPerson,
+    /// The head camera: at the description's `d435_link` site, looking along its x axis (47.6° down from the
+    /// torso's forward axis on the G1), no roll; the placement fields below are unused.
+    Head,
+}
+
+/// Size and placement of a camera.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CameraConfig {
+    pub view: CameraView,
     pub width: u32,
     pub height: u32,
     /// Distance from the look-at point, m.
@@ -28,6 +41,7 @@ pub struct CameraConfig {
 impl Default for CameraConfig {
     fn default() -> Self {
         CameraConfig {
+            view: CameraView::ThirdPerson,
             width: 320,
             height: 240,
             distance: 3.0,
@@ -38,10 +52,16 @@ impl Default for CameraConfig {
     }
 }
 
+/// The head camera sits this far ahead of the `d435_link` site along its axis, m: the site is on the head's
+/// surface, and a camera exactly there can see the inside of the head's geometry.
+const HEAD_CAMERA_AHEAD_M: f64 = 0.03;
+
 /// An offscreen renderer of a plant's scene.
 pub struct Camera {
     renderer: MjRenderer,
     cfg: CameraConfig,
+    /// The head view: the description's kinematics and its camera site.
+    head: Option<(Model, Kinematics, Frame)>,
 }
 
 impl Camera {
@@ -70,7 +90,22 @@ impl Camera {
             .camera(MjvCamera::new_free(plant.model()))
             .build(plant.model())
             .map_err(|e| SimError::Render(e.to_string()))?;
-        Ok(Camera { renderer, cfg })
+        let head = match cfg.view {
+            CameraView::ThirdPerson => None,
+            CameraView::Head => {
+                let model = Model::g1();
+                let site = model
+                    .frame("d435_link")
+                    .map_err(|e| SimError::Render(format!("the head camera's site: {e}")))?;
+                let k = model.kinematics();
+                Some((model, k, site))
+            }
+        };
+        Ok(Camera {
+            renderer,
+            cfg,
+            head,
+        })
     }
 
     pub fn config(&self) -> &CameraConfig {
@@ -91,16 +126,39 @@ impl Camera {
                 want,
             });
         }
-        let (root, _) = plant.root_pose();
+        let (lookat, distance, azimuth, elevation) = match &mut self.head {
+            None => {
+                let (root, _) = plant.root_pose();
+                let o = self.cfg.lookat_offset;
+                (
+                    [root[0] + o[0], root[1] + o[1], root[2] + o[2]],
+                    self.cfg.distance,
+                    self.cfg.azimuth,
+                    self.cfg.elevation,
+                )
+            }
+            Some((model, k, site)) => {
+                // A free camera at distance d from its look-at point, looking along (azimuth, elevation): put it
+                // at the site and look along the site's x axis.
+                model.forward(&plant.configuration().0, k);
+                let (p, r) = model.frame_pose(k, *site);
+                let dir = r.x_axis.normalize();
+                let eye = p + HEAD_CAMERA_AHEAD_M * dir;
+                let d = 1.0;
+                let at = eye + d * dir;
+                (
+                    at.to_array(),
+                    d,
+                    dir.y.atan2(dir.x).to_degrees(),
+                    dir.z.clamp(-1.0, 1.0).asin().to_degrees(),
+                )
+            }
+        };
         let cam = self.renderer.camera_mut();
-        cam.lookat = [
-            root[0] + self.cfg.lookat_offset[0],
-            root[1] + self.cfg.lookat_offset[1],
-            root[2] + self.cfg.lookat_offset[2],
-        ];
-        cam.distance = self.cfg.distance;
-        cam.azimuth = self.cfg.azimuth;
-        cam.elevation = self.cfg.elevation;
+        cam.lookat = lookat;
+        cam.distance = distance;
+        cam.azimuth = azimuth;
+        cam.elevation = elevation;
         // sync_data before render: MuJoCo aborts when a scene with geoms is drawn without an update.
         self.renderer
             .sync_data(plant.data_mut())
@@ -125,6 +183,10 @@ impl Camera {
         self.render_rgb(plant, &mut frame.data)?;
         frame.width = self.cfg.width;
         frame.height = self.cfg.height;
+        frame.camera = match self.cfg.view {
+            CameraView::ThirdPerson => camera_id::THIRD_PERSON,
+            CameraView::Head => camera_id::HEAD,
+        };
         Ok(())
     }
 }

@@ -15,7 +15,7 @@ pub mod pacing;
 pub mod plant;
 pub mod scene;
 
-pub use camera::{Camera, CameraConfig};
+pub use camera::{Camera, CameraConfig, CameraView};
 pub use config::{Armature, Hold, RobotConfig};
 pub use error::SimError;
 pub use pacing::{Mode, Pacer};

@@ -1,9 +1,10 @@
-//! The offscreen third-person camera: a real image with the robot in it (EGL + Mesa software rendering).
+//! The offscreen cameras (EGL + Mesa software rendering): the third-person view with the robot in it, and the head
+//! camera looking at what is in front of the robot.
 mod common;
 use common::*;
 use kino_sim_mujoco::{
-    camera::save_png, scenes_dir, Camera, CameraConfig, MujocoPlant, PlantOptions, RobotConfig,
-    SceneSpec,
+    camera::save_png, scenes_dir, Camera, CameraConfig, CameraView, Layout, MujocoPlant,
+    PlantOptions, RobotConfig, SceneSpec,
 };
 
 #[test]
@@ -102,4 +103,84 @@ fn a_frame_larger_than_the_offscreen_buffer_is_refused() {
         },
     );
     assert!(err.is_err());
+}
+
+/// Pixels that differ between two RGB images of `w` wide, and their centroid as fractions of the frame.
+fn changed(a: &[u8], b: &[u8], w: usize) -> (f64, f64, f64) {
+    let (mut n, mut sx, mut sy) = (0usize, 0usize, 0usize);
+    for (p, (pa, pb)) in a.chunks(3).zip(b.chunks(3)).enumerate() {
+        let d: i32 = (0..3).map(|c| (pa[c] as i32 - pb[c] as i32).abs()).sum();
+        if d > 30 {
+            n += 1;
+            sx += p % w;
+            sy += p / w;
+        }
+    }
+    let h = a.len() / 3 / w;
+    let n1 = n.max(1) as f64;
+    (
+        n as f64 / (w * h) as f64,
+        sx as f64 / n1 / w as f64,
+        sy as f64 / n1 / h as f64,
+    )
+}
+
+#[test]
+fn the_head_camera_sees_the_box_in_front_of_the_robot_and_not_when_the_robot_faces_away() {
+    let scene = SceneSpec::with_robot(scenes_dir().join("g1_box_bucket.xml"), robot_12dof());
+    let mut plant =
+        MujocoPlant::load(&scene, RobotConfig::default(), PlantOptions::default()).unwrap();
+    let cfg = CameraConfig {
+        view: CameraView::Head,
+        ..CameraConfig::default()
+    };
+    let mut cam = Camera::new(&plant, cfg).unwrap();
+    let layout = |x: f64| Layout {
+        robot_pos: [0.0, 0.0, 0.793],
+        robot_yaw: 0.0,
+        robot_joints: None,
+        object: Some(([x, 0.0, 0.204], 0.0)),
+    };
+    let mut shot = |plant: &mut MujocoPlant, x: f64| {
+        plant.place(&layout(x)).unwrap();
+        plant.data_mut().forward();
+        let mut buf = vec![0u8; cam.frame_bytes()];
+        cam.render_rgb(plant, &mut buf).unwrap();
+        buf
+    };
+    let ahead = shot(&mut plant, 1.3);
+    let behind = shot(&mut plant, -3.0);
+    let out = std::env::temp_dir().join(format!("kino_head_camera_{}.png", std::process::id()));
+    save_png(&out, cfg.width, cfg.height, &ahead).unwrap();
+    println!("head camera image: {}", out.display());
+    // The D435 looks 47.6° down from the torso's forward axis: a box 1.3 m ahead fills a good part of the view,
+    // centred left-right; one behind the robot is not in it at all.
+    let (frac, cx, cy) = changed(&ahead, &behind, cfg.width as usize);
+    println!("the box covers {:.1} % at ({cx:.2}, {cy:.2})", 100.0 * frac);
+    assert!(
+        frac > 0.05 && frac < 0.8,
+        "box pixels {:.1} %",
+        100.0 * frac
+    );
+    assert!((0.4..0.6).contains(&cx), "box centred left-right: {cx:.2}");
+    assert!(
+        (0.1..0.7).contains(&cy),
+        "box in the view's middle band: {cy:.2}"
+    );
+    // Turning the robot 180° puts the box behind it.
+    plant
+        .place(&Layout {
+            robot_yaw: std::f64::consts::PI,
+            ..layout(1.3)
+        })
+        .unwrap();
+    plant.data_mut().forward();
+    let mut turned = vec![0u8; cam.frame_bytes()];
+    cam.render_rgb(&mut plant, &mut turned).unwrap();
+    let (frac, _, _) = changed(&turned, &behind, cfg.width as usize);
+    assert!(
+        frac < 0.01,
+        "facing away, the box is out of view: {:.2} %",
+        100.0 * frac
+    );
 }

@@ -116,7 +116,7 @@ pub const READ: [&str; TAPPED] = [
 ];
 
 /// The channels served, in a fixed order (index into the counters).
-pub const CHANNELS: [&str; 10] = [
+pub const CHANNELS: [&str; 11] = [
     "/tf",
     "/goal/tf",
     "/joint_states",
@@ -127,6 +127,7 @@ pub const CHANNELS: [&str; 10] = [
     "/log",
     "/robot_description",
     "/foxglove_bridge/stats",
+    "/camera/head/image",
 ];
 
 const TF: usize = 0;
@@ -139,6 +140,7 @@ const STATUS: usize = 6;
 const LOG: usize = 7;
 const DESCRIPTION: usize = 8;
 const STATS: usize = 9;
+const HEAD_CAMERA: usize = 10;
 
 /// A snapshot of the bridge's counters (also its `/foxglove_bridge/stats` channel and `--stats-json` file).
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -345,6 +347,12 @@ fn channels(ctx: &Arc<Context>) -> Result<Vec<Arc<RawChannel>>, BridgeError> {
             CHANNELS[STATS],
             "json",
             json_schema("kino.FoxgloveBridgeStats", stats),
+        )?,
+        raw(
+            ctx,
+            CHANNELS[HEAD_CAMERA],
+            "protobuf",
+            schema_of::<RawImage>(),
         )?,
     ])
 }
@@ -738,17 +746,22 @@ impl Publisher {
             Sample::ControlStatus(m) => self.status(&m, stamp_of(&m.header), mono),
             Sample::Camera(f) => {
                 let t = self.clock.unix_ns(stamp_of(&f.header));
-                if due(&mut self.last[CAMERA], mono, self.rates.camera_hz)
-                    && self.chans[CAMERA].has_sinks()
+                // The head camera's image is in its description frame (on /tf); the third-person view has none.
+                let (ch, frame_id) = if f.camera == ipc_schemas::camera_id::HEAD {
+                    (HEAD_CAMERA, "d435_link")
+                } else {
+                    (CAMERA, "camera")
+                };
+                if due(&mut self.last[ch], mono, self.rates.camera_hz) && self.chans[ch].has_sinks()
                 {
                     let img = kino_viz::raw_image(
                         kino_viz::timestamp(t),
-                        "camera",
+                        frame_id,
                         f.width,
                         f.height,
                         f.pixels(),
                     );
-                    self.put(CAMERA, &img, t, None);
+                    self.put(ch, &img, t, None);
                 }
             }
             Sample::PlannerLog(m) => {

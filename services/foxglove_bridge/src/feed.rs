@@ -9,10 +9,11 @@ use std::time::Duration;
 use ipc_schemas::{source, CameraFrame};
 use kino_bus::{Bus, BusError};
 
-/// Publishes `w`×`h` RGB frames (a gradient whose first byte is the frame number) at `hz` on `root` until `stop`
-/// is set; the thread returns how many it published.
+/// Publishes `w`×`h` RGB frames of camera `camera` ([`ipc_schemas::camera_id`]; a gradient whose first byte is
+/// the frame number) at `hz` on `root` until `stop` is set; the thread returns how many it published.
 pub fn camera_feed(
     root: &str,
+    camera: u32,
     w: u32,
     h: u32,
     hz: f64,
@@ -31,6 +32,7 @@ pub fn camera_feed(
             let mut f = Box::<CameraFrame>::default();
             f.width = w;
             f.height = h;
+            f.camera = camera;
             let n = (w as usize * h as usize * 3).min(f.data.len());
             for (i, b) in f.data[..n].iter_mut().enumerate() {
                 *b = (i % 251) as u8;

@@ -6,7 +6,8 @@
 //! `127.0.0.1:8765`):
 //!
 //! - [`bridge`]: bus → bounded drop-oldest queue → the SDK's well-known messages (`kino_viz`) on the channels
-//!   `/tf`, `/goal/tf`, `/joint_states`, `/joint_command`, `/markers`, `/camera/image`, `/control/status`, `/log`,
+//!   `/tf`, `/goal/tf`, `/joint_states`, `/joint_command`, `/markers`, `/camera/image` (third-person),
+//!   `/camera/head/image` (the head camera, in frame `d435_link`), `/control/status`, `/log`,
 //!   `/robot_description`, `/foxglove_bridge/stats`;
 //! - [`outbox`]: the per-client bounded, drop-oldest, counted queues in front of the SDK's server;
 //! - [`client`]: a small blocking client of the protocol, for the tests and `kino bench foxglove`;

@@ -7,7 +7,7 @@
 
 use foxglove::messages::{FrameTransforms, JointStates, Log, RawImage, SceneUpdate};
 use foxglove::{Decode, Encode};
-use ipc_schemas::{source, Goal, NUM_JOINTS};
+use ipc_schemas::{camera_id, source, Goal, NUM_JOINTS};
 use kino_bus::Bus;
 use kino_foxglove::client::{Advertised, FoxgloveClient};
 use rt_tests::{bin, unique_root, Children};
@@ -75,9 +75,9 @@ fn bridge(root: &str, extra: &[&str], nice: i32) -> (std::process::Child, Socket
 
 type Feed = std::thread::JoinHandle<Result<u64, kino_bus::BusError>>;
 
-/// Camera frames of `w`×`h` at `hz` on `root` until stopped.
+/// Third-person camera frames of `w`×`h` at `hz` on `root` until stopped.
 fn camera_publisher(root: &str, w: u32, h: u32, hz: f64, stop: Arc<AtomicBool>) -> Feed {
-    kino_foxglove::feed::camera_feed(root, w, h, hz, stop).unwrap()
+    kino_foxglove::feed::camera_feed(root, camera_id::THIRD_PERSON, w, h, hz, stop).unwrap()
 }
 
 /// The schema a channel advertised is exactly the SDK's for `T`, and the payload decodes under it.
@@ -105,6 +105,9 @@ fn a_client_receives_transforms_joints_goal_and_images_that_decode_under_the_adv
     let _bridge = Children(vec![b]);
     let stop = Arc::new(AtomicBool::new(false));
     let cam = camera_publisher(&root, 64, 48, 20.0, stop.clone());
+    // The head camera shares the topic; its frames go to their own channel.
+    let head = kino_foxglove::feed::camera_feed(&root, camera_id::HEAD, 32, 24, 20.0, stop.clone())
+        .unwrap();
     // The goal, as the executive sends it: the default pose a metre ahead.
     let bus = Bus::new(&root, "test-goal", source::TEST).unwrap();
     let mut goals = bus.publisher::<Goal>().unwrap();
@@ -129,6 +132,7 @@ fn a_client_receives_transforms_joints_goal_and_images_that_decode_under_the_adv
         "/joint_command",
         "/markers",
         "/camera/image",
+        "/camera/head/image",
         "/control/status",
         "/log",
         "/robot_description",
@@ -196,6 +200,15 @@ fn a_client_receives_transforms_joints_goal_and_images_that_decode_under_the_adv
                 );
                 assert_eq!(img.data.len(), 64 * 48 * 3);
                 assert_eq!(&img.data[1..6], &[1, 2, 3, 4, 5]);
+                assert_eq!(img.frame_id, "camera");
+            }
+            "/camera/head/image" => {
+                let img: RawImage = decode(&ch, &m.payload);
+                assert_eq!((img.width, img.height), (32, 24), "only head frames here");
+                assert_eq!(
+                    img.frame_id, "d435_link",
+                    "in the description's camera frame"
+                );
             }
             "/log" => {
                 let l: Log = decode(&ch, &m.payload);
@@ -217,6 +230,7 @@ fn a_client_receives_transforms_joints_goal_and_images_that_decode_under_the_adv
     }
     stop.store(true, Ordering::Relaxed);
     assert!(cam.join().unwrap().unwrap() > 0);
+    assert!(head.join().unwrap().unwrap() > 0);
     for t in topics {
         assert!(seen.contains_key(t), "nothing on {t}; seen {seen:?}");
     }

@@ -101,7 +101,8 @@ pub struct DerivedRates {
     pub tf_hz: f64,
     /// Goal and object markers (`/markers`), Hz per entity.
     pub markers_hz: f64,
-    /// Camera images (`/camera/image`), Hz; frames a VLM request refers to are always written.
+    /// Camera images per camera (`/camera/image`, the head camera's `/camera/head/image`), Hz; frames a VLM
+    /// request refers to are always written.
     pub camera_hz: f64,
 }
 
@@ -143,6 +144,7 @@ pub struct Sink<W: Write + Seek> {
     tf: u16,
     markers: u16,
     camera: u16,
+    head_camera: u16,
     vlm_image: u16,
     vlm_latency: u16,
     stats: u16,
@@ -155,6 +157,7 @@ pub struct Sink<W: Write + Seek> {
     last_goal_marker: Option<u64>,
     last_object_marker: Option<u64>,
     last_camera: Option<u64>,
+    last_head_camera: Option<u64>,
     camera_ring: VecDeque<Box<CameraFrame>>,
     text: String,
     wrapped: Vec<u8>,
@@ -273,6 +276,7 @@ impl<W: Write + Seek> Sink<W> {
         let markers = w.add_channel(s, "/markers", "protobuf", &none)?;
         let s = sdk_schema(&mut w, kino_viz::schema_of::<RawImage>())?;
         let camera = w.add_channel(s, "/camera/image", "protobuf", &none)?;
+        let head_camera = w.add_channel(s, "/camera/head/image", "protobuf", &none)?;
         let vlm_image = w.add_channel(s, "/vlm/image", "protobuf", &none)?;
         let s = json_schema(&mut w, latency_schema())?;
         let vlm_latency = w.add_channel(s, "/vlm/latency", "json", &none)?;
@@ -285,6 +289,7 @@ impl<W: Write + Seek> Sink<W> {
             tf,
             markers,
             camera,
+            head_camera,
             vlm_image,
             vlm_latency,
             stats,
@@ -295,6 +300,7 @@ impl<W: Write + Seek> Sink<W> {
             last_goal_marker: None,
             last_object_marker: None,
             last_camera: None,
+            last_head_camera: None,
             camera_ring: VecDeque::with_capacity(CAMERA_RING),
             text: String::with_capacity(8192),
             wrapped: Vec::with_capacity(1024),
@@ -414,20 +420,31 @@ impl<W: Write + Seek> Sink<W> {
                 }
             }
             Sample::Camera(frame) => {
-                if Self::due(&mut self.last_camera, t, self.rates.camera_hz) {
+                // The head camera's image is in the description's site frame, which /tf carries; the
+                // third-person view has its own.
+                let head = frame.camera == ipc_schemas::camera_id::HEAD;
+                let (last, channel, frame_id) = if head {
+                    (&mut self.last_head_camera, self.head_camera, "d435_link")
+                } else {
+                    (&mut self.last_camera, self.camera, "camera")
+                };
+                if Self::due(last, t, self.rates.camera_hz) {
                     let img = kino_viz::raw_image(
                         kino_viz::timestamp(t),
-                        "camera",
+                        frame_id,
                         frame.width,
                         frame.height,
                         frame.pixels(),
                     );
-                    self.put_proto(self.camera, seq, t, &img)?;
+                    self.put_proto(channel, seq, t, &img)?;
                 }
-                if self.camera_ring.len() == CAMERA_RING {
-                    self.camera_ring.pop_front();
+                // The planner is shown the third-person view: only its frames can be a request's image.
+                if !head {
+                    if self.camera_ring.len() == CAMERA_RING {
+                        self.camera_ring.pop_front();
+                    }
+                    self.camera_ring.push_back(frame.clone());
                 }
-                self.camera_ring.push_back(frame.clone());
             }
             Sample::VlmRequest(m) if m.camera_seq != 0 => {
                 // The image the planner was shown, next to its request.

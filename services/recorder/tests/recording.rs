@@ -137,6 +137,11 @@ fn a_recorded_run_reads_back_identically_with_the_project_reader_and_the_indepen
     assert_eq!(topic("/vlm/image").schema, "foxglove.RawImage");
     assert_eq!(topic("/vlm/image").count, 1);
     assert_eq!(topic("/camera/image").count, 1);
+    assert_eq!(
+        topic("/camera/head/image").count,
+        1,
+        "the head camera's frame on its own channel"
+    );
     assert_eq!(topic("/vlm/latency").count, 1);
     assert_eq!(topic("/robot_state").encoding, "json");
     assert_eq!(topic("/raw/robot_state").schema, "kino.PackedMessage");
@@ -182,7 +187,13 @@ fn a_recorded_run_reads_back_identically_with_the_project_reader_and_the_indepen
     assert_eq!(py["packed_checked"].as_u64().unwrap(), msgs.len() as u64);
     // The Foxglove channels (the SDK's types and schemas) decode in the independent reader too, every message,
     // and the last world → pelvis transform carries the last state's root height.
-    for t in ["/tf", "/markers", "/camera/image", "/vlm/image"] {
+    for t in [
+        "/tf",
+        "/markers",
+        "/camera/image",
+        "/camera/head/image",
+        "/vlm/image",
+    ] {
         assert_eq!(
             py["foxglove_decoded"][t].as_u64(),
             Some(topic(t).count),

@@ -194,6 +194,8 @@ pub struct Server {
     requests: Subscriber<VlmRequest>,
     replies: Publisher<VlmReply>,
     camera: Subscriber<CameraFrame>,
+    /// The newest third-person frame: the head camera shares the topic, and the planner is shown the scene view.
+    scene: Option<Box<CameraFrame>>,
     stats: ServeStats,
 }
 
@@ -213,8 +215,22 @@ impl Server {
             requests: bus.subscriber()?,
             replies: bus.publisher()?,
             camera: bus.subscriber()?,
+            scene: None,
             stats: ServeStats::default(),
         })
+    }
+
+    /// Takes the camera frames that arrived, keeping the newest of the third-person camera.
+    fn poll_camera(&mut self) {
+        while let Ok(Some(f)) = self.camera.next() {
+            if f.camera != ipc_schemas::camera_id::THIRD_PERSON {
+                continue;
+            }
+            match &mut self.scene {
+                Some(b) => **b = f,
+                None => self.scene = Some(Box::new(f)),
+            }
+        }
     }
 
     pub fn gateway(&self) -> &Gateway {
@@ -278,16 +294,16 @@ impl Server {
 
     /// Starts the next request, or answers it at once when it cannot be sent.
     fn start(&mut self, req: VlmRequest, received: Instant) -> Option<InFlight> {
-        self.camera.poll();
-        let fresh = self
-            .camera
-            .age_ns(ipc_schemas::monotonic_ns())
-            .is_some_and(|age| u128::from(age) <= self.options.max_image_age.as_nanos());
-        let image = if fresh {
-            self.camera.latest().and_then(frame_image)
-        } else {
-            None
-        };
+        self.poll_camera();
+        let now = ipc_schemas::monotonic_ns();
+        let image = self
+            .scene
+            .as_deref()
+            .filter(|f| {
+                u128::from(now.saturating_sub(f.header.stamp_ns))
+                    <= self.options.max_image_age.as_nanos()
+            })
+            .and_then(frame_image);
         match planner_request(&req, image) {
             Ok(pr) => {
                 if pr.image.is_some() {
@@ -320,7 +336,7 @@ impl Server {
         let mut inflight: Option<InFlight> = None;
         let watchdog = self.gateway.config().total_timeout + self.options.watchdog_slack;
         while !stop.load(Ordering::Relaxed) {
-            self.camera.poll();
+            self.poll_camera();
             self.receive(&mut queue);
             if let Some(f) = inflight.take() {
                 if f.handle.is_finished() {

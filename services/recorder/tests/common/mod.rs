@@ -192,23 +192,27 @@ pub fn publish_run(root: &str, hz: f64, duration: Duration, pause: Option<Durati
             out.logs.push(l);
         }
         if k == n / 3 {
-            // A camera frame, then the VLM request that refers to it and the reply.
-            let mut cam = p_cam.loan_uninit().unwrap();
-            let p = cam.payload_mut().as_mut_ptr();
-            // SAFETY: every field of the shared-memory sample is written through raw pointers before
-            // assume_init (the 900 kB frame never passes through the stack).
-            let cam = unsafe {
-                std::ptr::addr_of_mut!((*p).header).write(Header::now(1, source::TEST));
-                std::ptr::addr_of_mut!((*p).width).write(32);
-                std::ptr::addr_of_mut!((*p).height).write(24);
-                let d = std::ptr::addr_of_mut!((*p).data) as *mut u8;
-                for i in 0..CAMERA_MAX_BYTES {
-                    d.add(i).write((i % 251) as u8);
-                }
-                cam.assume_init()
-            };
-            cam.send().unwrap();
-            out.cameras += 1;
+            // A frame of each camera, then the VLM request that refers to the third-person one and the reply.
+            for (seq, camera) in [(2, camera_id::HEAD), (1, camera_id::THIRD_PERSON)] {
+                let mut cam = p_cam.loan_uninit().unwrap();
+                let p = cam.payload_mut().as_mut_ptr();
+                // SAFETY: every field of the shared-memory sample is written through raw pointers before
+                // assume_init (the 900 kB frame never passes through the stack).
+                let cam = unsafe {
+                    std::ptr::addr_of_mut!((*p).header).write(Header::now(seq, source::TEST));
+                    std::ptr::addr_of_mut!((*p).width).write(32);
+                    std::ptr::addr_of_mut!((*p).height).write(24);
+                    std::ptr::addr_of_mut!((*p).camera).write(camera);
+                    std::ptr::addr_of_mut!((*p)._reserved).write(0);
+                    let d = std::ptr::addr_of_mut!((*p).data) as *mut u8;
+                    for i in 0..CAMERA_MAX_BYTES {
+                        d.add(i).write((i % 251) as u8);
+                    }
+                    cam.assume_init()
+                };
+                cam.send().unwrap();
+                out.cameras += 1;
+            }
             std::thread::sleep(Duration::from_millis(5));
             let mut r = VlmRequest {
                 request_id: 11,

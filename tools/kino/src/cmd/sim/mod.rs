@@ -16,7 +16,7 @@ use std::path::PathBuf;
 pub enum SimCmd {
     /// Walk a velocity-commanded policy in MuJoCo and report whether it fell and how far it went.
     Walk(WalkArgs),
-    /// Render the third-person camera image of a scene to a PNG.
+    /// Render a camera image of a scene (the third-person view, or the head camera) to a PNG.
     Render(RenderArgs),
     /// The `sim` process (MuJoCo backend) driven by the `control` process over the bus, the policy walking to a
     /// goal pose; optionally with the fault helpers running beside it.
@@ -118,6 +118,15 @@ pub struct RenderArgs {
     /// Seconds of physics (robot held by its hold gains) before the frame.
     #[arg(long, default_value_t = 0.0)]
     settle: f64,
+    /// The third-person view, or the G1's head camera.
+    #[arg(long, value_enum, default_value_t = View::ThirdPerson)]
+    view: View,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum View {
+    ThirdPerson,
+    Head,
 }
 
 pub fn run(c: SimCmd, json: bool) -> anyhow::Result<()> {
@@ -178,6 +187,10 @@ fn render(a: RenderArgs) -> anyhow::Result<()> {
     let mut cam = Camera::new(
         &plant,
         CameraConfig {
+            view: match a.view {
+                View::ThirdPerson => kino_sim_mujoco::CameraView::ThirdPerson,
+                View::Head => kino_sim_mujoco::CameraView::Head,
+            },
             width: a.width,
             height: a.height,
             ..CameraConfig::default()
