@@ -681,10 +681,13 @@ pub enum Topic {
     /// Request–response services.
     Retarget,
     Path,
+    /// A simulator's ground truth of the robot (a [`RobotState`]) while the robot state carries only what the
+    /// robot itself measures (`sim --sensing robot`): for evaluation, never read by the runtime.
+    GroundTruth,
 }
 
 impl Topic {
-    pub const ALL: [Topic; 12] = [
+    pub const ALL: [Topic; 13] = [
         Topic::RobotState,
         Topic::ObjectState,
         Topic::JointCommand,
@@ -697,6 +700,7 @@ impl Topic {
         Topic::VlmReply,
         Topic::Retarget,
         Topic::Path,
+        Topic::GroundTruth,
     ];
 
     /// Short name used in service names and recordings.
@@ -714,6 +718,7 @@ impl Topic {
             Topic::VlmReply => "vlm_reply",
             Topic::Retarget => "retarget",
             Topic::Path => "path",
+            Topic::GroundTruth => "ground_truth",
         }
     }
 

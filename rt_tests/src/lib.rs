@@ -81,9 +81,20 @@ pub fn spawn_task_physics(
     object: &str,
     control_args: &[std::ffi::OsString],
 ) -> Children {
+    spawn_task_physics_with(root, object, &[], control_args)
+}
+
+/// [`spawn_task_physics`] with `sim_args` added to the backend's (`--sensing robot`).
+pub fn spawn_task_physics_with(
+    root: &str,
+    object: &str,
+    sim_args: &[&str],
+    control_args: &[std::ffi::OsString],
+) -> Children {
     let ws = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
     let sim = std::process::Command::new(bin("sim"))
         .args(["--root", root, "--backend", "mujoco", "--lockstep"])
+        .args(sim_args)
         .arg("--scene")
         .arg(format!("{ws}/runtime/sim_mujoco/scenes/g1_box_bucket.xml"))
         .arg("--robot")

@@ -11,6 +11,10 @@
 //! arms, the policy sees them at its default pose and walks at 0.4 × its speed limits), the carry (≈ 0.95 m at
 //! 0.2–0.45 m/s, the box ≥ 0.34 m off the floor), the brake (with a keyframe goal while carrying, the policy is
 //! steered against its velocity until a double support hands over), the place, the release and the stand-up.
+//! The second test runs the same script with `sim --sensing robot`: the robot state carries only what the G1
+//! measures (a MEMS IMU with noise and bias, noisy encoders) and the estimator's root pose, velocity and
+//! contacts; MuJoCo's truth (the ground-truth topic) checks the estimate (pelvis within 4.4 cm all run) and that
+//! the robot never fell.
 //! What is poor: the place lands the box ≈ 0.45 m past the target, because the robot brakes only once the place
 //! goal arrives (≈ 0.6 m at 0.45 m/s) and the whole-body controller puts the box down at arm's length from
 //! where it stopped.
@@ -68,16 +72,38 @@ enum Phase {
 #[test]
 fn the_control_process_walks_to_the_box_picks_it_up_carries_it_puts_it_on_the_floor_and_stands_up()
 {
-    let root = unique_root("wbc_carry");
+    carry_script(false);
+}
+
+#[test]
+fn the_same_task_succeeds_on_the_estimators_root_state_from_the_imu_and_encoders_alone() {
+    carry_script(true);
+}
+
+/// The script; with `robot_sensing` the robot state carries only what the G1 measures (noisy IMU and encoders)
+/// and the estimator's root state, and MuJoCo's truth (ground-truth topic) checks both the estimate and that the
+/// robot did not fall.
+fn carry_script(robot_sensing: bool) {
+    let root = unique_root(if robot_sensing {
+        "wbc_carry_est"
+    } else {
+        "wbc_carry"
+    });
     let ws = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
     let holosoma = PathBuf::from(
         std::env::var("KINO_HOLOSOMA_DIR").expect("KINO_HOLOSOMA_DIR (source .cache/env.sh)"),
     );
     let onnx = holosoma.join("models/loco/g1_29dof/fastsac_g1_29dof.onnx");
     assert!(onnx.is_file(), "holosoma policy at {}", onnx.display());
-    let _procs = rt_tests::spawn_task_physics(
+    let sim_args: &[&str] = if robot_sensing {
+        &["--sensing", "robot"]
+    } else {
+        &[]
+    };
+    let _procs = rt_tests::spawn_task_physics_with(
         &root,
         &format!("{BOX_X},0,{BOX_Z},0"),
+        sim_args,
         &[
             "--policy".into(),
             onnx.into_os_string(),
@@ -91,6 +117,15 @@ fn the_control_process_walks_to_the_box_picks_it_up_carries_it_puts_it_on_the_fl
     let mut state = bus.subscriber::<RobotState>().unwrap();
     let mut object = bus.subscriber::<ObjectState>().unwrap();
     let mut status = bus.subscriber::<ControlStatus>().unwrap();
+    let mut truth = bus
+        .pubsub_service_for::<RobotState>(ipc_schemas::Topic::GroundTruth)
+        .unwrap()
+        .subscriber()
+        .unwrap();
+    // The estimate against the truth of the same physics step, and the truth's lowest and last pelvis height.
+    let (mut est_err_max, mut compared) = (0.0f32, 0u64);
+    let (mut truth_pelvis_min, mut truth_pelvis_end) = (f32::MAX, 0.0f32);
+    let mut last_truth = None::<RobotState>;
 
     let carry_x = STANDOFF_X + CARRY_M;
     let deadline = Instant::now() + Duration::from_secs(540);
@@ -107,6 +142,7 @@ fn the_control_process_walks_to_the_box_picks_it_up_carries_it_puts_it_on_the_fl
     let mut box_before_place = [0.0f32; 3];
     let mut last_obj = None::<ObjectState>;
     let mut last_pelvis_z = 0.0f32;
+    let mut s_flags_last = 0u32;
     let mut last_t = 0.0;
     let mut report_t = 0.0;
     let (mut box_at_stand, mut pelvis_at_stand) = ([0.0f32; 3], 0.0f32);
@@ -117,10 +153,23 @@ fn the_control_process_walks_to_the_box_picks_it_up_carries_it_puts_it_on_the_fl
     while Instant::now() < deadline && phase != Phase::Done {
         let _ = status.next();
         let _ = object.next();
+        while let Ok(Some(t)) = truth.next() {
+            last_truth = Some(t);
+        }
         let Ok(Some(s)) = state.next() else {
             std::thread::sleep(Duration::from_micros(200));
             continue;
         };
+        if let Some(t) = last_truth.filter(|t| t.tick == s.tick && t_policy.is_some()) {
+            let d = (0..3)
+                .map(|i| (s.root_pos[i] - t.root_pos[i]).powi(2))
+                .sum::<f32>()
+                .sqrt();
+            est_err_max = est_err_max.max(d);
+            compared += 1;
+            truth_pelvis_min = truth_pelvis_min.min(t.root_pos[2]);
+            truth_pelvis_end = t.root_pos[2];
+        }
         let t = s.tick as f64 * 0.002;
         last_t = t;
         if t_policy.is_none() {
@@ -149,6 +198,7 @@ fn the_control_process_walks_to_the_box_picks_it_up_carries_it_puts_it_on_the_fl
         };
         last_obj = Some(o);
         last_pelvis_z = s.root_pos[2];
+        s_flags_last = s.flags;
         pelvis_min = pelvis_min.min(s.root_pos[2]);
         let since = t - phase_t.unwrap_or(t);
         let speed = (s.base_lin_vel[0].powi(2) + s.base_lin_vel[1].powi(2)).sqrt();
@@ -169,7 +219,14 @@ fn the_control_process_walks_to_the_box_picks_it_up_carries_it_puts_it_on_the_fl
             pelvis_min_walk = pelvis_min_walk.min(s.root_pos[2]);
         }
         if phase == Phase::Pick && since < 2.0 {
-            if s.foot_contact == [1, 1] && speed < 0.05 {
+            // Physically still: with robot-like sensing, by the truth of this step (the estimate's raw velocity
+            // is noisier than the 0.05 m/s here; the switch itself low-passes it).
+            let j = match last_truth.filter(|t| robot_sensing && t.tick == s.tick) {
+                Some(t) => t,
+                None => s,
+            };
+            let speed = (j.base_lin_vel[0].powi(2) + j.base_lin_vel[1].powi(2)).sqrt();
+            if j.foot_contact == [1, 1] && speed < 0.05 {
                 still_run += 1;
                 still_best = still_best.max(still_run);
             } else {
@@ -269,9 +326,12 @@ fn the_control_process_walks_to_the_box_picks_it_up_carries_it_puts_it_on_the_fl
         "did not fall walking: pelvis ≥ {pelvis_min_walk}"
     );
     // The switch needs 250 ticks (0.5 s) still on both feet; it gets them only because a keyframe goal makes the
-    // walking policy stand (runtime/control/src/wbc.rs).
+    // walking policy stand (runtime/control/src/wbc.rs). With robot-like sensing the switch judges the estimate
+    // (low-passed) while this counts the truth's raw velocity, so the two runs need not coincide: 0.4 s of
+    // physical stillness (measured: 263 ticks).
+    let need = if robot_sensing { 200 } else { 250 };
     assert!(
-        still_best >= 250,
+        still_best >= need,
         "stood still on both feet for the hand-over: {still_best} ticks"
     );
     assert!(lift_max >= 0.1, "lifted the box ≥ 0.1 m: {lift_max}");
@@ -309,6 +369,30 @@ fn the_control_process_walks_to_the_box_picks_it_up_carries_it_puts_it_on_the_fl
         final_err < 0.6,
         "the box lies within 0.6 m of the place target: {final_err:.3} m"
     );
+    if robot_sensing {
+        eprintln!(
+            "estimate vs truth: {compared} states compared, pelvis position error ≤ {est_err_max:.3} m; truth: \
+             pelvis lowest {truth_pelvis_min:.3} m, last {truth_pelvis_end:.3} m"
+        );
+        assert!(
+            compared > 5000,
+            "the truth was on its topic: {compared} states"
+        );
+        assert!(
+            est_err_max < 0.1,
+            "the estimated pelvis stayed within 0.1 m of the truth: {est_err_max:.3} m"
+        );
+        assert!(
+            truth_pelvis_min > 0.3 && truth_pelvis_end > 0.7,
+            "by the truth, the robot never fell and stands at the end: lowest {truth_pelvis_min:.3}, last \
+             {truth_pelvis_end:.3}"
+        );
+        assert_ne!(
+            s_flags_last & ipc_schemas::state_flags::ESTIMATED,
+            0,
+            "the state is flagged as estimated"
+        );
+    }
     let st = status.latest().expect("control status");
     assert_eq!(st.loop_allocations, 0, "no allocation in the loop");
 }

@@ -139,7 +139,8 @@ impl Default for QosTable {
                 | Topic::VlmRequest
                 | Topic::VlmReply
                 | Topic::Retarget
-                | Topic::Path => Qos::STREAM,
+                | Topic::Path
+                | Topic::GroundTruth => Qos::STREAM,
             };
             entries[i] = (t, qos);
         }

@@ -36,6 +36,14 @@ struct Args {
     /// MuJoCo: publish the third-person camera on the camera topic at this rate (simulated time, Hz; 0 = off).
     #[arg(long, default_value_t = 0.0)]
     camera_hz: f64,
+    /// MuJoCo: what the robot state carries: ground-truth (MuJoCo's root pose, base velocity and contacts), or
+    /// robot (what the G1 measures — a MEMS IMU with noise and bias, noisy encoders — and the estimator's root
+    /// pose, base velocity and contacts; the truth goes to the ground-truth topic for evaluation).
+    #[arg(long, value_enum, default_value_t = Sensing::GroundTruth)]
+    sensing: Sensing,
+    /// MuJoCo: seed of the simulated sensors' noise and biases (--sensing robot).
+    #[arg(long, default_value_t = 1)]
+    sensor_seed: u64,
     /// MuJoCo: also publish the G1's head camera (the D435 on the torso), at the same rate and size.
     #[arg(long)]
     head_camera: bool,
@@ -62,6 +70,12 @@ struct Args {
     /// Write the backend report as JSON to this file on exit.
     #[arg(long)]
     report_json: Option<PathBuf>,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum Sensing {
+    GroundTruth,
+    Robot,
 }
 
 fn main() -> Result<()> {
@@ -153,7 +167,21 @@ fn run_mujoco_process(args: &Args, opts: &RunOptions) -> Result<BackendReport> {
     let bus = kino_bus::Bus::new(&args.root, "sim", source::SIM_MUJOCO)?;
     let mut io = BackendIo::open(&bus).context("opening the backend's bus ports")?;
     let dt = plant.timestep();
+    let start_xy = {
+        let (rp, _) = plant.root_pose();
+        [rp[0], rp[1]]
+    };
     let mut backend = MujocoBackend::new(plant, MujocoBackendConfig::default());
+    if args.sensing == Sensing::Robot {
+        let s = kino_sim::mujoco::RobotSensing::new(args.sensor_seed, start_xy)
+            .context("the state estimator")?;
+        backend.set_sensing(s);
+        eprintln!(
+            "sim[{}]: robot-like sensing: the state carries the IMU, the encoders and the estimator's root state; \
+             the truth is on the ground-truth topic",
+            args.root
+        );
+    }
     if args.camera_hz > 0.0 {
         let (w, h) = args
             .camera_size
@@ -211,6 +239,13 @@ fn run_mujoco_process(args: &Args, opts: &RunOptions) -> Result<BackendReport> {
         mode_text(args.lockstep, backend.dt())
     );
     let report = run_backend(&mut backend, &mut io, opts, stop);
+    if let Some(s) = backend.sensing() {
+        let c = s.counters();
+        eprintln!(
+            "sim[{}]: estimator: {} samples accepted, {} non-finite, {} implausible, {} stale",
+            args.root, c.accepted, c.non_finite, c.implausible, c.stale
+        );
+    }
     if let Some(feed) = backend.take_camera() {
         match feed.finish() {
             Ok(n) => eprintln!("sim[{}]: camera published {n} frames", args.root),

@@ -13,6 +13,9 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use ipc_schemas::{state_flags, CameraFrame, JointCommand, ObjectState, RobotState, NUM_JOINTS};
+use kino_estimator::{
+    EncoderNoise, Estimator, EstimatorConfig, ImuNoise, Sample, SimulatedSensors,
+};
 use kino_sim_mujoco::{Camera, CameraConfig, MujocoPlant, PlantOptions, RobotConfig, SceneSpec};
 
 use crate::process::Backend;
@@ -165,8 +168,88 @@ impl CameraFeed {
     }
 }
 
+/// Robot-like sensing (`sim --sensing robot`): the state carries what the G1 measures — IMU with a MEMS IMU's
+/// noise and bias, noisy encoders ([`kino_estimator::sensors`]) — and the root pose, base velocity and foot
+/// contacts the estimator makes of them; MuJoCo's truth goes to the ground-truth topic only.
+pub struct RobotSensing {
+    sensors: SimulatedSensors,
+    est: Estimator,
+    truth: RobotState,
+    /// The physics step of the last update: the backend republishes the same state until physics steps.
+    last_tick: Option<u64>,
+    published: RobotState,
+}
+
+impl RobotSensing {
+    /// The G1's estimator with the default noise models, biases drawn from `seed`; the world frame's origin is the
+    /// pelvis's start position on the ground (`start_xy`), as on the robot.
+    pub fn new(seed: u64, start_xy: [f64; 2]) -> Result<Self, kino_estimator::EstimatorError> {
+        let mut est = Estimator::g1(EstimatorConfig::default())?;
+        est.reset(start_xy);
+        Ok(Self {
+            sensors: SimulatedSensors::new(seed, ImuNoise::default(), EncoderNoise::default()),
+            est,
+            truth: RobotState::default(),
+            last_tick: None,
+            published: RobotState::default(),
+        })
+    }
+
+    /// Counts of accepted and refused samples.
+    pub fn counters(&self) -> kino_estimator::Counters {
+        *self.est.counters()
+    }
+
+    /// Replaces the truth in `s` (written by the plant) with the sensors' readings and the estimate.
+    fn sense(&mut self, plant: &MujocoPlant, s: &mut RobotState) {
+        self.truth = *s;
+        if self.last_tick == Some(plant.tick()) {
+            // No physics step since: the same readings (the estimator refuses a sample that is not newer).
+            let (header, flags) = (s.header, s.flags);
+            *s = self.published;
+            s.header = header;
+            s.flags = (flags & !(state_flags::GROUND_TRUTH | state_flags::ESTIMATED))
+                | (self.published.flags & state_flags::ESTIMATED);
+            return;
+        }
+        self.last_tick = Some(plant.tick());
+        let f3 = |a: [f32; 3]| a.map(f64::from);
+        let (imu_q, gyro) = plant.imu();
+        let reading = self.sensors.imu(plant.timestep(), imu_q, gyro, f3(s.accel));
+        let (q, dq) = plant.joint_state();
+        let (q, dq) = self.sensors.encoders(&q, &dq);
+        let sample = Sample {
+            time_s: plant.time(),
+            imu_quat: reading.quat,
+            gyro: reading.gyro,
+            accel: reading.accel,
+            q,
+            dq,
+            contact: None,
+        };
+        let _ = self.est.update(&sample);
+        // What the robot reports: the IMU and the encoders as measured.
+        s.imu_quat = reading.quat.map(|v| v as f32);
+        s.base_ang_vel = reading.gyro.map(|v| v as f32);
+        s.accel = reading.accel.map(|v| v as f32);
+        s.q = q.map(|v| v as f32);
+        s.dq = dq.map(|v| v as f32);
+        // The estimate: the last good one even when this sample was refused (never the truth), flagged only when
+        // this sample was accepted.
+        let e = self.est.estimate();
+        s.root_pos = e.root_pos.map(|v| v as f32);
+        s.root_quat = e.root_quat.map(|v| v as f32);
+        s.base_lin_vel = e.base_lin_vel.map(|v| v as f32);
+        s.foot_contact = e.foot_contact.map(u8::from);
+        s.flags &= !state_flags::GROUND_TRUTH;
+        e.write_to(s);
+        self.published = *s;
+    }
+}
+
 pub struct MujocoBackend {
     camera: Option<CameraFeed>,
+    sensing: Option<RobotSensing>,
     plant: MujocoPlant,
     /// Stale / invalid commands and the supervisor's override → damping, on simulated time (steps × dt).
     guard: CommandGuard,
@@ -191,6 +274,7 @@ impl MujocoBackend {
             dt_ns,
             plant,
             camera: None,
+            sensing: None,
             damping: false,
             damp_cmd,
         }
@@ -203,6 +287,15 @@ impl MujocoBackend {
     /// Publish the camera with this feed.
     pub fn set_camera(&mut self, feed: CameraFeed) {
         self.camera = Some(feed);
+    }
+
+    /// Publish robot-like sensing and the estimate instead of the truth (which goes to the ground-truth topic).
+    pub fn set_sensing(&mut self, sensing: RobotSensing) {
+        self.sensing = Some(sensing);
+    }
+
+    pub fn sensing(&self) -> Option<&RobotSensing> {
+        self.sensing.as_ref()
     }
 
     /// Removes the camera feed (to stop it).
@@ -218,12 +311,19 @@ impl Backend for MujocoBackend {
 
     fn write_state(&mut self, s: &mut RobotState, lockstep: bool) {
         self.plant.write_state(s);
+        if let Some(sense) = &mut self.sensing {
+            sense.sense(&self.plant, s);
+        }
         if lockstep {
             s.flags |= state_flags::LOCKSTEP;
         }
         if self.damping {
             s.flags |= state_flags::BACKEND_DAMPING;
         }
+    }
+
+    fn ground_truth(&self) -> Option<&RobotState> {
+        self.sensing.as_ref().map(|s| &s.truth)
     }
 
     fn write_object(&mut self, o: &mut ObjectState) -> bool {

@@ -31,6 +31,8 @@ pub struct BackendIo {
     pub command: Subscriber<JointCommand>,
     pub goal: Subscriber<Goal>,
     pub safety: Subscriber<SafetyOverride>,
+    /// The simulator's truth while the state carries robot-like sensing (evaluation only).
+    pub truth: Publisher<RobotState>,
 }
 
 impl BackendIo {
@@ -41,6 +43,9 @@ impl BackendIo {
             command: bus.subscriber()?,
             goal: bus.subscriber()?,
             safety: bus.subscriber()?,
+            truth: bus
+                .pubsub_service_for::<RobotState>(ipc_schemas::Topic::GroundTruth)?
+                .publisher(bus.source())?,
         })
     }
 }
@@ -73,6 +78,10 @@ pub trait Backend {
     /// Step period, s.
     fn dt(&self) -> f64;
     fn write_state(&mut self, s: &mut RobotState, lockstep: bool);
+    /// The truth of the state last written, when the state itself is not the truth (robot-like sensing).
+    fn ground_truth(&self) -> Option<&RobotState> {
+        None
+    }
     /// Writes the object's state; false when the backend has no object.
     fn write_object(&mut self, o: &mut ObjectState) -> bool;
     /// The executive's goal (the kinematic plant walks its base to it; physics ignores it).
@@ -177,6 +186,9 @@ pub fn run_backend<B: Backend>(
         }
         plant.write_state(&mut state, opts.lockstep);
         let _ = io.state.publish(&state);
+        if let Some(t) = plant.ground_truth() {
+            let _ = io.truth.publish(t);
+        }
         let state_seq = io.state.last_seq();
         if report.steps % opts.object_every == 0 && plant.write_object(&mut object) {
             let _ = io.object.publish(&object);
