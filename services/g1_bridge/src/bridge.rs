@@ -95,6 +95,8 @@ pub struct Bridge<B: BusPort> {
     out: LowCmd,
     state_msg: RobotState,
     torso: Option<(ImuState, u64)>,
+    /// The base-state estimator (None only if the shipped description could not build it, which is logged).
+    est: Option<kino_estimator::Estimator>,
     last_forwarded_seq: u64,
     stats: BridgeStats,
     last_class: Option<u8>,
@@ -148,8 +150,18 @@ pub fn describe(d: &Decision) -> String {
 }
 
 impl<B: BusPort> Bridge<B> {
-    pub fn new(cfg: BridgeConfig, dds: DdsTransport, bus: B, log: Log) -> Self {
+    pub fn new(cfg: BridgeConfig, dds: DdsTransport, bus: B, mut log: Log) -> Self {
+        let est = match kino_estimator::Estimator::g1(kino_estimator::EstimatorConfig::default()) {
+            Ok(e) => Some(e),
+            Err(e) => {
+                log(&format!(
+                    "no state estimator ({e}): the robot state carries no root pose or base velocity"
+                ));
+                None
+            }
+        };
         Self {
+            est,
             safety: Safety::new(cfg.safety.clone()),
             cfg,
             dds,
@@ -232,6 +244,9 @@ impl<B: BusPort> Bridge<B> {
             self.last_forwarded_seq,
             damping,
         );
+        if let Some(est) = &mut self.est {
+            translate::estimate_root(est, &mut self.state_msg);
+        }
         self.bus.publish_state(&self.state_msg)?;
         Ok(true)
     }

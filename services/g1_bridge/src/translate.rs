@@ -86,3 +86,14 @@ pub fn joint_targets(c: &JointCommand) -> JointTargets {
         tau: c.tau_ff,
     }
 }
+
+/// The root state the G1 does not report, from the estimator fed with the translated state's own IMU and
+/// encoders at the robot's tick (ms): root pose, base velocity and foot contacts, flagged
+/// [`ESTIMATED`](state_flags::ESTIMATED) when the sample was accepted. A refused sample (non-finite, implausible,
+/// not newer than the last) never reaches the filter; the state then keeps the translation's placeholders (root at
+/// the origin, zero velocity) without the flag, and the loop's freshness rule applies. Allocation-free.
+pub fn estimate_root(est: &mut kino_estimator::Estimator, out: &mut RobotState) {
+    let sample = kino_estimator::Sample::from_robot_state(out, out.tick as f64 * 1e-3);
+    let _ = est.update(&sample);
+    est.estimate().write_to(out);
+}

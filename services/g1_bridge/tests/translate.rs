@@ -91,3 +91,53 @@ fn passive_and_unknown_modes_become_bridge_damping_and_the_rest_is_forwarded() {
         assert_eq!((t.seq, t.stamp_ns, t.q[3], t.tau[4]), (9, 123, 0.5, 1.5));
     }
 }
+
+#[test]
+fn a_standing_robots_lowstate_gets_an_estimated_root_and_a_nan_sample_only_drops_the_flag() {
+    use kino_g1_bridge::translate::estimate_root;
+    let mut est =
+        kino_estimator::Estimator::g1(kino_estimator::EstimatorConfig::default()).unwrap();
+    let mut s = LowState::default();
+    s.imu_state.quaternion = [1.0, 0.0, 0.0, 0.0];
+    s.imu_state.accelerometer = [0.0, 0.0, 9.81];
+    for (i, q) in kino_robot::default_pose().iter().enumerate() {
+        s.motor_state[i].q = *q as f32;
+    }
+    let mut out = RobotState::default();
+    // 1 s at 500 Hz: the G1's tick counts milliseconds.
+    for k in 0..500 {
+        s.tick = 2 * k;
+        robot_state(&mut out, &s, None, 0, false);
+        estimate_root(&mut est, &mut out);
+    }
+    assert_ne!(out.flags & state_flags::ESTIMATED, 0, "{:?}", out.flags);
+    let z = out.root_pos[2];
+    assert!((z - 0.76).abs() < 0.05, "standing pelvis height {z}");
+    assert!(
+        out.base_lin_vel.iter().all(|v| v.abs() < 1e-3),
+        "{:?}",
+        out.base_lin_vel
+    );
+    assert_eq!(out.foot_contact, [1, 1]);
+    // A NaN gyro: the flag drops, the filter keeps its state.
+    s.tick += 2;
+    s.imu_state.gyroscope = [f32::NAN, 0.0, 0.0];
+    robot_state(&mut out, &s, None, 0, false);
+    estimate_root(&mut est, &mut out);
+    assert_eq!(
+        out.flags & state_flags::ESTIMATED,
+        0,
+        "a refused sample is not an estimate"
+    );
+    assert_eq!(est.counters().non_finite, 1);
+    s.tick += 2;
+    s.imu_state.gyroscope = [0.0; 3];
+    robot_state(&mut out, &s, None, 0, false);
+    estimate_root(&mut est, &mut out);
+    assert_ne!(out.flags & state_flags::ESTIMATED, 0);
+    assert!(
+        (out.root_pos[2] - z).abs() < 1e-3,
+        "the estimate went on where it was: {}",
+        out.root_pos[2]
+    );
+}
