@@ -33,6 +33,22 @@ pub const WORLD: &str = "world";
 /// The frame prefix of the goal's ghost pose.
 pub const GOAL_PREFIX: &str = "goal/";
 
+/// The rate limit of a derived channel (the recorder's and the live view's): true, and `now_ns` noted, when
+/// `1/hz` has passed since the last noted time (or none was, or the clock went back); never for `hz <= 0`.
+pub fn due(last: &mut Option<u64>, now_ns: u64, hz: f64) -> bool {
+    if hz <= 0.0 {
+        return false;
+    }
+    let period = (1e9 / hz) as u64;
+    match *last {
+        Some(t) if now_ns >= t && now_ns - t < period => false,
+        _ => {
+            *last = Some(now_ns);
+            true
+        }
+    }
+}
+
 /// A time in ns as a Foxglove timestamp.
 pub fn timestamp(ns: u64) -> Timestamp {
     Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32)
@@ -464,6 +480,23 @@ pub fn json_of(schema_name: &str, data: &[u8]) -> Option<serde_json::Value> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_derived_channel_is_due_once_per_period_again_after_the_clock_goes_back_and_never_at_zero_rate(
+    ) {
+        let mut last = None;
+        let ms = 1_000_000;
+        let fired: Vec<u64> = (0..100u64)
+            .map(|k| k * ms)
+            .filter(|&t| due(&mut last, t, 20.0))
+            .collect();
+        assert_eq!(fired, [0, 50 * ms]);
+        assert!(
+            due(&mut last, 10 * ms, 20.0),
+            "a clock that went back starts over"
+        );
+        assert!(!(0..10).any(|k| due(&mut None, k, 0.0)));
+    }
 
     #[test]
     fn relative_transform_composes_back_to_the_child_world_pose() {

@@ -13,7 +13,7 @@ use foxglove::websocket::{ChannelView, Client, ServerListener};
 use foxglove::{Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
 use ipc_schemas::{ControlMode, ControlStatus, Goal, ModeReason};
 use kino_bus::tap::{Sample, Tap, TAPPED};
-use kino_viz::{LogLevel, RobotView, UnixClock};
+use kino_viz::{due, LogLevel, RobotView, UnixClock};
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -558,20 +558,6 @@ struct Publisher {
     path: Vec<[f32; 3]>,
     last_goal_id: u64,
     last_mode: Option<(u32, u32)>,
-}
-
-fn due(last: &mut Option<u64>, now: u64, hz: f64) -> bool {
-    if hz <= 0.0 {
-        return false;
-    }
-    let period = (1e9 / hz) as u64;
-    match *last {
-        Some(t) if now >= t && now - t < period => false,
-        _ => {
-            *last = Some(now);
-            true
-        }
-    }
 }
 
 impl Publisher {

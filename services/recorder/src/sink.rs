@@ -358,20 +358,6 @@ impl<W: Write + Seek> Sink<W> {
         self.derived_seq
     }
 
-    fn due(last: &mut Option<u64>, now: u64, hz: f64) -> bool {
-        if hz <= 0.0 {
-            return false;
-        }
-        let period = (1e9 / hz) as u64;
-        match *last {
-            Some(t) if now >= t && now - t < period => false,
-            _ => {
-                *last = Some(now);
-                true
-            }
-        }
-    }
-
     /// Writes one bus sample and whatever derived messages are due. `recv_ns` stands in for an unstamped header.
     pub fn write_sample(&mut self, s: &Sample, recv_ns: u64) -> mcap::McapResult<()> {
         let h = *s.header();
@@ -403,17 +389,19 @@ impl<W: Write + Seek> Sink<W> {
         }
         match s {
             // The guards decide (and note) whether a derived message is due.
-            Sample::RobotState(m) if Self::due(&mut self.last_tf, t, self.rates.tf_hz) => {
+            Sample::RobotState(m) if kino_viz::due(&mut self.last_tf, t, self.rates.tf_hz) => {
                 self.write_tf(m, t)?;
             }
-            Sample::Goal(m) if Self::due(&mut self.last_goal_marker, t, self.rates.markers_hz) => {
+            Sample::Goal(m)
+                if kino_viz::due(&mut self.last_goal_marker, t, self.rates.markers_hz) =>
+            {
                 let e = kino_viz::goal_entity(m, self.object_half, kino_viz::timestamp(t));
                 let seq = self.next_derived_seq();
                 self.put_proto(self.markers, seq, t, &kino_viz::scene_update(vec![e]))?;
             }
             Sample::ObjectState(m) => {
                 self.object_half = Some(m.half_extents);
-                if Self::due(&mut self.last_object_marker, t, self.rates.markers_hz) {
+                if kino_viz::due(&mut self.last_object_marker, t, self.rates.markers_hz) {
                     let e = kino_viz::object_entity(m, kino_viz::timestamp(t));
                     let seq = self.next_derived_seq();
                     self.put_proto(self.markers, seq, t, &kino_viz::scene_update(vec![e]))?;
@@ -428,7 +416,7 @@ impl<W: Write + Seek> Sink<W> {
                 } else {
                     (&mut self.last_camera, self.camera, "camera")
                 };
-                if Self::due(last, t, self.rates.camera_hz) {
+                if kino_viz::due(last, t, self.rates.camera_hz) {
                     let img = kino_viz::raw_image(
                         kino_viz::timestamp(t),
                         frame_id,
