@@ -105,11 +105,13 @@ impl Qos {
         max_subscribers: 12,
         max_nodes: 24,
     };
-    /// Camera frames: large payload, depth 1.
+    /// Camera frames: large payload, one deep per camera. Two cameras (third-person and head) share the topic; at
+    /// depth 1 a head frame published right after a third-person one overwrote it before a slower subscriber polled,
+    /// so the VLM gateway (which keeps only the third-person camera) or the recorder could miss it.
     pub const CAMERA: Qos = Qos {
         safe_overflow: true,
-        history: 1,
-        buffer: 1,
+        history: 2,
+        buffer: 2,
         max_publishers: 2,
         max_subscribers: 6,
         max_nodes: 24,
