@@ -168,9 +168,24 @@ pub struct ObjectState {
     pub object_id: u32,
     /// 1 when the pose is valid (object observed).
     pub valid: u8,
-    /// 1 when the object is held by the robot (simulation knows; perception may not).
+    /// 1 when the object is held by the robot: the MuJoCo backend judges it from contacts (both hands touch it and
+    /// nothing but the robot does); the kinematic plant by its attach rule; perception may not know.
     pub attached: u8,
-    pub _pad: [u8; 2],
+    /// What touches the object, [`object_contact`] bits (0 where the source cannot tell).
+    pub contacts: u8,
+    pub _pad: [u8; 1],
+}
+
+/// Bits of [`ObjectState::contacts`].
+pub mod object_contact {
+    /// The left arm (elbow outwards: forearm, wrist, hand).
+    pub const LEFT_HAND: u8 = 1;
+    /// The right arm (elbow outwards).
+    pub const RIGHT_HAND: u8 = 2;
+    /// Anything that is not the robot (the floor, another object).
+    pub const ENVIRONMENT: u8 = 4;
+    /// Both hands: grasped (held when nothing else touches it).
+    pub const BOTH_HANDS: u8 = LEFT_HAND | RIGHT_HAND;
 }
 
 /// Control modes, shared by [`JointCommand::mode`] and [`ControlStatus::mode`].
@@ -292,7 +307,10 @@ pub struct ControlStatus {
     /// 1 when the active controller does not track the goal's joint targets (a velocity-commanded walking policy
     /// follows only the goal's root): `joint_rmse_rad` is then reported but is no goal-reaching criterion.
     pub joint_goal_untracked: u8,
-    pub _pad: [u8; 1],
+    /// 1 while the active controller is still realising the goal (a whole-body controller that has not yet handed
+    /// over, or whose stage trajectory has not ended): the robot may be still between two phases of one goal, so
+    /// "stationary" alone is not "reached".
+    pub goal_in_progress: u8,
     pub ticks: u64,
     pub overruns: u64,
     pub skipped_ticks: u64,

@@ -167,6 +167,13 @@ pub fn run_demo(sc: &Scenario, watch_executive: bool) -> Result<DemoReport, Demo
     Ok(DemoReport {
         instruction: sc.instruction.clone(),
         object: sc.object.name().into(),
+        backend: if sc.mujoco.is_some() {
+            "mujoco"
+        } else {
+            "kinematic"
+        }
+        .into(),
+        robot: sc.mujoco.as_ref().map(|m| m.robot.display().to_string()),
         task_complete: summary.task_complete,
         success: summary.success,
         object_error_m: summary.object_error_m,
@@ -194,8 +201,15 @@ pub fn demo_subprocess(
     args: &[String],
     run_dir: &Path,
 ) -> Result<DemoReport, DemoError> {
+    // Eval and the planner bench measure planner logic over many runs: the kinematic plant unless a backend is named.
+    let sim: &[&str] = if args.iter().any(|a| a == "--sim") {
+        &[]
+    } else {
+        &["--sim", "kinematic"]
+    };
     let out = std::process::Command::new(kino)
         .args(["demo", "--json", "--no-record"])
+        .args(sim)
         .args(args)
         .arg("--run-dir")
         .arg(run_dir)

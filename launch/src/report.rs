@@ -119,6 +119,10 @@ pub struct DemoControl {
 pub struct DemoReport {
     pub instruction: String,
     pub object: String,
+    /// `mujoco` (physics) or `kinematic` (the fast plant: follows goals exactly, carries by rule).
+    pub backend: String,
+    /// The robot MJCF (MuJoCo only).
+    pub robot: Option<String>,
     pub task_complete: bool,
     pub success: bool,
     pub object_error_m: Option<f64>,

@@ -49,6 +49,17 @@ impl Object {
     }
 }
 
+/// The robot of a MuJoCo scenario and what drives it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MujocoRobot {
+    /// The 29-DoF G1 (`robots/g1/g1_mjlab_nomesh.xml`): the holosoma walking policy for locomotion goals, the
+    /// whole-body keyframe controller (`control --wbc`) for the manipulation stages. The task scenario.
+    G1Wbc,
+    /// The 12-DoF G1 (`robots/g1_12dof/g1_12dof.xml`) with the released Unitree walking LSTM: walks, cannot
+    /// manipulate (no arms or waist in the model).
+    G1Walk12,
+}
+
 /// MuJoCo backend files, all checked to exist.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MujocoFiles {
@@ -56,6 +67,25 @@ pub struct MujocoFiles {
     pub robot: PathBuf,
     pub policy: PathBuf,
     pub policy_contract: PathBuf,
+    /// Control runs the whole-body controller beside the policy, and the executive places goals for it.
+    pub whole_body: bool,
+}
+
+/// The installed holosoma-inference package: `KINO_HOLOSOMA_DIR` (written by `tools/setup`), else the checkout's
+/// venv.
+pub fn holosoma_dir() -> PathBuf {
+    if let Some(d) = std::env::var_os("KINO_HOLOSOMA_DIR") {
+        return PathBuf::from(d);
+    }
+    let lib = checkout_dir().join(".venv/lib");
+    std::fs::read_dir(&lib)
+        .ok()
+        .and_then(|rd| {
+            rd.flatten()
+                .map(|e| e.path().join("site-packages/holosoma_inference"))
+                .find(|p| p.is_dir())
+        })
+        .unwrap_or_else(|| lib.join("python3/site-packages/holosoma_inference"))
 }
 
 /// A file a scenario needs that is not there.
@@ -69,9 +99,10 @@ pub fn checkout_dir() -> PathBuf {
 }
 
 impl MujocoFiles {
-    /// Each file given, else its default: the box-and-bucket scene, the 12-DoF G1, the released walking policy
-    /// and its contract.
+    /// Each file given, else the default of `which`: the box-and-bucket scene, and the robot, policy and contract
+    /// of [`MujocoRobot`].
     pub fn resolve(
+        which: MujocoRobot,
         scene: Option<PathBuf>,
         robot: Option<PathBuf>,
         policy: Option<PathBuf>,
@@ -86,20 +117,27 @@ impl MujocoFiles {
                 Err(MissingFile(p))
             }
         };
+        let (robot_d, policy_d, contract_d) = match which {
+            MujocoRobot::G1Wbc => (
+                shared.join("robots/g1/g1_mjlab_nomesh.xml"),
+                holosoma_dir().join("models/loco/g1_29dof/fastsac_g1_29dof.onnx"),
+                "weights/holosoma_g1_29dof_loco.json",
+            ),
+            MujocoRobot::G1Walk12 => (
+                shared.join("robots/g1_12dof/g1_12dof.xml"),
+                shared.join("policies/g1_locomotion/g1_motion_lstm.onnx"),
+                "weights/unitree_g1_walking.json",
+            ),
+        };
         Ok(Self {
             scene: pick(
                 scene,
                 kino_sim_mujoco::scenes_dir().join("g1_box_bucket.xml"),
             )?,
-            robot: pick(robot, shared.join("robots/g1_12dof/g1_12dof.xml"))?,
-            policy: pick(
-                policy,
-                shared.join("policies/g1_locomotion/g1_motion_lstm.onnx"),
-            )?,
-            policy_contract: pick(
-                policy_contract,
-                checkout_dir().join("weights/unitree_g1_walking.json"),
-            )?,
+            robot: pick(robot, robot_d)?,
+            policy: pick(policy, policy_d)?,
+            policy_contract: pick(policy_contract, checkout_dir().join(contract_d))?,
+            whole_body: which == MujocoRobot::G1Wbc,
         })
     }
 }
@@ -113,11 +151,14 @@ pub struct Scenario {
     /// `builtin`, or `ollama:URL#MODEL` / `openai:URL#MODEL` through the `vlm_gateway` process.
     pub planner: String,
     pub target: [f64; 2],
-    /// Kinematic plant only: where the object starts (MuJoCo: where the scene puts it).
+    /// Where the object starts (x, y; it rests on the floor, unturned).
     pub object_at: [f64; 2],
     pub object_half: [f64; 3],
     /// `None`: the kinematic plant.
     pub mujoco: Option<MujocoFiles>,
+    /// MuJoCo: physics steps only when control has answered the last state (`--lockstep` on sim and control), so
+    /// the run is the same on a loaded 2-core machine as on the robot's computer, only slower than real time.
+    pub lockstep: bool,
     pub timeout_s: f64,
     pub run_dir: PathBuf,
     pub record: bool,
@@ -156,8 +197,16 @@ impl Scenario {
                 .extend([s("--cpu"), (self.ncpu - 1).to_string()]);
         }
         let path = |p: &Path| p.display().to_string();
+        let (o, h) = (self.object_at, self.object_half);
+        let object = format!("{},{},{},0", o[0], o[1], h[2]);
         let sim_args = match &self.mujoco {
             Some(m) => {
+                if self.lockstep {
+                    control.args.push(s("--lockstep"));
+                }
+                if m.whole_body {
+                    control.args.push(s("--wbc"));
+                }
                 control.args.extend([
                     s("--policy"),
                     path(&m.policy),
@@ -168,23 +217,30 @@ impl Scenario {
                 ]);
                 // The third-person image the VLM planner sees with each request, and the head camera (recorded,
                 // on the live view): --camera-hz 1 each.
-                vec![
+                let mut a = vec![
                     s("--backend"),
                     s("mujoco"),
                     s("--scene"),
                     path(&m.scene),
                     s("--robot"),
                     path(&m.robot),
+                    s("--object"),
+                    object,
+                    s("--start"),
+                    s("0,0,0"),
                     s("--camera-hz"),
                     s("1"),
                     s("--head-camera"),
-                ]
+                ];
+                if self.lockstep {
+                    a.push(s("--lockstep"));
+                }
+                a
             }
             None => {
-                let (o, h) = (self.object_at, self.object_half);
                 vec![
                     s("--object"),
-                    format!("{},{},{},0", o[0], o[1], h[2]),
+                    object,
                     s("--object-half"),
                     format!("{},{},{}", h[0], h[1], h[2]),
                 ]
@@ -233,6 +289,13 @@ impl Scenario {
                 path(&self.summary_path()),
             ],
         );
+        if self.mujoco.as_ref().is_some_and(|m| m.whole_body) {
+            exec.args.push(s("--whole-body"));
+        }
+        if self.mujoco.is_some() && self.lockstep {
+            // Physics runs as fast as the loop answers: goal times and object speeds in simulated time.
+            exec.args.extend([s("--clock"), s("robot")]);
+        }
         exec.restart = false;
         processes.push(exec);
         LaunchFile {
@@ -257,6 +320,7 @@ mod tests {
             object_at: [1.5, 0.0],
             object_half: Object::Bucket.half_extents(),
             mujoco: None,
+            lockstep: false,
             timeout_s: 60.0,
             run_dir: "/tmp/run".into(),
             record: false,
@@ -333,15 +397,39 @@ mod tests {
             robot: "/r.xml".into(),
             policy: "/p.onnx".into(),
             policy_contract: "/c.json".into(),
+            whole_body: false,
         });
         let f = sc.launch_file();
         let sim = args(&f, "sim");
         assert_eq!(&sim[..4], ["--backend", "mujoco", "--scene", "/s.xml"]);
         assert!(sim.windows(2).any(|w| w == ["--camera-hz", "1"]));
+        assert!(sim.windows(2).any(|w| w == ["--object", "1.5,0,0.17,0"]));
         assert!(sim.iter().any(|a| a == "--head-camera"));
-        assert!(args(&f, "control")
-            .windows(2)
-            .any(|w| w == ["--policy", "/p.onnx"]));
+        assert!(!sim.iter().any(|a| a == "--lockstep"));
+        let control = args(&f, "control");
+        assert!(control.windows(2).any(|w| w == ["--policy", "/p.onnx"]));
+        assert!(!control.iter().any(|a| a == "--wbc"));
+        assert!(!args(&f, "executive").iter().any(|a| a == "--whole-body"));
+    }
+
+    #[test]
+    fn the_whole_body_scenario_runs_the_controller_in_lockstep_and_tells_the_executive() {
+        let mut sc = scenario();
+        sc.lockstep = true;
+        sc.mujoco = Some(MujocoFiles {
+            scene: "/s.xml".into(),
+            robot: "/g1.xml".into(),
+            policy: "/p.onnx".into(),
+            policy_contract: "/c.json".into(),
+            whole_body: true,
+        });
+        let f = sc.launch_file();
+        assert!(args(&f, "sim").iter().any(|a| a == "--lockstep"));
+        let control = args(&f, "control");
+        assert!(control.iter().any(|a| a == "--lockstep") && control.iter().any(|a| a == "--wbc"));
+        let ex = args(&f, "executive");
+        assert!(ex.iter().any(|a| a == "--whole-body"));
+        assert!(ex.windows(2).any(|w| w == ["--clock", "robot"]));
     }
 
     #[test]
@@ -361,7 +449,14 @@ mod tests {
 
     #[test]
     fn a_missing_mujoco_file_is_named() {
-        let e = MujocoFiles::resolve(Some("/no/scene.xml".into()), None, None, None).unwrap_err();
+        let e = MujocoFiles::resolve(
+            MujocoRobot::G1Wbc,
+            Some("/no/scene.xml".into()),
+            None,
+            None,
+            None,
+        )
+        .unwrap_err();
         assert_eq!(e.0, PathBuf::from("/no/scene.xml"));
     }
 }

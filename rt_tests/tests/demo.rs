@@ -73,7 +73,7 @@ const BUCKET_STAGES: [&str; 7] = [
 #[test]
 fn the_demo_completes_the_box_task_with_the_builtin_planner_and_records_the_run() {
     let dir = scratch("box");
-    let v = run_json(&["demo", "--json", "--run-dir", &dir]);
+    let v = run_json(&["demo", "--json", "--sim", "kinematic", "--run-dir", &dir]);
     assert_task_done(&v, &BOX_STAGES);
     assert_eq!(v["planner"]["kind"], "builtin");
     let rec = v["recording"]
@@ -99,6 +99,8 @@ fn the_demo_completes_the_bucket_task_with_the_builtin_planner() {
         "demo",
         "--json",
         "--no-record",
+        "--sim",
+        "kinematic",
         "--object",
         "bucket",
         "--run-dir",
@@ -200,6 +202,9 @@ fn on_mujoco_physics_the_walking_policy_takes_the_robot_to_the_box_and_the_pick_
         "--no-record",
         "--sim",
         "mujoco",
+        "--mujoco-robot",
+        "g1-walk12",
+        "--real-time",
         "--timeout-s",
         "60",
         "--run-dir",
@@ -228,4 +233,46 @@ fn on_mujoco_physics_the_walking_policy_takes_the_robot_to_the_box_and_the_pick_
             .all(|e| e[2] != "Damping" || e[3] == "state_stale" || e[3] == "startup"),
         "{tl:?}"
     );
+}
+
+#[test]
+fn by_default_the_demo_runs_physics_where_the_g1_walks_to_the_box_grasps_it_by_contact_lifts_and_carries_it(
+) {
+    // No backend flag: the 29-DoF G1 in MuJoCo (lockstep), the holosoma walking policy for the walks and the
+    // whole-body keyframe controller for the manipulation stages. Every stage below is judged by the executive from
+    // what the backend measured: the pick by both hands touching the box (MuJoCo's contacts), the lift and the carry
+    // by the box held (both hands on it and nothing else) — never from the goal that was sent. The place is not
+    // asserted: in these layouts the box slips out of the hands on the way down and the robot falls backwards
+    // (issue 15's closing note).
+    let dir = scratch("physics");
+    let v = run_json(&[
+        "demo",
+        "--json",
+        "--no-record",
+        "--timeout-s",
+        "60",
+        "--run-dir",
+        &dir,
+    ]);
+    assert_eq!(v["backend"], "mujoco", "{v:#}");
+    assert!(
+        v["robot"]
+            .as_str()
+            .is_some_and(|r| r.ends_with("g1_mjlab_nomesh.xml")),
+        "{v:#}"
+    );
+    let ks = v["keyframes"].as_array().expect("keyframes");
+    for name in [
+        "approach_box",
+        "crouch_to_pick_box",
+        "lift_box",
+        "carry_box",
+    ] {
+        assert!(
+            ks.iter()
+                .any(|k| k["name"] == name && k["succeeded"] == true),
+            "{name} succeeded in physics: {v:#}"
+        );
+    }
+    assert_eq!(v["control"]["loop_allocations"], 0, "{v:#}");
 }

@@ -58,6 +58,11 @@ pub trait Controller: Send {
     /// policy then sees them at its default pose, at rest, as when it was trained, and scales its speed limits by
     /// `speed_scale`; a controller that does not walk ignores it.
     fn set_carrying(&mut self, _carrying: bool, _speed_scale: f32) {}
+    /// Still realising the current goal (see [`ControlStatus::goal_in_progress`]); a controller that only follows
+    /// the goal (a walking policy, a pose hold) never is.
+    fn goal_in_progress(&self) -> bool {
+        false
+    }
 }
 
 /// A mode transition, reported to a non-real-time thread.
@@ -474,6 +479,9 @@ impl ControlCore {
         st.object_err_m = f32::NAN;
         st.joint_goal_untracked =
             (self.mode == ControlMode::Policy && self.policy_ignores_goal_joints) as u8;
+        st.goal_in_progress = (self.mode == ControlMode::Policy
+            && self.policy.as_ref().is_some_and(|p| p.goal_in_progress()))
+            as u8;
         if let (Some(g), Some(s)) = (self.goal.as_ref(), state) {
             st.root_err_m = dist(&g.root_pos, &s.root_pos);
             let mut se = 0.0;

@@ -28,6 +28,10 @@ const CARRY_STILL_TICKS: u32 = 40;
 /// Braking while carrying: the pursuit target lies this many seconds of motion behind the base (gain 1: the
 /// command is −0.5 × the velocity).
 const BRAKE_S: f32 = 0.5;
+/// Walking with the object toward a path goal: the pursuit target is pulled back by this many seconds of motion
+/// (command = error − 1.0 × velocity), so the loaded robot, slow to stop, begins braking 0.3 m before the goal at
+/// its 0.3 m/s carrying pace (with 0.5 s it stopped 0.15 m past the goal).
+const CARRY_DAMPING_S: f32 = 1.0;
 /// Hand-over from the whole-body controller to the walking policy: the command fades from the whole-body
 /// controller's last one into the policy's over this many ticks (1 s at 500 Hz), so the legs rise from the lift's
 /// stance to the policy's instead of jumping.
@@ -207,6 +211,8 @@ pub struct ManipulationSwitch {
     /// The braking target while carrying towards a keyframe goal (rewritten every tick).
     brake_goal: Goal,
     switches: u64,
+    /// The last tick's goal was a keyframe (the whole-body controller's, taken over or pending).
+    keyframe_goal: bool,
 }
 
 impl ManipulationSwitch {
@@ -225,6 +231,7 @@ impl ManipulationSwitch {
             blend_tick: BLEND_TICKS,
             brake_goal: Goal::default(),
             switches: 0,
+            keyframe_goal: false,
         }
     }
 
@@ -273,6 +280,7 @@ impl Controller for ManipulationSwitch {
         let still = self.still(input);
         let keyframe = input.goal.is_some_and(|g| g.kind == goal_kind::KEYFRAME);
         let path = input.goal.is_some_and(|g| g.kind == goal_kind::LOCOMOTION);
+        self.keyframe_goal = keyframe;
         match self.active {
             Active::Locomotion if keyframe && still => {
                 self.wbc.enter_from(input, Some(&self.last_cmd));
@@ -299,16 +307,25 @@ impl Controller for ManipulationSwitch {
                     // Carrying, zero command does not stop the walking policy (the load makes it step on): it
                     // gets a pursuit target behind its motion, i.e. a command against its velocity, until the
                     // next double support hands over.
-                    (true, true, Some(g)) => {
+                    //
+                    // Walking with it toward a path goal, the same velocity term damps the pursuit (command =
+                    // error − 0.5 × velocity): position control with damping, so the loaded robot stops at the goal
+                    // instead of running past it.
+                    (_, true, Some(g)) => {
                         let s = input.state;
                         let yaw = quat_yaw_f32(&s.root_quat);
                         let (sn, cs) = yaw.sin_cos();
                         let v = s.base_lin_vel;
                         let vw = [cs * v[0] - sn * v[1], sn * v[0] + cs * v[1]];
                         self.brake_goal = *g;
-                        self.brake_goal.root_pos[0] = s.root_pos[0] - BRAKE_S * vw[0];
-                        self.brake_goal.root_pos[1] = s.root_pos[1] - BRAKE_S * vw[1];
-                        self.brake_goal.root_quat = s.root_quat;
+                        let (to, k) = if keyframe {
+                            self.brake_goal.root_quat = s.root_quat;
+                            ([s.root_pos[0], s.root_pos[1]], BRAKE_S)
+                        } else {
+                            ([g.root_pos[0], g.root_pos[1]], CARRY_DAMPING_S)
+                        };
+                        self.brake_goal.root_pos[0] = to[0] - k * vw[0];
+                        self.brake_goal.root_pos[1] = to[1] - k * vw[1];
                         TickInput {
                             goal: Some(&self.brake_goal),
                             ..*input
@@ -367,5 +384,14 @@ impl Controller for ManipulationSwitch {
 
     fn tracks_goal_joints(&self) -> bool {
         self.active == Active::WholeBody
+    }
+
+    /// A keyframe goal is in progress until the whole-body controller has taken over and its stage trajectory
+    /// has ended; the legs rising into the walking policy's stance after a hand-over count too.
+    fn goal_in_progress(&self) -> bool {
+        match self.active {
+            Active::Locomotion => self.keyframe_goal || self.blend_tick < BLEND_TICKS,
+            Active::WholeBody => self.keyframe_goal && !self.wbc.stage_done(),
+        }
     }
 }

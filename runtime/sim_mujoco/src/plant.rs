@@ -5,7 +5,9 @@
 use crate::config::{Armature, RobotConfig};
 use crate::scene::SceneSpec;
 use crate::SimError;
-use ipc_schemas::{state_flags, Header, JointCommand, ObjectState, RobotState, NUM_JOINTS};
+use ipc_schemas::{
+    object_contact, state_flags, Header, JointCommand, ObjectState, RobotState, NUM_JOINTS,
+};
 use kino_robot::JOINTS;
 use mujoco_rs::mujoco_c;
 use mujoco_rs::prelude::{MjData, MjModel, MjtDisableBit, MjtJoint, MjtObjBase, MjtSensor};
@@ -39,8 +41,13 @@ struct Slot {
 #[derive(Debug, Clone, Copy)]
 struct ObjectSlot {
     qpos: usize,
+    body: usize,
     half_extents: [f64; 3],
 }
+
+/// Bodies of the arms from the elbow out (the forearm, wrists and hand), left and right: the parts that hold an
+/// object.
+const ELBOWS: [&str; 2] = ["left_elbow_link", "right_elbow_link"];
 
 /// Where things start (see [`MujocoPlant::place`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -79,6 +86,8 @@ pub struct MujocoPlant {
     accel_adr: Option<usize>,
     feet: [Option<usize>; 2],
     object: Option<ObjectSlot>,
+    /// Per body: 0 / 1 when it is part of the left / right arm from the elbow out, else -1.
+    arm_side: Vec<i8>,
     cmd: JointCommand,
     has_command: bool,
     rejected_commands: u64,
@@ -201,10 +210,26 @@ impl MujocoPlant {
                 };
                 object = Some(ObjectSlot {
                     qpos: model.jnt_qposadr()[ja as usize] as usize,
+                    body: bid,
                     half_extents,
                 });
             }
         }
+
+        let elbows = ELBOWS.map(|n| id(&model, MjtObjBase::mjOBJ_BODY, n));
+        let parent = model.body_parentid();
+        let arm_side = (0..model.ffi().nbody as usize)
+            .map(|b| {
+                let mut x = b;
+                while x != 0 {
+                    if let Some(s) = elbows.iter().position(|e| *e == Some(x)) {
+                        return s as i8;
+                    }
+                    x = parent[x] as usize;
+                }
+                -1
+            })
+            .collect();
 
         let model = Arc::new(model);
         let data = MjData::try_new(model.clone()).map_err(|e| SimError::Load {
@@ -224,6 +249,7 @@ impl MujocoPlant {
             accel_adr,
             feet,
             object,
+            arm_side,
             cmd: JointCommand::default(),
             has_command: false,
             rejected_commands: 0,
@@ -555,9 +581,43 @@ impl MujocoPlant {
             half_extents: f32x(&o.half_extents),
             object_id: 1,
             valid: 1,
-            attached: 0,
-            _pad: [0; 2],
+            attached: (self.object_contacts() == object_contact::BOTH_HANDS) as u8,
+            contacts: self.object_contacts(),
+            _pad: [0; 1],
         })
+    }
+
+    /// What touched the object in the last physics step ([`object_contact`] bits): MuJoCo's contacts, never a
+    /// command or a goal. Held = both hands and nothing else.
+    pub fn object_contacts(&self) -> u8 {
+        let Some(o) = self.object else {
+            return 0;
+        };
+        let m = &self.model;
+        let bodyid = m.geom_bodyid();
+        let rootid = m.body_rootid();
+        let robot_root = rootid[self.root_body];
+        let mut bits = 0u8;
+        for con in self.data.contact() {
+            let b = [
+                bodyid[con.geom[0] as usize] as usize,
+                bodyid[con.geom[1] as usize] as usize,
+            ];
+            let peer = if b[0] == o.body {
+                b[1]
+            } else if b[1] == o.body {
+                b[0]
+            } else {
+                continue;
+            };
+            bits |= match self.arm_side[peer] {
+                0 => object_contact::LEFT_HAND,
+                1 => object_contact::RIGHT_HAND,
+                _ if rootid[peer] == robot_root => 0,
+                _ => object_contact::ENVIRONMENT,
+            };
+        }
+        bits
     }
 }
 

@@ -35,6 +35,10 @@ struct Run {
     held_after_pick: bool,
     stages: Vec<(Stage, f64)>,
     box_jump_max: f64,
+    /// What the backend reported touching the box after the first step (on the floor: the environment only), and
+    /// the highest the box was while the backend reported it held by contacts (both hands, nothing else).
+    contacts_at_start: u8,
+    held_lift_max: f64,
 }
 
 fn object(p: &MujocoPlant) -> WbcObject {
@@ -121,6 +125,13 @@ fn run(box_at: [f64; 3]) -> Run {
             r.stages.push((st.stage, p.time()));
         }
         let b = object(&p).pos;
+        let o = p.object_state().unwrap();
+        if p.tick() == 1 {
+            r.contacts_at_start = o.contacts;
+        }
+        if o.attached != 0 {
+            r.held_lift_max = r.held_lift_max.max(b.z - z0);
+        }
         r.box_jump_max = r.box_jump_max.max((b - prev_box).length());
         prev_box = b;
         r.box_lift_max = r.box_lift_max.max(b.z - z0);
@@ -156,6 +167,15 @@ fn pick_lift_place(x: f64) {
     eprintln!("box {x} m ahead: {r:?}");
     assert!(r.held_after_pick, "grasp made after the pick: {r:?}");
     assert!(r.box_lift_max >= 0.10, "box lifted ≥ 0.1 m: {r:?}");
+    assert_eq!(
+        r.contacts_at_start,
+        ipc_schemas::object_contact::ENVIRONMENT,
+        "on the floor the box touches only the floor: {r:?}"
+    );
+    assert!(
+        r.held_lift_max >= 0.10,
+        "the backend reported the box held (both hands, nothing else) while it was up: {r:?}"
+    );
     assert!(
         r.pelvis_min > 0.30 && r.tilt_max_deg < 40.0,
         "never falls: {r:?}"

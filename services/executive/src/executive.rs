@@ -60,6 +60,45 @@ pub struct ExecutiveConfig {
     pub max_goal_failures: u32,
     /// Success criterion of the paper: object within this distance of the target, m.
     pub success_radius_m: f64,
+    /// A robot whose pelvis is below this height has fallen, m: no goal is reached from the floor.
+    pub fallen_below_m: f64,
+    /// Goals for a whole-body controller that manipulates standing where it is (`control --wbc`); `None`: goals
+    /// are the retargeted keyframes as they are (a controller that tracks whole-body poses, the kinematic plant).
+    pub whole_body: Option<WholeBodyReach>,
+}
+
+/// What a whole-body controller that keeps its feet where they stand can reach, m (the figures of
+/// `kino_wbc::WbcConfig::default()`, measured with the 29-DoF G1 in MuJoCo; a test keeps them equal).
+///
+/// The library's keyframes come from a human clip: its stand-off (pelvis 0.31 m from the box centre, the box's near
+/// face 0.08 m ahead of the pelvis) puts the G1's knees into the box. So for this controller the executive keeps
+/// the keyframe's posture and heights but places the root where the controller can act: the approach ends
+/// `standoff_m` from the object's centre, square to its nearest face (the walking policy stops 2–3 cm short of a
+/// goal, and the controller's picks are measured with the pelvis 0.48–0.52 m from the centre); pick, lift, place, release and stand keep
+/// the root where the robot stands; the carry ends `carry_ahead_m` short of the target, so that a box held that
+/// far ahead of the feet is lowered onto the target.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct WholeBodyReach {
+    pub standoff_m: f64,
+    pub carry_ahead_m: f64,
+    pub max_lift_m: f64,
+    /// Root tolerance of a walk carrying the object, m: the loaded walking policy stops 0.08–0.16 m from the goal
+    /// (measured in these runs; unloaded it stops within 0.06 m).
+    pub carry_tol_m: f64,
+    /// Duration of the lowering, s.
+    pub place_s: f64,
+}
+
+impl Default for WholeBodyReach {
+    fn default() -> Self {
+        Self {
+            standoff_m: 0.49,
+            carry_ahead_m: 0.42,
+            max_lift_m: 0.45,
+            carry_tol_m: 0.2,
+            place_s: 4.0,
+        }
+    }
 }
 
 impl Default for ExecutiveConfig {
@@ -77,6 +116,8 @@ impl Default for ExecutiveConfig {
             planner_retry_s: 1.0,
             max_goal_failures: 8,
             success_radius_m: 0.3,
+            fallen_below_m: 0.3,
+            whole_body: None,
         }
     }
 }
@@ -130,6 +171,28 @@ struct Active {
     goals: Vec<Goal>,
     index: usize,
     goal_start_s: f64,
+    /// With a whole-body controller: the stage's object rule, which replaces the root criterion (see
+    /// [`HeldRule`]); `None`: the root is a criterion.
+    held: Option<HeldRule>,
+    /// Since when the controller has been following the goal (not still realising it).
+    following_since_s: Option<f64>,
+}
+
+/// A stage of a whole-body controller that keeps its feet: the pelvis height and its sway are that controller's
+/// choice (its IK trades them for the hands), so the root error is reported but the stage is judged by the object,
+/// as the backend measures it: grasped, held or let go, and where it is. A carry is judged by both.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum HeldRule {
+    /// Pick: both hands on the object at the end (it may still rest on the floor: the pick ends as it leaves it).
+    Grasped,
+    /// Lift: held (both hands, nothing else touching) at the end.
+    Held,
+    /// Place: within the object tolerance of the goal, held or not.
+    Any,
+    /// Release: no longer held.
+    Released,
+    /// Carry: still held, the root within [`WholeBodyReach::carry_tol_m`] of the goal.
+    Carried,
 }
 
 /// The executive.
@@ -156,6 +219,8 @@ pub struct Executive<R: Realizer> {
     start_s: Option<f64>,
     last_object: Option<(f64, [f64; 3])>,
     object_speed: f64,
+    /// Both hands touch the object (as the backend reports its contacts).
+    object_grasped: bool,
     /// Half extents of the object as last observed (the retargeter scales keyframes with them).
     object_half: Option<[f32; 3]>,
     /// No planner request before this time (back-off after a failed request).
@@ -218,6 +283,7 @@ impl<R: Realizer> Executive<R> {
             start_s: None,
             last_object: None,
             object_speed: 0.0,
+            object_grasped: false,
             object_half: None,
             retry_after_s: f64::NEG_INFINITY,
             last_now_s: 0.0,
@@ -276,6 +342,8 @@ impl<R: Realizer> Executive<R> {
         let p = [o.pos[0] as f64, o.pos[1] as f64, o.pos[2] as f64];
         self.ctx.object = Some([p[0], p[1], p[2], quat_yaw_of(&o.quat)]);
         self.ctx.object_held = o.attached != 0;
+        self.object_grasped = o.contacts & ipc_schemas::object_contact::BOTH_HANDS
+            == ipc_schemas::object_contact::BOTH_HANDS;
         if o.half_extents.iter().all(|h| h.is_finite() && *h > 0.0) {
             self.object_half = Some(o.half_extents);
         }
@@ -314,7 +382,12 @@ impl<R: Realizer> Executive<R> {
             ipc_schemas::ControlMode::from_u32(status.mode),
             Some(ipc_schemas::ControlMode::HoldPose | ipc_schemas::ControlMode::Policy)
         );
-        following && status.stationary != 0 && self.object_speed < self.cfg.object_still_mps
+        // A controller still realising its goal (a whole-body stage between two of its phases) is not at rest
+        // even when the robot is momentarily still.
+        following
+            && status.stationary != 0
+            && status.goal_in_progress == 0
+            && self.object_speed < self.cfg.object_still_mps
     }
 
     fn goal_errors(&self, status: &ControlStatus) -> [f64; 3] {
@@ -347,7 +420,14 @@ impl<R: Realizer> Executive<R> {
             _ => return None, // nothing to decide on yet
         };
         if let Some(act) = self.active.as_mut() {
+            // The minimum goal time counts from when the controller follows the goal: a whole-body stage, or the
+            // legs rising into the walking policy's stance after one, is not yet the goal being followed.
+            if status.goal_in_progress != 0 || act.following_since_s.is_none() {
+                act.following_since_s = Some(inp.now_s);
+            }
+            let followed_s = act.following_since_s.map_or(0.0, |t| inp.now_s - t);
             let goal = act.goals[act.index];
+            let held = act.held;
             let is_last = act.index + 1 == act.goals.len();
             let elapsed = inp.now_s - act.goal_start_s;
             if !is_last {
@@ -371,10 +451,31 @@ impl<R: Realizer> Executive<R> {
             }
             // The last goal of the choice: finished when control reports it and everything is still.
             let ours = status.goal_id == goal.goal_id;
-            let min_time = elapsed >= self.cfg.min_goal_s.max(goal.duration_s as f64);
+            let min_time = followed_s >= self.cfg.min_goal_s && elapsed >= goal.duration_s as f64;
             if ours && min_time && self.at_rest(status) {
                 let e = self.goal_errors(status);
-                let ok = e[0] <= self.cfg.root_tol_m
+                let carry_tol = self.cfg.whole_body.map_or(0.0, |r| r.carry_tol_m);
+                let held_ok = match held {
+                    None => e[0] <= self.cfg.root_tol_m,
+                    Some(HeldRule::Carried) => e[0] <= carry_tol && self.ctx.object_held,
+                    Some(HeldRule::Grasped) => self.object_grasped,
+                    Some(HeldRule::Held) => self.ctx.object_held,
+                    Some(HeldRule::Any) => true,
+                    Some(HeldRule::Released) => !self.ctx.object_held,
+                };
+                let fell = self.ctx.robot_root_z < self.cfg.fallen_below_m;
+                if fell {
+                    return self.finish(
+                        inp.now_s,
+                        false,
+                        Some(format!(
+                            "the robot fell (pelvis {:.2} m)",
+                            self.ctx.robot_root_z
+                        )),
+                        status,
+                    );
+                }
+                let ok = held_ok
                     && (e[1] <= self.cfg.joint_tol_rad || status.joint_goal_untracked != 0)
                     && (goal.has_object == 0
                         || (e[2].is_finite() && e[2] <= self.cfg.object_tol_m));
@@ -573,14 +674,17 @@ impl<R: Realizer> Executive<R> {
             planner: who.clone(),
             note: None,
         };
-        let pose = match self
-            .realizer
-            .retarget(&kf, frame, choice.object_to_manipulate, current)
-        {
+        // A whole-body controller computes its own hand targets from the observed object (and the executive places
+        // its root, below): the retargeter places only the keyframe's root and keeps its posture.
+        let use_object = choice.object_to_manipulate && self.cfg.whole_body.is_none();
+        let mut pose = match self.realizer.retarget(&kf, frame, use_object, current) {
             Ok(p) => p,
             Err(e) => return self.realize_failed(now_s, record, e),
         };
         let locomotion = kf.has_tag("approach") || kf.has_tag("carry") || kf.has_tag("locomotion");
+        if let Some(reach) = self.cfg.whole_body {
+            self.place_for_whole_body(&kf, &reach, state, &mut pose);
+        }
         let mut goals = Vec::new();
         let base = Goal {
             root_pos: pose.root_pos,
@@ -591,7 +695,10 @@ impl<R: Realizer> Executive<R> {
             has_object: pose.has_object,
             library_index: index,
             kind: goal_kind::KEYFRAME,
-            duration_s: self.cfg.min_goal_s as f32,
+            duration_s: match self.cfg.whole_body {
+                Some(r) if kf.has_tag("place") => r.place_s as f32,
+                _ => self.cfg.min_goal_s as f32,
+            },
             ..Default::default()
         };
         if locomotion {
@@ -643,13 +750,88 @@ impl<R: Realizer> Executive<R> {
         // The goal starts when it is published, after the planner and the realiser returned: their time does
         // not count towards the goal's minimum time.
         let published_s = now_s + request_started.elapsed().as_secs_f64();
+        let held = match self.cfg.whole_body {
+            Some(_) if kf.has_tag("pick") => Some(HeldRule::Grasped),
+            Some(_) if kf.has_tag("lift") => Some(HeldRule::Held),
+            Some(_) if kf.has_tag("place") => Some(HeldRule::Any),
+            Some(_) if kf.has_tag("release") => Some(HeldRule::Released),
+            Some(_) if kf.has_tag("carry") => Some(HeldRule::Carried),
+            _ => None,
+        };
         self.active = Some(Active {
             record: self.records.len() - 1,
             goals,
             index: 0,
             goal_start_s: published_s,
+            held,
+            following_since_s: None,
         });
         Some(first)
+    }
+
+    /// Places a retargeted keyframe where a whole-body controller that keeps its feet can realise it (see
+    /// [`WholeBodyReach`]). Postures and heights stay the keyframe's.
+    fn place_for_whole_body(
+        &self,
+        kf: &kino_keyframes::library::Keyframe,
+        reach: &WholeBodyReach,
+        state: &RobotState,
+        pose: &mut ipc_schemas::KeyframePose,
+    ) {
+        let here = [state.root_pos[0] as f64, state.root_pos[1] as f64];
+        let yaw_here = quat_yaw_of(&state.root_quat);
+        let object = self.ctx.object;
+        let set_root = |pose: &mut ipc_schemas::KeyframePose, xy: [f64; 2], yaw: f64| {
+            pose.root_pos[0] = xy[0] as f32;
+            pose.root_pos[1] = xy[1] as f32;
+            pose.root_quat = yaw_quat_f32(yaw);
+        };
+        if kf.has_tag("approach") {
+            let Some(o) = object else { return };
+            // Square to the face nearest the robot: the face normals are the object's yaw plus quarter turns.
+            let bearing = (here[1] - o[1]).atan2(here[0] - o[0]);
+            let q = std::f64::consts::FRAC_PI_2;
+            let n = o[3] + ((bearing - o[3]) / q).round() * q;
+            let xy = [
+                o[0] + reach.standoff_m * n.cos(),
+                o[1] + reach.standoff_m * n.sin(),
+            ];
+            set_root(pose, xy, n + std::f64::consts::PI);
+            pose.has_object = 0;
+        } else if kf.has_tag("carry") {
+            let t = self.target;
+            let dir = (t[1] - here[1]).atan2(t[0] - here[0]);
+            let xy = [
+                t[0] - reach.carry_ahead_m * dir.cos(),
+                t[1] - reach.carry_ahead_m * dir.sin(),
+            ];
+            set_root(pose, xy, dir);
+            // Where the held object should arrive: over the target at the height it is carried at.
+            if let Some(o) = object {
+                pose.object_pos = [t[0] as f32, t[1] as f32, o[2] as f32];
+            }
+        } else {
+            set_root(pose, here, yaw_here);
+            if let (true, Some(o)) = (kf.has_tag("pick"), object) {
+                pose.object_pos = [o[0] as f32, o[1] as f32, o[2] as f32];
+                pose.has_object = 1;
+            } else if let (true, Some(o)) = (kf.has_tag("lift"), object) {
+                // Lifted as far as the controller lifts (the keyframe's box is at chest height, 0.52 m up); the
+                // controller draws it in to `carry_ahead` ahead of the feet, a few cm from where it was picked.
+                let z = o[2] + reach.max_lift_m;
+                pose.has_object = 1;
+                pose.object_pos = [o[0] as f32, o[1] as f32, z as f32];
+            } else if let (true, Some(o)) = (kf.has_tag("place"), object) {
+                // Lowered straight down to where it rests.
+                let z = if self.target[2].is_finite() {
+                    self.target[2]
+                } else {
+                    o[2]
+                };
+                pose.object_pos = [o[0] as f32, o[1] as f32, z as f32];
+                pose.has_object = 1;
+            }
+        }
     }
 
     /// The object's half extents: as observed, else the keyframe's source object, else a nominal box.

@@ -11,6 +11,7 @@ use ipc_schemas::{source, ControlStatus, Goal, ObjectState, PlannerLog, RobotSta
 use kino_bus::Bus;
 use kino_executive::{
     BuiltinPlanner, BusRealizer, Executive, ExecutiveConfig, Inputs, Planner, VlmBusPlanner,
+    WholeBodyReach,
 };
 use kino_keyframes::library::{Library, Task};
 
@@ -47,6 +48,23 @@ struct Args {
     /// Write the summary JSON here.
     #[arg(long)]
     summary_json: Option<PathBuf>,
+    /// Control runs the whole-body keyframe controller (`control --wbc`): place the goals where it can realise
+    /// them standing (see `WholeBodyReach`).
+    #[arg(long)]
+    whole_body: bool,
+    /// The clock of goal times, timeouts and object speeds: wall, or robot (the robot state's tick counter at
+    /// --robot-hz: the simulated time when physics runs in lockstep, faster or slower than the wall clock).
+    #[arg(long, value_enum, default_value_t = Clock::Wall)]
+    clock: Clock,
+    /// Rate of the robot state's tick counter, Hz (MuJoCo's 2 ms step, the G1's 500 Hz lowstate).
+    #[arg(long, default_value_t = 500.0)]
+    robot_hz: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Clock {
+    Wall,
+    Robot,
 }
 
 fn main() -> Result<()> {
@@ -91,6 +109,7 @@ fn main() -> Result<()> {
     };
     let cfg = ExecutiveConfig {
         task_timeout_s: args.timeout_s,
+        whole_body: args.whole_body.then(WholeBodyReach::default),
         ..Default::default()
     };
     let mut ex = Executive::new(
@@ -106,14 +125,26 @@ fn main() -> Result<()> {
         "executive[{}]: \"{}\" with the {} planner",
         args.root, args.instruction, args.planner
     );
+    if !(args.robot_hz.is_finite() && args.robot_hz > 0.0) {
+        bail!("--robot-hz must be positive, got {}", args.robot_hz);
+    }
     let t0 = Instant::now();
+    let mut tick0 = None::<u64>;
     let mut seq_log = 0u64;
     while !stop.load(std::sync::atomic::Ordering::Relaxed) && !ex.is_done() {
         state.poll();
         status.poll();
         object.poll();
+        let now_s = match (args.clock, state.latest()) {
+            (Clock::Wall, _) => t0.elapsed().as_secs_f64(),
+            (Clock::Robot, Some(s)) => {
+                let t0 = *tick0.get_or_insert(s.tick);
+                s.tick.saturating_sub(t0) as f64 / args.robot_hz
+            }
+            (Clock::Robot, None) => 0.0,
+        };
         let inp = Inputs {
-            now_s: t0.elapsed().as_secs_f64(),
+            now_s,
             state: state.latest(),
             status: status.latest(),
             object: object.latest(),
@@ -122,14 +153,10 @@ fn main() -> Result<()> {
             goals.publish(&g)?;
         }
         for line in ex.take_log() {
-            eprintln!(
-                "executive[{}] {:7.2} s: {line}",
-                args.root,
-                t0.elapsed().as_secs_f64()
-            );
+            eprintln!("executive[{}] {:7.2} s: {line}", args.root, now_s);
             seq_log += 1;
             let mut m = PlannerLog::default();
-            let rec = serde_json::json!({"t_s": t0.elapsed().as_secs_f64(), "seq": seq_log, "event": line});
+            let rec = serde_json::json!({"t_s": now_s, "seq": seq_log, "event": line});
             if m.json.set(&rec.to_string()).is_ok() {
                 let _ = log.publish(&m);
             }

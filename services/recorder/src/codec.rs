@@ -259,6 +259,7 @@ record!(ObjectState {
     object_id,
     valid,
     attached,
+    contacts,
     _pad
 });
 record!(JointCommand {
@@ -298,7 +299,7 @@ record!(ControlStatus {
     stationary,
     rt_ok,
     joint_goal_untracked,
-    _pad,
+    goal_in_progress,
     ticks,
     overruns,
     skipped_ticks,

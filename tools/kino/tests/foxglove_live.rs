@@ -53,6 +53,8 @@ fn kino_demo_with_foxglove_serves_the_robot_its_goal_and_the_target_while_the_ta
             "demo",
             "--json",
             "--no-record",
+            "--sim",
+            "kinematic",
             "--timeout-s",
             "60",
             "--foxglove",

@@ -8,7 +8,7 @@ use anyhow::{bail, Result};
 use kino_launch::demo::run_demo;
 use kino_launch::recording::default_run_dir;
 use kino_launch::report::DemoReport;
-use kino_launch::scenario::{Backend, MujocoFiles, Object, Scenario};
+use kino_launch::scenario::{Backend, MujocoFiles, MujocoRobot, Object, Scenario};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -29,26 +29,33 @@ pub struct Args {
     /// Object half-extents hx,hy,hz (m); default: the library's source object of the task.
     #[arg(long, value_delimiter = ',')]
     pub object_half: Option<Vec<f64>>,
-    /// Robot backend: kinematic (the embedded default), or mujoco (physics, with a learned policy in `control`).
-    #[arg(long, value_enum, default_value_t = Backend::Kinematic)]
+    /// Robot backend: mujoco (physics: the object moves only by contact forces), or kinematic (the fast plant for
+    /// planner logic: it follows goals exactly and carries an object by rule, not physics).
+    #[arg(long, value_enum, default_value_t = Backend::Mujoco)]
     pub sim: Backend,
-    /// MuJoCo: the scene (default: runtime/sim_mujoco/scenes/g1_box_bucket.xml; the object starts where the scene
-    /// puts it, --object-at applies to the kinematic plant only).
+    /// MuJoCo: the robot and what drives it: g1-wbc (29 DoF, holosoma walking policy + whole-body keyframe
+    /// controller: the task), or g1-walk12 (12 DoF, the released Unitree walking policy: walks only).
+    #[arg(long, value_enum, default_value_t = MujocoRobot::G1Wbc)]
+    pub mujoco_robot: MujocoRobot,
+    /// MuJoCo: run in real time instead of lockstep (lockstep, the default, steps physics only when control has
+    /// answered, so a loaded machine slows the run down instead of changing it).
+    #[arg(long)]
+    pub real_time: bool,
+    /// MuJoCo: the scene (default: runtime/sim_mujoco/scenes/g1_box_bucket.xml).
     #[arg(long)]
     pub scene: Option<PathBuf>,
-    /// MuJoCo: the robot MJCF for the scene (default: $KINO_SHARED/robots/g1_12dof/g1_12dof.xml).
+    /// MuJoCo: the robot MJCF for the scene (default: that of --mujoco-robot, in $KINO_SHARED/robots/).
     #[arg(long)]
     pub robot: Option<PathBuf>,
-    /// MuJoCo: the policy `control` runs after its stand-up (default: the released G1 walking policy in
-    /// $KINO_SHARED/policies/g1_locomotion/).
+    /// MuJoCo: the policy `control` runs after its stand-up (default: that of --mujoco-robot).
     #[arg(long)]
     pub policy: Option<PathBuf>,
-    /// MuJoCo: the policy's contract (default: weights/unitree_g1_walking.json).
+    /// MuJoCo: the policy's contract (default: that of --mujoco-robot, in weights/).
     #[arg(long)]
     pub policy_contract: Option<PathBuf>,
-    /// Task timeout, s.
-    #[arg(long, default_value_t = 180.0)]
-    pub timeout_s: f64,
+    /// Task timeout, wall-clock s (default: 900 for MuJoCo in lockstep, 180 otherwise).
+    #[arg(long)]
+    pub timeout_s: Option<f64>,
     /// Run directory (default: runs/<timestamp>).
     #[arg(long)]
     pub run_dir: Option<PathBuf>,
@@ -75,6 +82,7 @@ fn scenario(a: Args) -> Result<Scenario> {
     let mujoco = match a.sim {
         Backend::Kinematic => None,
         Backend::Mujoco => Some(MujocoFiles::resolve(
+            a.mujoco_robot,
             a.scene,
             a.robot,
             a.policy,
@@ -89,8 +97,13 @@ fn scenario(a: Args) -> Result<Scenario> {
         target: [a.target[0], a.target[1]],
         object_at: [a.object_at[0], a.object_at[1]],
         object_half,
+        lockstep: mujoco.is_some() && !a.real_time,
+        timeout_s: a.timeout_s.unwrap_or(if mujoco.is_some() && !a.real_time {
+            900.0
+        } else {
+            180.0
+        }),
         mujoco,
-        timeout_s: a.timeout_s,
         run_dir: a.run_dir.unwrap_or_else(|| default_run_dir("demo")),
         record: !a.no_record && kino_launch::bin_dir().join("recorder").is_file(),
         foxglove: a.foxglove,

@@ -1,0 +1,144 @@
+//! Goals for a whole-body controller that keeps its feet (`ExecutiveConfig::whole_body`): where the executive places
+//! them and how it judges them — by what the backend measures of the object, and only once control has stopped
+//! realising the goal.
+
+mod common;
+
+use common::*;
+use ipc_schemas::{goal_kind, object_contact};
+use kino_executive::{Executive, ExecutiveConfig, WholeBodyReach};
+
+const TARGET: [f64; 4] = [4.0, 0.0, 0.2, 0.0];
+
+fn executive(first: &'static str, object: bool) -> Executive<FakeRealizer> {
+    executive_logged(first, object).0
+}
+
+fn executive_logged(
+    first: &'static str,
+    object: bool,
+) -> (
+    Executive<FakeRealizer>,
+    std::rc::Rc<std::cell::RefCell<RealizerLog>>,
+) {
+    let (p, _) = Scripted::new(move |_, _| Ok(choice(first, object)));
+    let (realizer, log, _) = FakeRealizer::new(3);
+    let ex = Executive::new(
+        ExecutiveConfig {
+            whole_body: Some(WholeBodyReach::default()),
+            ..Default::default()
+        },
+        box_library(),
+        Box::new(p),
+        None,
+        realizer,
+        "Put the box on the target.",
+        TARGET,
+    );
+    (ex, log)
+}
+
+#[test]
+fn the_approach_ends_at_the_controllers_standoff_square_to_the_face_nearest_the_robot() {
+    let (mut ex, log) = executive_logged("walk_to_box", false);
+    let mut w = World::new();
+    // The box 2 m ahead, turned 30° about z: its nearest face to the robot has its normal at 30° + 180°.
+    let yaw = 30f64.to_radians();
+    w.object.quat = [(yaw / 2.0).cos() as f32, 0.0, 0.0, (yaw / 2.0).sin() as f32];
+    w.run_until(&mut ex, 0.1, |_| {});
+    let first = w
+        .goals
+        .first()
+        .unwrap_or_else(|| panic!("approach goals: {:?}", ex.take_log()));
+    assert_eq!(first.kind, goal_kind::LOCOMOTION);
+    // The path planner was asked for a path to the stand-off pose.
+    let end = log.borrow().plans[0].1;
+    let n = yaw + std::f64::consts::PI;
+    let reach = WholeBodyReach::default().standoff_m;
+    let want = [2.0 + reach * n.cos(), reach * n.sin()];
+    let got = [end[0] as f64, end[1] as f64];
+    assert!(
+        (got[0] - want[0]).hypot(got[1] - want[1]) < 1e-4,
+        "stand-off root {got:?}, want {want:?}"
+    );
+    let facing = end[2] as f64;
+    assert!(
+        (facing - yaw).abs() < 1e-4,
+        "faces the box square to the face: yaw {facing}, want {yaw}"
+    );
+}
+
+#[test]
+fn a_pick_is_judged_by_both_hands_on_the_object_and_not_by_where_the_pelvis_crouched() {
+    for (contacts, reached) in [
+        (
+            object_contact::BOTH_HANDS | object_contact::ENVIRONMENT,
+            true,
+        ),
+        (
+            object_contact::LEFT_HAND | object_contact::ENVIRONMENT,
+            false,
+        ),
+    ] {
+        let mut ex = executive("crouch_to_pick_box", true);
+        let mut w = World::new();
+        w.state.root_pos = [1.5, 0.0, 0.75];
+        w.run_until(&mut ex, 0.1, |_| {});
+        let g = w.goals[0];
+        assert_eq!(g.kind, goal_kind::KEYFRAME);
+        assert_eq!(
+            [g.root_pos[0], g.root_pos[1]],
+            [1.5, 0.0],
+            "a pick keeps the root where the robot stands"
+        );
+        assert_eq!(
+            g.object_pos, w.object.pos,
+            "the hands go to the observed box"
+        );
+        // The pelvis crouched 0.2 m away from the keyframe's height: reported, not a criterion; the whole-body
+        // controller does not track the keyframe's joint angles (control says so).
+        w.report(0.2, 0.5, 0.01);
+        w.status.joint_goal_untracked = 1;
+        w.object.contacts = contacts;
+        w.run_until(&mut ex, 3.0, |_| {});
+        let r = &ex.records()[0];
+        assert_eq!(r.succeeded, Some(reached), "contacts {contacts:#b}: {r:?}");
+        assert_eq!(r.root_err_m, Some(0.2_f32 as f64));
+    }
+}
+
+#[test]
+fn the_minimum_goal_time_counts_from_when_control_stops_realising_the_goal() {
+    let mut ex = executive("crouch_to_pick_box", true);
+    let mut w = World::new();
+    w.object.contacts = object_contact::BOTH_HANDS;
+    w.report(0.05, 0.1, 0.01);
+    w.run_until(&mut ex, 0.1, |_| {});
+    assert_eq!(w.goals.len(), 1);
+    // Control takes 4 s to realise the pick (hand-over, reach, squeeze) while the robot is stationary throughout.
+    w.status.goal_in_progress = 1;
+    w.run_until(&mut ex, 4.0, |_| {});
+    assert_eq!(
+        ex.records()[0].succeeded,
+        None,
+        "not judged while in progress"
+    );
+    w.status.goal_in_progress = 0;
+    let min = ExecutiveConfig::default().min_goal_s;
+    w.run_until(&mut ex, 4.0 + min - 0.1, |_| {});
+    assert_eq!(
+        ex.records()[0].succeeded,
+        None,
+        "not judged before the minimum time since it was followed"
+    );
+    w.run_until(&mut ex, 4.0 + min + 0.2, |_| {});
+    assert_eq!(ex.records()[0].succeeded, Some(true));
+}
+
+#[test]
+fn the_reach_the_executive_assumes_is_the_whole_body_controllers() {
+    let wbc = kino_wbc::WbcConfig::default();
+    let r = WholeBodyReach::default();
+    assert_eq!(r.carry_ahead_m, wbc.carry_ahead_m);
+    assert_eq!(r.max_lift_m, wbc.max_lift_m);
+}
