@@ -168,8 +168,9 @@ pub struct ObjectState {
     pub object_id: u32,
     /// 1 when the pose is valid (object observed).
     pub valid: u8,
-    /// 1 when the object is held by the robot: the MuJoCo backend judges it from contacts (both hands touch it and
-    /// nothing but the robot does); the kinematic plant by its attach rule; perception may not know.
+    /// 1 when the object is held by the robot: the MuJoCo backend judges it from contacts (the arms touch it and
+    /// nothing but the robot does, over the last 50 ms); the kinematic plant by its attach rule; perception may not
+    /// know.
     pub attached: u8,
     /// What touches the object, [`object_contact`] bits (0 where the source cannot tell).
     pub contacts: u8,

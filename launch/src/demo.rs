@@ -142,7 +142,13 @@ pub fn run_demo(sc: &Scenario, watch_executive: bool) -> Result<DemoReport, Demo
         std::thread::spawn(move || watch(root, stop, t0))
     };
     let opts = UpOptions {
-        seconds: Some(sc.timeout_s + 30.0),
+        // The executive's timeout is in robot time under lockstep, which a loaded machine may run slower than
+        // the wall clock: the supervisor waits three times as long before it ends the run.
+        seconds: Some(if sc.lockstep {
+            3.0 * sc.timeout_s + 60.0
+        } else {
+            sc.timeout_s + 30.0
+        }),
         log_dir: Some(sc.run_dir.join("logs")),
         inherit_output: if watch_executive {
             vec!["executive".into()]
@@ -164,6 +170,24 @@ pub fn run_demo(sc: &Scenario, watch_executive: bool) -> Result<DemoReport, Demo
     let control = statuses
         .last()
         .map(|(_, s)| control_of(s, status_timeline(&statuses)));
+    // The figures a person checks (did it fall, did the object leave the floor) and the video, from the recording.
+    let gif = sc.run_dir.join("demo.gif");
+    let (figures, video) = match sc.recording_path().filter(|p| p.is_file()) {
+        Some(rec) => {
+            if watch_executive && sc.mujoco.is_some() {
+                eprintln!("kino demo: rendering the video from the recording …");
+            }
+            match crate::video::from_recording(&rec, sc.mujoco.as_ref().map(|m| (m, gif.as_path())))
+            {
+                Ok((f, v)) => (Some(f), v),
+                Err(e) => {
+                    eprintln!("kino demo: no figures or video from the recording: {e}");
+                    (None, None)
+                }
+            }
+        }
+        None => (None, None),
+    };
     Ok(DemoReport {
         instruction: sc.instruction.clone(),
         object: sc.object.name().into(),
@@ -174,6 +198,11 @@ pub fn run_demo(sc: &Scenario, watch_executive: bool) -> Result<DemoReport, Demo
         }
         .into(),
         robot: sc.mujoco.as_ref().map(|m| m.robot.display().to_string()),
+        fell: figures.map(|f| f.fell),
+        pelvis_min_m: figures.map(|f| f.pelvis_min_m),
+        object_lift_max_m: figures.and_then(|f| f.object_lift_max_m),
+        root_error_m: summary.keyframes.last().and_then(|k| k.root_err_m),
+        video: video.map(|v| v.path),
         task_complete: summary.task_complete,
         success: summary.success,
         object_error_m: summary.object_error_m,

@@ -10,7 +10,8 @@
 //! - [`report`]: the processes' reports and the demo's summary as typed structs;
 //! - [`eval`]: trial layouts, trials, the success-rate map;
 //! - [`bus_walk`]: MuJoCo `sim` driven by `control` over the bus to a goal pose;
-//! - [`author`]: the authoring of the shipped G1 keyframe library.
+//! - [`author`]: the authoring of the shipped G1 keyframe library;
+//! - [`video`]: the demo's video, rendered from its recording.
 
 pub mod author;
 pub mod bus_walk;
@@ -23,6 +24,7 @@ pub mod report;
 pub mod scenario;
 pub mod spec;
 pub mod supervise;
+pub mod video;
 
 pub use child::{Launch, Output};
 pub use spec::{bin_dir, LaunchFile, Plan, PlanError, ProcessKind, ProcessSpec};

@@ -123,6 +123,15 @@ pub struct DemoReport {
     pub backend: String,
     /// The robot MJCF (MuJoCo only).
     pub robot: Option<String>,
+    /// From the recording (absent without one): the pelvis went below 0.3 m, its lowest height after the first
+    /// second, and the object's highest centre above its first recorded height.
+    pub fell: Option<bool>,
+    pub pelvis_min_m: Option<f64>,
+    pub object_lift_max_m: Option<f64>,
+    /// The root error of the last stage, m (as control measured it against that stage's goal).
+    pub root_error_m: Option<f64>,
+    /// The run rendered from the recording, third-person camera (MuJoCo with a recording only).
+    pub video: Option<String>,
     pub task_complete: bool,
     pub success: bool,
     pub object_error_m: Option<f64>,

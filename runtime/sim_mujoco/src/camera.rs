@@ -82,7 +82,7 @@ impl Camera {
                 cfg.width, cfg.height
             )));
         }
-        let renderer = MjRenderer::builder()
+        let mut renderer = MjRenderer::builder()
             .width(cfg.width)
             .height(cfg.height)
             .rgb(true)
@@ -90,6 +90,9 @@ impl Camera {
             .camera(MjvCamera::new_free(plant.model()))
             .build(plant.model())
             .map_err(|e| SimError::Render(e.to_string()))?;
+        // Collision geoms too (group 3, hidden by MuJoCo's default): the G1 model without meshes has no others, and
+        // without them the robot is invisible in the VLM's image and the video.
+        renderer.opts_mut().geomgroup[3] = 1;
         let head = match cfg.view {
             CameraView::ThirdPerson => None,
             CameraView::Head => {

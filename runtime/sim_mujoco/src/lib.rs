@@ -13,6 +13,7 @@ pub mod config;
 mod error;
 pub mod pacing;
 pub mod plant;
+pub mod replay;
 pub mod scene;
 
 pub use camera::{Camera, CameraConfig, CameraView};

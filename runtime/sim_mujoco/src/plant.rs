@@ -45,6 +45,9 @@ struct ObjectSlot {
     half_extents: [f64; 3],
 }
 
+/// The window of [`MujocoPlant::object_held`], physics steps (50 ms at 2 ms).
+pub const HELD_WINDOW_STEPS: u32 = 25;
+
 /// Bodies of the arms from the elbow out (the forearm, wrists and hand), left and right: the parts that hold an
 /// object.
 const ELBOWS: [&str; 2] = ["left_elbow_link", "right_elbow_link"];
@@ -88,6 +91,9 @@ pub struct MujocoPlant {
     object: Option<ObjectSlot>,
     /// Per body: 0 / 1 when it is part of the left / right arm from the elbow out, else -1.
     arm_side: Vec<i8>,
+    /// Physics steps since the object last touched the left hand, the right hand and the environment
+    /// ([`object_contact`] bit order).
+    since_contact: [u32; 3],
     cmd: JointCommand,
     has_command: bool,
     rejected_commands: u64,
@@ -124,6 +130,14 @@ impl MujocoPlant {
             // Floor reflections cost a second render pass.
             for r in model.mat_reflectance_mut().iter_mut() {
                 *r = 0.0;
+            }
+            // The G1 MJCF without meshes is drawn by its collision geoms (group 3, 30 % opaque, which the camera
+            // shows): opaque, so the robot reads clearly in a frame. Colour does not enter the physics.
+            let groups = model.geom_group().to_vec();
+            for (rgba, g) in model.geom_rgba_mut().iter_mut().zip(groups) {
+                if g == 3 {
+                    rgba[3] = 1.0;
+                }
             }
         }
 
@@ -250,6 +264,7 @@ impl MujocoPlant {
             feet,
             object,
             arm_side,
+            since_contact: [u32::MAX; 3],
             cmd: JointCommand::default(),
             has_command: false,
             rejected_commands: 0,
@@ -261,6 +276,34 @@ impl MujocoPlant {
         Ok(plant)
     }
 
+    /// Shows a recorded configuration (robot root and joints, the object's pose): writes qpos and runs the
+    /// kinematics, for rendering a replay ([`crate::replay::Replay`], which owns its plant and never steps it).
+    /// Never used on a plant that simulates: its object moves by the integrator alone.
+    pub(crate) fn show(&mut self, state: &RobotState, object: Option<&ObjectState>) {
+        let q = self.data.qpos_mut();
+        let r = self.root.qpos;
+        for k in 0..3 {
+            q[r + k] = f64::from(state.root_pos[k]);
+        }
+        for k in 0..4 {
+            q[r + 3 + k] = f64::from(state.root_quat[k]);
+        }
+        for (i, s) in self.joints.iter().enumerate() {
+            if let Some(s) = s {
+                q[s.qpos] = f64::from(state.q[i]);
+            }
+        }
+        if let (Some(slot), Some(o)) = (self.object, object.filter(|o| o.valid != 0)) {
+            for k in 0..3 {
+                q[slot.qpos + k] = f64::from(o.pos[k]);
+            }
+            for k in 0..4 {
+                q[slot.qpos + 3 + k] = f64::from(o.quat[k]);
+            }
+        }
+        self.data.forward();
+    }
+
     /// Back to the model's initial state (qpos0, zero velocity), with no command received.
     pub fn reset(&mut self) {
         self.data.reset();
@@ -270,6 +313,7 @@ impl MujocoPlant {
         self.cmd = JointCommand::default();
         self.tau = [0.0; NUM_JOINTS];
         self.tick = 0;
+        self.since_contact = [u32::MAX; 3];
     }
 
     /// The configuration the plant was built with.
@@ -376,6 +420,14 @@ impl MujocoPlant {
         self.tau = tau;
         self.data.step();
         self.tick += 1;
+        let bits = self.object_contacts();
+        for (k, since) in self.since_contact.iter_mut().enumerate() {
+            *since = if bits & (1 << k) != 0 {
+                0
+            } else {
+                since.saturating_add(1)
+            };
+        }
     }
 
     /// Places the layout before physics starts: the robot's root (position, yaw), optionally its joints, and the
@@ -581,10 +633,18 @@ impl MujocoPlant {
             half_extents: f32x(&o.half_extents),
             object_id: 1,
             valid: 1,
-            attached: (self.object_contacts() == object_contact::BOTH_HANDS) as u8,
+            attached: self.object_held() as u8,
             contacts: self.object_contacts(),
             _pad: [0; 1],
         })
+    }
+
+    /// Held: the arms touched the object within the last [`HELD_WINDOW_STEPS`] steps and nothing but the robot
+    /// did — it is off the floor, carried by the robot (a squeezed box chatters in and out of contact with a palm
+    /// from step to step, and rests on a forearm as often as on a palm).
+    pub fn object_held(&self) -> bool {
+        let [l, r, env] = self.since_contact;
+        (l < HELD_WINDOW_STEPS || r < HELD_WINDOW_STEPS) && env >= HELD_WINDOW_STEPS
     }
 
     /// What touched the object in the last physics step ([`object_contact`] bits): MuJoCo's contacts, never a

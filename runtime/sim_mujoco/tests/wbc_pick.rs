@@ -36,7 +36,7 @@ struct Run {
     stages: Vec<(Stage, f64)>,
     box_jump_max: f64,
     /// What the backend reported touching the box after the first step (on the floor: the environment only), and
-    /// the highest the box was while the backend reported it held by contacts (both hands, nothing else).
+    /// the highest the box was while the backend reported it held by contacts (the arms, nothing but the robot).
     contacts_at_start: u8,
     held_lift_max: f64,
 }
@@ -174,7 +174,7 @@ fn pick_lift_place(x: f64) {
     );
     assert!(
         r.held_lift_max >= 0.10,
-        "the backend reported the box held (both hands, nothing else) while it was up: {r:?}"
+        "the backend reported the box held (touched by the arms and nothing but the robot) while it was up: {r:?}"
     );
     assert!(
         r.pelvis_min > 0.30 && r.tilt_max_deg < 40.0,

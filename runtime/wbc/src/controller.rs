@@ -48,8 +48,6 @@ pub struct WbcConfig {
     pub lift_torso_pitch: f64,
     /// Distance of a palm from its squeeze target within which a grasp counts as made, m.
     pub grasp_tolerance_m: f64,
-    /// A held object whose centre moves this much farther from the palms than at the grasp has slipped out, m.
-    pub drop_margin_m: f64,
     /// Transition from the previous controller's targets, s.
     pub blend_s: f64,
 }
@@ -95,7 +93,6 @@ impl Default for WbcConfig {
             lift_torso_pitch: -0.1,
             carry_ahead_m: 0.42,
             grasp_tolerance_m: 0.16,
-            drop_margin_m: 0.08,
             blend_s: 0.5,
         }
     }
@@ -218,8 +215,6 @@ pub struct WbcStatus {
     pub com_err_m: f64,
     /// Goal id the stage belongs to.
     pub goal_id: u64,
-    /// Times a held object slipped out of the hands (judged from its pose against the palms).
-    pub drops: u64,
 }
 
 /// Task values that are interpolated between stage start and end.
@@ -292,10 +287,6 @@ pub struct KeyframeController {
     holding: bool,
     /// The object's grasp frame when the grasp was made (local grasp points are the squeeze points).
     grasp: Option<GraspFrame>,
-    /// While holding: the distance from the midpoint of the measured palms to the object's centre when the grasp
-    /// was made (the object has slipped out once it is `drop_margin_m` farther), and the drops so far.
-    grasp_offset: Option<f64>,
-    drops: u64,
     knee_plane: Option<(DVec3, f64)>,
     /// Previous controller's targets minus the reference at entry, faded out over `blend_s`.
     entry_offset: [f64; NUM_JOINTS],
@@ -349,8 +340,6 @@ impl KeyframeController {
             posture_to: kino_robot::default_pose(),
             holding: false,
             grasp: None,
-            grasp_offset: None,
-            drops: 0,
             knee_plane: None,
             entry_offset: [0.0; NUM_JOINTS],
             since_entry: 0.0,
@@ -362,7 +351,6 @@ impl KeyframeController {
                 hand_err_m: 0.0,
                 com_err_m: 0.0,
                 goal_id: 0,
-                drops: 0,
             },
             cmd: WbcCommand::default(),
             measured: q,
@@ -750,34 +738,17 @@ impl KeyframeController {
                 hand_err = hand_err.max((*p - (wp.wrists[s] + 0.08 * dir)).length());
             }
         }
-        // An object that has slipped out of the hands is no longer held: its mass leaves the balance and the
-        // feed-forward (with a 2 kg box modelled 0.6 m ahead after it fell, the crouched robot toppled backwards).
-        if let (true, Some(o)) = (self.holding && self.stage != Stage::Release, input.object) {
-            let d = (o.pos - 0.5 * (palms_meas[0] + palms_meas[1])).length();
-            match self.grasp_offset {
-                None => self.grasp_offset = Some(d),
-                Some(d0) if d > d0 + self.cfg.drop_margin_m => {
-                    self.holding = false;
-                    self.grasp = None;
-                    self.grasp_offset = None;
-                    self.drops += 1;
-                }
-                _ => {}
-            }
-        }
         match self.stage {
             Stage::Pick
                 if progress >= 1.0 && !self.holding && hand_err < self.cfg.grasp_tolerance_m =>
             {
                 self.holding = true;
-                self.grasp_offset = None;
             }
             Stage::Release
                 if self.holding && self.segments[0].is_some_and(|s| self.t >= s.end_s) =>
             {
                 self.holding = false;
                 self.grasp = None;
-                self.grasp_offset = None;
             }
             _ => {}
         }
@@ -839,7 +810,6 @@ impl KeyframeController {
             hand_err_m: hand_err,
             com_err_m: ((c_meas.x - ct[0]).powi(2) + (c_meas.y - ct[1]).powi(2)).sqrt(),
             goal_id: self.goal_id,
-            drops: self.drops,
         };
         &self.cmd
     }

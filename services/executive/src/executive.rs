@@ -74,14 +74,18 @@ pub struct ExecutiveConfig {
 /// face 0.08 m ahead of the pelvis) puts the G1's knees into the box. So for this controller the executive keeps
 /// the keyframe's posture and heights but places the root where the controller can act: the approach ends
 /// `standoff_m` from the object's centre, square to its nearest face (the walking policy stops 2–3 cm short of a
-/// goal, and the controller's picks are measured with the pelvis 0.48–0.52 m from the centre); pick, lift, place, release and stand keep
-/// the root where the robot stands; the carry ends `carry_ahead_m` short of the target, so that a box held that
-/// far ahead of the feet is lowered onto the target.
+/// goal; the controller's picks are measured with the pelvis 0.48–0.52 m from the centre, and the carry test
+/// walks to 0.52 m); pick, lift, place, release and stand keep
+/// the root where the robot stands; the carry ends `standoff_m` short of the target, since the controller lowers
+/// the box back to where it was picked relative to the feet (it carries it closer, `carry_ahead_m`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct WholeBodyReach {
     pub standoff_m: f64,
     pub carry_ahead_m: f64,
     pub max_lift_m: f64,
+    /// The lift asked for, m (the carries measured in rt_tests/tests/wbc_carry.rs lift the box 0.40 m; at the
+    /// controller's 0.45 m limit the later place fell more often).
+    pub lift_m: f64,
     /// Root tolerance of a walk carrying the object, m: the loaded walking policy stops 0.08–0.16 m from the goal
     /// (measured in these runs; unloaded it stops within 0.06 m).
     pub carry_tol_m: f64,
@@ -92,9 +96,10 @@ pub struct WholeBodyReach {
 impl Default for WholeBodyReach {
     fn default() -> Self {
         Self {
-            standoff_m: 0.49,
+            standoff_m: 0.52,
             carry_ahead_m: 0.42,
             max_lift_m: 0.45,
+            lift_m: 0.40,
             carry_tol_m: 0.2,
             place_s: 4.0,
         }
@@ -185,7 +190,7 @@ struct Active {
 enum HeldRule {
     /// Pick: both hands on the object at the end (it may still rest on the floor: the pick ends as it leaves it).
     Grasped,
-    /// Lift: held (both hands, nothing else touching) at the end.
+    /// Lift: held (off the floor, touched by nothing but the robot) at the end.
     Held,
     /// Place: within the object tolerance of the goal, held or not.
     Any,
@@ -801,9 +806,11 @@ impl<R: Realizer> Executive<R> {
         } else if kf.has_tag("carry") {
             let t = self.target;
             let dir = (t[1] - here[1]).atan2(t[0] - here[0]);
+            // The controller puts the box down where it was picked relative to the feet (the stand-off), not where
+            // it carries it (`carry_ahead_m`): the walk ends that far short of the target.
             let xy = [
-                t[0] - reach.carry_ahead_m * dir.cos(),
-                t[1] - reach.carry_ahead_m * dir.sin(),
+                t[0] - reach.standoff_m * dir.cos(),
+                t[1] - reach.standoff_m * dir.sin(),
             ];
             set_root(pose, xy, dir);
             // Where the held object should arrive: over the target at the height it is carried at.
@@ -818,7 +825,7 @@ impl<R: Realizer> Executive<R> {
             } else if let (true, Some(o)) = (kf.has_tag("lift"), object) {
                 // Lifted as far as the controller lifts (the keyframe's box is at chest height, 0.52 m up); the
                 // controller draws it in to `carry_ahead` ahead of the feet, a few cm from where it was picked.
-                let z = o[2] + reach.max_lift_m;
+                let z = o[2] + reach.lift_m.min(reach.max_lift_m);
                 pose.has_object = 1;
                 pose.object_pos = [o[0] as f32, o[1] as f32, z as f32];
             } else if let (true, Some(o)) = (kf.has_tag("place"), object) {

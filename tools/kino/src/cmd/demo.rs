@@ -174,7 +174,27 @@ fn print_table(out: &DemoReport) {
             c.ticks, c.overruns, c.wake_us.p50, c.wake_us.p99, c.wake_us.max, c.loop_allocations
         );
     }
+    println!(
+        "backend: {}{}",
+        out.backend,
+        out.robot
+            .as_deref()
+            .map(|r| format!(" ({r})"))
+            .unwrap_or_default()
+    );
+    if let (Some(fell), Some(p)) = (out.fell, out.pelvis_min_m) {
+        println!(
+            "fell: {}   lowest pelvis: {p:.3} m   object lifted up to: {}",
+            if fell { "YES" } else { "no" },
+            out.object_lift_max_m
+                .map(|z| format!("{z:.3} m"))
+                .unwrap_or("-".into())
+        );
+    }
     if let Some(r) = &out.recording {
         println!("recording: {r}");
+    }
+    if let Some(v) = &out.video {
+        println!("video: {v}");
     }
 }
