@@ -97,8 +97,14 @@ fn decode<T: Encode + Decode>(ch: &Advertised, payload: &[u8]) -> T {
     T::decode(payload).unwrap_or_else(|e| panic!("{}: {e}", ch.topic))
 }
 
+/// The two multi-process tests of this file run one at a time: each starts a plant, a loop, bridges and a 30 Hz
+/// camera, and the overrun comparison below is only meaningful when its two loops are not also competing with the
+/// other test's processes on this 2-core machine (it failed in a full suite run with both at once, and passed alone).
+static MACHINE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 #[test]
 fn a_client_receives_transforms_joints_goal_and_images_that_decode_under_the_advertised_schemas() {
+    let _machine = MACHINE.lock().unwrap_or_else(|p| p.into_inner());
     let root = unique_root("fox-live");
     let _plant = plant_and_control(&root);
     let (b, addr) = bridge(&root, &["--camera-hz", "20", "--target", "2.5,1.0"], 0);
@@ -355,6 +361,7 @@ impl Setup {
 
 #[test]
 fn a_client_that_never_reads_costs_the_loop_nothing_and_its_outbox_drops_are_counted() {
+    let _machine = MACHINE.lock().unwrap_or_else(|p| p.into_inner());
     const SECONDS: f64 = 4.0;
     // Two loops at the same time on the same CPU, one beside a bridge with no client, one beside a bridge with a
     // stalled client: a host stall (this VM has many) hits both alike. A loop's overruns here are the host's (1–5
