@@ -19,6 +19,8 @@ use kino_launch::child::unique_root;
 use kino_launch::foxglove::BridgeChild;
 use serde::Serialize;
 
+use crate::stats::median;
+
 use crate::control_loop::loop_run;
 use crate::recorder::LoopFigures;
 
@@ -103,11 +105,6 @@ pub struct FoxgloveBench {
     /// The synthetic camera on the bus in every phase (width, height, Hz).
     pub camera: (u32, u32, f64),
     pub goal_met: GoalMet,
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v.get(v.len() / 2).copied().unwrap_or(0.0)
 }
 
 fn others() -> Vec<usize> {

@@ -15,6 +15,8 @@ use kino_launch::report::{ControlReport, RtReport};
 use kino_recorder::RecordingSummary;
 use serde::Serialize;
 
+use crate::stats::median;
+
 use crate::control_loop::{loop_run, Compute};
 use crate::recorder_throughput::{self as throughput, BenchConfig, BenchReport};
 
@@ -218,11 +220,6 @@ pub struct RecorderBench {
     #[serde(flatten)]
     pub loop_part: Option<LoopPart>,
     pub goal_met: GoalMet,
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }
 
 /// What to run.

@@ -13,6 +13,14 @@ pub fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[i.min(sorted.len() - 1)]
 }
 
+/// The median of per-round figures (the upper one of an even count); 0 for none. Benchmarks that compare a phase
+/// with its baseline run interleaved rounds and report this: on a host that stalls vCPUs for tens of
+/// milliseconds one round's ratio can read 2.7 and the next 1.06.
+pub fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(0.0)
+}
+
 /// p50 / p99 / max of a set of samples (in the samples' unit).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct Spread {

@@ -885,7 +885,7 @@ impl JointCommand {
 impl RobotState {
     /// True when every numeric field is finite (a NaN anywhere makes the state unusable).
     pub fn is_finite(&self) -> bool {
-        let arrays: [&[f32]; 11] = [
+        let arrays: [&[f32]; 12] = [
             &self.base_lin_vel,
             &self.base_ang_vel,
             &self.imu_quat,
@@ -896,6 +896,7 @@ impl RobotState {
             &self.tau,
             &self.root_pos,
             &self.root_quat,
+            &self.torso_imu_quat,
             &self.torso_gyro,
         ];
         arrays.iter().all(|a| a.iter().all(|v| v.is_finite()))

@@ -493,6 +493,8 @@ fn read_member<T: npyz::Deserialize, R: Read + Seek>(
             ))
         }
     };
+    // The member's size bounds what its header may claim (below).
+    let member_len = member.size();
     let npy = npyz::NpyFile::new(member).map_err(|e| {
         invalid(
             path,
@@ -511,6 +513,24 @@ fn read_member<T: npyz::Deserialize, R: Read + Seek>(
     }
     let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
     let dtype = npy.dtype().descr();
+    // A corrupt header may claim more elements than 64 bits count (npyz's product wraps) or than the member
+    // holds: refuse before reading, so the data always holds exactly the elements the shape says.
+    let count = shape.iter().try_fold(1usize, |a, &s| a.checked_mul(s));
+    let bytes = match (count, npy.dtype().num_bytes()) {
+        (Some(c), Some(size)) => c.checked_mul(size),
+        (Some(_), None) => Some(0), // variable-size items: checked against the count after reading
+        (None, _) => None,
+    };
+    if bytes.is_none_or(|b| b as u64 > member_len) {
+        return Err(invalid(
+            path,
+            Position::File,
+            name,
+            format!(
+                "shape {shape:?} of {dtype} claims more data than the member's {member_len} bytes"
+            ),
+        ));
+    }
     let data = npy.into_vec::<T>().map_err(|e| {
         invalid(
             path,
@@ -519,6 +539,17 @@ fn read_member<T: npyz::Deserialize, R: Read + Seek>(
             format!("unexpected dtype {dtype}: {e}"),
         )
     })?;
+    if Some(data.len()) != count {
+        return Err(invalid(
+            path,
+            Position::File,
+            name,
+            format!(
+                "shape {shape:?} needs {count:?} elements, the member holds {}",
+                data.len()
+            ),
+        ));
+    }
     Ok(Some(Array { shape, data }))
 }
 
@@ -653,6 +684,15 @@ fn parse_npz<R: Read + Seek>(
             })?,
             None => 0,
         };
+        // The names may list more bodies than the arrays hold.
+        if idx >= nb {
+            return Err(invalid(
+                path,
+                Position::File,
+                "body_names",
+                format!("pelvis is body {idx}, body_pos_w holds {nb} bodies"),
+            ));
+        }
         Some((bp, bq, idx))
     } else {
         None

@@ -176,6 +176,8 @@ pub fn bus_walk(
     let mut policy_at_s = None;
     let mut samples = 0u64;
     let timed_out = loop {
+        // Control subscribes after the goal was sent: it gets it when it connects.
+        goal_pub.refresh();
         if status_sub.poll() {
             if let Some(st) = status_sub.latest() {
                 if policy_at_s.is_none() && st.mode == ControlMode::Policy as u32 {

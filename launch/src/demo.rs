@@ -128,12 +128,25 @@ fn watch(root: String, stop: Arc<AtomicBool>, t0: Instant) -> Vec<(f64, ControlS
 /// Runs the scenario to its end (the executive's exit, or its timeout + 30 s). `watch_executive`: the
 /// executive's output goes to the terminal, the others' to `<run dir>/logs`.
 pub fn run_demo(sc: &Scenario, watch_executive: bool) -> Result<DemoReport, DemoError> {
-    std::fs::create_dir_all(&sc.run_dir).map_err(|source| DemoError::RunDir {
+    run_demo_with(sc, watch_executive, None)
+}
+
+/// [`run_demo`], the supervisor writing its process table (names, pids, restarts) to `state_file` whenever it
+/// changes (`kino chaos` picks the processes it kills from it).
+pub fn run_demo_with(
+    sc: &Scenario,
+    watch_executive: bool,
+    state_file: Option<&Path>,
+) -> Result<DemoReport, DemoError> {
+    kino_rt::paths::create_private_dir(&sc.run_dir).map_err(|source| DemoError::RunDir {
         dir: sc.run_dir.clone(),
         source,
     })?;
     let summary_path = sc.summary_path();
     let _ = std::fs::remove_file(&summary_path);
+    // A new run starts its task afresh: a journal left in a reused run directory belongs to an older one.
+    let _ = std::fs::remove_file(sc.journal_path());
+    let _ = std::fs::remove_file(sc.sim_report_path());
     let plan = Plan::validate(sc.launch_file())?;
     let stop = Arc::new(AtomicBool::new(false));
     let t0 = Instant::now();
@@ -156,7 +169,7 @@ pub fn run_demo(sc: &Scenario, watch_executive: bool) -> Result<DemoReport, Demo
             vec![]
         },
         exit_with: Some("executive".into()),
-        ..Default::default()
+        state_file: state_file.map(Path::to_path_buf),
     };
     let ran = supervise::run(&plan, &opts);
     stop.store(true, Ordering::Relaxed);
@@ -219,6 +232,11 @@ pub fn run_demo(sc: &Scenario, watch_executive: bool) -> Result<DemoReport, Demo
             fallback_used: summary.fallback_used,
         },
         control,
+        resumes: summary.resumes,
+        invalid_commands: std::fs::read_to_string(sc.sim_report_path())
+            .ok()
+            .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
+            .and_then(|v| v.get("invalid_commands").and_then(|n| n.as_u64())),
         wall_s: t0.elapsed().as_secs_f64(),
         run_dir: sc.run_dir.display().to_string(),
     })

@@ -9,12 +9,14 @@
 //! - [`scenario`] and [`demo`]: backend × task × planner → a launch file, run under the supervisor;
 //! - [`report`]: the processes' reports and the demo's summary as typed structs;
 //! - [`eval`]: trial layouts, trials, the success-rate map;
+//! - [`chaos`]: tasks under a seeded SIGKILL of non-control processes, against a run without;
 //! - [`bus_walk`]: MuJoCo `sim` driven by `control` over the bus to a goal pose;
 //! - [`author`]: the authoring of the shipped G1 keyframe library;
 //! - [`video`]: the demo's video, rendered from its recording.
 
 pub mod author;
 pub mod bus_walk;
+pub mod chaos;
 pub mod child;
 pub mod demo;
 pub mod eval;

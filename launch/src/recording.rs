@@ -85,7 +85,7 @@ pub fn with_recorder(
     run_dir: &Path,
     ncpu: usize,
 ) -> Result<(LaunchFile, PathBuf), RecordingError> {
-    std::fs::create_dir_all(run_dir).map_err(|source| RecordingError::RunDir {
+    kino_rt::paths::create_private_dir(run_dir).map_err(|source| RecordingError::RunDir {
         dir: run_dir.into(),
         source,
     })?;

@@ -140,6 +140,12 @@ pub struct DemoReport {
     pub keyframes: Vec<DemoKeyframe>,
     pub planner: DemoPlanner,
     pub control: Option<DemoControl>,
+    /// Times a restarted executive resumed the task from its journal.
+    #[serde(default)]
+    pub resumes: u32,
+    /// Joint commands the backend refused (non-finite, out of limits), from its report (absent if it wrote none).
+    #[serde(default)]
+    pub invalid_commands: Option<u64>,
     pub wall_s: f64,
     pub run_dir: String,
 }

@@ -166,6 +166,8 @@ pub struct Scenario {
     pub foxglove: Option<String>,
     /// CPUs of this machine (control is pinned to the last when there are several).
     pub ncpu: usize,
+    /// Restarts the supervisor grants each process (`kino chaos` kills many).
+    pub restart_budget: u32,
 }
 
 fn s(v: &str) -> String {
@@ -178,13 +180,23 @@ impl Scenario {
         self.run_dir.join("summary.json")
     }
 
+    /// The backend's report (steps, invalid commands), written when it stops.
+    pub fn sim_report_path(&self) -> PathBuf {
+        self.run_dir.join("sim_report.json")
+    }
+
+    /// The executive's journal: a restarted executive resumes the task from it.
+    pub fn journal_path(&self) -> PathBuf {
+        self.run_dir.join("executive.journal")
+    }
+
     /// The recording the scenario writes, if it records.
     pub fn recording_path(&self) -> Option<PathBuf> {
         self.record.then(|| self.run_dir.join(RECORDING_NAME))
     }
 
     /// The launch file: backend, control, retarget, path planner, the gateway for a VLM planner, the recorder,
-    /// and the executive last (not restarted: the run ends with it).
+    /// and the executive last (the run ends when it exits; killed, it is restarted and resumes from its journal).
     pub fn launch_file(&self) -> LaunchFile {
         let mut control = ProcessSpec::new(
             "control",
@@ -246,6 +258,8 @@ impl Scenario {
                 ]
             }
         };
+        let mut sim_args = sim_args;
+        sim_args.extend([s("--report-json"), path(&self.sim_report_path())]);
         let mut processes = vec![
             ProcessSpec::new("sim", ProcessKind::Sim, sim_args),
             control,
@@ -287,6 +301,8 @@ impl Scenario {
                 self.timeout_s.to_string(),
                 s("--summary-json"),
                 path(&self.summary_path()),
+                s("--journal"),
+                path(&self.journal_path()),
             ],
         );
         if self.mujoco.as_ref().is_some_and(|m| m.whole_body) {
@@ -296,10 +312,9 @@ impl Scenario {
             // Physics runs as fast as the loop answers: goal times and object speeds in simulated time.
             exec.args.extend([s("--clock"), s("robot")]);
         }
-        exec.restart = false;
         processes.push(exec);
         LaunchFile {
-            restart_budget: 5,
+            restart_budget: self.restart_budget,
             process: processes,
             ..LaunchFile::new(self.root.clone())
         }
@@ -326,6 +341,7 @@ mod tests {
             record: false,
             foxglove: None,
             ncpu: 4,
+            restart_budget: 5,
         }
     }
 
@@ -347,7 +363,9 @@ mod tests {
                 "--object",
                 "1.5,0,0.17,0",
                 "--object-half",
-                "0.15,0.15,0.17"
+                "0.15,0.15,0.17",
+                "--report-json",
+                "/tmp/run/sim_report.json"
             ]
         );
         assert_eq!(args(&f, "control"), ["--priority", "80", "--cpu", "3"]);
@@ -356,9 +374,12 @@ mod tests {
         assert!(ex
             .windows(2)
             .any(|w| w == ["--summary-json", "/tmp/run/summary.json"]));
+        assert!(ex
+            .windows(2)
+            .any(|w| w == ["--journal", "/tmp/run/executive.journal"]));
         assert!(
-            !f.process.last().unwrap().restart,
-            "the run ends with the executive"
+            f.process.last().unwrap().restart,
+            "a killed executive is restarted (the run ends when it exits)"
         );
         assert_eq!(f.restart_budget, 5);
     }

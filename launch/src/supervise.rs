@@ -61,14 +61,17 @@ pub fn backoff_ms(base_ms: u64, restarts: u32) -> u64 {
     base_ms.saturating_mul(1 << restarts.min(5)).min(5000)
 }
 
-/// The supervisor's decision for a process that exited after `restarts` restarts.
+/// The supervisor's decision for a process that exited after `restarts` restarts. `killed`: it ended by a signal
+/// (SIGKILL, a crash) rather than by exiting; a task runner that was killed did not finish its task, so it is
+/// restarted like any other process (it resumes from its journal), and only its own exit ends the run.
 pub fn decide_exit(
     spec: &ProcessSpec,
     restarts: u32,
     file: &LaunchFile,
     exit_with: Option<&str>,
+    killed: bool,
 ) -> ExitDecision {
-    if exit_with == Some(spec.name.as_str()) {
+    if exit_with == Some(spec.name.as_str()) && !(killed && spec.restart) {
         ExitDecision::EndRun
     } else if spec.kind == ProcessKind::Control {
         ExitDecision::ControlDied
@@ -169,7 +172,7 @@ pub fn run(plan: &Plan, opts: &UpOptions) -> Result<u32, SuperviseError> {
     );
     let mut safety = bus.publisher::<SafetyOverride>()?;
     if let Some(d) = &opts.log_dir {
-        std::fs::create_dir_all(d).map_err(|source| SuperviseError::LogDir {
+        kino_rt::paths::create_private_dir(d).map_err(|source| SuperviseError::LogDir {
             path: d.clone(),
             source,
         })?;
@@ -215,7 +218,14 @@ pub fn run(plan: &Plan, opts: &UpOptions) -> Result<u32, SuperviseError> {
                 unplanned += 1;
                 changed = true;
                 let name = &r.spec.name;
-                match decide_exit(&r.spec, r.restarts, &plan.file, opts.exit_with.as_deref()) {
+                let killed = std::os::unix::process::ExitStatusExt::signal(&status).is_some();
+                match decide_exit(
+                    &r.spec,
+                    r.restarts,
+                    &plan.file,
+                    opts.exit_with.as_deref(),
+                    killed,
+                ) {
                     ExitDecision::EndRun => {
                         log(&root, format!("{name} finished ({desc}); ending the run"));
                         r.gave_up = true;
@@ -309,6 +319,16 @@ pub fn run(plan: &Plan, opts: &UpOptions) -> Result<u32, SuperviseError> {
         }
         std::thread::sleep(Duration::from_millis(50));
     }
+    // Nothing of a finished run stays in /dev/shm (a killed process's ports, the root's node counter segment).
+    match kino_bus::remove_root(&root) {
+        Some(r) if r.files > 0 => log(
+            &root,
+            format!("removed {} leftover file(s) of the run", r.files),
+        ),
+        Some(_) => {}
+        // A watcher of the run still holds a node: the last node of the root removes the files when it goes.
+        None => {}
+    }
     log(&root, "all processes stopped, services released");
     Ok(unplanned)
 }
@@ -358,19 +378,19 @@ mod tests {
         let f = file();
         let s = ProcessSpec::new("retarget", ProcessKind::Retarget, vec![]);
         assert_eq!(
-            decide_exit(&s, 0, &f, None),
+            decide_exit(&s, 0, &f, None, false),
             ExitDecision::Restart { after_ms: 100 }
         );
         assert_eq!(
-            decide_exit(&s, 2, &f, None),
+            decide_exit(&s, 2, &f, None, false),
             ExitDecision::Restart { after_ms: 400 }
         );
-        assert_eq!(decide_exit(&s, 3, &f, None), ExitDecision::GiveUp);
+        assert_eq!(decide_exit(&s, 3, &f, None, false), ExitDecision::GiveUp);
         let once = ProcessSpec {
             restart: false,
             ..s
         };
-        assert_eq!(decide_exit(&once, 0, &f, None), ExitDecision::GiveUp);
+        assert_eq!(decide_exit(&once, 0, &f, None, false), ExitDecision::GiveUp);
     }
 
     #[test]
@@ -379,7 +399,7 @@ mod tests {
         let c = ProcessSpec::new("control", ProcessKind::Control, vec![]);
         for restarts in [0, 1, 10] {
             assert_eq!(
-                decide_exit(&c, restarts, &f, None),
+                decide_exit(&c, restarts, &f, None, false),
                 ExitDecision::ControlDied
             );
         }
@@ -389,15 +409,26 @@ mod tests {
     }
 
     #[test]
-    fn the_task_runner_ending_ends_the_run_before_any_other_rule() {
+    fn the_task_runner_exiting_ends_the_run_and_a_killed_one_is_restarted_to_resume() {
         let f = file();
         let e = ProcessSpec::new("executive", ProcessKind::Executive, vec![]);
         assert_eq!(
-            decide_exit(&e, 0, &f, Some("executive")),
+            decide_exit(&e, 0, &f, Some("executive"), false),
+            ExitDecision::EndRun
+        );
+        // Killed before it finished: restarted (it resumes its task), unless it may not be restarted.
+        assert_eq!(
+            decide_exit(&e, 0, &f, Some("executive"), true),
+            ExitDecision::Restart { after_ms: 100 }
+        );
+        let mut once = e.clone();
+        once.restart = false;
+        assert_eq!(
+            decide_exit(&once, 0, &f, Some("executive"), true),
             ExitDecision::EndRun
         );
         assert_eq!(
-            decide_exit(&e, 0, &f, Some("other")),
+            decide_exit(&e, 0, &f, Some("other"), false),
             ExitDecision::Restart { after_ms: 100 }
         );
     }

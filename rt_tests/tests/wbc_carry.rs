@@ -149,8 +149,11 @@ fn carry_script(robot_sensing: bool) {
     // Approach and hand-over figures: pelvis error at the stand-off pose, lowest pelvis until the pick goal, and
     // the longest run of ticks with both feet down and the base slower than 0.05 m/s after the pick goal.
     let (mut approach_err, mut pelvis_min_walk) = (f32::NAN, f32::MAX);
-    let (mut still_run, mut still_best) = (0u32, 0u32);
+    let (mut still_run, mut still_best) = (0u64, 0u64);
+    // Counted in simulation ticks (this script may see only every few states when the machine is loaded).
+    let mut still_tick = None::<u64>;
     while Instant::now() < deadline && phase != Phase::Done {
+        goals.refresh();
         let _ = status.next();
         let _ = object.next();
         while let Ok(Some(t)) = truth.next() {
@@ -227,10 +230,12 @@ fn carry_script(robot_sensing: bool) {
             };
             let speed = (j.base_lin_vel[0].powi(2) + j.base_lin_vel[1].powi(2)).sqrt();
             if j.foot_contact == [1, 1] && speed < 0.05 {
-                still_run += 1;
+                still_run += still_tick.map_or(1, |t0: u64| s.tick.saturating_sub(t0).max(1));
+                still_tick = Some(s.tick);
                 still_best = still_best.max(still_run);
             } else {
                 still_run = 0;
+                still_tick = None;
             }
         }
         if phase == Phase::Carry {

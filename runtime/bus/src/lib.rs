@@ -105,6 +105,19 @@ impl Qos {
         max_subscribers: 12,
         max_nodes: 24,
     };
+    /// Goals: a queue, safe overflow, the last goal kept for a late subscriber. Not a latest-value blackboard like
+    /// the loop's other topics: iceoryx2 0.10 marks a blackboard entry's single writer in shared memory and only
+    /// that writer's drop clears the mark, so after the executive was killed with SIGKILL its restart could never
+    /// write a goal again (`HandleAlreadyExists`) while control held the service open. A queue publisher left by a
+    /// killed process is removed by the dead-node sweep. Control drains the queue each tick (at most `buffer`).
+    pub const GOALS: Qos = Qos {
+        safe_overflow: true,
+        history: 1,
+        buffer: 16,
+        max_publishers: 4,
+        max_subscribers: 12,
+        max_nodes: 24,
+    };
     /// Camera frames: large payload, one deep per camera. Two cameras (third-person and head) share the topic; at
     /// depth 1 a head frame published right after a third-person one overwrote it before a slower subscriber polled,
     /// so the VLM gateway (which keeps only the third-person camera) or the recorder could miss it.
@@ -133,9 +146,9 @@ impl Default for QosTable {
                 Topic::RobotState
                 | Topic::ObjectState
                 | Topic::JointCommand
-                | Topic::Goal
                 | Topic::ControlStatus
                 | Topic::SafetyOverride => Qos::LATEST,
+                Topic::Goal => Qos::GOALS,
                 Topic::Camera => Qos::CAMERA,
                 Topic::PlannerLog
                 | Topic::VlmRequest
@@ -200,12 +213,24 @@ impl QosTable {
     }
 }
 
-/// A node on the bus under one root.
+/// A node on the bus under one root. The last node of a root to go removes what iceoryx2 leaves of it
+/// ([`remove_root`]).
 pub struct Bus {
     node: Node<Ipc>,
     root: String,
     qos: QosTable,
     source: u32,
+    // Declared after `node`, so dropped after it: by then this node no longer counts as alive.
+    _last_out: LastOut,
+}
+
+/// Removes a root's files when its last live node has gone.
+struct LastOut(String);
+
+impl Drop for LastOut {
+    fn drop(&mut self) {
+        let _ = remove_root(&self.0);
+    }
 }
 
 impl Bus {
@@ -239,11 +264,13 @@ impl Bus {
                 node: node_name.into(),
                 detail: format!("{e:?}"),
             })?;
+        restrict_root_files(root);
         Ok(Self {
             node,
             root: root.to_string(),
             qos,
             source,
+            _last_out: LastOut(root.to_string()),
         })
     }
 
@@ -479,6 +506,97 @@ pub fn shm_prefix(root: &str) -> String {
     format!("iox2_kino_{root}_")
 }
 
+/// Where iceoryx2 keeps the files of a root: POSIX shared memory (`/dev/shm` on Linux) and its root path
+/// (`/tmp/iceoryx2`: service and node entries).
+fn root_dirs(config: &Config) -> Vec<std::path::PathBuf> {
+    let base = std::path::PathBuf::from(config.global.root_path().to_string());
+    vec![
+        std::path::PathBuf::from("/dev/shm"),
+        base.join("services"),
+        base.join("nodes"),
+    ]
+}
+
+/// Files of `root` in iceoryx2's directories (name starts with the root's prefix).
+pub fn root_files(root: &str) -> Vec<std::path::PathBuf> {
+    let Ok(config) = root_config(root) else {
+        return Vec::new();
+    };
+    let prefix = shm_prefix(root);
+    let mut out = Vec::new();
+    for dir in root_dirs(&config) {
+        let Ok(rd) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for e in rd.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&prefix) {
+                out.push(e.path());
+            }
+        }
+    }
+    out
+}
+
+/// iceoryx2 0.10 creates one segment per root with access for everyone, by design (`.global_mgmt`: a node
+/// counter shared between users, `enable_global_access` in `node/global_management_segment.rs`); its other
+/// segments are owner-only. A deployment runs all its processes as one service user, so the root's files are
+/// made owner-only once the node exists: another local user can then neither read nor write anything of it.
+fn restrict_root_files(root: &str) {
+    use std::os::unix::fs::PermissionsExt;
+    for f in root_files(root) {
+        let Ok(meta) = std::fs::metadata(&f) else {
+            continue;
+        };
+        let mode = meta.permissions().mode();
+        if meta.is_file() && mode & 0o077 != 0 {
+            let _ = std::fs::set_permissions(&f, std::fs::Permissions::from_mode(mode & 0o700));
+        }
+    }
+}
+
+/// What [`remove_root`] removed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RootRemoval {
+    /// Dead nodes whose resources were swept, and those that could not be.
+    pub dead_nodes: usize,
+    pub failed_nodes: usize,
+    /// Files of the root removed after the sweep (the node counter segment, segments of ports whose process was
+    /// killed).
+    pub files: usize,
+}
+
+/// Removes everything iceoryx2 left of a finished root: the resources of its dead nodes, its node counter
+/// segment, and any file that still carries its prefix. Does nothing (None) while a node of the root is alive.
+/// Runs, tests and benchmarks each use their own root, so a finished one leaves nothing in `/dev/shm`.
+pub fn remove_root(root: &str) -> Option<RootRemoval> {
+    let config = root_config(root).ok()?;
+    if node_census(root).0 > 0 {
+        return None;
+    }
+    let (dead_nodes, failed_nodes) = sweep_dead_nodes(root);
+    // A node that started in between would be alive now: leave the root to it.
+    if node_census(root).0 > 0 {
+        return None;
+    }
+    // SAFETY: iceoryx2 requires that no process uses the root while its global management segment is removed;
+    // no node of this root is alive (checked just above), and a root belongs to one run.
+    let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Ipc>(&config) };
+    let mut files = 0;
+    for f in root_files(root) {
+        let gone = if f.is_dir() {
+            std::fs::remove_dir_all(&f)
+        } else {
+            std::fs::remove_file(&f)
+        };
+        files += usize::from(gone.is_ok());
+    }
+    Some(RootRemoval {
+        dead_nodes,
+        failed_nodes,
+        files,
+    })
+}
+
 /// Counts nodes by state (alive, dead) under a root.
 pub fn node_census(root: &str) -> (usize, usize) {
     let (mut alive, mut dead) = (0, 0);
@@ -555,7 +673,8 @@ fn open_error(service: &str, e: impl core::fmt::Debug) -> BusError {
 
 /// Whether `topic` is carried as a latest-value blackboard (see the crate docs for why).
 pub fn is_latest_value(topic: Topic) -> bool {
-    topic.touched_by_control_loop()
+    // Goals travel on a queue (see `Qos::GOALS`): their writer, the executive, may be killed and restarted.
+    topic.touched_by_control_loop() && topic != Topic::Goal
 }
 
 /// Values a latest-value topic keeps besides the latest, for readers that must see every sample (the recorder):
@@ -786,6 +905,16 @@ pub struct Publisher<T: Message> {
 }
 
 impl<T: Message> Publisher<T> {
+    /// Connects subscribers that appeared since the last send and hands them the topic's history (a queue topic's
+    /// last value reaches a late subscriber only through its publisher). Publishers of queue topics with a
+    /// history that may publish rarely (goals) call it in their loop; a no-op on latest-value topics.
+    pub fn refresh(&mut self) {
+        if let PubImpl::Queue(p) = &self.inner {
+            use iceoryx2::port::update_connections::UpdateConnections;
+            let _ = p.update_connections();
+        }
+    }
+
     /// Stamps `msg`'s header and sends it through a loaned shared-memory sample. Returns the number of receivers.
     /// Allocation-free.
     pub fn publish(&mut self, msg: &T) -> Result<usize, BusError> {

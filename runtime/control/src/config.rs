@@ -172,6 +172,21 @@ impl ControlConfig {
             10.0,
             "0..=10",
         )?;
+        // Compared against measured speeds every tick: a NaN would make the robot never stationary.
+        range(
+            "stationary_joint_speed",
+            self.stationary_joint_speed,
+            0.0,
+            100.0,
+            "0..=100",
+        )?;
+        range(
+            "stationary_base_speed",
+            self.stationary_base_speed,
+            0.0,
+            100.0,
+            "0..=100",
+        )?;
         if let Some(kd) = self.damping_kd {
             range("damping_kd", kd, 0.0, self.max_kd, "0..=max_kd")?;
         }

@@ -87,7 +87,10 @@ fn main() -> Result<()> {
     if args.no_standup {
         cfg.auto_standup = false;
     }
-    cfg.resolve().context("invalid control configuration")?;
+    cfg.resolve().with_context(|| match &args.config {
+        Some(p) => format!("invalid control configuration {}", p.display()),
+        None => "invalid control configuration".into(),
+    })?;
     let policy = match &args.policy {
         Some(onnx) => {
             let p = match &args.policy_contract {

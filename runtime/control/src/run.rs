@@ -2,6 +2,8 @@
 //! absolute deadline. No allocation, lock, blocking call or logging inside; a counting allocator proves it.
 
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
 
 use ipc_schemas::{ControlStatus, Goal, JointCommand, ObjectState, RobotState, SafetyOverride};
 use kino_bus::{Bus, BusError, Publisher, Subscriber};
@@ -9,10 +11,100 @@ use kino_rt::{alloc, now_ns, Histogram, PeriodicTimer};
 
 use crate::core::ControlCore;
 
+/// Goals reach the loop through a relay thread of the control process: goals travel on a queue (a killed and
+/// restarted executive must be able to publish again, see `kino_bus::Qos::GOALS`), and a queue subscriber
+/// allocates when a new publisher connects — on its own thread, never on the loop's. The relay forwards every goal
+/// into a lock-free ring; the loop drains it each tick without allocating and keeps the latest.
+pub struct GoalInbox {
+    rx: rtrb::Consumer<Goal>,
+    latest: Option<Goal>,
+    stop: Arc<AtomicBool>,
+    relay: Option<std::thread::JoinHandle<()>>,
+}
+
+impl GoalInbox {
+    /// Starts the relay on its own bus node under `root` (a normal-priority thread; start it before the loop
+    /// thread takes its real-time settings so that it does not inherit them).
+    pub fn start(root: &str) -> Result<Self, BusError> {
+        let (mut tx, rx) = rtrb::RingBuffer::new(64);
+        let stop = Arc::new(AtomicBool::new(false));
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let relay = {
+            let (root, stop) = (root.to_string(), stop.clone());
+            std::thread::Builder::new()
+                .name("control-goals".into())
+                .spawn(move || {
+                    let opened = Bus::new(&root, "control-goals", ipc_schemas::source::CONTROL)
+                        .and_then(|bus| bus.subscriber::<Goal>().map(|s| (bus, s)));
+                    let (_bus, mut sub) = match opened {
+                        Ok(v) => {
+                            let _ = ready_tx.send(Ok(()));
+                            v
+                        }
+                        Err(e) => {
+                            let _ = ready_tx.send(Err(e));
+                            return;
+                        }
+                    };
+                    while !stop.load(Ordering::Relaxed) {
+                        while let Ok(Some(g)) = sub.next() {
+                            // The loop drains the ring every tick: it is never full while the loop runs.
+                            let _ = tx.push(g);
+                        }
+                        std::thread::sleep(Duration::from_millis(1));
+                    }
+                })
+                .map_err(|e| BusError::Port {
+                    service: "goal relay".into(),
+                    detail: e.to_string(),
+                })?
+        };
+        match ready_rx.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(e),
+            Err(_) => {
+                return Err(BusError::Port {
+                    service: "goal relay".into(),
+                    detail: "the relay thread ended before it opened the goal topic".into(),
+                })
+            }
+        }
+        Ok(Self {
+            rx,
+            latest: None,
+            stop,
+            relay: Some(relay),
+        })
+    }
+
+    /// Takes the goals relayed since the last call (allocation-free); true when there was a new one.
+    pub fn poll(&mut self) -> bool {
+        let mut new = false;
+        while let Ok(g) = self.rx.pop() {
+            self.latest = Some(g);
+            new = true;
+        }
+        new
+    }
+
+    pub fn latest(&self) -> Option<&Goal> {
+        self.latest.as_ref()
+    }
+}
+
+impl Drop for GoalInbox {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.relay.take() {
+            let _ = t.join();
+        }
+    }
+}
+
 /// The loop's bus ports, opened once at start-up.
 pub struct LoopIo {
     pub state: Subscriber<RobotState>,
-    pub goal: Subscriber<Goal>,
+    pub goal: GoalInbox,
     pub object: Subscriber<ObjectState>,
     pub safety: Subscriber<SafetyOverride>,
     pub command: Publisher<JointCommand>,
@@ -24,7 +116,7 @@ impl LoopIo {
     pub fn open(bus: &Bus) -> Result<Self, BusError> {
         Ok(Self {
             state: bus.subscriber()?,
-            goal: bus.subscriber()?,
+            goal: GoalInbox::start(bus.root())?,
             object: bus.subscriber()?,
             safety: bus.subscriber()?,
             command: bus.publisher()?,

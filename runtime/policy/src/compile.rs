@@ -84,8 +84,13 @@ struct Compiler<'m> {
 }
 
 fn numel(s: &[usize]) -> usize {
-    s.iter().product()
+    // Saturating: a hostile file's shapes must not wrap to a small count.
+    s.iter().fold(1usize, |a, &d| a.saturating_mul(d))
 }
+
+/// The most floats the executor's arena may hold (256 MiB): KINO policies need a few thousand; a file whose
+/// shapes add up to more is corrupt or hostile and is refused before anything that size is allocated.
+pub const MAX_ARENA_FLOATS: usize = 1 << 26;
 
 fn attr_i(n: &Node, name: &str) -> Option<i64> {
     match n.attr(name) {
@@ -129,7 +134,8 @@ fn broadcast_shape(a: &[usize], b: &[usize]) -> Option<Vec<usize>> {
             return None;
         };
     }
-    Some(out)
+    // Broadcasting multiplies sizes; the index map built from the result must stay bounded.
+    (numel(&out) <= MAX_ARENA_FLOATS).then_some(out)
 }
 
 /// How an operand of shape `s` is read for each element of `out`.
@@ -190,7 +196,7 @@ impl<'m> Compiler<'m> {
             off: self.arena_len,
             len,
         };
-        self.arena_len += len;
+        self.arena_len = self.arena_len.saturating_add(len);
         r
     }
 
@@ -1419,6 +1425,15 @@ pub fn compile(model: &OnnxModel, opts: CompileOptions) -> Result<Executor, Poli
             name: o.name.clone(),
             shape,
             region,
+        });
+    }
+    if c.arena_len > MAX_ARENA_FLOATS {
+        return Err(PolicyError::Tensor {
+            tensor: "<arena>".into(),
+            detail: format!(
+                "the graph's values need {} floats, more than the executor's limit of {MAX_ARENA_FLOATS}",
+                c.arena_len
+            ),
         });
     }
     let mut arena = vec![0.0f32; c.arena_len];

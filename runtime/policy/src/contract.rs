@@ -253,7 +253,15 @@ impl PolicyContract {
                 format!("{}: top level must be a JSON object", path.display()),
             ));
         };
-        Self::from_map(&m, &format!("{what} {}", path.display()))
+        let source = format!("{what} {}", path.display());
+        // A bad value names its key; say which file it is in too.
+        Self::from_map(&m, &source).map_err(|e| match e {
+            PolicyError::BadKey { key, detail } => PolicyError::BadKey {
+                key,
+                detail: format!("{detail} (in {source})"),
+            },
+            other => other,
+        })
     }
 
     /// Parses and validates a contract from a JSON object.

@@ -145,7 +145,7 @@ impl OnnxModel {
                     detail: "graph input/output is not a tensor".into(),
                 });
             };
-            let dims = match t.shape.as_ref() {
+            let dims: Vec<Dim> = match t.shape.as_ref() {
                 Some(s) => s
                     .dim
                     .iter()
@@ -162,6 +162,20 @@ impl OnnxModel {
                     })
                 }
             };
+            // The executor allocates graph inputs and outputs by their declared shape.
+            let floats = dims.iter().fold(1u64, |a, d| match d {
+                Dim::Fixed(n) => a.saturating_mul(*n as u64),
+                Dim::Symbolic(_) => a,
+            });
+            if floats > crate::compile::MAX_ARENA_FLOATS as u64 {
+                return Err(PolicyError::Tensor {
+                    tensor: v.name.clone(),
+                    detail: format!(
+                        "graph input/output declares {floats} elements, more than the executor's limit of {}",
+                        crate::compile::MAX_ARENA_FLOATS
+                    ),
+                });
+            }
             Ok(ValueDecl {
                 name: v.name.clone(),
                 elem_type: t.elem_type,
@@ -257,7 +271,16 @@ fn decode_tensor(t: &TensorProto) -> Result<ConstTensor, PolicyError> {
         }
         shape.push(d as usize);
     }
-    let numel: usize = shape.iter().product();
+    // Checked: dimensions whose product wraps would pass the size checks below with a tiny payload.
+    let numel = shape
+        .iter()
+        .try_fold(1usize, |a, &d| a.checked_mul(d))
+        .filter(|n| n.checked_mul(8).is_some())
+        .ok_or_else(|| {
+            err(format!(
+                "shape {shape:?} holds more elements than memory can"
+            ))
+        })?;
     let data = match t.data_type {
         FLOAT => {
             let v: Vec<f32> = if !t.raw_data.is_empty() {

@@ -7,6 +7,8 @@
 
 pub mod alloc;
 pub mod check;
+#[cfg(feature = "fuzz")]
+pub mod fuzz;
 pub mod histogram;
 pub mod paths;
 pub mod signals;

@@ -4,6 +4,7 @@ use ipc_schemas::{goal_kind, ControlStatus, Goal, ObjectFrame, ObjectState, Robo
 use kino_keyframes::library::Library;
 use serde::Serialize;
 
+use crate::journal::Entry;
 use crate::realize::{RealizeError, Realizer};
 use crate::BuiltinPlanner;
 use ipc_schemas::geom::{quat_mul, quat_rotate, quat_yaw_of, yaw_quat, yaw_quat_f32};
@@ -128,7 +129,7 @@ impl Default for ExecutiveConfig {
 }
 
 /// What happened to one chosen keyframe.
-#[derive(Debug, Clone, Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct StageRecord {
     pub name: String,
     pub start_s: f64,
@@ -144,7 +145,7 @@ pub struct StageRecord {
 }
 
 /// The task's outcome.
-#[derive(Debug, Clone, Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Summary {
     pub task_complete: bool,
     pub success: bool,
@@ -160,6 +161,9 @@ pub struct Summary {
     pub timed_out: bool,
     pub abandoned: Option<String>,
     pub duration_s: f64,
+    /// Times this task was resumed from its journal by a restarted executive.
+    #[serde(default)]
+    pub resumes: u32,
 }
 
 /// One step's inputs (latest samples).
@@ -237,6 +241,27 @@ pub struct Executive<R: Realizer> {
     /// was last seen.
     held_transform: Option<(ObjectFrame, [f64; 3], [f64; 4])>,
     log: Vec<String>,
+    /// Journal entries not yet written (the caller appends them: the decision loop does no I/O).
+    journal_out: Vec<Entry>,
+    /// Resuming: the task time the journal had reached, and its last stage's view of the object (held or not)
+    /// with the stage's name, checked against the first observation of the object.
+    resume_elapsed_s: Option<f64>,
+    resume_check: Option<(bool, String)>,
+    resumes: u32,
+}
+
+/// What [`Executive::resume`] found in a journal.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Resume {
+    /// Empty, or another task's: start from the beginning.
+    Fresh,
+    /// Continue after `stages` finished stages (the last one named).
+    Resumed {
+        stages: usize,
+        after: Option<String>,
+    },
+    /// The task had ended: its summary.
+    Done(Box<Summary>),
 }
 
 /// Control's errors as context: non-finite values (no object, no measurement) are absent, not NaN.
@@ -295,7 +320,89 @@ impl<R: Realizer> Executive<R> {
             done_s: None,
             held_transform: None,
             log: Vec::new(),
+            journal_out: Vec::new(),
+            resume_elapsed_s: None,
+            resume_check: None,
+            resumes: 0,
         }
+    }
+
+    /// The journal's first entry for this task.
+    pub fn start_entry(&self) -> Entry {
+        Entry::Start {
+            instruction: self.instruction.clone(),
+            target: [self.target[0], self.target[1]],
+        }
+    }
+
+    /// Continues a task from its journal (a restarted executive): the finished stages, the planner's view of
+    /// the last one, the goal ids and the task time. The last stage's outcome is only trusted once the world
+    /// agrees (the object held or not, as the backend reports it); otherwise it counts as failed and the planner
+    /// decides from the scene.
+    pub fn resume(&mut self, entries: &[Entry]) -> Resume {
+        let ours = entries.iter().any(|e| {
+            matches!(e, Entry::Start { instruction, target }
+                if *instruction == self.instruction
+                    && (target[0] - self.target[0]).abs() < 1e-9
+                    && (target[1] - self.target[1]).abs() < 1e-9)
+        });
+        if !ours {
+            return Resume::Fresh;
+        }
+        let mut stages = 0;
+        for e in entries {
+            match e {
+                Entry::Done { summary } => return Resume::Done(summary.clone()),
+                Entry::Resumed { .. } => self.resumes += 1,
+                Entry::Stage {
+                    record,
+                    succeeded,
+                    failures_in_a_row,
+                    goal_failures,
+                    object_held,
+                    next_goal_id,
+                    elapsed_s,
+                } => {
+                    stages += 1;
+                    self.records.push(record.clone());
+                    self.ctx.previous_keyframe = Some(record.name.clone());
+                    self.ctx.previous_finished = true;
+                    self.ctx.previous_succeeded = *succeeded;
+                    self.ctx.failures_in_a_row = *failures_in_a_row;
+                    self.goal_failures = *goal_failures;
+                    self.next_goal_id = self.next_goal_id.max(*next_goal_id);
+                    self.resume_elapsed_s = Some(*elapsed_s);
+                    self.resume_check = Some((*object_held, record.name.clone()));
+                }
+                Entry::Start { .. } => {}
+            }
+        }
+        self.resumes += 1;
+        if self.resume_check.is_none() {
+            // No stage had finished: nothing to check against the world.
+            self.journal_out.push(Entry::Resumed {
+                stages: 0,
+                after: None,
+                world_agrees: true,
+                elapsed_s: 0.0,
+            });
+        }
+        // Goal ids continue past anything the killed executive may have sent after its last entry.
+        self.next_goal_id += 1000;
+        let after = self.ctx.previous_keyframe.clone();
+        self.say(format!(
+            "resumed from the journal: {stages} stage(s) done{}",
+            after
+                .as_deref()
+                .map(|a| format!(", the last {a}"))
+                .unwrap_or_default()
+        ));
+        Resume::Resumed { stages, after }
+    }
+
+    /// Journal entries since the last call.
+    pub fn take_journal(&mut self) -> Vec<Entry> {
+        std::mem::take(&mut self.journal_out)
     }
 
     pub fn is_done(&self) -> bool {
@@ -408,9 +515,32 @@ impl<R: Realizer> Executive<R> {
         if self.done_s.is_some() {
             return None;
         }
-        let start = *self.start_s.get_or_insert(inp.now_s);
+        let resumed_at = self.resume_elapsed_s.take();
+        let start = *self
+            .start_s
+            .get_or_insert(inp.now_s - resumed_at.unwrap_or(0.0));
         self.last_now_s = inp.now_s;
         self.update_context(inp);
+        if inp.object.is_some_and(|o| o.valid != 0) {
+            if let Some((held, stage)) = self.resume_check.take() {
+                let agrees = held == self.ctx.object_held;
+                if !agrees {
+                    self.ctx.previous_succeeded = false;
+                    self.say(format!(
+                        "the journal says the object was {} after {stage}, the backend reports it {}: {stage} \
+                         counts as failed",
+                        if held { "held" } else { "not held" },
+                        if self.ctx.object_held { "held" } else { "not held" },
+                    ));
+                }
+                self.journal_out.push(Entry::Resumed {
+                    stages: self.records.len(),
+                    after: Some(stage),
+                    world_agrees: agrees,
+                    elapsed_s: inp.now_s - start,
+                });
+            }
+        }
         if inp.now_s - start > self.cfg.task_timeout_s {
             self.say(format!(
                 "task timeout after {:.0} s",
@@ -542,6 +672,15 @@ impl<R: Realizer> Executive<R> {
             },
             note.map(|n| format!(" — {n}")).unwrap_or_default()
         ));
+        self.journal_out.push(Entry::Stage {
+            record: self.records[act.record].clone(),
+            succeeded: ok,
+            failures_in_a_row: self.ctx.failures_in_a_row,
+            goal_failures: self.goal_failures,
+            object_held: self.ctx.object_held,
+            next_goal_id: self.next_goal_id,
+            elapsed_s: now_s - self.start_s.unwrap_or(now_s),
+        });
         if self.goal_failures > self.cfg.max_goal_failures {
             self.abandoned = Some(format!("{} failed goals", self.goal_failures));
             self.done_s = Some(now_s);
@@ -899,6 +1038,7 @@ impl<R: Realizer> Executive<R> {
                 Some(a) => self.done_s.unwrap_or(self.last_now_s) - a,
                 None => 0.0,
             },
+            resumes: self.resumes,
         }
     }
 }

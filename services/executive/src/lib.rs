@@ -13,14 +13,15 @@
 
 pub mod builtin;
 pub mod executive;
+pub mod journal;
 pub mod realize;
 pub mod vlm;
 
 pub use builtin::BuiltinPlanner;
 // The planner context is part of the bus vocabulary (it travels as JSON in `VlmRequest`).
 pub use executive::{
-    Choice, Executive, ExecutiveConfig, Inputs, Planner, PlannerError, StageRecord, Summary,
-    WholeBodyReach,
+    Choice, Executive, ExecutiveConfig, Inputs, Planner, PlannerError, Resume, StageRecord,
+    Summary, WholeBodyReach,
 };
 pub use ipc_schemas::{GoalErrors, PlannerContext, Pose2};
 pub use realize::{BusRealizer, RealizeError, Realizer};

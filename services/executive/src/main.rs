@@ -9,9 +9,10 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 use ipc_schemas::{source, ControlStatus, Goal, ObjectState, PlannerLog, RobotState};
 use kino_bus::Bus;
+use kino_executive::journal::{Entry, Journal};
 use kino_executive::{
-    BuiltinPlanner, BusRealizer, Executive, ExecutiveConfig, Inputs, Planner, VlmBusPlanner,
-    WholeBodyReach,
+    BuiltinPlanner, BusRealizer, Executive, ExecutiveConfig, Inputs, Planner, Resume, Summary,
+    VlmBusPlanner, WholeBodyReach,
 };
 use kino_keyframes::library::{Library, Task};
 
@@ -48,6 +49,10 @@ struct Args {
     /// Write the summary JSON here.
     #[arg(long)]
     summary_json: Option<PathBuf>,
+    /// The task's journal (append-only, fsync'd): every finished stage is written to it, and an executive started
+    /// on an existing journal of the same task continues from where it stands (a restart after a crash or kill).
+    #[arg(long)]
+    journal: Option<PathBuf>,
     /// Control runs the whole-body keyframe controller (`control --wbc`): place the goals where it can realise
     /// them standing (see `WholeBodyReach`).
     #[arg(long)]
@@ -128,6 +133,31 @@ fn main() -> Result<()> {
     if !(args.robot_hz.is_finite() && args.robot_hz > 0.0) {
         bail!("--robot-hz must be positive, got {}", args.robot_hz);
     }
+    let mut journal = match &args.journal {
+        Some(p) => {
+            let (mut j, loaded) = Journal::open(p)?;
+            if loaded.torn_tail {
+                eprintln!(
+                    "executive[{}]: the journal's last line was cut short (killed while writing): ignored",
+                    args.root
+                );
+            }
+            match ex.resume(&loaded.entries) {
+                Resume::Fresh => j.append(&ex.start_entry())?,
+                Resume::Resumed { .. } => {}
+                Resume::Done(summary) => {
+                    // Killed after the task ended but before exiting: report the same outcome again.
+                    eprintln!(
+                        "executive[{}]: the journal holds a finished task",
+                        args.root
+                    );
+                    return finish(&args, &summary);
+                }
+            }
+            Some(j)
+        }
+        None => None,
+    };
     let t0 = Instant::now();
     let mut tick0 = None::<u64>;
     let mut seq_log = 0u64;
@@ -152,6 +182,13 @@ fn main() -> Result<()> {
         if let Some(g) = ex.step(&inp) {
             goals.publish(&g)?;
         }
+        // Control (re)connecting later still gets the current goal.
+        goals.refresh();
+        for e in ex.take_journal() {
+            if let Some(j) = journal.as_mut() {
+                j.append(&e)?;
+            }
+        }
         for line in ex.take_log() {
             eprintln!("executive[{}] {:7.2} s: {line}", args.root, now_s);
             seq_log += 1;
@@ -164,7 +201,17 @@ fn main() -> Result<()> {
         std::thread::sleep(Duration::from_millis(20));
     }
     let summary = ex.summary();
-    let json = serde_json::to_string_pretty(&summary)?;
+    if let (Some(j), true) = (journal.as_mut(), ex.is_done()) {
+        j.append(&Entry::Done {
+            summary: Box::new(summary.clone()),
+        })?;
+    }
+    finish(&args, &summary)
+}
+
+/// Writes the summary file and prints the outcome.
+fn finish(args: &Args, summary: &Summary) -> Result<()> {
+    let json = serde_json::to_string_pretty(summary)?;
     if let Some(p) = &args.summary_json {
         std::fs::write(p, &json).with_context(|| format!("writing {}", p.display()))?;
     }

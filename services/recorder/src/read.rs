@@ -101,16 +101,77 @@ fn metadata_records(buf: &[u8]) -> BTreeMap<String, BTreeMap<String, String>> {
     out
 }
 
+/// Longest record a recording may hold, bytes. The recorder's chunks are 1 MiB and its largest message (a 640×480
+/// RGB frame) is under 1 MiB; a length field beyond this is damage. mcap's `MessageStream` sets no limit, and a
+/// record inside a compressed chunk claiming 2^40 bytes made it reserve and zero-fill that much.
+pub const RECORD_LIMIT: usize = 64 << 20;
+
 /// Every message the file holds up to its end or its first damaged record, with the reason it stopped early.
+/// Chunks are decompressed as a stream (never to their declared size at once), and every record length is checked
+/// against [`RECORD_LIMIT`] before its bytes are taken.
 fn messages(buf: &[u8]) -> (Vec<mcap::Message<'static>>, Option<String>) {
+    use mcap::records::Record;
+    use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+    use std::borrow::Cow;
+    use std::sync::Arc;
     let mut out = Vec::new();
-    let stream = match mcap::MessageStream::new(buf) {
-        Ok(s) => s,
-        Err(e) => return (out, Some(e.to_string())),
-    };
-    for m in stream {
-        match m {
-            Ok(m) => out.push(m),
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_end_magic(true)
+            .with_record_length_limit(RECORD_LIMIT),
+    );
+    let mut rest = buf;
+    let mut schemas: HashMap<u16, Arc<mcap::Schema<'static>>> = HashMap::new();
+    let mut channels: HashMap<u16, Arc<mcap::Channel<'static>>> = HashMap::new();
+    while let Some(event) = reader.next_event() {
+        let (opcode, data) = match event {
+            Ok(LinearReadEvent::ReadRequest(need)) => {
+                let n = need.min(rest.len());
+                reader.insert(n).copy_from_slice(&rest[..n]);
+                reader.notify_read(n);
+                rest = &rest[n..];
+                continue;
+            }
+            Ok(LinearReadEvent::Record { data, opcode }) => (opcode, data),
+            Err(e) => return (out, Some(e.to_string())),
+        };
+        match mcap::parse_record(opcode, data) {
+            Ok(Record::Schema { header, data }) => {
+                let schema = mcap::Schema {
+                    id: header.id,
+                    name: header.name,
+                    encoding: header.encoding,
+                    data: Cow::Owned(data.into_owned()),
+                };
+                schemas.insert(header.id, Arc::new(schema));
+            }
+            Ok(Record::Channel(c)) => {
+                let channel = mcap::Channel {
+                    id: c.id,
+                    topic: c.topic,
+                    schema: schemas.get(&c.schema_id).cloned(),
+                    message_encoding: c.message_encoding,
+                    metadata: c.metadata,
+                };
+                channels.insert(c.id, Arc::new(channel));
+            }
+            Ok(Record::Message { header, data }) => match channels.get(&header.channel_id) {
+                Some(ch) => out.push(mcap::Message {
+                    channel: ch.clone(),
+                    sequence: header.sequence,
+                    log_time: header.log_time,
+                    publish_time: header.publish_time,
+                    data: Cow::Owned(data.into_owned()),
+                }),
+                None => {
+                    let e = format!(
+                        "a message on channel {} before that channel",
+                        header.channel_id
+                    );
+                    return (out, Some(e));
+                }
+            },
+            Ok(_) => {}
             Err(e) => return (out, Some(e.to_string())),
         }
     }
@@ -146,7 +207,10 @@ pub fn inspect(path: &Path) -> Result<InspectReport, ReadError> {
         intervals.sort_unstable();
         let median = intervals.get(intervals.len() / 2).copied().unwrap_or(0);
         let gaps = if median > 0 {
-            intervals.iter().filter(|&&d| d > 5 * median).count() as u64
+            intervals
+                .iter()
+                .filter(|&&d| d > median.saturating_mul(5))
+                .count() as u64
         } else {
             0
         };
@@ -154,8 +218,9 @@ pub fn inspect(path: &Path) -> Result<InspectReport, ReadError> {
         let seq_missing = if ch.metadata.contains_key(META_TOPIC) {
             seqs.windows(2)
                 .map(|w| {
-                    if w[1] > w[0] + 1 {
-                        (w[1] - w[0] - 1) as u64
+                    // Damaged files may carry any sequence numbers: no overflow.
+                    if w[1] > w[0].saturating_add(1) {
+                        u64::from(w[1] - w[0] - 1)
                     } else {
                         0
                     }

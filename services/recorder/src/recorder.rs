@@ -321,19 +321,33 @@ fn run_info(cfg: &RecorderConfig) -> BTreeMap<String, String> {
 /// Starts recording `cfg.root` into a new file. Fails at start-up (and writes nothing to the bus) when the
 /// directory or file cannot be created or the first bytes cannot be written.
 pub fn spawn(cfg: RecorderConfig) -> Result<RecorderHandle, RecorderError> {
-    std::fs::create_dir_all(&cfg.out_dir).map_err(|source| RecorderError::OutputDir {
-        path: cfg.out_dir.clone(),
-        source,
-    })?;
-    let path = cfg.path();
-    let file = File::options()
-        .write(true)
-        .create_new(true)
-        .open(&path)
-        .map_err(|source| RecorderError::CreateFile {
-            path: path.clone(),
+    kino_rt::paths::create_private_dir(&cfg.out_dir).map_err(|source| {
+        RecorderError::OutputDir {
+            path: cfg.out_dir.clone(),
             source,
-        })?;
+        }
+    })?;
+    // A recorder restarted into the same run directory (after a crash or a kill) never overwrites what its
+    // predecessor wrote: it continues in `<name>.1.mcap`, `<name>.2.mcap`, ….
+    let first = cfg.path();
+    let mut path = first.clone();
+    let mut n = 0u32;
+    let file = loop {
+        match File::options().write(true).create_new(true).open(&path) {
+            Ok(f) => break f,
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && n < 10_000 => {
+                n += 1;
+                let stem = first.file_stem().unwrap_or_default().to_string_lossy();
+                path = first.with_file_name(format!("{stem}.{n}.mcap"));
+            }
+            Err(source) => {
+                return Err(RecorderError::CreateFile {
+                    path: path.clone(),
+                    source,
+                })
+            }
+        }
+    };
     spawn_with(cfg, path, file)
 }
 

@@ -438,8 +438,8 @@ struct LlamaCppTimings {
 }
 
 fn ms(v: Option<f64>) -> Option<Duration> {
-    v.filter(|x| x.is_finite() && *x >= 0.0)
-        .map(|x| Duration::from_secs_f64(x / 1000.0))
+    // `try_`: a finite but huge value (1e300 ms) does not fit a Duration, and `from_secs_f64` panics on it.
+    v.and_then(|x| Duration::try_from_secs_f64(x / 1000.0).ok())
 }
 
 /// The message of an error body (`{error: "..."}` or `{error: {message: "..."}}`), for status errors.
@@ -498,7 +498,8 @@ pub fn parse_openai_reply(body: &[u8]) -> Result<ServerAnswer, EnvelopeError> {
         .map(|t| (ms(t.prompt_ms), ms(t.predicted_ms)))
         .unwrap_or((None, None));
     let total = match (prompt_eval, eval) {
-        (Some(p), Some(e)) => Some(p + e),
+        // Checked: two huge timings must not overflow (Duration's `+` panics).
+        (Some(p), Some(e)) => p.checked_add(e),
         _ => None,
     };
     Ok(ServerAnswer {

@@ -23,10 +23,12 @@ pub struct Cli {
 pub enum Command {
     /// Supervisor: start the process set of a launch file, restart crashed services, clean shutdown.
     Up(cmd::up::Args),
-    /// Run a whole task on the microkernel (default: box pick-and-place on the kinematic plant).
+    /// Run a whole task on the microkernel (default: the G1 in MuJoCo physics, box pick-and-place).
     Demo(cmd::demo::Args),
     /// Many randomized trials of the task, with the paper's success table.
     Eval(cmd::eval::Args),
+    /// Tasks while a seeded killer sends SIGKILL to non-control processes; against the same tasks without.
+    Chaos(cmd::chaos::Args),
     /// Benchmarks that print their figures (all with --json).
     #[command(subcommand)]
     Bench(cmd::bench::Bench),

@@ -21,6 +21,7 @@ fn main() -> anyhow::Result<()> {
         Command::Up(a) => cmd::up::run(a),
         Command::Demo(a) => cmd::demo::run(a, json),
         Command::Eval(a) => cmd::eval::run(a, json),
+        Command::Chaos(a) => cmd::chaos::run(a, json),
         Command::Bench(b) => cmd::bench::run(b, json),
         Command::Policy(c) => cmd::policy::run(c),
         Command::Rt(c) => cmd::rt::run(c, json),

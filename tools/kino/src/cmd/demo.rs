@@ -108,6 +108,7 @@ fn scenario(a: Args) -> Result<Scenario> {
         record: !a.no_record && kino_launch::bin_dir().join("recorder").is_file(),
         foxglove: a.foxglove,
         ncpu: kino_rt::num_cpus(),
+        restart_budget: 5,
     })
 }
 

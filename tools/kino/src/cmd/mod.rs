@@ -1,5 +1,6 @@
 //! One module per subcommand: parse → call → print.
 pub mod bench;
+pub mod chaos;
 pub mod demo;
 pub mod eval;
 pub mod fault;

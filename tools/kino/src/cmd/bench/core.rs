@@ -25,6 +25,9 @@ pub struct IsolationArgs {
     /// Length of each phase, s.
     #[arg(long, default_value_t = 10.0)]
     pub seconds: f64,
+    /// Interleaved rounds of (baseline, fault); the median ratio is reported.
+    #[arg(long, default_value_t = 5)]
+    pub rounds: usize,
 }
 
 #[derive(clap::Args)]
@@ -57,7 +60,10 @@ pub fn bench_ipc(a: IpcArgs, json: bool) -> Result<()> {
 }
 
 pub fn bench_isolation(a: IsolationArgs, json: bool) -> Result<()> {
-    print(&isolation::bench_isolation(&kino_exe()?, a.seconds)?, json)
+    print(
+        &isolation::bench_isolation(&kino_exe()?, a.seconds, a.rounds)?,
+        json,
+    )
 }
 
 pub fn bench_planner(a: PlannerArgs, json: bool) -> Result<()> {

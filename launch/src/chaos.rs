@@ -1,0 +1,331 @@
+//! `kino chaos`: tasks run under the supervisor while a seeded killer sends SIGKILL to random non-control
+//! processes (executive, retarget, path planner, recorder) at random intervals. The supervisor restarts them,
+//! the executive resumes from its journal, and the report compares the control loop with a run of the same
+//! layouts without kills, in the same invocation.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use rand::{RngExt, SeedableRng};
+use serde::Serialize;
+
+use crate::demo::{run_demo_with, DemoError};
+use crate::eval::{Layout, Layouts};
+use crate::report::DemoReport;
+use crate::scenario::{MujocoFiles, Object, Scenario};
+
+/// The processes the killer may pick: everything but the balance loop and the robot backend.
+pub const KILLABLE: [&str; 5] = [
+    "executive",
+    "retarget",
+    "path_planner",
+    "recorder",
+    "vlm_gateway",
+];
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct ChaosConfig {
+    pub tasks: usize,
+    /// Kills over the whole chaos phase; spread evenly over the tasks.
+    pub kills: usize,
+    pub seed: u64,
+    /// `None`: the kinematic plant.
+    pub mujoco: Option<MujocoFiles>,
+    /// Interval between kills, s (uniform).
+    pub interval_s: (f64, f64),
+    pub timeout_s: f64,
+    /// Run directories go below this.
+    pub out_dir: PathBuf,
+    /// Also run the layouts without kills first (the loop figures' baseline).
+    pub baseline: bool,
+}
+
+/// The loop's figures over a phase (every task's run).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct LoopFigures {
+    pub ticks: u64,
+    pub overruns: u64,
+    pub loop_allocations: u64,
+    /// Worst per-run wake latency p99 and max, µs (the control status's own histogram of each run).
+    pub wake_p99_us: f32,
+    pub wake_max_us: f32,
+    /// Median over the runs of their wake p99, µs.
+    pub wake_p99_median_us: f32,
+}
+
+/// One task's run.
+#[derive(Debug, Clone, Serialize)]
+pub struct ChaosRun {
+    pub layout: Layout,
+    pub kills: Vec<(f64, String)>,
+    pub restarts: BTreeMap<String, u32>,
+    pub task_complete: bool,
+    pub success: bool,
+    pub object_error_m: Option<f64>,
+    pub resumes: u32,
+    pub invalid_commands: Option<u64>,
+    /// The recording files the run left (a restarted recorder continues in a new file) and their bytes.
+    pub recording_files: usize,
+    pub recording_bytes: u64,
+    pub wall_s: f64,
+    pub run_dir: String,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct LoopComparison {
+    pub chaos: LoopFigures,
+    pub baseline: Option<LoopFigures>,
+    /// chaos / baseline of the per-run wake p99 medians.
+    pub wake_p99_ratio: Option<f64>,
+}
+
+/// `kino chaos --json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct ChaosReport {
+    pub backend: String,
+    pub seed: u64,
+    pub kills: BTreeMap<String, u64>,
+    pub kills_total: u64,
+    pub restarts: BTreeMap<String, u32>,
+    pub tasks: usize,
+    pub tasks_completed: usize,
+    pub tasks_successful: usize,
+    pub baseline_tasks_successful: Option<usize>,
+    pub invalid_commands: u64,
+    /// Runs in which a restarted executive resumed the task from its journal.
+    pub resumed_mid_task: usize,
+    #[serde(rename = "loop")]
+    pub loop_figures: LoopComparison,
+    pub runs: Vec<ChaosRun>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ChaosError {
+    #[error("chaos task {task}: {source}")]
+    Run { task: usize, source: DemoError },
+}
+
+fn scenario(cfg: &ChaosConfig, layout: Layout, tag: &str, i: usize) -> Scenario {
+    let root = format!("chaos-{tag}-{i}-{}", std::process::id());
+    Scenario {
+        root: root.clone(),
+        instruction: "Pick up the box and place it at the target.".into(),
+        object: Object::Box,
+        planner: "builtin".into(),
+        target: layout.target,
+        object_at: layout.object,
+        object_half: Object::Box.half_extents(),
+        lockstep: cfg.mujoco.is_some(),
+        mujoco: cfg.mujoco.clone(),
+        timeout_s: cfg.timeout_s,
+        run_dir: cfg.out_dir.join(&root),
+        record: crate::bin_dir().join("recorder").is_file(),
+        foxglove: None,
+        ncpu: kino_rt::num_cpus(),
+        // The kills of a whole run may land on one process: never let the budget end the task.
+        restart_budget: 10_000,
+    }
+}
+
+#[derive(serde::Deserialize)]
+struct Row {
+    name: String,
+    pid: Option<u32>,
+    restarts: u32,
+}
+
+fn read_table(path: &Path) -> Vec<Row> {
+    std::fs::read_to_string(path)
+        .ok()
+        .and_then(|s| serde_json::from_str(&s).ok())
+        .unwrap_or_default()
+}
+
+/// Kills random killable processes of the run whose process table is at `table` until `stop`, or `budget` kills.
+fn killer(
+    table: PathBuf,
+    stop: Arc<AtomicBool>,
+    budget: usize,
+    interval_s: (f64, f64),
+    seed: u64,
+    log: Arc<Mutex<Vec<(f64, String)>>>,
+    total: Arc<AtomicU64>,
+) {
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    let t0 = Instant::now();
+    let mut done = 0;
+    while done < budget && !stop.load(Ordering::Relaxed) {
+        let wait = rng.random_range(interval_s.0..interval_s.1.max(interval_s.0 + 1e-3));
+        let until = Instant::now() + Duration::from_secs_f64(wait);
+        while Instant::now() < until {
+            if stop.load(Ordering::Relaxed) {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let rows = read_table(&table);
+        let live: Vec<&Row> = rows
+            .iter()
+            .filter(|r| r.pid.is_some() && KILLABLE.contains(&r.name.as_str()))
+            .collect();
+        if live.is_empty() {
+            continue;
+        }
+        let r = live[rng.random_range(0..live.len())];
+        let Some(pid) = r.pid.and_then(|p| i32::try_from(p).ok()) else {
+            continue;
+        };
+        // SAFETY: kill(2) with a pid the supervisor reported for its own child and SIGKILL; no memory is shared.
+        let rc = unsafe { libc::kill(pid, libc::SIGKILL) };
+        if rc == 0 {
+            done += 1;
+            total.fetch_add(1, Ordering::Relaxed);
+            log.lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .push((t0.elapsed().as_secs_f64(), r.name.clone()));
+        }
+    }
+}
+
+fn recordings(dir: &Path) -> (usize, u64) {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return (0, 0);
+    };
+    rd.flatten()
+        .filter(|e| e.path().extension().is_some_and(|x| x == "mcap"))
+        .fold((0, 0), |(n, b), e| {
+            (n + 1, b + e.metadata().map(|m| m.len()).unwrap_or(0))
+        })
+}
+
+fn figures(reports: &[&DemoReport]) -> LoopFigures {
+    let mut f = LoopFigures::default();
+    let mut p99s = Vec::new();
+    for c in reports.iter().filter_map(|r| r.control.as_ref()) {
+        f.ticks += c.ticks;
+        f.overruns += c.overruns;
+        f.loop_allocations += c.loop_allocations;
+        f.wake_p99_us = f.wake_p99_us.max(c.wake_us.p99);
+        f.wake_max_us = f.wake_max_us.max(c.wake_us.max);
+        p99s.push(c.wake_us.p99);
+    }
+    p99s.sort_by(f32::total_cmp);
+    f.wake_p99_median_us = p99s.get(p99s.len() / 2).copied().unwrap_or(0.0);
+    f
+}
+
+/// Runs the baseline (optional) and the chaos phase.
+pub fn run_chaos(cfg: &ChaosConfig) -> Result<ChaosReport, ChaosError> {
+    let layouts: Vec<Layout> = Layouts::new(cfg.seed).take(cfg.tasks.max(1)).collect();
+    let mut baseline = Vec::new();
+    if cfg.baseline {
+        for (i, l) in layouts.iter().enumerate() {
+            let sc = scenario(cfg, *l, "base", i);
+            let r = run_demo_with(&sc, false, None)
+                .map_err(|source| ChaosError::Run { task: i, source })?;
+            baseline.push(r);
+        }
+    }
+    let total = Arc::new(AtomicU64::new(0));
+    let mut runs = Vec::new();
+    let mut reports = Vec::new();
+    let n = layouts.len();
+    for (i, l) in layouts.iter().enumerate() {
+        let sc = scenario(cfg, *l, "kill", i);
+        kino_rt::paths::create_private_dir(&sc.run_dir).map_err(|source| ChaosError::Run {
+            task: i,
+            source: DemoError::RunDir {
+                dir: sc.run_dir.clone(),
+                source,
+            },
+        })?;
+        let table = sc.run_dir.join("processes.json");
+        // The kills left, spread over the tasks left.
+        let left = cfg
+            .kills
+            .saturating_sub(total.load(Ordering::Relaxed) as usize);
+        let budget = left.div_ceil(n - i);
+        let stop = Arc::new(AtomicBool::new(false));
+        let log = Arc::new(Mutex::new(Vec::new()));
+        let k = {
+            let (table, stop, log, total) =
+                (table.clone(), stop.clone(), log.clone(), total.clone());
+            let (interval, seed) = (cfg.interval_s, cfg.seed.wrapping_add(1 + i as u64));
+            std::thread::spawn(move || killer(table, stop, budget, interval, seed, log, total))
+        };
+        let ran = run_demo_with(&sc, false, Some(&table));
+        stop.store(true, Ordering::Relaxed);
+        let _ = k.join();
+        let r = ran.map_err(|source| ChaosError::Run { task: i, source })?;
+        let restarts = read_table(&table)
+            .into_iter()
+            .filter(|row| row.restarts > 0)
+            .map(|row| (row.name, row.restarts))
+            .collect();
+        let (files, bytes) = recordings(&sc.run_dir);
+        let kills = std::mem::take(&mut *log.lock().unwrap_or_else(|e| e.into_inner()));
+        runs.push(ChaosRun {
+            layout: *l,
+            kills,
+            restarts,
+            task_complete: r.task_complete,
+            success: r.success,
+            object_error_m: r.object_error_m,
+            resumes: r.resumes,
+            invalid_commands: r.invalid_commands,
+            recording_files: files,
+            recording_bytes: bytes,
+            wall_s: r.wall_s,
+            run_dir: sc.run_dir.display().to_string(),
+        });
+        reports.push(r);
+    }
+    let mut kills: BTreeMap<String, u64> = BTreeMap::new();
+    let mut restarts: BTreeMap<String, u32> = BTreeMap::new();
+    for r in &runs {
+        for (_, name) in &r.kills {
+            *kills.entry(name.clone()).or_default() += 1;
+        }
+        for (name, n) in &r.restarts {
+            *restarts.entry(name.clone()).or_default() += n;
+        }
+    }
+    let chaos = figures(&reports.iter().collect::<Vec<_>>());
+    let base = cfg
+        .baseline
+        .then(|| figures(&baseline.iter().collect::<Vec<_>>()));
+    let wake_p99_ratio = base
+        .as_ref()
+        .filter(|b| b.wake_p99_median_us > 0.0)
+        .map(|b| f64::from(chaos.wake_p99_median_us) / f64::from(b.wake_p99_median_us));
+    Ok(ChaosReport {
+        backend: if cfg.mujoco.is_some() {
+            "mujoco"
+        } else {
+            "kinematic"
+        }
+        .into(),
+        seed: cfg.seed,
+        kills_total: kills.values().sum(),
+        kills,
+        restarts,
+        tasks: runs.len(),
+        tasks_completed: runs.iter().filter(|r| r.task_complete).count(),
+        tasks_successful: runs.iter().filter(|r| r.success).count(),
+        baseline_tasks_successful: cfg
+            .baseline
+            .then(|| baseline.iter().filter(|r| r.success).count()),
+        invalid_commands: runs.iter().filter_map(|r| r.invalid_commands).sum(),
+        resumed_mid_task: runs.iter().filter(|r| r.resumes > 0).count(),
+        loop_figures: LoopComparison {
+            chaos,
+            baseline: base,
+            wake_p99_ratio,
+        },
+        runs,
+    })
+}

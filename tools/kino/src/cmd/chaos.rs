@@ -1,0 +1,122 @@
+//! `kino chaos`: tasks under a seeded SIGKILL of non-control processes (`kino_launch::chaos`), with the same
+//! layouts run first without kills.
+
+use anyhow::{bail, Result};
+use kino_launch::chaos::{run_chaos, ChaosConfig, ChaosReport};
+use kino_launch::scenario::{Backend, MujocoFiles, MujocoRobot};
+
+use crate::output::print;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Robot backend: kinematic (the fast plant) or mujoco (the 29-DoF G1 in physics, lockstep).
+    #[arg(long, value_enum, default_value_t = Backend::Kinematic)]
+    pub sim: Backend,
+    /// Tasks (random layouts of `kino eval`, from --seed).
+    #[arg(long, default_value_t = 3)]
+    pub tasks: usize,
+    /// SIGKILLs over the whole chaos phase (executive, retarget, path planner, recorder, VLM gateway).
+    #[arg(long, default_value_t = 20)]
+    pub kills: usize,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Shortest and longest interval between two kills, s.
+    #[arg(long, value_delimiter = ',', default_values_t = [0.3, 3.0])]
+    pub interval_s: Vec<f64>,
+    /// Task timeout, s (robot time in lockstep physics).
+    #[arg(long, default_value_t = 300.0)]
+    pub timeout_s: f64,
+    /// Skip the run without kills (no baseline for the loop figures).
+    #[arg(long)]
+    pub no_baseline: bool,
+    /// Each task's run directory (logs, journal, recordings) goes below this.
+    #[arg(long, default_value = "runs")]
+    pub out_dir: std::path::PathBuf,
+}
+
+pub fn run(a: Args, json: bool) -> Result<()> {
+    if a.interval_s.len() != 2 || !(0.0 < a.interval_s[0] && a.interval_s[0] <= a.interval_s[1]) {
+        bail!("--interval-s takes MIN,MAX with 0 < MIN <= MAX");
+    }
+    let mujoco = match a.sim {
+        Backend::Kinematic => None,
+        Backend::Mujoco => Some(MujocoFiles::resolve(
+            MujocoRobot::G1Wbc,
+            None,
+            None,
+            None,
+            None,
+        )?),
+    };
+    let cfg = ChaosConfig {
+        tasks: a.tasks,
+        kills: a.kills,
+        seed: a.seed,
+        mujoco,
+        interval_s: (a.interval_s[0], a.interval_s[1]),
+        timeout_s: a.timeout_s,
+        out_dir: a.out_dir,
+        baseline: !a.no_baseline,
+    };
+    let r = run_chaos(&cfg)?;
+    if json {
+        return print(&r, true);
+    }
+    print_table(&r);
+    Ok(())
+}
+
+fn print_table(r: &ChaosReport) {
+    println!(
+        "{:>4} {:>6} {:>6} {:>8} {:>8} {:>7}  kills",
+        "task", "done", "ok", "obj_err", "resumed", "wall_s"
+    );
+    for (i, run) in r.runs.iter().enumerate() {
+        let kills: Vec<&str> = run.kills.iter().map(|k| k.1.as_str()).collect();
+        println!(
+            "{:>4} {:>6} {:>6} {:>8} {:>8} {:>7.1}  {}",
+            i,
+            run.task_complete,
+            run.success,
+            run.object_error_m
+                .map(|e| format!("{e:.3}"))
+                .unwrap_or("-".into()),
+            run.resumes,
+            run.wall_s,
+            kills.join(" ")
+        );
+    }
+    println!();
+    println!(
+        "kills {} {:?}; restarts {:?}",
+        r.kills_total, r.kills, r.restarts
+    );
+    println!(
+        "tasks {} completed {} successful {} (without kills: {}); invalid commands {}; resumed mid-task in {} run(s)",
+        r.tasks,
+        r.tasks_completed,
+        r.tasks_successful,
+        r.baseline_tasks_successful
+            .map(|n| n.to_string())
+            .unwrap_or("-".into()),
+        r.invalid_commands,
+        r.resumed_mid_task
+    );
+    let l = &r.loop_figures;
+    println!(
+        "control loop with kills: {} ticks, {} overruns, {} allocations, wake p99 median {:.0} µs (max p99 {:.0}, max {:.0})",
+        l.chaos.ticks, l.chaos.overruns, l.chaos.loop_allocations, l.chaos.wake_p99_median_us, l.chaos.wake_p99_us, l.chaos.wake_max_us
+    );
+    if let Some(b) = &l.baseline {
+        println!(
+            "control loop without:    {} ticks, {} overruns, {} allocations, wake p99 median {:.0} µs; ratio {}",
+            b.ticks,
+            b.overruns,
+            b.loop_allocations,
+            b.wake_p99_median_us,
+            l.wake_p99_ratio
+                .map(|x| format!("{x:.2}"))
+                .unwrap_or("-".into())
+        );
+    }
+}
