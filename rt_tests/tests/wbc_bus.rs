@@ -60,7 +60,6 @@ fn the_control_process_picks_up_the_box_in_mujoco_with_the_whole_body_controller
     let (mut lift_max, mut pelvis_min, mut last_obj) = (0.0f32, f32::MAX, None::<ObjectState>);
     let mut wbc_active = false;
     while Instant::now() < deadline {
-        goals.refresh();
         let _ = status.next();
         let _ = object.next();
         let Ok(Some(s)) = state.next() else {

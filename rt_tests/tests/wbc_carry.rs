@@ -153,7 +153,6 @@ fn carry_script(robot_sensing: bool) {
     // Counted in simulation ticks (this script may see only every few states when the machine is loaded).
     let mut still_tick = None::<u64>;
     while Instant::now() < deadline && phase != Phase::Done {
-        goals.refresh();
         let _ = status.next();
         let _ = object.next();
         while let Ok(Some(t)) = truth.next() {

@@ -153,7 +153,6 @@ fn a_client_receives_transforms_joints_goal_and_images_that_decode_under_the_adv
     while t0.elapsed() < Duration::from_secs(20)
         && (topics.iter().any(|t| !seen.contains_key(*t)) || !entities.contains("goal"))
     {
-        goals.refresh();
         let Some(m) = c.next_message(Duration::from_secs(1)).unwrap() else {
             continue;
         };
