@@ -131,6 +131,9 @@ fn carry_script(robot_sensing: bool) {
     let deadline = Instant::now() + Duration::from_secs(540);
     let mut phase = Phase::Approach;
     let mut phase_t = None::<f64>;
+    // A phase's time counts from when control reports following its goal (goals reach the loop through control's
+    // relay thread, later on a loaded machine), as the executive counts a goal's minimum time.
+    let mut pending = None::<u64>;
     let mut t_policy = None::<f64>;
     let mut id = 0u64;
     let mut pelvis_min = f32::MAX;
@@ -202,6 +205,12 @@ fn carry_script(robot_sensing: bool) {
         last_pelvis_z = s.root_pos[2];
         s_flags_last = s.flags;
         pelvis_min = pelvis_min.min(s.root_pos[2]);
+        if let (Some(id), Some(st)) = (pending, status.latest()) {
+            if st.goal_id == id {
+                pending = None;
+                phase_t = Some(t);
+            }
+        }
         let since = t - phase_t.unwrap_or(t);
         let speed = (s.base_lin_vel[0].powi(2) + s.base_lin_vel[1].powi(2)).sqrt();
         if t - report_t > 1.0 {
@@ -214,7 +223,8 @@ fn carry_script(robot_sensing: bool) {
         let mut next = |p: Phase, g: Goal, phase: &mut Phase| {
             goals.publish(&g).unwrap();
             *phase = p;
-            phase_t = Some(t);
+            pending = Some(g.goal_id);
+            phase_t = None;
             eprintln!("t {t:6.2} -> {p:?} (goal {})", g.goal_id);
         };
         if phase == Phase::Approach {
