@@ -128,6 +128,10 @@ fn carry_script(robot_sensing: bool) {
     let mut last_truth = None::<RobotState>;
 
     let carry_x = STANDOFF_X + CARRY_M;
+    // The executive's figures for the whole-body controller: the carry's root tolerance (the loaded walking
+    // policy stops short of its goal and sways sideways; a script that insisted on 8 cm kept the robot stepping
+    // sideways with the box for up to 20 s, and once it dropped it).
+    let reach = kino_executive::WholeBodyReach::default();
     let deadline = Instant::now() + Duration::from_secs(540);
     let mut phase = Phase::Approach;
     let mut phase_t = None::<f64>;
@@ -283,7 +287,7 @@ fn carry_script(robot_sensing: bool) {
             Phase::Carry => {
                 carry_min_z = carry_min_z.min(o.pos[2] - BOX_Z);
                 let err = (s.root_pos[0] - carry_x).hypot(s.root_pos[1]);
-                if (err < 0.08 && since > 3.0) || since > 20.0 {
+                if (err < reach.carry_tol_m as f32 && since > 3.0) || since > 20.0 {
                     box_before_place = o.pos;
                     id += 1;
                     let p = [o.pos[0], o.pos[1], BOX_Z];

@@ -214,7 +214,8 @@ impl QosTable {
 }
 
 /// A node on the bus under one root. The last node of a root to go removes what iceoryx2 leaves of it
-/// ([`remove_root`]).
+/// ([`remove_root`]). Ports keep their node alive: drop a `Bus` after its ports (a struct holding both declares
+/// the `Bus` last), or the root's files stay behind.
 pub struct Bus {
     node: Node<Ipc>,
     root: String,

@@ -64,7 +64,6 @@ impl Sample {
 /// A node and its readers of every tapped topic. iceoryx2 ports are single-threaded: open and drain a tap in
 /// one thread.
 pub struct Tap {
-    _bus: Bus,
     robot: Subscriber<RobotState>,
     object: Subscriber<ObjectState>,
     command: Subscriber<JointCommand>,
@@ -75,6 +74,9 @@ pub struct Tap {
     safety: Subscriber<SafetyOverride>,
     request: Subscriber<VlmRequest>,
     reply: Subscriber<VlmReply>,
+    /// Last: fields drop in order, and the node's root is removed only once its ports are gone (a port keeps the
+    /// node alive; declared first, the bus found its node still alive and left the root's files behind).
+    _bus: Bus,
 }
 
 impl Tap {

@@ -54,3 +54,23 @@ fn removing_a_root_nobody_uses_is_harmless() {
     let r = root("none");
     assert_eq!(remove_root(&r).map(|x| x.files), Some(0));
 }
+
+#[test]
+fn a_tap_that_is_the_last_node_of_its_root_removes_the_root_when_dropped() {
+    // The tap holds its bus beside its subscribers; the root goes only if the bus drops after them.
+    let r = root("tap");
+    let rr = r.clone();
+    // Ten subscribers are opened on the stack: a large stack, as the recorder gives its tap thread.
+    std::thread::Builder::new()
+        .stack_size(16 << 20)
+        .spawn(move || {
+            let tap = kino_bus::tap::Tap::open(&rr, "tap").unwrap();
+            assert!(!root_files(&rr).is_empty());
+            drop(tap);
+        })
+        .unwrap()
+        .join()
+        .unwrap();
+    let left = root_files(&r);
+    assert!(left.is_empty(), "left behind: {left:?}");
+}

@@ -146,6 +146,40 @@ fn run(box_at: [f64; 3]) -> Run {
                 "t={:5.2} {:?} prog={:.2} hold={} pelvis_z={:.3} box=({:.3},{:.3},{:.3}) hand_err={:.3} com_err={:.3} tilt={:.1} pelvis_x={:.3} ref_z={:.3}",
                 p.time(), st.stage, st.progress, st.holding, qpos[2], b.x, b.y, b.z, st.hand_err_m, st.com_err_m, (1.0 - 2.0 * (qpos[4] * qpos[4] + qpos[5] * qpos[5])).clamp(-1.0, 1.0).acos().to_degrees(), qpos[0], wbc.reference()[2]
             );
+            let m = p.model();
+            let bodyid = m.geom_bodyid();
+            let mut names = Vec::new();
+            for con in p.data().contact() {
+                let bb = [
+                    bodyid[con.geom[0] as usize] as usize,
+                    bodyid[con.geom[1] as usize] as usize,
+                ];
+                for (a, c) in [(bb[0], bb[1]), (bb[1], bb[0])] {
+                    let n = m
+                        .id_to_name(mujoco_rs::prelude::MjtObjBase::mjOBJ_BODY, a)
+                        .unwrap_or("?");
+                    if n == "box" {
+                        let cn = m
+                            .id_to_name(mujoco_rs::prelude::MjtObjBase::mjOBJ_BODY, c)
+                            .unwrap_or("?")
+                            .to_string();
+                        if !names.contains(&cn) {
+                            names.push(cn);
+                        }
+                    }
+                }
+            }
+            let oq = p.object_state().unwrap().quat;
+            // box x axis z-component -> pitch
+            let (w, x, y, z) = (oq[0], oq[1], oq[2], oq[3]);
+            let xz = 2.0 * (x * z - w * y);
+            let yz = 2.0 * (y * z + w * x);
+            eprintln!(
+                "   box pitch {:.1} roll {:.1} contacts {:?}",
+                (-xz).asin().to_degrees(),
+                yz.asin().to_degrees(),
+                names
+            );
         }
     }
     r

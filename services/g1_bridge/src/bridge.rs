@@ -40,9 +40,10 @@ pub trait BusPort {
 
 /// The iceoryx2 bus: publishes RobotState, subscribes JointCommand.
 pub struct KinoBus {
-    _bus: kino_bus::Bus,
     state_pub: kino_bus::Publisher<RobotState>,
     cmd_sub: kino_bus::Subscriber<JointCommand>,
+    /// Last: dropped after its ports, so that the last node out removes the root's files ([`kino_bus::Bus`]).
+    _bus: kino_bus::Bus,
 }
 
 impl KinoBus {
