@@ -1,5 +1,6 @@
 //! `kino chaos`: tasks run under the supervisor while a seeded killer sends SIGKILL to random non-control
-//! processes (executive, retarget, path planner, recorder) at random intervals. The supervisor restarts them,
+//! processes (executive, retarget, path planner, recorder, and the VLM gateway when a VLM plans) at random
+//! intervals. The supervisor restarts them,
 //! the executive resumes from its journal, and the report compares the control loop with a run of the same
 //! layouts without kills, in the same invocation.
 
@@ -26,6 +27,20 @@ pub const KILLABLE: [&str; 5] = [
     "vlm_gateway",
 ];
 
+/// Gives each run its planner spec (`ollama:http://…#model`), e.g. a fresh local test server per run; `Err` is
+/// the reason it could not.
+#[derive(Clone)]
+pub struct PlannerFactory(pub Arc<PlannerFn>);
+
+/// Run root → planner spec, or why there is none.
+pub type PlannerFn = dyn Fn(&str) -> Result<String, String> + Send + Sync;
+
+impl std::fmt::Debug for PlannerFactory {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("PlannerFactory")
+    }
+}
+
 /// What to run.
 #[derive(Debug, Clone)]
 pub struct ChaosConfig {
@@ -42,6 +57,9 @@ pub struct ChaosConfig {
     pub out_dir: PathBuf,
     /// Also run the layouts without kills first (the loop figures' baseline).
     pub baseline: bool,
+    /// `None`: the executive's built-in planner; else a VLM planner through the `vlm_gateway` process (which the
+    /// killer may then pick too).
+    pub planner: Option<PlannerFactory>,
 }
 
 /// The loop's figures over a phase (every task's run).
@@ -67,6 +85,8 @@ pub struct ChaosRun {
     pub success: bool,
     pub object_error_m: Option<f64>,
     pub resumes: u32,
+    /// The executive fell back to the built-in planner in this run.
+    pub fallback_used: bool,
     pub invalid_commands: Option<u64>,
     /// The recording files the run left (a restarted recorder continues in a new file) and their bytes.
     pub recording_files: usize,
@@ -98,6 +118,11 @@ pub struct ChaosReport {
     pub invalid_commands: u64,
     /// Runs in which a restarted executive resumed the task from its journal.
     pub resumed_mid_task: usize,
+    /// `builtin`, or the first run's VLM planner spec.
+    pub planner: String,
+    /// Runs whose executive fell back to the built-in planner (a VLM request failed: a killed gateway not back
+    /// within the grace period, or one killed while the model was answering).
+    pub runs_with_fallback: usize,
     #[serde(rename = "loop")]
     pub loop_figures: LoopComparison,
     pub runs: Vec<ChaosRun>,
@@ -107,15 +132,26 @@ pub struct ChaosReport {
 pub enum ChaosError {
     #[error("chaos task {task}: {source}")]
     Run { task: usize, source: DemoError },
+    #[error("chaos task {task}: no planner: {reason}")]
+    Planner { task: usize, reason: String },
 }
 
-fn scenario(cfg: &ChaosConfig, layout: Layout, tag: &str, i: usize) -> Scenario {
+fn scenario(
+    cfg: &ChaosConfig,
+    layout: Layout,
+    tag: &str,
+    i: usize,
+) -> Result<Scenario, ChaosError> {
     let root = format!("chaos-{tag}-{i}-{}", std::process::id());
-    Scenario {
+    let planner = match &cfg.planner {
+        None => "builtin".to_string(),
+        Some(f) => (f.0)(&root).map_err(|reason| ChaosError::Planner { task: i, reason })?,
+    };
+    Ok(Scenario {
         root: root.clone(),
         instruction: "Pick up the box and place it at the target.".into(),
         object: Object::Box,
-        planner: "builtin".into(),
+        planner,
         target: layout.target,
         object_at: layout.object,
         object_half: Object::Box.half_extents(),
@@ -128,7 +164,7 @@ fn scenario(cfg: &ChaosConfig, layout: Layout, tag: &str, i: usize) -> Scenario 
         ncpu: kino_rt::num_cpus(),
         // The kills of a whole run may land on one process: never let the budget end the task.
         restart_budget: 10_000,
-    }
+    })
 }
 
 #[derive(serde::Deserialize)]
@@ -224,18 +260,22 @@ pub fn run_chaos(cfg: &ChaosConfig) -> Result<ChaosReport, ChaosError> {
     let mut baseline = Vec::new();
     if cfg.baseline {
         for (i, l) in layouts.iter().enumerate() {
-            let sc = scenario(cfg, *l, "base", i);
+            let sc = scenario(cfg, *l, "base", i)?;
             let r = run_demo_with(&sc, false, None)
                 .map_err(|source| ChaosError::Run { task: i, source })?;
             baseline.push(r);
         }
     }
     let total = Arc::new(AtomicU64::new(0));
+    let mut planner_kind = String::new();
     let mut runs = Vec::new();
     let mut reports = Vec::new();
     let n = layouts.len();
     for (i, l) in layouts.iter().enumerate() {
-        let sc = scenario(cfg, *l, "kill", i);
+        let sc = scenario(cfg, *l, "kill", i)?;
+        if i == 0 {
+            planner_kind = sc.planner.clone();
+        }
         kino_rt::paths::create_private_dir(&sc.run_dir).map_err(|source| ChaosError::Run {
             task: i,
             source: DemoError::RunDir {
@@ -276,6 +316,7 @@ pub fn run_chaos(cfg: &ChaosConfig) -> Result<ChaosReport, ChaosError> {
             success: r.success,
             object_error_m: r.object_error_m,
             resumes: r.resumes,
+            fallback_used: r.planner.fallback_used,
             invalid_commands: r.invalid_commands,
             recording_files: files,
             recording_bytes: bytes,
@@ -321,6 +362,8 @@ pub fn run_chaos(cfg: &ChaosConfig) -> Result<ChaosReport, ChaosError> {
             .then(|| baseline.iter().filter(|r| r.success).count()),
         invalid_commands: runs.iter().filter_map(|r| r.invalid_commands).sum(),
         resumed_mid_task: runs.iter().filter(|r| r.resumes > 0).count(),
+        planner: planner_kind,
+        runs_with_fallback: runs.iter().filter(|r| r.fallback_used).count(),
         loop_figures: LoopComparison {
             chaos,
             baseline: base,

@@ -1219,13 +1219,31 @@ where
     Resp: Copy + Default + ZeroCopySend + core::fmt::Debug + 'static,
 {
     /// Sends `req` and waits up to `timeout` for the first response (polling every 200 µs). Not for the RT loop.
+    ///
+    /// A request no server holds any more — its server was killed (and swept by the supervisor) or went away
+    /// without answering, or there was no server when it was sent — is sent again once a server is on the
+    /// service: a planner restarted by the supervisor answers it, instead of the caller waiting out `timeout`.
     pub fn call(&self, req: &Req, timeout: Duration) -> Result<Resp, BusError> {
-        let pending = self.client.send_copy(*req).map_err(|e| BusError::Send {
-            service: self.service.clone(),
-            detail: format!("{e:?}"),
-        })?;
+        let send = || {
+            self.client.send_copy(*req).map_err(|e| BusError::Send {
+                service: self.service.clone(),
+                detail: format!("{e:?}"),
+            })
+        };
+        let mut pending = send()?;
         let deadline = Instant::now() + timeout;
+        let mut polls = 0u32;
         loop {
+            // Checked every ~20 ms (shared memory reads only). A server sends its response before it lets go of
+            // the request, so a disconnected request without a response has none coming.
+            polls = polls.wrapping_add(1);
+            if polls.is_multiple_of(100)
+                && !pending.is_connected()
+                && !pending.has_response()
+                && self._svc.dynamic_config().number_of_servers() > 0
+            {
+                pending = send()?;
+            }
             match pending.receive() {
                 Ok(Some(resp)) => return Ok(*resp.payload()),
                 Ok(None) => {}

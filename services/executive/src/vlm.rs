@@ -89,8 +89,11 @@ impl Planner for VlmBusPlanner {
             .map_err(|e| PlannerError::Unreachable(e.to_string()))?;
         // Wait in slices: a gateway that is not on the bus at all (crashed, refused to start, not launched) fails
         // the request within a grace period instead of the full timeout, so that the fallback takes over quickly.
+        // A gateway that went away with the request (killed, swept by the supervisor) and is back within the grace
+        // gets the request again: its predecessor's answer will never come.
         let started = std::time::Instant::now();
         let mut absent_since: Option<std::time::Instant> = None;
+        let mut lost = false;
         let reply = loop {
             let left = self.timeout.saturating_sub(started.elapsed());
             if left.is_zero() {
@@ -99,7 +102,7 @@ impl Planner for VlmBusPlanner {
                     self.timeout
                 )));
             }
-            let slice = left.min(Duration::from_millis(250));
+            let slice = left.min(Duration::from_millis(50));
             if let Some(r) = self
                 .sub
                 .wait_for(slice, Duration::from_millis(2), |r| r.request_id == id)
@@ -107,6 +110,7 @@ impl Planner for VlmBusPlanner {
                 break r;
             }
             if self.replies.number_of_publishers() == 0 {
+                lost = true;
                 let since = *absent_since.get_or_insert_with(std::time::Instant::now);
                 if since.elapsed() >= GATEWAY_ABSENT_GRACE {
                     return Err(PlannerError::Unreachable(
@@ -115,6 +119,15 @@ impl Planner for VlmBusPlanner {
                 }
             } else {
                 absent_since = None;
+                // The gateway opens its request subscriber before its reply publisher (vlm_gateway's serve.rs):
+                // once it publishes replies, it hears requests.
+                if lost {
+                    lost = false;
+                    eprintln!("executive: vlm_gateway is back; request {id} sent again");
+                    self.publ
+                        .publish(&req)
+                        .map_err(|e| PlannerError::Unreachable(e.to_string()))?;
+                }
             }
         };
         if reply.status != status::OK {
@@ -167,6 +180,59 @@ mod tests {
                 e => panic!("{e:?}"),
             }
         }
+    }
+
+    /// A stand-in gateway on its own node: takes one request; answers it (`answer`) or goes away with it.
+    fn fake_gateway(root: &str, name: &str, answer: bool) {
+        let bus = Bus::new(root, name, ipc_schemas::source::TEST).unwrap();
+        let mut requests = bus.subscriber::<VlmRequest>().unwrap();
+        let mut replies = bus.publisher::<VlmReply>().unwrap();
+        let t0 = std::time::Instant::now();
+        while t0.elapsed() < Duration::from_secs(20) {
+            if let Ok(Some(r)) = requests.next() {
+                if answer {
+                    let mut reply = VlmReply {
+                        request_id: r.request_id,
+                        status: status::OK,
+                        ..Default::default()
+                    };
+                    reply.keyframe.set("stand").unwrap();
+                    replies.publish(&reply).unwrap();
+                }
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        panic!("{name}: no request");
+    }
+
+    #[test]
+    fn a_request_lost_with_its_gateway_is_sent_again_to_the_gateway_that_replaces_it() {
+        let root = format!("t-exec-regw-{}", std::process::id());
+        let bus = Bus::new(&root, "executive-test", ipc_schemas::source::TEST).unwrap();
+        let mut p = VlmBusPlanner::new(&bus, Duration::from_secs(30)).unwrap();
+        let r = root.clone();
+        let gateways = std::thread::spawn(move || {
+            // The first takes the request and goes; the next one starts 0.5 s later (a supervisor's restart).
+            fake_gateway(&r, "gw-1", false);
+            std::thread::sleep(Duration::from_millis(500));
+            fake_gateway(&r, "gw-2", true);
+        });
+        // The first gateway is on the bus before the request goes out.
+        while p.replies.number_of_publishers() == 0 {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let t0 = std::time::Instant::now();
+        let c = p
+            .next("pick up the box", &PlannerContext::default())
+            .unwrap();
+        assert_eq!(c.keyframe, "stand");
+        assert!(
+            t0.elapsed() < Duration::from_secs(5),
+            "answered by the second gateway after {:?}, not at the 30 s timeout",
+            t0.elapsed()
+        );
+        gateways.join().unwrap();
     }
 
     #[test]

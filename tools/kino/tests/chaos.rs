@@ -1,6 +1,7 @@
 //! `kino chaos` on the kinematic plant: tasks run while non-control processes are killed with SIGKILL at random
 //! intervals; every task still completes, the backend refuses no command, the loop allocates nothing, and a
-//! restarted executive resumed its task from the journal (the journal shows it).
+//! restarted executive resumed its task from the journal (the journal shows it); with a VLM planning through the
+//! gateway (a local test server as the model), killing the gateway costs neither the task nor the VLM plan.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -56,6 +57,57 @@ fn tasks_survive_twenty_kills_of_their_planning_processes_and_resume_from_the_jo
         text.lines().any(|l| l.contains("\"event\":\"resumed\"")),
         "{}: {text}",
         journal.display()
+    );
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn tasks_planned_by_a_vlm_survive_kills_of_the_vlm_gateway_without_falling_back() {
+    let out = std::env::temp_dir().join(format!("kino-chaos-vlm-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let run = Command::new(kino())
+        .args([
+            "--json",
+            "chaos",
+            "--vlm-mock",
+            "--tasks",
+            "2",
+            "--kills",
+            "12",
+            "--seed",
+            "3",
+            "--no-baseline",
+        ])
+        .arg("--out-dir")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "kino chaos failed: {}\n{stdout}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let n = |k: &str| r[k].as_u64().unwrap_or_else(|| panic!("{k} in {r}"));
+    assert!(
+        r["planner"]
+            .as_str()
+            .unwrap()
+            .starts_with("ollama:http://127.0.0.1:"),
+        "{r}"
+    );
+    // Seed 3 picks the gateway twice among its 12 kills (the killer's choices repeat for a seed).
+    assert!(r["kills"]["vlm_gateway"].as_u64() >= Some(1), "{r}");
+    assert_eq!(n("tasks_completed"), 2, "every task completes: {r}");
+    assert_eq!(n("invalid_commands"), 0, "{r}");
+    // A killed gateway is back within the executive's grace period and gets the lost request again: the VLM
+    // plans the whole task.
+    assert_eq!(n("runs_with_fallback"), 0, "{r}");
+    assert_eq!(
+        r["loop"]["chaos"]["loop_allocations"].as_u64(),
+        Some(0),
+        "{r}"
     );
     std::fs::remove_dir_all(&out).unwrap();
 }

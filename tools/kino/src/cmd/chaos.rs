@@ -2,8 +2,13 @@
 //! layouts run first without kills.
 
 use anyhow::{bail, Result};
-use kino_launch::chaos::{run_chaos, ChaosConfig, ChaosReport};
+use std::sync::{Arc, Mutex};
+
+use kino_executive::BuiltinPlanner;
+use kino_keyframes::library::{Library, Task};
+use kino_launch::chaos::{run_chaos, ChaosConfig, ChaosReport, PlannerFactory};
 use kino_launch::scenario::{Backend, MujocoFiles, MujocoRobot};
+use kino_vlm_gateway::testserver::{MockConfig, MockServer, Policy, Protocol};
 
 use crate::output::print;
 
@@ -32,6 +37,10 @@ pub struct Args {
     /// Each task's run directory (logs, journal, recordings) goes below this.
     #[arg(long, default_value = "runs")]
     pub out_dir: std::path::PathBuf,
+    /// Plan with a VLM through the vlm_gateway process (which the killer may pick too): a local test server
+    /// speaking Ollama's /api/chat stands in for the model, one per run, answering the task's stages in order.
+    #[arg(long)]
+    pub vlm_mock: bool,
 }
 
 pub fn run(a: Args, json: bool) -> Result<()> {
@@ -57,6 +66,7 @@ pub fn run(a: Args, json: bool) -> Result<()> {
         timeout_s: a.timeout_s,
         out_dir: a.out_dir,
         baseline: !a.no_baseline,
+        planner: a.vlm_mock.then(mock_vlm).transpose()?,
     };
     let r = run_chaos(&cfg)?;
     if json {
@@ -64,6 +74,25 @@ pub fn run(a: Args, json: bool) -> Result<()> {
     }
     print_table(&r);
     Ok(())
+}
+
+/// A fresh local test server per run (a run's server follows its own task from the first stage); the servers
+/// live as long as the process.
+fn mock_vlm() -> Result<PlannerFactory> {
+    let lib = Library::embedded_g1();
+    let steps = BuiltinPlanner::new(&lib, Task::Box)?.steps().to_vec();
+    let servers = Arc::new(Mutex::new(Vec::<MockServer>::new()));
+    Ok(PlannerFactory(Arc::new(move |_root: &str| {
+        let mut cfg = MockConfig::new(Protocol::Ollama, Policy::sequence(steps.clone()));
+        cfg.require_thinking_off = true;
+        let server = MockServer::start(cfg).map_err(|e| format!("local VLM test server: {e}"))?;
+        let spec = server.planner_spec("mock-vlm");
+        servers
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(server);
+        Ok(spec)
+    })))
 }
 
 fn print_table(r: &ChaosReport) {
@@ -87,6 +116,10 @@ fn print_table(r: &ChaosReport) {
         );
     }
     println!();
+    println!(
+        "planner {} (fell back to the built-in planner in {} run(s))",
+        r.planner, r.runs_with_fallback
+    );
     println!(
         "kills {} {:?}; restarts {:?}",
         r.kills_total, r.kills, r.restarts
