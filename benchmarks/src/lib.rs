@@ -14,6 +14,7 @@ pub mod ipc;
 pub mod isolation;
 pub mod keyframes;
 pub mod path;
+pub mod perception;
 pub mod planner;
 pub mod policy;
 pub mod recorder;

@@ -66,10 +66,34 @@ impl SceneSpec {
                 scene: self.scene.clone(),
             }
         })?;
-        // The patched scene is compiled from memory; project scenes reference no other files, so the working
-        // directory MuJoCo then resolves relative paths against does not matter.
+        // The patched scene is compiled from memory, where MuJoCo resolves relative paths against the working
+        // directory: the scene's textures (the box's AprilTags) are found through a texture directory set to the
+        // scene's own.
+        let dir = std::path::absolute(&self.scene)
+            .ok()
+            .and_then(|p| p.parent().map(|d| d.to_path_buf()))
+            .unwrap_or_default();
+        let xml = with_texture_dir(&xml, &dir.to_string_lossy());
         MjModel::from_xml_string(&xml).map_err(|e| load_err(&e))
     }
+}
+
+/// Adds `<compiler texturedir="DIR/"/>` after the `<mujoco>` tag of a scene that has no compiler element.
+fn with_texture_dir(xml: &str, dir: &str) -> String {
+    if xml.contains("<compiler") {
+        return xml.to_string();
+    }
+    let Some(open) = xml.find("<mujoco") else {
+        return xml.to_string();
+    };
+    let Some(end) = xml[open..].find('>').map(|e| open + e + 1) else {
+        return xml.to_string();
+    };
+    format!(
+        "{}\n  <compiler texturedir=\"{dir}/\"/>{}",
+        &xml[..end],
+        &xml[end..]
+    )
 }
 
 /// Replace the `file` attribute of the `<model … name="robot" …>` element. `None` when there is none.

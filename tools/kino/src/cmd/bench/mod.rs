@@ -26,6 +26,9 @@ pub enum Bench {
     Estimator(estimator::EstimatorArgs),
     /// Whole-body keyframe controller: compute per tick while it picks up the box in MuJoCo, allocations.
     Wbc(runtime::WbcArgs),
+    /// The box's pose from its AprilTags in rendered 640×480 views (1–2.5 m, ±45°) against MuJoCo's, and the
+    /// detector's frames per second on one core.
+    Perception(runtime::PerceptionArgs),
     /// IK timing (DLS, QP) next to mink.
     Retarget(services::RetargetArgs),
     /// Plan + sample + select timing next to an independent Dubins implementation.
@@ -50,6 +53,7 @@ pub fn run(b: Bench, json: bool) -> anyhow::Result<()> {
         Bench::Policy(a) => runtime::policy(a, json),
         Bench::Sim(a) => runtime::sim(a, json),
         Bench::Wbc(a) => runtime::wbc(a, json),
+        Bench::Perception(a) => runtime::perception(a, json),
         Bench::Estimator(a) => estimator::run_bench(a, json),
         Bench::Retarget(a) => services::retarget(a, json),
         Bench::Path(a) => services::path(a, json),

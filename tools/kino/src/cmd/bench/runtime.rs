@@ -53,6 +53,44 @@ pub struct WbcArgs {
     robot: Option<PathBuf>,
 }
 
+#[derive(clap::Args)]
+pub struct PerceptionArgs {
+    /// Times the rendered views are run through the detector for the rate.
+    #[arg(long, default_value_t = 3)]
+    rounds: usize,
+}
+
+pub fn perception(a: PerceptionArgs, json: bool) -> Result<()> {
+    let r = kino_benchmarks::perception::bench_perception(a.rounds)?;
+    if json {
+        return print(&r, true);
+    }
+    println!(
+        "{:>6} {:>6} {:>5} {:>9} {:>9}",
+        "dist_m", "yaw", "tags", "pos_mm", "yaw_deg"
+    );
+    for v in &r.per_view {
+        println!(
+            "{:>6.1} {:>6.0} {:>5} {:>9.1} {:>9.2}",
+            v.distance_m, v.box_yaw_deg, v.tags_seen, v.pos_err_mm, v.yaw_err_deg
+        );
+    }
+    println!(
+        "1–2 m: position error p50 {:.1} mm, p99 {:.1} mm; yaw p50 {:.2}°, p99 {:.2}° (all views: p99 {:.1} mm, {:.2}°); \
+         {} of {} views without an accepted tag; {:.1} frames/s on one core",
+        r.pos_err_mm.p50,
+        r.pos_err_mm.p99,
+        r.yaw_err_deg.p50,
+        r.yaw_err_deg.p99,
+        r.pos_err_mm_all.p99,
+        r.yaw_err_deg_all.p99,
+        r.views_without_a_tag,
+        r.views,
+        r.fps
+    );
+    Ok(())
+}
+
 pub fn wbc(a: WbcArgs, json: bool) -> Result<()> {
     let cfg = wbcbench::WbcBenchConfig {
         robot: a
