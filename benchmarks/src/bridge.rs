@@ -230,6 +230,8 @@ pub fn run(opts: &BenchOptions) -> Result<Value, BenchError> {
         .map_err(|_| BenchError::Setup("bridge thread panicked".into()));
     let _ = control_child.kill();
     let _ = control_child.wait();
+    // The killed control process cannot remove the root; its bridge node has gone already.
+    kino_bus::remove_root(&cfg.bus.root);
     let stats = stats??;
     let bridge_summary = bridge_summary?;
 

@@ -10,14 +10,13 @@ fn kino() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_kino"))
 }
 
-#[test]
-fn tasks_survive_twenty_kills_of_their_planning_processes_and_resume_from_the_journal() {
-    let out = std::env::temp_dir().join(format!("kino-chaos-test-{}", std::process::id()));
+/// Runs `kino --json chaos ARGS --out-dir <tmp>/TAG` and returns its report and the output directory.
+fn chaos(tag: &str, args: &[&str]) -> (serde_json::Value, PathBuf) {
+    let out = std::env::temp_dir().join(format!("kino-chaos-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let run = Command::new(kino())
-        .args([
-            "--json", "chaos", "--tasks", "3", "--kills", "20", "--seed", "5",
-        ])
+        .args(["--json", "chaos"])
+        .args(args)
         .arg("--out-dir")
         .arg(&out)
         .output()
@@ -28,7 +27,12 @@ fn tasks_survive_twenty_kills_of_their_planning_processes_and_resume_from_the_jo
         "kino chaos failed: {}\n{stdout}",
         String::from_utf8_lossy(&run.stderr)
     );
-    let r: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    (serde_json::from_str(&stdout).unwrap(), out)
+}
+
+#[test]
+fn tasks_survive_twenty_kills_of_their_planning_processes_and_resume_from_the_journal() {
+    let (r, out) = chaos("kill", &["--tasks", "3", "--kills", "20", "--seed", "5"]);
     let n = |k: &str| r[k].as_u64().unwrap_or_else(|| panic!("{k} in {r}"));
     assert_eq!(n("tasks"), 3);
     assert!(n("kills_total") >= 20, "{r}");
@@ -63,12 +67,9 @@ fn tasks_survive_twenty_kills_of_their_planning_processes_and_resume_from_the_jo
 
 #[test]
 fn tasks_planned_by_a_vlm_survive_kills_of_the_vlm_gateway_without_falling_back() {
-    let out = std::env::temp_dir().join(format!("kino-chaos-vlm-test-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let run = Command::new(kino())
-        .args([
-            "--json",
-            "chaos",
+    let (r, out) = chaos(
+        "vlm",
+        &[
             "--vlm-mock",
             "--tasks",
             "2",
@@ -77,18 +78,8 @@ fn tasks_planned_by_a_vlm_survive_kills_of_the_vlm_gateway_without_falling_back(
             "--seed",
             "3",
             "--no-baseline",
-        ])
-        .arg("--out-dir")
-        .arg(&out)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&run.stdout);
-    assert!(
-        run.status.success(),
-        "kino chaos failed: {}\n{stdout}",
-        String::from_utf8_lossy(&run.stderr)
+        ],
     );
-    let r: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     let n = |k: &str| r[k].as_u64().unwrap_or_else(|| panic!("{k} in {r}"));
     assert!(
         r["planner"]
