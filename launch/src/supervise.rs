@@ -333,6 +333,16 @@ pub fn run(plan: &Plan, opts: &UpOptions) -> Result<u32, SuperviseError> {
     Ok(unplanned)
 }
 
+/// How long a process may take to stop after SIGTERM before it is killed. The recorder writes what it has queued,
+/// the summary and the index before it exits: killed half-way, the run's figures (read from the recording) miss its
+/// end — a `kino demo` on a loaded machine reported a robot that fell in its last seconds as standing.
+fn stop_grace(kind: ProcessKind) -> Duration {
+    match kind {
+        ProcessKind::Recorder => Duration::from_secs(20),
+        _ => Duration::from_secs(3),
+    }
+}
+
 fn shutdown(root: &str, procs: &mut [Running]) {
     // Stop in reverse start order so consumers go before producers and the control loop before its backend.
     for r in procs.iter().rev() {
@@ -340,10 +350,10 @@ fn shutdown(root: &str, procs: &mut [Running]) {
             child::terminate(c);
         }
     }
-    let deadline = Instant::now() + Duration::from_secs(3);
+    let t0 = Instant::now();
     for r in procs.iter_mut().rev() {
         if let Some(mut c) = r.child.take() {
-            if child::stop_by(&mut c, deadline) {
+            if child::stop_by(&mut c, t0 + stop_grace(r.spec.kind)) {
                 log(
                     root,
                     format!("{} did not stop on SIGTERM; killed it", r.spec.name),

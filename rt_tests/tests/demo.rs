@@ -242,8 +242,8 @@ fn by_default_the_demo_runs_physics_where_the_g1_walks_to_the_box_grasps_it_by_c
     // whole-body keyframe controller for the manipulation stages. Every stage below is judged by the executive from
     // what the backend measured: the pick by both hands touching the box (MuJoCo's contacts), the lift by the box
     // held (off the floor, touched by nothing but the robot) — never from the goal that was sent. The carry (reached
-    // in 9 of 11 runs here) and the place (3 of the 6 runs that got there) are not asserted yet: issue 15's
-    // closing note.
+    // in 10 of 14 runs here), the place (9 of those 10), the stand-up after it (4 of 9) and the task (3 of 14) are
+    // not asserted yet: issue 15's closing note.
     let dir = scratch("physics");
     let v = run_json(&["demo", "--json", "--timeout-s", "60", "--run-dir", &dir]);
     assert_eq!(v["backend"], "mujoco", "{v:#}");

@@ -90,7 +90,9 @@ pub struct WholeBodyReach {
     /// Root tolerance of a walk carrying the object, m: the loaded walking policy stops 0.08–0.16 m from the goal
     /// (measured in these runs; unloaded it stops within 0.06 m).
     pub carry_tol_m: f64,
-    /// Duration of the lowering, s.
+    /// Duration of the lowering, s. Measured 2026-12-17: with 4 s the robot fell at the release in 21 of 30 runs
+    /// of rt_tests/tests/wbc_carry.rs (1 of 30 with 2.5 s); in `kino demo` the place succeeded in 9 of the 10 runs
+    /// (of 14) that carried the box there with 2.5 s, 3 of 6 with 4 s (stop 23).
     pub place_s: f64,
 }
 
@@ -102,7 +104,7 @@ impl Default for WholeBodyReach {
             max_lift_m: 0.45,
             lift_m: 0.40,
             carry_tol_m: 0.2,
-            place_s: 4.0,
+            place_s: 2.5,
         }
     }
 }
