@@ -32,6 +32,9 @@ const LAYERS: &[(&str, u32, u32)] = &[
     // policy), and the loop that drives a backend (whose tests run against the kinematic backend). The physics
     // sits below the policy, so it cannot come to depend on it again.
     ("kino_robot", 2, 0),
+    // Perception (AprilTag detection, the tag registry) stands beside the robot model: it depends on no workspace
+    // crate, and the benchmarks (layer 4) render the views it is measured on.
+    ("kino_perception", 2, 0),
     ("kino_keyframes", 2, 1),
     ("kino_wbc", 2, 2),
     ("kino_estimator", 2, 3),

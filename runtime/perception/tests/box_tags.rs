@@ -22,8 +22,14 @@ fn decode(path: &std::path::Path) -> (usize, usize, Vec<u8>) {
     (info.width as usize, info.height as usize, buf)
 }
 
+/// The task scenes (those of the MuJoCo crate), found from this crate's directory: perception depends on no other
+/// workspace crate.
+fn scenes_dir() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../sim_mujoco/scenes"))
+}
+
 fn tags_dir() -> PathBuf {
-    kino_sim_mujoco::scenes_dir().join("tags")
+    scenes_dir().join("tags")
 }
 
 #[test]
@@ -48,8 +54,7 @@ fn the_box_tag_textures_of_the_scene_are_the_tags_this_crate_renders() {
         );
     }
     // The scene's tag sheets are the registry's size.
-    let xml =
-        std::fs::read_to_string(kino_sim_mujoco::scenes_dir().join("g1_box_bucket.xml")).unwrap();
+    let xml = std::fs::read_to_string(scenes_dir().join("g1_box_bucket.xml")).unwrap();
     let half = BOX_TAG_IMAGE_M / 2.0;
     assert!(
         xml.contains(&format!("{half} {half}")),
