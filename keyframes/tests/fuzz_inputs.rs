@@ -8,17 +8,8 @@ use std::path::{Path, PathBuf};
 
 use kino_keyframes::clip::{self, ClipError, LoadOptions, Position};
 use kino_keyframes::library::{Library, LibraryError};
-use kino_rt::fuzz::input;
+use kino_rt::fuzz::{config, input};
 use proptest::prelude::*;
-use proptest::test_runner::{Config, FileFailurePersistence};
-
-fn config(cases: u32) -> Config {
-    Config {
-        cases,
-        failure_persistence: Some(Box::new(FileFailurePersistence::WithSource("regressions"))),
-        ..Config::default()
-    }
-}
 
 fn manifest(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)

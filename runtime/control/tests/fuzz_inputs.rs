@@ -6,17 +6,8 @@
 use std::path::{Path, PathBuf};
 
 use kino_control::config::{ConfigError, ControlConfig};
-use kino_rt::fuzz::input;
+use kino_rt::fuzz::{config, input};
 use proptest::prelude::*;
-use proptest::test_runner::{Config, FileFailurePersistence};
-
-fn config(cases: u32) -> Config {
-    Config {
-        cases,
-        failure_persistence: Some(Box::new(FileFailurePersistence::WithSource("regressions"))),
-        ..Config::default()
-    }
-}
 
 const SEED: &str = "tests/corpus/control.toml";
 

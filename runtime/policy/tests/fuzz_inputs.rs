@@ -8,18 +8,9 @@ use std::path::{Path, PathBuf};
 
 use kino_policy::onnx::OnnxModel;
 use kino_policy::{LoadOptions, Policy, PolicyContract, PolicyError};
-use kino_rt::fuzz::input;
+use kino_rt::fuzz::{config, input};
 use onnx_protobuf::{Message, ModelProto};
 use proptest::prelude::*;
-use proptest::test_runner::{Config, FileFailurePersistence};
-
-fn config(cases: u32) -> Config {
-    Config {
-        cases,
-        failure_persistence: Some(Box::new(FileFailurePersistence::WithSource("regressions"))),
-        ..Config::default()
-    }
-}
 
 fn manifest(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)

@@ -4,6 +4,17 @@
 
 use proptest::prelude::*;
 use proptest::sample::Index;
+use proptest::test_runner::{Config, FileFailurePersistence};
+
+/// A fuzz target's runner: `cases` cases, failures kept beside the test's source (`regressions/`) so that a found
+/// case is replayed first next time.
+pub fn config(cases: u32) -> Config {
+    Config {
+        cases,
+        failure_persistence: Some(Box::new(FileFailurePersistence::WithSource("regressions"))),
+        ..Config::default()
+    }
+}
 
 /// One edit of a seed; positions are indices into whatever the input is at that point.
 #[derive(Debug, Clone)]

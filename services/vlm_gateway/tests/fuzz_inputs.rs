@@ -5,19 +5,10 @@
 //! panic; an error says what (the envelope's JSON error with line and column, the answer's key or position).
 use std::path::Path;
 
-use kino_rt::fuzz::input;
+use kino_rt::fuzz::{config, input};
 use kino_vlm_gateway::wire::{parse_ollama_preload, parse_ollama_reply, parse_openai_reply};
 use kino_vlm_gateway::{validate_reply, EnvelopeError, ReplyError};
 use proptest::prelude::*;
-use proptest::test_runner::{Config, FileFailurePersistence};
-
-fn config(cases: u32) -> Config {
-    Config {
-        cases,
-        failure_persistence: Some(Box::new(FileFailurePersistence::WithSource("regressions"))),
-        ..Config::default()
-    }
-}
 
 fn read(name: &str) -> Vec<u8> {
     std::fs::read(
