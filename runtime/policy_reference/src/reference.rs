@@ -36,18 +36,28 @@ pub fn python() -> Result<PathBuf, PolicyError> {
     }
 }
 
+/// The reference script, written once per process. Tests call this from parallel threads: rewriting the file
+/// in place let one thread's Python read it truncated (an empty script exits 0 and writes nothing), so it is
+/// written under a unique name, renamed into place atomically, and only once.
 fn script_path() -> Result<PathBuf, PolicyError> {
+    static SCRIPT: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    if let Some(p) = SCRIPT.get() {
+        return Ok(p.clone());
+    }
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| PolicyError::Io { path, source }
+    };
     let dir = std::env::temp_dir().join(format!("kino_policy_py_{}", std::process::id()));
-    std::fs::create_dir_all(&dir).map_err(|source| PolicyError::Io {
-        path: dir.clone(),
-        source,
-    })?;
+    std::fs::create_dir_all(&dir).map_err(io(&dir))?;
     let p = dir.join("ort_reference.py");
-    std::fs::write(&p, ORT_SCRIPT).map_err(|source| PolicyError::Io {
-        path: p.clone(),
-        source,
-    })?;
-    Ok(p)
+    let tmp = dir.join(format!(
+        "ort_reference.py.{:?}",
+        std::thread::current().id()
+    ));
+    std::fs::write(&tmp, ORT_SCRIPT).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, &p).map_err(io(&p))?;
+    Ok(SCRIPT.get_or_init(|| p).clone())
 }
 
 /// Runs a Python command and returns its stdout.
