@@ -217,10 +217,17 @@ fn carry_script(robot_sensing: bool) {
         }
         let since = t - phase_t.unwrap_or(t);
         let speed = (s.base_lin_vel[0].powi(2) + s.base_lin_vel[1].powi(2)).sqrt();
-        if t - report_t > 1.0 {
+        let fine = std::env::var_os("KINO_TRACE").is_some() && matches!(phase, Phase::Place);
+        if t - report_t > if fine { 0.2 } else { 1.0 } {
             report_t = t;
+            // The box's tilt from upright, degrees.
+            let q = o.quat;
+            let tilt = (1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]))
+                .clamp(-1.0, 1.0)
+                .acos()
+                .to_degrees();
             eprintln!(
-                "t {t:6.2} {phase:?} pelvis [{:.3} {:.3} {:.3}] v {speed:.2} feet {:?} box [{:.3} {:.3} {:.3}]",
+                "t {t:6.2} {phase:?} pelvis [{:.3} {:.3} {:.3}] v {speed:.2} feet {:?} box [{:.3} {:.3} {:.3}] tilt {tilt:.1}",
                 s.root_pos[0], s.root_pos[1], s.root_pos[2], s.foot_contact, o.pos[0], o.pos[1], o.pos[2]
             );
         }

@@ -39,6 +39,13 @@ struct Run {
     /// the highest the box was while the backend reported it held by contacts (the arms, nothing but the robot).
     contacts_at_start: u8,
     held_lift_max: f64,
+    /// Largest move of any reference joint in the 50 ms after a goal arrived, rad (a stage change moves no target,
+    /// so the reference starts each stage where it was). Not measured after a hand-over.
+    ref_jump_max: f64,
+    /// The same per goal.
+    ref_jumps: Vec<f64>,
+    /// The box's tilt from upright at the end, degrees.
+    box_tilt_final_deg: f64,
 }
 
 fn object(p: &MujocoPlant) -> WbcObject {
@@ -55,7 +62,9 @@ fn object(p: &MujocoPlant) -> WbcObject {
     }
 }
 
-fn run(box_at: [f64; 3]) -> Run {
+/// `handover`: before the place, the controller is entered again from its own last command, as after a carry
+/// (the walking policy hands the robot back with the arms on the grasp's targets).
+fn run(box_at: [f64; 3], handover: bool) -> Run {
     let mut p = plant(box_at);
     let mut wbc = KeyframeController::new(Model::g1(), WbcConfig::default()).unwrap();
     let dt = p.timestep();
@@ -80,6 +89,9 @@ fn run(box_at: [f64; 3]) -> Run {
     let mut prev_box = object(&p).pos;
     let mut cmd = JointCommand::default();
     let steps = (40.0 / dt) as usize;
+    // The reference when the last goal arrived, and the ticks since.
+    let mut ref_at_goal = *wbc.reference();
+    let mut since_goal = usize::MAX;
     for _ in 0..steps {
         let (q_now, dq) = p.configuration();
         qpos = q_now;
@@ -98,6 +110,14 @@ fn run(box_at: [f64; 3]) -> Run {
             if gi == 1 {
                 r.held_after_pick = st.holding;
             }
+            if handover && gi == 2 {
+                let (mut t, mut kp) = ([0.0; 29], [0.0; 29]);
+                for j in 0..29 {
+                    t[j] = f64::from(cmd.q[j]);
+                    kp[j] = f64::from(cmd.kp[j]);
+                }
+                wbc.enter(&qpos, Some((&t, &kp)));
+            }
             let (has, oz, d) = goals[gi];
             goal = Some(WbcGoal {
                 id: gi as u64 + 1,
@@ -109,6 +129,11 @@ fn run(box_at: [f64; 3]) -> Run {
             });
             gi += 1;
             settle = 0.0;
+            ref_at_goal = *wbc.reference();
+            // A hand-over starts the reference from the measured joints; it settles into its tasks from there
+            // (0.11 rad of ankle or hip pitch in 10 ms, measured): only stage changes are checked.
+            since_goal = if handover && gi == 3 { usize::MAX } else { 0 };
+            r.ref_jumps.push(0.0);
         }
         let out = wbc.tick(&WbcInput {
             qpos: &qpos,
@@ -120,6 +145,17 @@ fn run(box_at: [f64; 3]) -> Run {
         out.write_into(&mut cmd);
         assert!(p.apply_command(&cmd));
         p.step();
+        if since_goal < (0.05 / dt) as usize {
+            since_goal += 1;
+            let now = wbc.reference();
+            for j in 7..now.len() {
+                let d = (now[j] - ref_at_goal[j]).abs();
+                r.ref_jump_max = r.ref_jump_max.max(d);
+                if let Some(last) = r.ref_jumps.last_mut() {
+                    *last = last.max(d);
+                }
+            }
+        }
         let st = wbc.status();
         if r.stages.last().map(|s| s.0) != Some(st.stage) {
             r.stages.push((st.stage, p.time()));
@@ -141,6 +177,11 @@ fn run(box_at: [f64; 3]) -> Run {
         let zz = 1.0 - 2.0 * (rq[1] * rq[1] + rq[2] * rq[2]);
         r.tilt_max_deg = r.tilt_max_deg.max(zz.clamp(-1.0, 1.0).acos().to_degrees());
         r.box_final = b;
+        {
+            let q = p.object_state().unwrap().quat;
+            let zz = 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]);
+            r.box_tilt_final_deg = f64::from(zz).clamp(-1.0, 1.0).acos().to_degrees();
+        }
         if std::env::var_os("KINO_TRACE").is_some() && p.tick().is_multiple_of(250) {
             eprintln!(
                 "t={:5.2} {:?} prog={:.2} hold={} pelvis_z={:.3} box=({:.3},{:.3},{:.3}) hand_err={:.3} com_err={:.3} tilt={:.1} pelvis_x={:.3} ref_z={:.3}",
@@ -191,13 +232,19 @@ fn run(box_at: [f64; 3]) -> Run {
 #[test]
 fn the_g1_picks_up_the_box_by_squeezing_it_lifts_it_and_puts_it_down_in_physics() {
     for x in [0.50, 0.52] {
-        pick_lift_place(x);
+        pick_lift_place(x, false);
     }
 }
 
-fn pick_lift_place(x: f64) {
+/// The same with the controller handed over between the lift and the place, as a carry does.
+#[test]
+fn a_box_handed_over_between_lift_and_place_is_put_down_upright() {
+    pick_lift_place(0.51, true);
+}
+
+fn pick_lift_place(x: f64, handover: bool) {
     let start = [x, 0.0, BOX_HALF[2]];
-    let r = run(start);
+    let r = run(start, handover);
     eprintln!("box {x} m ahead: {r:?}");
     assert!(r.held_after_pick, "grasp made after the pick: {r:?}");
     assert!(r.box_lift_max >= 0.10, "box lifted ≥ 0.1 m: {r:?}");
@@ -215,12 +262,18 @@ fn pick_lift_place(x: f64) {
         "never falls: {r:?}"
     );
     let moved = (r.box_final - DVec3::from(start)).truncate().length();
-    // Resting on the floor on one of its faces (the box, held 0.13 m behind its centre of mass, may turn in the
-    // palms on the way down; the paper's success criterion is its position).
-    let on_floor = BOX_HALF.iter().any(|h| (r.box_final.z - h).abs() < 0.03);
+    // Put down as it was picked up: standing on its bottom face, upright, near where it was.
     assert!(
-        moved < 0.3 && on_floor,
-        "box back on the floor near its start: {r:?}"
+        moved < 0.1 && (r.box_final.z - BOX_HALF[2]).abs() < 0.02 && r.box_tilt_final_deg < 10.0,
+        "box back on the floor upright near its start: {r:?}"
+    );
+    // Each stage starts from the targets the last one ended with: no target and no weight jumps, so the
+    // reference does not lurch when a goal arrives (it moved hips and waist 0.3–0.4 rad in 50 ms when stages
+    // started from the reference's own task values, which tipped the box out of the hands and, in `kino demo`,
+    // the crouched robot over as it stood up).
+    assert!(
+        r.ref_jump_max < 0.05,
+        "reference moves < 0.05 rad in the 50 ms after a goal: {r:?}"
     );
     // A contact-held box moves continuously: no step larger than 2 m/s × dt.
     assert!(r.box_jump_max < 0.004, "no teleport: {r:?}");

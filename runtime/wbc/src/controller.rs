@@ -1,6 +1,7 @@
 //! The keyframe controller: a keyframe goal becomes a stage (reach and squeeze, move the held object, release,
-//! posture); each stage is a min-jerk trajectory of task targets from where the reference is; every tick one IK
-//! step moves the reference, and the joints track it by PD with feed-forward torques.
+//! posture); each stage is a min-jerk trajectory of task targets from the targets (and weights) the previous stage
+//! ended with — or, after an entry, from where the reference is; every tick one IK step moves the reference, and
+//! the joints track it by PD with feed-forward torques.
 
 use glam::{DMat3, DVec3};
 use kino_robot::{Model, JOINTS, NUM_JOINTS};
@@ -259,10 +260,18 @@ struct Segment {
     to: Waypoint,
     /// Whether the hands are position-controlled in this segment.
     hands: bool,
+    /// Weight of the hand tasks at the segment's start and end (min-jerk between): a stage that frees the arms
+    /// fades them out. Dropping the hand tasks at once let the IK snap the rest of the body to its other targets
+    /// at its step limit (0.4 rad of hip and waist pitch in 0.2 s), which threw the crouched robot over backwards
+    /// as it began to stand (`kino demo`, measured from the recording).
+    hand_w: [f64; 2],
     w_pelvis_z: f64,
 }
 
 const MAX_SEGMENTS: usize = 4;
+
+/// First SDK index of the joints a carry keeps under this controller's command (waist, then arms).
+const HELD_JOINTS: usize = 12;
 
 /// SDK indices of the ankle pitch joints (left, right).
 const ANKLE_PITCH: [usize; 2] = [4, 10];
@@ -299,6 +308,17 @@ pub struct KeyframeController {
     com_prev: DVec3,
     com_vel: DVec3,
     have_com: bool,
+    /// The last tick's task targets (the waypoint before the balance correction and the held-object shift) and
+    /// weights. A new stage starts from them, so that no target and no weight jumps at a stage change. Starting
+    /// from the reference's own task values instead released at once whatever the previous targets held in
+    /// tension (unreachable hand targets pulling the body down, the held-object shift counted twice): hips and
+    /// waist swung 0.3–0.4 rad within 50 ms at every stage change, and in `kino demo` that threw the crouched
+    /// robot over backwards as it began to stand (measured from the recording).
+    last_wp: Option<Waypoint>,
+    last_w_pelvis_z: f64,
+    /// The pelvis-height weight the current stage starts from.
+    start_w_pelvis_z: f64,
+    last_w_hands: f64,
 }
 
 fn yaw_frame(r: DMat3) -> DMat3 {
@@ -357,6 +377,10 @@ impl KeyframeController {
             com_prev: DVec3::ZERO,
             com_vel: DVec3::ZERO,
             have_com: false,
+            last_wp: None,
+            last_w_pelvis_z: 20.0,
+            start_w_pelvis_z: 20.0,
+            last_w_hands: 0.0,
         })
     }
 
@@ -395,8 +419,20 @@ impl KeyframeController {
             g.a = r * g.a;
             g.b = r * g.b;
             self.knee_plane = Some((g.a, g.near_face_offset() - self.cfg.knee_clearance_m));
+        } else {
+            self.knee_plane = None;
         }
-        self.posture.copy_from_slice(&qpos[7..]);
+        // Holding, the waist and arms start from the targets they were commanded while walking (the grasp's own,
+        // kept through the carry), not from where they are: the difference is the squeeze. Started from the
+        // measured joints, the hands' targets sat on the faces and the grip went slack for the first second of
+        // the place — the box turned in the palms and landed on its side.
+        if let (true, Some((t, _))) = (self.holding, last) {
+            for (j, &tj) in t.iter().enumerate().skip(HELD_JOINTS) {
+                let (lo, hi) = self.wb.limits(j);
+                self.ik.q[7 + j] = tj.clamp(lo + 0.02, hi - 0.02);
+            }
+        }
+        self.posture.copy_from_slice(&self.ik.q[7..]);
         self.posture_from = self.posture;
         self.posture_to = self.posture;
         // Hand-over without a torque jump: the previous controller's PD torque kp_prev·(q_prev − q) is what the
@@ -409,12 +445,17 @@ impl KeyframeController {
             self.entry_offset[j] = match last {
                 Some((t, kp)) if self.cfg.kp[j] > 0.0 => {
                     (kp[j] * (t[j] - qpos[7 + j]) - tau_g[j]) / self.cfg.kp[j]
+                        - (self.ik.q[7 + j] - qpos[7 + j])
                 }
                 _ => 0.0,
             };
         }
         self.since_entry = 0.0;
         self.have_com = false;
+        self.last_wp = None;
+        self.last_w_pelvis_z = 20.0;
+        self.start_w_pelvis_z = 20.0;
+        self.last_w_hands = 0.0;
         self.com_vel = DVec3::ZERO;
         self.stage = Stage::Hold;
         self.goal_id = 0;
@@ -457,9 +498,26 @@ impl KeyframeController {
     }
 
     fn plan(&mut self, goal: &WbcGoal, object: Option<&WbcObject>) {
-        self.start = self.current_waypoint();
-        // Stages with hand tasks keep the posture regulariser where it was; a posture stage starts it from the
-        // reference itself, so the arms leave their last hand targets smoothly.
+        let actual = self.current_waypoint();
+        self.start = match self.last_wp {
+            // Free arms follow the posture regulariser: their targets start where the reference's hands are.
+            Some(w) if self.last_w_hands <= 0.0 => Waypoint {
+                wrists: actual.wrists,
+                ..w
+            },
+            Some(w) => w,
+            None => actual,
+        };
+        self.start_w_pelvis_z = self.last_w_pelvis_z;
+        // First stage after an entry with the object held (a carry handed over): the reference's centre of mass
+        // is the robot's own; the nominal target is the one whose held-object shift puts it there.
+        if let (None, true, Some(o)) = (self.last_wp, self.holding, object) {
+            let k = self.cfg.object_mass_kg / self.wb.mass;
+            for (i, p) in [o.pos.x, o.pos.y].into_iter().enumerate() {
+                self.start.com_xy[i] = (self.start.com_xy[i] + k * p) / (1.0 + k);
+            }
+        }
+        // The posture regulariser moves on from where it is (a posture stage blends it to the keyframe's joints).
         self.posture_from = self.posture;
         self.posture_to = self.posture;
         self.t = 0.0;
@@ -476,6 +534,7 @@ impl KeyframeController {
                 end_s,
                 to,
                 hands,
+                hand_w: [1.0; 2],
                 w_pelvis_z,
             })
         };
@@ -605,12 +664,11 @@ impl KeyframeController {
                 Stage::Release
             }
             _ => {
-                self.knee_plane = None;
+                // The knee plane stays (standing up beside a box just put down); the next entry clears it. The
+                // regulariser moves on from where it is.
                 self.grasp = None;
-                for j in 0..NUM_JOINTS {
-                    self.posture_from[j] = self.ik.q[7 + j];
-                }
                 self.posture_to = goal.q;
+                // The hands keep their place while their weight fades out; the posture regulariser takes the arms.
                 self.segments[0] = seg(
                     dur.max(2.0),
                     Waypoint {
@@ -619,28 +677,47 @@ impl KeyframeController {
                         torso_pitch: 0.0,
                         ..cur
                     },
-                    false,
+                    true,
                     20.0,
-                );
+                )
+                .map(|s| Segment {
+                    hand_w: [1.0, 0.0],
+                    ..s
+                });
                 Stage::Posture
             }
         };
+        // Hand tasks fade in from the weight they had (free arms: 0), like every other task target: switched on at
+        // once, the hand-direction task turned hanging arms at the IK's step limit.
+        let w0 = self.last_w_hands;
+        if let Some(s) = self.segments[0].as_mut().filter(|s| s.hands) {
+            s.hand_w[0] = w0;
+        }
         self.goal_id = goal.id;
     }
 
-    fn segment_at(&self, t: f64) -> (Waypoint, Option<Segment>, f64) {
+    /// The waypoint at `t`, its segment, the segment's min-jerk phase and the pelvis-height weight (blended from
+    /// the previous segment's, like the targets).
+    fn segment_at(&self, t: f64) -> (Waypoint, Option<Segment>, f64, f64) {
         let mut from = self.start;
+        let mut w_from = self.start_w_pelvis_z;
         let mut t0 = 0.0;
         for s in self.segments.iter().flatten() {
             if t <= s.end_s {
                 let u = min_jerk((t - t0) / (s.end_s - t0).max(1e-9));
-                return (from.blend(&s.to, u), Some(*s), u);
+                return (
+                    from.blend(&s.to, u),
+                    Some(*s),
+                    u,
+                    lerp(w_from, s.w_pelvis_z, u),
+                );
             }
             from = s.to;
+            w_from = s.w_pelvis_z;
             t0 = s.end_s;
         }
         let last = self.segments.iter().flatten().last().copied();
-        (from, last, 1.0)
+        (from, last, 1.0, w_from)
     }
 
     fn total_s(&self) -> f64 {
@@ -661,7 +738,7 @@ impl KeyframeController {
         }
         self.t += input.dt;
         self.since_entry += input.dt;
-        let (wp, seg, _) = self.segment_at(self.t);
+        let (wp, seg, u_seg, w_pelvis_z) = self.segment_at(self.t);
         let total = self.total_s();
         let progress = if total > 0.0 {
             (self.t / total).min(1.0)
@@ -708,6 +785,13 @@ impl KeyframeController {
         let heading = self.heading;
         let pitch_rot = heading * DMat3::from_rotation_y(wp.torso_pitch);
         let hands = seg.is_some_and(|s| s.hands);
+        let w_hands = match seg {
+            Some(s) if s.hands => lerp(s.hand_w[0], s.hand_w[1], u_seg),
+            _ => 0.0,
+        };
+        self.last_wp = Some(wp);
+        self.last_w_pelvis_z = w_pelvis_z;
+        self.last_w_hands = w_hands;
         let targets = TaskTargets {
             feet: self.feet,
             com_xy: [
@@ -715,13 +799,14 @@ impl KeyframeController {
                 wp.com_xy[1] - corr[1] - held_shift[1],
             ],
             pelvis_z: wp.pelvis_z,
-            w_pelvis_z: seg.map_or(20.0, |s| s.w_pelvis_z),
+            w_pelvis_z,
             pelvis_min_z: self.cfg.pelvis_min_z,
             pelvis_rot: heading,
             torso_rot: pitch_rot,
             wrists: if hands { Some(wp.wrists) } else { None },
             hand_dir: heading.col(0),
             w_hand_dir: 1.0,
+            w_hands,
             knee_plane: self.knee_plane,
             posture: self.posture,
             w_posture: 0.02,

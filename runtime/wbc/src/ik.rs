@@ -63,6 +63,8 @@ pub struct TaskTargets {
     /// Direction the hands point (their x axis), with its weight.
     pub hand_dir: DVec3,
     pub w_hand_dir: f64,
+    /// Scale of both hand tasks (position and direction), 0–1.
+    pub w_hands: f64,
     /// The knees stay behind the plane `n·p ≤ d` (n horizontal, unit), if any.
     pub knee_plane: Option<(DVec3, f64)>,
     /// Posture targets (SDK order) and weight.
@@ -151,14 +153,14 @@ impl TaskIk {
         let et = rot_log(t.torso_rot * wb.body_rot(tb).transpose());
         self.add_rows(&jr, &XYZ, et, w.torso);
 
-        if let Some(wrists) = t.wrists {
+        if let Some(wrists) = t.wrists.filter(|_| t.w_hands > 0.0) {
             for (s, target) in wrists.iter().enumerate() {
                 let b = wb.frames.wrists[s];
                 let p = wb.body_pos(b);
                 wb.point_jacobian(b, p, &mut jp, &mut jr);
-                self.add_rows(&jp, &XYZ, *target - p, w.hand);
+                self.add_rows(&jp, &XYZ, *target - p, w.hand * t.w_hands);
                 let x = wb.palm_rot(s).col(0);
-                self.add_rows(&jr, &XYZ, x.cross(t.hand_dir), t.w_hand_dir);
+                self.add_rows(&jr, &XYZ, x.cross(t.hand_dir), t.w_hand_dir * t.w_hands);
             }
         }
 
