@@ -86,6 +86,7 @@ wire_enum! {
         VlmGateway = 8, VLM_GATEWAY, "vlm_gateway";
         Supervisor = 9, SUPERVISOR, "supervisor";
         Replay = 10, REPLAY, "replay";
+        Perception = 11, PERCEPTION, "perception";
         Test = 100, TEST, "test";
     }
 }
@@ -158,7 +159,7 @@ pub struct RobotState {
 
 /// Object state: perception / mocap / sim → all.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("kino::ObjectState::v1")]
+#[type_name("kino::ObjectState::v2")]
 #[repr(C)]
 pub struct ObjectState {
     pub header: Header,
@@ -174,7 +175,22 @@ pub struct ObjectState {
     pub attached: u8,
     /// What touches the object, [`object_contact`] bits (0 where the source cannot tell).
     pub contacts: u8,
-    pub _pad: [u8; 1],
+    /// Where the pose comes from, [`object_source`].
+    pub source: u8,
+    /// Age of the newest observation behind the pose, ms: 0 for a simulator's ground truth; from perception, the
+    /// time since the last accepted detection (a pose held while the tags are occluded grows older until it is
+    /// dropped: `valid` 0).
+    pub age_ms: u32,
+}
+
+/// Values of [`ObjectState::source`].
+pub mod object_source {
+    /// A simulator's ground truth.
+    pub const SIMULATOR: u8 = 0;
+    /// The perception process (the head camera's AprilTags).
+    pub const PERCEPTION: u8 = 1;
+    /// A motion-capture system's bridge.
+    pub const MOCAP: u8 = 2;
 }
 
 /// Bits of [`ObjectState::contacts`].
@@ -703,10 +719,13 @@ pub enum Topic {
     /// A simulator's ground truth of the robot (a [`RobotState`]) while the robot state carries only what the
     /// robot itself measures (`sim --sensing robot`): for evaluation, never read by the runtime.
     GroundTruth,
+    /// A simulator's ground truth of the object (an [`ObjectState`]) while perception publishes the object state
+    /// the runtime uses: for evaluation, never read by the runtime.
+    ObjectTruth,
 }
 
 impl Topic {
-    pub const ALL: [Topic; 13] = [
+    pub const ALL: [Topic; 14] = [
         Topic::RobotState,
         Topic::ObjectState,
         Topic::JointCommand,
@@ -720,6 +739,7 @@ impl Topic {
         Topic::Retarget,
         Topic::Path,
         Topic::GroundTruth,
+        Topic::ObjectTruth,
     ];
 
     /// Short name used in service names and recordings.
@@ -738,6 +758,7 @@ impl Topic {
             Topic::Retarget => "retarget",
             Topic::Path => "path",
             Topic::GroundTruth => "ground_truth",
+            Topic::ObjectTruth => "object_truth",
         }
     }
 

@@ -21,13 +21,15 @@ pub enum ProcessKind {
     G1Bridge,
     /// The live Foxglove view (`foxglove_bridge`).
     Foxglove,
+    /// The object's pose from the head camera (`perception`).
+    Perception,
     /// Any other program, named by `binary`.
     Custom,
 }
 
 impl ProcessKind {
     /// The kinds that run a project binary.
-    pub const PROJECT: [ProcessKind; 9] = [
+    pub const PROJECT: [ProcessKind; 10] = [
         Self::Control,
         Self::Sim,
         Self::Retarget,
@@ -37,6 +39,7 @@ impl ProcessKind {
         Self::Recorder,
         Self::G1Bridge,
         Self::Foxglove,
+        Self::Perception,
     ];
 
     /// The name in launch files, which is also the binary's name.
@@ -51,6 +54,7 @@ impl ProcessKind {
             Self::Recorder => "recorder",
             Self::G1Bridge => "g1_bridge",
             Self::Foxglove => "foxglove_bridge",
+            Self::Perception => "perception",
             Self::Custom => "custom",
         }
     }

@@ -53,6 +53,7 @@ const LAYERS: &[(&str, u32, u32)] = &[
     ("kino_executive", 3, 0),
     ("kino_recorder", 3, 0),
     ("kino_g1_bridge", 3, 0),
+    ("kino_perception_service", 3, 0),
     ("kino_foxglove", 3, 0),
     // 4: orchestration, and the benchmarks that run through it.
     ("kino_launch", 4, 0),

@@ -155,7 +155,8 @@ impl Default for QosTable {
                 | Topic::VlmReply
                 | Topic::Retarget
                 | Topic::Path
-                | Topic::GroundTruth => Qos::STREAM,
+                | Topic::GroundTruth
+                | Topic::ObjectTruth => Qos::STREAM,
             };
             entries[i] = (t, qos);
         }

@@ -22,6 +22,8 @@ pub struct TagMount {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Registry {
     pub mounts: Vec<TagMount>,
+    /// Each object's half extents (its box), m.
+    pub objects: Vec<(&'static str, DVec3)>,
 }
 
 /// The task box: 0.471 × 0.459 × 0.408 m (the holosoma pick-carry-place clip's box, see the MuJoCo scene).
@@ -53,7 +55,18 @@ impl Registry {
                 }
             })
             .collect();
-        Self { mounts }
+        Self {
+            mounts,
+            objects: vec![("box", h)],
+        }
+    }
+
+    /// An object's half extents.
+    pub fn half_extents(&self, object: &str) -> Option<DVec3> {
+        self.objects
+            .iter()
+            .find(|(name, _)| *name == object)
+            .map(|&(_, h)| h)
     }
 
     pub fn mount(&self, id: u32) -> Option<&TagMount> {

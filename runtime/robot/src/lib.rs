@@ -26,6 +26,7 @@
 //! ```
 pub mod description;
 pub mod guard;
+pub mod head_camera;
 pub mod joints;
 pub mod model;
 pub mod spec;

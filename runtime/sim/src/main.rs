@@ -44,6 +44,10 @@ struct Args {
     /// MuJoCo: seed of the simulated sensors' noise and biases (--sensing robot).
     #[arg(long, default_value_t = 1)]
     sensor_seed: u64,
+    /// The object's pose comes from the perception process (the head camera's AprilTags): the simulator
+    /// publishes its truth on the object-truth topic (evaluation only), not on the object-state topic.
+    #[arg(long)]
+    perceived_object: bool,
     /// MuJoCo: also publish the G1's head camera (the D435 on the torso), at the same rate and size.
     #[arg(long)]
     head_camera: bool,
@@ -165,7 +169,8 @@ fn run_mujoco_process(args: &Args, opts: &RunOptions) -> Result<BackendReport> {
     }
     let stop = kino_rt::signals::install_stop_handlers();
     let bus = kino_bus::Bus::new(&args.root, "sim", source::SIM_MUJOCO)?;
-    let mut io = BackendIo::open(&bus).context("opening the backend's bus ports")?;
+    let mut io = BackendIo::open_with(&bus, object_topic(args))
+        .context("opening the backend's bus ports")?;
     let dt = plant.timestep();
     let start_xy = {
         let (rp, _) = plant.root_pose();
@@ -262,7 +267,8 @@ fn run_kinematic_process(
 ) -> Result<BackendReport> {
     let stop = kino_rt::signals::install_stop_handlers();
     let bus = kino_bus::Bus::new(&args.root, "sim", source::SIM_KINEMATIC)?;
-    let mut io = BackendIo::open(&bus).context("opening the backend's bus ports")?;
+    let mut io = BackendIo::open_with(&bus, object_topic(args))
+        .context("opening the backend's bus ports")?;
     let mut plant = KinematicPlant::new(cfg);
     eprintln!(
         "sim[{}]: kinematic plant (a plant for testing the planning stack, not physics){}",
@@ -270,4 +276,13 @@ fn run_kinematic_process(
         mode_text(args.lockstep, plant.config().dt)
     );
     Ok(run_kinematic(&mut plant, &mut io, opts, stop))
+}
+
+/// Where the simulator publishes the object's state.
+fn object_topic(args: &Args) -> ipc_schemas::Topic {
+    if args.perceived_object {
+        ipc_schemas::Topic::ObjectTruth
+    } else {
+        ipc_schemas::Topic::ObjectState
+    }
 }

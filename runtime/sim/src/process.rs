@@ -37,9 +37,21 @@ pub struct BackendIo {
 
 impl BackendIo {
     pub fn open(bus: &Bus) -> Result<Self, BusError> {
+        Self::open_with(bus, ipc_schemas::Topic::ObjectState)
+    }
+
+    /// With the object's state on `object_topic`: the object-state topic, or, where the perception process
+    /// publishes what the runtime uses, the object-truth topic (evaluation only).
+    pub fn open_with(bus: &Bus, object_topic: ipc_schemas::Topic) -> Result<Self, BusError> {
         Ok(Self {
             state: bus.publisher()?,
-            object: bus.publisher()?,
+            // The object-state topic is a latest-value one (a blackboard); the truth is a stream.
+            object: if object_topic == ipc_schemas::Topic::ObjectState {
+                bus.publisher()?
+            } else {
+                bus.pubsub_service_for::<ObjectState>(object_topic)?
+                    .publisher(bus.source())?
+            },
             command: bus.subscriber()?,
             goal: bus.subscriber()?,
             safety: bus.subscriber()?,

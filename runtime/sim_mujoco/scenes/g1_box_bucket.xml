@@ -14,7 +14,9 @@
   <option timestep="0.002" cone="elliptic" impratio="10"/>
   <statistic center="1.0 0.0 0.8" extent="2.5"/>
   <visual>
-    <global offwidth="640" offheight="480" azimuth="135" elevation="-20"/>
+    <!-- fovy: the vertical field of the head camera's D435 colour stream (kino_robot::head_camera); the free cameras
+         (third-person and head) share it. -->
+    <global offwidth="640" offheight="480" azimuth="135" elevation="-20" fovy="42"/>
     <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>
     <quality shadowsize="0" offsamples="0"/>
   </visual>

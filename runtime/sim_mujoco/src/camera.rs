@@ -8,7 +8,8 @@
 //! compete with the control loop for cores (shared/notes/mujoco_rendering.md §6).
 use crate::{MujocoPlant, SimError};
 use ipc_schemas::{camera_id, CameraFrame, CAMERA_MAX_BYTES};
-use kino_robot::{Frame, Kinematics, Model};
+use kino_robot::head_camera::HeadCamera;
+use kino_robot::Model;
 use mujoco_rs::prelude::MjvCamera;
 use mujoco_rs::renderer::MjRenderer;
 use std::path::Path;
@@ -52,16 +53,12 @@ impl Default for CameraConfig {
     }
 }
 
-/// The head camera sits this far ahead of the `d435_link` site along its axis, m: the site is on the head's
-/// surface, and a camera exactly there can see the inside of the head's geometry.
-const HEAD_CAMERA_AHEAD_M: f64 = 0.03;
-
 /// An offscreen renderer of a plant's scene.
 pub struct Camera {
     renderer: MjRenderer,
     cfg: CameraConfig,
-    /// The head view: the description's kinematics and its camera site.
-    head: Option<(Model, Kinematics, Frame)>,
+    /// The head view: the description's head camera.
+    head: Option<HeadCamera>,
 }
 
 impl Camera {
@@ -95,14 +92,10 @@ impl Camera {
         renderer.opts_mut().geomgroup[3] = 1;
         let head = match cfg.view {
             CameraView::ThirdPerson => None,
-            CameraView::Head => {
-                let model = Model::g1();
-                let site = model
-                    .frame("d435_link")
-                    .map_err(|e| SimError::Render(format!("the head camera's site: {e}")))?;
-                let k = model.kinematics();
-                Some((model, k, site))
-            }
+            CameraView::Head => Some(
+                HeadCamera::new(Model::g1())
+                    .map_err(|e| SimError::Render(format!("the head camera's site: {e}")))?,
+            ),
         };
         Ok(Camera {
             renderer,
@@ -140,13 +133,10 @@ impl Camera {
                     self.cfg.elevation,
                 )
             }
-            Some((model, k, site)) => {
+            Some(head) => {
                 // A free camera at distance d from its look-at point, looking along (azimuth, elevation): put it
-                // at the site and look along the site's x axis.
-                model.forward(&plant.configuration().0, k);
-                let (p, r) = model.frame_pose(k, *site);
-                let dir = r.x_axis.normalize();
-                let eye = p + HEAD_CAMERA_AHEAD_M * dir;
+                // at the camera's eye and look along the site's x axis.
+                let (eye, dir) = head.eye(&plant.configuration().0);
                 let d = 1.0;
                 let at = eye + d * dir;
                 (

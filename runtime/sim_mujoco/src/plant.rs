@@ -635,7 +635,8 @@ impl MujocoPlant {
             valid: 1,
             attached: self.object_held() as u8,
             contacts: self.object_contacts(),
-            _pad: [0; 1],
+            source: ipc_schemas::object_source::SIMULATOR,
+            age_ms: 0,
         })
     }
 

@@ -621,17 +621,13 @@ impl KeyframeController {
                 } else {
                     (cfg.pelvis_min_z + 0.05, 0.5, 0.3)
                 };
-                self.segments[0] = seg(
-                    dur.max(2.5),
-                    Waypoint {
-                        com_xy: com,
-                        pelvis_z: pz,
-                        torso_pitch: pitch,
-                        wrists: self.wrists_for(press, dir),
-                    },
-                    true,
-                    w_z,
-                );
+                let end = Waypoint {
+                    com_xy: com,
+                    pelvis_z: pz,
+                    torso_pitch: pitch,
+                    wrists: self.wrists_for(press, dir),
+                };
+                self.segments[0] = seg(dur.max(2.5), end, true, w_z);
                 Stage::MoveObject
             }
             (false, Some(held), _) => {

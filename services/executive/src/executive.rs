@@ -207,6 +207,10 @@ enum HeldRule {
 }
 
 /// The executive.
+/// A perceived pose older than this counts as out of sight, ms (perception publishes at 50 Hz and sees the tags
+/// at the camera's 5–30 Hz).
+const OUT_OF_SIGHT_MS: u32 = 500;
+
 pub struct Executive<R: Realizer> {
     cfg: ExecutiveConfig,
     library: Library,
@@ -230,6 +234,9 @@ pub struct Executive<R: Realizer> {
     start_s: Option<f64>,
     last_object: Option<(f64, [f64; 3])>,
     object_speed: f64,
+    /// What was last said about where the object's pose comes from: its source, and whether it was out of sight
+    /// (a perceived pose older than [`OUT_OF_SIGHT_MS`]); `None` while no pose is observed.
+    object_view: Option<(u8, bool)>,
     /// Both hands touch the object (as the backend reports its contacts).
     object_grasped: bool,
     /// Half extents of the object as last observed (the retargeter scales keyframes with them).
@@ -315,6 +322,7 @@ impl<R: Realizer> Executive<R> {
             start_s: None,
             last_object: None,
             object_speed: 0.0,
+            object_view: None,
             object_grasped: false,
             object_half: None,
             retry_after_s: f64::NEG_INFINITY,
@@ -428,6 +436,38 @@ impl<R: Realizer> Executive<R> {
         self.log.push(msg);
     }
 
+    /// Says where the object's pose comes from whenever that changes: the simulator, motion capture or the head
+    /// camera; a perceived pose held while the tags are out of sight (carried close to the camera, occluded); or
+    /// none at all.
+    fn say_object_view(&mut self, observed: Option<&ObjectState>) {
+        use ipc_schemas::object_source;
+        let view = observed.map(|o| {
+            (
+                o.source,
+                o.source == object_source::PERCEPTION && o.age_ms > OUT_OF_SIGHT_MS,
+            )
+        });
+        if view == self.object_view {
+            return;
+        }
+        let msg = match (view, observed) {
+            (None, _) | (_, None) => "the object is not observed: no pose to plan with".to_string(),
+            (Some((object_source::PERCEPTION, true)), Some(o)) => format!(
+                "the object is out of the head camera's sight: planning with its last perceived pose ({:.1} s old)",
+                f64::from(o.age_ms) / 1000.0
+            ),
+            (Some((object_source::PERCEPTION, false)), _) => {
+                "the object's pose comes from perception (the head camera's AprilTags)".to_string()
+            }
+            (Some((object_source::MOCAP, _)), _) => {
+                "the object's pose comes from motion capture".to_string()
+            }
+            (Some(_), _) => "the object's pose comes from the simulator's ground truth".to_string(),
+        };
+        self.object_view = view;
+        self.say(msg);
+    }
+
     fn update_context(&mut self, inp: &Inputs) {
         if let Some(s) = inp.state {
             let finite = s.root_pos.iter().chain(&s.root_quat).all(|v| v.is_finite());
@@ -444,6 +484,7 @@ impl<R: Realizer> Executive<R> {
         let observed = inp
             .object
             .filter(|o| o.valid != 0 && o.pos.iter().chain(&o.quat).all(|v| v.is_finite()));
+        self.say_object_view(observed);
         let Some(o) = observed else {
             // Not observed: no pose to report, and no speed estimate (an old one would block or free the
             // readiness rule on stale data).

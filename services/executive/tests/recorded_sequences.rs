@@ -556,3 +556,21 @@ fn a_realiser_failure_keeps_the_current_goal_and_counts_as_a_failed_stage() {
     assert_eq!(ctx.previous_keyframe.as_deref(), Some("crouch_to_pick_box"));
     assert!(ctx.previous_finished && !ctx.previous_succeeded);
 }
+
+#[test]
+fn the_executive_says_when_the_object_pose_comes_from_perception_when_it_is_out_of_sight_and_when_it_is_lost(
+) {
+    let (p, _) = Scripted::new(|_, _| Ok(choice("approach_box", false)));
+    let mut ex = executive(Box::new(p), false, 1);
+    let mut w = World::new();
+    w.object.source = ipc_schemas::object_source::PERCEPTION;
+    w.object.age_ms = 40;
+    w.run_until(&mut ex, 0.5, |_| {});
+    w.run_until(&mut ex, 1.0, |w| w.object.age_ms += 20);
+    w.run_until(&mut ex, 1.5, |w| w.object.valid = 0);
+    let log = ex.take_log();
+    let says = |needle: &str| log.iter().filter(|l| l.contains(needle)).count();
+    assert_eq!(says("comes from perception"), 1, "{log:#?}");
+    assert_eq!(says("out of the head camera's sight"), 1, "{log:#?}");
+    assert_eq!(says("not observed"), 1, "{log:#?}");
+}

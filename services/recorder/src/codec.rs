@@ -260,7 +260,8 @@ record!(ObjectState {
     valid,
     attached,
     contacts,
-    _pad
+    source,
+    age_ms
 });
 record!(JointCommand {
     header,

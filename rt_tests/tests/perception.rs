@@ -1,0 +1,140 @@
+//! The perception process on the bus: the MuJoCo backend renders the G1's head camera and publishes the object's
+//! truth only on the evaluation topic; the `perception` process detects the box's AprilTags, places the camera by
+//! the robot state's kinematics and publishes the object state the runtime uses, flagged as perceived. Its pose is
+//! checked against the simulator's truth; when the images stop, the pose ages and is then dropped.
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use glam::{DQuat, DVec3};
+use ipc_schemas::{object_source, ObjectState, Topic};
+use rt_tests::bin;
+
+const BOX: [f64; 4] = [1.3, 0.1, 0.204, 0.35];
+
+fn yaw(q: [f32; 4]) -> f64 {
+    let q = DQuat::from_xyzw(
+        f64::from(q[1]),
+        f64::from(q[2]),
+        f64::from(q[3]),
+        f64::from(q[0]),
+    );
+    let x = q * DVec3::X;
+    x.y.atan2(x.x)
+}
+
+/// Angle between two yaws modulo the box's quarter-turn symmetry is not wanted here: the tags tell the faces
+/// apart, so the perceived yaw must match the truth itself.
+fn yaw_err_deg(a: f64, b: f64) -> f64 {
+    let d = (a - b + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI)
+        - std::f64::consts::PI;
+    d.abs().to_degrees()
+}
+
+#[test]
+fn the_perception_process_publishes_the_boxs_pose_from_the_head_camera_and_drops_it_when_the_images_stop(
+) {
+    let root = rt_tests::unique_root("percept");
+    let bus = kino_bus::Bus::new(&root, "perception-test", ipc_schemas::source::TEST).unwrap();
+    let mut perceived = bus.subscriber::<ObjectState>().unwrap();
+    let mut truth = bus
+        .pubsub_service_for::<ObjectState>(Topic::ObjectTruth)
+        .unwrap()
+        .subscriber()
+        .unwrap();
+    let object = BOX.map(|v| v.to_string()).join(",");
+    // The task's physics: the 29-DoF G1 standing on the holosoma policy (zero command), the box ahead of it.
+    let ws = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let holosoma = std::path::PathBuf::from(
+        std::env::var("KINO_HOLOSOMA_DIR").expect("KINO_HOLOSOMA_DIR (source .cache/env.sh)"),
+    );
+    let mut procs = rt_tests::spawn_task_physics_with(
+        &root,
+        &object,
+        &[
+            "--camera-hz",
+            "5",
+            "--camera-size",
+            "640x480",
+            "--head-camera",
+            "--perceived-object",
+        ],
+        &[
+            "--policy".into(),
+            holosoma
+                .join("models/loco/g1_29dof/fastsac_g1_29dof.onnx")
+                .into_os_string(),
+            "--policy-contract".into(),
+            format!("{ws}/weights/holosoma_g1_29dof_loco.json").into(),
+        ],
+    );
+    procs.0.push(
+        Command::new(bin("perception"))
+            .args(["--root", &root, "--hold-s", "1.5"])
+            .spawn()
+            .expect("starting perception"),
+    );
+
+    // The first valid perceived pose, with the truth beside it.
+    let mut truth_pose = None;
+    let seen = rt_tests::wait_until(Duration::from_secs(90), || {
+        while let Ok(Some(t)) = truth.next() {
+            truth_pose = Some(t);
+        }
+        while let Ok(Some(o)) = perceived.next() {
+            assert_eq!(
+                o.source,
+                object_source::PERCEPTION,
+                "only perception publishes the object state: {o:?}"
+            );
+            if o.valid != 0 && truth_pose.is_some() {
+                return Some(o);
+            }
+        }
+        None
+    });
+    let o = seen.expect("a perceived box within 90 s");
+    let t = truth_pose.expect("the simulator's truth on object_truth");
+    assert_eq!(t.source, object_source::SIMULATOR);
+    let err = (DVec3::from(o.pos.map(f64::from)) - DVec3::from(t.pos.map(f64::from))).length();
+    let yerr = yaw_err_deg(yaw(o.quat), yaw(t.quat));
+    eprintln!(
+        "perceived {:?} vs truth {:?}: {:.1} mm, yaw {:.2}°, age {} ms",
+        o.pos,
+        t.pos,
+        err * 1000.0,
+        yerr,
+        o.age_ms
+    );
+    assert!(err < 0.03, "position error {:.1} mm", err * 1000.0);
+    assert!(yerr < 3.0, "yaw error {yerr:.2}°");
+    assert_eq!(o.half_extents, [0.2355, 0.2295, 0.204]);
+
+    // No more images: the pose is held with a growing age, then dropped (valid 0) — never a stale pose as new.
+    // The backend is the first process: stopping it stops the images.
+    kino_launch::child::terminate(&procs.0[0]);
+    let _ = procs.0[0].wait();
+    let t0 = Instant::now();
+    let mut oldest_valid = 0u32;
+    let dropped = rt_tests::wait_until(Duration::from_secs(10), || {
+        while let Ok(Some(o)) = perceived.next() {
+            if o.valid != 0 {
+                assert!(o.age_ms >= oldest_valid, "age never goes back: {o:?}");
+                oldest_valid = o.age_ms;
+            } else {
+                return Some(t0.elapsed());
+            }
+        }
+        None
+    });
+    let perception = procs.0.last_mut().unwrap();
+    kino_launch::child::terminate(perception);
+    let status = perception.wait().unwrap();
+    let dropped = dropped.expect("the pose is dropped once the images stop");
+    eprintln!(
+        "held up to {oldest_valid} ms, dropped {:.2} s after the images stopped",
+        dropped.as_secs_f64()
+    );
+    assert!(oldest_valid >= 1000, "held while unseen: {oldest_valid} ms");
+    assert!(dropped < Duration::from_secs(4), "dropped in {dropped:?}");
+    assert!(status.success(), "perception exits cleanly: {status}");
+}

@@ -1,0 +1,92 @@
+//! What the G1's head camera renders is what the perception pipeline measures: the box's AprilTags in the head
+//! camera's image, with the camera placed by the description's kinematics and the D435's nominal intrinsics, give
+//! the box's pose as MuJoCo has it.
+use glam::{DQuat, DVec3};
+use kino_perception::{CameraIntrinsics, Registry, TagDetector};
+use kino_robot::head_camera::{d435_focal_px, HeadCamera};
+use kino_robot::Model;
+use kino_sim_mujoco::{
+    scenes_dir, Camera, CameraConfig, CameraView, Layout, MujocoPlant, PlantOptions, RobotConfig,
+    SceneSpec,
+};
+
+fn yaw(q: DQuat) -> f64 {
+    let x = q * DVec3::X;
+    x.y.atan2(x.x)
+}
+
+#[test]
+fn the_box_pose_from_the_head_cameras_tags_matches_the_simulator_within_2_cm_and_2_degrees() {
+    let robot = kino_rt::paths::shared_dir().join("robots/g1/g1_mjlab_nomesh.xml");
+    let scene = SceneSpec::with_robot(scenes_dir().join("g1_box_bucket.xml"), robot);
+    let mut plant =
+        MujocoPlant::load(&scene, RobotConfig::default(), PlantOptions::default()).unwrap();
+    let cfg = CameraConfig {
+        view: CameraView::Head,
+        width: 640,
+        height: 480,
+        ..CameraConfig::default()
+    };
+    let mut cam = Camera::new(&plant, cfg).unwrap();
+    let f = d435_focal_px(480);
+    let intr = CameraIntrinsics {
+        width: 640,
+        height: 480,
+        fx: f,
+        fy: f,
+        cx: 320.0,
+        cy: 240.0,
+    };
+    let mut det = TagDetector::new(intr, 1).unwrap();
+    let reg = Registry::task_box();
+    let mut head = HeadCamera::new(Model::g1()).unwrap();
+    for (x, y, box_yaw) in [(1.3, 0.1, 0.35), (1.0, -0.2, -0.5), (1.8, 0.0, 0.0)] {
+        plant
+            .place(&Layout {
+                robot_pos: [0.0, 0.0, 0.76],
+                robot_yaw: 0.0,
+                robot_joints: Some(kino_robot::default_pose()),
+                object: Some(([x, y, 0.204], box_yaw)),
+            })
+            .unwrap();
+        plant.data_mut().forward();
+        let mut rgb = vec![0u8; cam.frame_bytes()];
+        cam.render_rgb(&mut plant, &mut rgb).unwrap();
+        if std::env::var_os("KINO_SAVE").is_some() {
+            kino_sim_mujoco::camera::save_png(
+                std::path::Path::new(&format!("/tmp/head_{x}.png")),
+                640,
+                480,
+                &rgb,
+            )
+            .unwrap();
+        }
+        let seen = det.detect_rgb(&rgb, |id| reg.tag_size(id)).unwrap();
+        let (cr, cp) = head.optical_pose(&plant.configuration().0);
+        let (_, p, q) = reg.best_object_pose(&seen, cr, cp).unwrap_or_else(|| {
+            panic!(
+                "box at ({x}, {y}): no tag in the head camera's view ({} detections)",
+                seen.len()
+            )
+        });
+        let o = plant.object_state().unwrap();
+        let truth = DVec3::new(o.pos[0] as f64, o.pos[1] as f64, o.pos[2] as f64);
+        let tq = DQuat::from_xyzw(
+            o.quat[1] as f64,
+            o.quat[2] as f64,
+            o.quat[3] as f64,
+            o.quat[0] as f64,
+        );
+        let err = (p - truth).length();
+        let yerr = (yaw(q) - yaw(tq)).to_degrees().abs();
+        eprintln!(
+            "box ({x}, {y}, yaw {box_yaw}): {:.1} mm, yaw {yerr:.2}°",
+            err * 1000.0
+        );
+        assert!(
+            err < 0.02 && yerr < 2.0,
+            "box ({x}, {y}): {:.1} mm, {yerr:.2}°",
+            err * 1000.0
+        );
+    }
+}
