@@ -11,7 +11,7 @@
 use iceoryx2::prelude::*;
 
 /// Bumped whenever any message layout changes. Part of every service name and type name.
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// Number of actuated joints of the 29-DoF G1 (SDK order).
 pub const NUM_JOINTS: usize = 29;

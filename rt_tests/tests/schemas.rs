@@ -11,15 +11,16 @@ use kino_bus::{Bus, BusError};
 use rt_tests::{bin, unique_root, wait_until};
 
 #[test]
-fn message_layouts_match_the_pinned_sizes_of_schema_version_1() {
+fn message_layouts_match_the_pinned_sizes_of_schema_version_2() {
     assert_eq!(
-        SCHEMA_VERSION, 1,
+        SCHEMA_VERSION, 2,
         "bump the pinned sizes together with the schema version"
     );
     let sizes = [
         ("Header", core::mem::size_of::<Header>(), 24),
         ("RobotState", core::mem::size_of::<RobotState>(), 520),
-        ("ObjectState", core::mem::size_of::<ObjectState>(), 72),
+        // v2: ObjectState gained `source` (in the old padding byte) and `age_ms`.
+        ("ObjectState", core::mem::size_of::<ObjectState>(), 80),
         ("JointCommand", core::mem::size_of::<JointCommand>(), 632),
         ("Goal", core::mem::size_of::<Goal>(), 224),
         ("ControlStatus", core::mem::size_of::<ControlStatus>(), 128),
@@ -188,7 +189,7 @@ fn a_binary_built_against_another_layout_is_refused_naming_the_service() {
     assert!(matches!(err, BusError::IncompatibleTypes { .. }), "{err}");
     let msg = err.to_string();
     assert!(
-        msg.contains(&format!("kino/{root}/v1/robot_state")),
+        msg.contains(&format!("kino/{root}/v{SCHEMA_VERSION}/robot_state")),
         "{msg}"
     );
 }

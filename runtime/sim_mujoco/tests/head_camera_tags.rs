@@ -3,7 +3,7 @@
 //! the box's pose as MuJoCo has it.
 use glam::{DQuat, DVec3};
 use kino_perception::{CameraIntrinsics, Registry, TagDetector};
-use kino_robot::head_camera::{d435_focal_px, HeadCamera};
+use kino_robot::head_camera::{d435_focal_px, HeadCamera, D435_COLOR_VFOV_DEG};
 use kino_robot::Model;
 use kino_sim_mujoco::{
     scenes_dir, Camera, CameraConfig, CameraView, Layout, MujocoPlant, PlantOptions, RobotConfig,
@@ -28,15 +28,8 @@ fn the_box_pose_from_the_head_cameras_tags_matches_the_simulator_within_2_cm_and
         ..CameraConfig::default()
     };
     let mut cam = Camera::new(&plant, cfg).unwrap();
-    let f = d435_focal_px(480);
-    let intr = CameraIntrinsics {
-        width: 640,
-        height: 480,
-        fx: f,
-        fy: f,
-        cx: 320.0,
-        cy: 240.0,
-    };
+    let intr = CameraIntrinsics::from_fovy(640, 480, D435_COLOR_VFOV_DEG);
+    assert!((intr.fy - d435_focal_px(480)).abs() < 1e-9);
     let mut det = TagDetector::new(intr, 1).unwrap();
     let reg = Registry::task_box();
     let mut head = HeadCamera::new(Model::g1()).unwrap();

@@ -6,7 +6,7 @@ use ipc_schemas::{object_source, ObjectState};
 use kino_perception::{
     CameraIntrinsics, ObjectTrack, PerceptionError, Registry, TagDetector, TrackConfig,
 };
-use kino_robot::head_camera::{d435_focal_px, HeadCamera};
+use kino_robot::head_camera::{HeadCamera, D435_COLOR_VFOV_DEG};
 use kino_robot::{Model, ModelError};
 
 /// What the process counts (printed at exit).
@@ -45,15 +45,7 @@ impl Perceiver {
 
     /// The head camera's intrinsics for a frame size: the D435 colour stream's vertical field, centred.
     pub fn intrinsics(width: usize, height: usize) -> CameraIntrinsics {
-        let f = d435_focal_px(height);
-        CameraIntrinsics {
-            width,
-            height,
-            fx: f,
-            fy: f,
-            cx: 0.5 * width as f64,
-            cy: 0.5 * height as f64,
-        }
+        CameraIntrinsics::from_fovy(width, height, D435_COLOR_VFOV_DEG)
     }
 
     /// One RGB8 frame taken at `t_s` (s, any monotonic clock) while the robot was at `qpos` (root position, root
