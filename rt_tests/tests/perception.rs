@@ -5,30 +5,12 @@
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use glam::{DQuat, DVec3};
+use glam::DVec3;
+use ipc_schemas::geom::{angle_diff, quat_yaw_of};
 use ipc_schemas::{object_source, ObjectState, Topic};
 use rt_tests::bin;
 
 const BOX: [f64; 4] = [1.3, 0.1, 0.204, 0.35];
-
-fn yaw(q: [f32; 4]) -> f64 {
-    let q = DQuat::from_xyzw(
-        f64::from(q[1]),
-        f64::from(q[2]),
-        f64::from(q[3]),
-        f64::from(q[0]),
-    );
-    let x = q * DVec3::X;
-    x.y.atan2(x.x)
-}
-
-/// Angle between two yaws modulo the box's quarter-turn symmetry is not wanted here: the tags tell the faces
-/// apart, so the perceived yaw must match the truth itself.
-fn yaw_err_deg(a: f64, b: f64) -> f64 {
-    let d = (a - b + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI)
-        - std::f64::consts::PI;
-    d.abs().to_degrees()
-}
 
 #[test]
 fn the_perception_process_publishes_the_boxs_pose_from_the_head_camera_and_drops_it_when_the_images_stop(
@@ -96,7 +78,9 @@ fn the_perception_process_publishes_the_boxs_pose_from_the_head_camera_and_drops
     let t = truth_pose.expect("the simulator's truth on object_truth");
     assert_eq!(t.source, object_source::SIMULATOR);
     let err = (DVec3::from(o.pos.map(f64::from)) - DVec3::from(t.pos.map(f64::from))).length();
-    let yerr = yaw_err_deg(yaw(o.quat), yaw(t.quat));
+    let yerr = angle_diff(quat_yaw_of(&o.quat), quat_yaw_of(&t.quat))
+        .abs()
+        .to_degrees();
     eprintln!(
         "perceived {:?} vs truth {:?}: {:.1} mm, yaw {:.2}°, age {} ms",
         o.pos,

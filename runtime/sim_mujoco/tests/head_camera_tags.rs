@@ -1,7 +1,8 @@
 //! What the G1's head camera renders is what the perception pipeline measures: the box's AprilTags in the head
 //! camera's image, with the camera placed by the description's kinematics and the D435's nominal intrinsics, give
 //! the box's pose as MuJoCo has it.
-use glam::{DQuat, DVec3};
+use glam::DVec3;
+use ipc_schemas::geom::{angle_diff, quat_yaw_of};
 use kino_perception::{CameraIntrinsics, Registry, TagDetector};
 use kino_robot::head_camera::{d435_focal_px, HeadCamera, D435_COLOR_VFOV_DEG};
 use kino_robot::Model;
@@ -9,11 +10,6 @@ use kino_sim_mujoco::{
     scenes_dir, Camera, CameraConfig, CameraView, Layout, MujocoPlant, PlantOptions, RobotConfig,
     SceneSpec,
 };
-
-fn yaw(q: DQuat) -> f64 {
-    let x = q * DVec3::X;
-    x.y.atan2(x.x)
-}
 
 #[test]
 fn the_box_pose_from_the_head_cameras_tags_matches_the_simulator_within_2_cm_and_2_degrees() {
@@ -64,14 +60,11 @@ fn the_box_pose_from_the_head_cameras_tags_matches_the_simulator_within_2_cm_and
         });
         let o = plant.object_state().unwrap();
         let truth = DVec3::new(o.pos[0] as f64, o.pos[1] as f64, o.pos[2] as f64);
-        let tq = DQuat::from_xyzw(
-            o.quat[1] as f64,
-            o.quat[2] as f64,
-            o.quat[3] as f64,
-            o.quat[0] as f64,
-        );
         let err = (p - truth).length();
-        let yerr = (yaw(q) - yaw(tq)).to_degrees().abs();
+        let q = [q.w as f32, q.x as f32, q.y as f32, q.z as f32];
+        let yerr = angle_diff(quat_yaw_of(&q), quat_yaw_of(&o.quat))
+            .abs()
+            .to_degrees();
         eprintln!(
             "box ({x}, {y}, yaw {box_yaw}): {:.1} mm, yaw {yerr:.2}°",
             err * 1000.0
