@@ -26,6 +26,8 @@ pub struct Perceiver {
     detector: Option<TagDetector>,
     track: ObjectTrack,
     object_id: u32,
+    /// The registry's name of the object the track follows (its half extents go out with its pose).
+    object: &'static str,
     unknown_tags: u64,
     pub counts: Counts,
 }
@@ -38,6 +40,7 @@ impl Perceiver {
             detector: None,
             track: ObjectTrack::new(track),
             object_id: 0,
+            object: "box",
             unknown_tags: 0,
             counts: Counts::default(),
         })
@@ -78,7 +81,8 @@ impl Perceiver {
         self.counts.rejected_tags = det.rejected + self.unknown_tags;
         let (cam_r, cam_p): (DMat3, DVec3) = self.head.optical_pose(qpos);
         match reg.best_object_pose(&sightings, cam_r, cam_p) {
-            Some((_, p, q)) => {
+            Some((name, p, q)) => {
+                self.object = name;
                 self.track.detected(t_s, p, q);
                 self.counts.frames_with_object += 1;
                 Ok(true)
@@ -90,7 +94,10 @@ impl Perceiver {
     /// The object's state at `t_s`: the track's pose with its age, or `valid` 0 when there is none (never seen,
     /// or unseen for longer than the track holds it).
     pub fn object_state(&mut self, t_s: f64) -> ObjectState {
-        let half = self.registry.half_extents("box").unwrap_or(DVec3::ZERO);
+        let half = self
+            .registry
+            .half_extents(self.object)
+            .unwrap_or(DVec3::ZERO);
         let mut o = ObjectState {
             object_id: self.object_id,
             source: object_source::PERCEPTION,
