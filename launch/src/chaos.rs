@@ -164,6 +164,7 @@ fn scenario(
         ncpu: kino_rt::num_cpus(),
         // The kills of a whole run may land on one process: never let the budget end the task.
         restart_budget: 10_000,
+        perception: false,
     })
 }
 

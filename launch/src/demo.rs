@@ -201,6 +201,9 @@ pub fn run_demo_with(
         }
         None => (None, None),
     };
+    let sim_report = std::fs::read_to_string(sc.sim_report_path())
+        .ok()
+        .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok());
     Ok(DemoReport {
         instruction: sc.instruction.clone(),
         object: sc.object.name().into(),
@@ -233,10 +236,23 @@ pub fn run_demo_with(
         },
         control,
         resumes: summary.resumes,
-        invalid_commands: std::fs::read_to_string(sc.sim_report_path())
-            .ok()
-            .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
+        invalid_commands: sim_report
+            .as_ref()
             .and_then(|v| v.get("invalid_commands").and_then(|n| n.as_u64())),
+        object_source: if sc.perception && sc.mujoco.is_some() {
+            "perception"
+        } else {
+            "simulator"
+        }
+        .into(),
+        backend_object_error_m: sim_report
+            .as_ref()
+            .and_then(|v| v.get("object_final")?.as_array().cloned())
+            .and_then(|a| Some([a.first()?.as_f64()?, a.get(1)?.as_f64()?]))
+            .map(|p| ((p[0] - sc.target[0]).powi(2) + (p[1] - sc.target[1]).powi(2)).sqrt()),
+        backend_object_lift_max_m: sim_report
+            .as_ref()
+            .and_then(|v| v.get("object_lift_max_m")?.as_f64()),
         wall_s: t0.elapsed().as_secs_f64(),
         run_dir: sc.run_dir.display().to_string(),
     })

@@ -146,6 +146,18 @@ pub struct DemoReport {
     /// Joint commands the backend refused (non-finite, out of limits), from its report (absent if it wrote none).
     #[serde(default)]
     pub invalid_commands: Option<u64>,
+    /// Where the runtime's object state came from: `simulator` (ground truth) or `perception` (the head camera's
+    /// tags and the hands' hold). With perception, `object_error_m` and the recording's object figures are what
+    /// the robot perceived; `backend_object_error_m` is the physics' own.
+    #[serde(default)]
+    pub object_source: String,
+    /// Horizontal distance of the object's final position in the backend (its physics, never a goal or a
+    /// perception) from the target, m, from the backend's report.
+    #[serde(default)]
+    pub backend_object_error_m: Option<f64>,
+    /// The object's highest centre above its start in the backend (its physics), m, from the backend's report.
+    #[serde(default)]
+    pub backend_object_lift_max_m: Option<f64>,
     pub wall_s: f64,
     pub run_dir: String,
 }

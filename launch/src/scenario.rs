@@ -168,6 +168,9 @@ pub struct Scenario {
     pub ncpu: usize,
     /// Restarts the supervisor grants each process (`kino chaos` kills many).
     pub restart_budget: u32,
+    /// MuJoCo: the object's pose comes from the `perception` process (the head camera's AprilTags and the hands'
+    /// hold), not from the simulator, whose truth goes to the evaluation topic only.
+    pub perception: bool,
 }
 
 fn s(v: &str) -> String {
@@ -228,7 +231,7 @@ impl Scenario {
                     path(&kino_sim_mujoco::scenes_dir().join("control_sim.toml")),
                 ]);
                 // The third-person image the VLM planner sees with each request, and the head camera (recorded,
-                // on the live view): --camera-hz 1 each.
+                // on the live view, and perception's input): --camera-hz 1 each, 5 with perception.
                 let mut a = vec![
                     s("--backend"),
                     s("mujoco"),
@@ -240,12 +243,26 @@ impl Scenario {
                     object,
                     s("--start"),
                     s("0,0,0"),
-                    s("--camera-hz"),
-                    s("1"),
                     s("--head-camera"),
                 ];
+                if self.perception {
+                    // The detector's frames: 5 Hz at the D435's 640x480 (both cameras share rate and size).
+                    a.extend([
+                        s("--camera-hz"),
+                        s("5"),
+                        s("--camera-size"),
+                        s("640x480"),
+                        s("--perceived-object"),
+                    ]);
+                } else {
+                    a.extend([s("--camera-hz"), s("1")]);
+                }
                 if self.lockstep {
                     a.push(s("--lockstep"));
+                    if self.perception {
+                        // The camera and the detector run on the wall clock: the robot must not move faster.
+                        a.push(s("--paced"));
+                    }
                 }
                 a
             }
@@ -266,6 +283,15 @@ impl Scenario {
             ProcessSpec::new("retarget", ProcessKind::Retarget, vec![]),
             ProcessSpec::new("path_planner", ProcessKind::PathPlanner, vec![]),
         ];
+        if self.perception && self.mujoco.is_some() {
+            // Low priority and off the control CPU, like the live view.
+            let cpus = (0..self.ncpu.saturating_sub(1)).collect();
+            processes.push(ProcessSpec {
+                cpus,
+                nice: 10,
+                ..ProcessSpec::new("perception", ProcessKind::Perception, vec![])
+            });
+        }
         let builtin = self.planner == "builtin";
         if !builtin {
             processes.push(ProcessSpec::new(
@@ -342,6 +368,7 @@ mod tests {
             foxglove: None,
             ncpu: 4,
             restart_budget: 5,
+            perception: false,
         }
     }
 
@@ -431,6 +458,52 @@ mod tests {
         assert!(control.windows(2).any(|w| w == ["--policy", "/p.onnx"]));
         assert!(!control.iter().any(|a| a == "--wbc"));
         assert!(!args(&f, "executive").iter().any(|a| a == "--whole-body"));
+    }
+
+    #[test]
+    fn a_perception_scenario_runs_the_detector_off_the_control_cpu_and_paces_lockstep_to_the_wall_clock(
+    ) {
+        let mut sc = scenario();
+        sc.lockstep = true;
+        sc.perception = true;
+        sc.mujoco = Some(MujocoFiles {
+            scene: "/s.xml".into(),
+            robot: "/r.xml".into(),
+            policy: "/p.onnx".into(),
+            policy_contract: "/c.json".into(),
+            whole_body: true,
+        });
+        let f = sc.launch_file();
+        let sim = args(&f, "sim");
+        for flag in [
+            "--perceived-object",
+            "--lockstep",
+            "--paced",
+            "--head-camera",
+        ] {
+            assert!(sim.iter().any(|a| a == flag), "{flag}: {sim:?}");
+        }
+        assert!(sim.windows(2).any(|w| w == ["--camera-hz", "5"]), "{sim:?}");
+        assert!(
+            sim.windows(2).any(|w| w == ["--camera-size", "640x480"]),
+            "{sim:?}"
+        );
+        let p = f
+            .process
+            .iter()
+            .find(|p| p.kind == ProcessKind::Perception)
+            .expect("a perception process");
+        assert!(
+            p.nice > 0 && !p.cpus.is_empty() && !p.cpus.contains(&(sc.ncpu - 1)),
+            "{p:?}"
+        );
+        // Without perception: no such process, the truth on the object topic.
+        sc.perception = false;
+        let f = sc.launch_file();
+        assert!(!f.process.iter().any(|p| p.kind == ProcessKind::Perception));
+        assert!(!args(&f, "sim")
+            .iter()
+            .any(|a| a == "--perceived-object" || a == "--paced"));
     }
 
     #[test]

@@ -279,3 +279,38 @@ fn by_default_the_demo_runs_physics_where_the_g1_walks_to_the_box_grasps_it_by_c
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn with_perception_in_the_loop_the_g1_finds_the_box_by_its_tags_picks_it_up_and_lifts_it_in_physics(
+) {
+    // The object state the runtime uses comes from the perception process (the head camera's AprilTags, the hands'
+    // hold while the box is carried), the simulator's truth going only to the evaluation topic; the physics runs in
+    // lockstep paced to the wall clock, since camera and detector run on it. The executive judges the stages from
+    // the perceived state; the box's lift is checked against the physics' own record (the backend's report).
+    let dir = scratch("perception");
+    let v = run_json(&[
+        "demo",
+        "--json",
+        "--perception",
+        "--no-record",
+        "--timeout-s",
+        "25",
+        "--run-dir",
+        &dir,
+    ]);
+    assert_eq!(v["object_source"], "perception", "{v:#}");
+    let ks = v["keyframes"].as_array().expect("keyframes");
+    for name in ["approach_box", "crouch_to_pick_box", "lift_box"] {
+        assert!(
+            ks.iter()
+                .any(|k| k["name"] == name && k["succeeded"] == true),
+            "{name} succeeded on the perceived pose: {v:#}"
+        );
+    }
+    let lift = v["backend_object_lift_max_m"]
+        .as_f64()
+        .expect("backend_object_lift_max_m");
+    assert!(lift >= 0.2, "the box was lifted {lift} m in physics: {v:#}");
+    assert_eq!(v["control"]["loop_allocations"], 0, "{v:#}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -9,11 +9,13 @@
 //! (outliers refused, the pose held while occluded, dropped when too old).
 
 pub mod detect;
+pub mod hold;
 pub mod registry;
 pub mod tags;
 pub mod track;
 
 pub use detect::{CameraIntrinsics, TagDetector, TagSighting};
+pub use hold::{HandHold, HoldConfig, HoldCounts};
 pub use registry::{Registry, TagMount};
 pub use track::{Estimate, ObjectTrack, TrackConfig, TrackCounts};
 

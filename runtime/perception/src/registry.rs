@@ -30,13 +30,14 @@ pub struct Registry {
 pub const BOX_HALF_EXTENTS: [f64; 3] = [0.2355, 0.2295, 0.204];
 /// The printed tag image on each vertical face of the box (white ring included), m.
 pub const BOX_TAG_IMAGE_M: f64 = 0.25;
-/// Ids of the box's tags on its +x, −x, +y, −y faces.
-pub const BOX_TAG_IDS: [u32; 4] = [0, 1, 2, 3];
+/// Ids of the box's tags on its +x, −x, +y, −y faces, its top (the one the head camera sees when the robot stands
+/// at the box to pick it up, and while it carries it) and its bottom (a box that fell on its side can show it).
+pub const BOX_TAG_IDS: [u32; 6] = [0, 1, 2, 3, 4, 5];
 /// The tag sheets stand this far off the faces (the scene's thin visual geoms), m.
 pub const TAG_SHEET_M: f64 = 0.001;
 
 impl Registry {
-    /// The task box with a tag centred on each vertical face, printed upright.
+    /// The task box with a tag centred on each vertical face, printed upright, and one on top.
     pub fn task_box() -> Self {
         let h = DVec3::from(BOX_HALF_EXTENTS);
         let normals = [DVec3::X, -DVec3::X, DVec3::Y, -DVec3::Y];
@@ -54,7 +55,24 @@ impl Registry {
                     size_m: BOX_TAG_IMAGE_M * BORDER_CELLS as f64 / TOTAL_CELLS as f64,
                 }
             })
-            .collect();
+            .collect::<Vec<_>>();
+        let mut mounts = mounts;
+        // On top, printed with its up towards the box's +y (MuJoCo's texture on a box's +z face): right +x, down −y, into −z.
+        mounts.push(TagMount {
+            id: BOX_TAG_IDS[4],
+            object: "box",
+            rotation: DMat3::from_cols(DVec3::X, -DVec3::Y, -DVec3::Z),
+            center: DVec3::Z * (h.z + 2.0 * TAG_SHEET_M),
+            size_m: BOX_TAG_IMAGE_M * BORDER_CELLS as f64 / TOTAL_CELLS as f64,
+        });
+        // Underneath, seen from below: right +x, down +y, into +z.
+        mounts.push(TagMount {
+            id: BOX_TAG_IDS[5],
+            object: "box",
+            rotation: DMat3::from_cols(DVec3::X, DVec3::Y, DVec3::Z),
+            center: -DVec3::Z * (h.z + 2.0 * TAG_SHEET_M),
+            size_m: BOX_TAG_IMAGE_M * BORDER_CELLS as f64 / TOTAL_CELLS as f64,
+        });
         Self {
             mounts,
             objects: vec![("box", h)],

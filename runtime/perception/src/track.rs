@@ -119,6 +119,34 @@ impl ObjectTrack {
         }
     }
 
+    /// The object's pose known at `t` otherwise than from an image (the hands that carried it let go there): the
+    /// track continues from it, as from a detection.
+    pub fn place(&mut self, t: f64, pos: DVec3, quat: DQuat) {
+        if !pos.is_finite() || !quat.is_finite() {
+            return;
+        }
+        self.pose = Some(Pose {
+            pos,
+            quat: quat.normalize(),
+        });
+        self.last_accepted_s = t;
+        self.candidate = None;
+    }
+
+    /// Moves the tracked pose without a detection, keeping its age (a held object carried by the hands): later
+    /// detections are judged against where the object now is.
+    pub fn move_to(&mut self, pos: DVec3, quat: DQuat) {
+        if let (Some(p), true) = (self.pose.as_mut(), pos.is_finite() && quat.is_finite()) {
+            p.pos = pos;
+            p.quat = quat.normalize();
+        }
+    }
+
+    /// Time of the last accepted detection (or placement), s.
+    pub fn last_seen_s(&self) -> f64 {
+        self.last_accepted_s
+    }
+
     fn accept(&mut self, t: f64) {
         self.last_accepted_s = t;
         self.candidate = None;
@@ -226,5 +254,23 @@ mod tests {
         }
         assert!(t.estimate(0.5).is_none());
         assert_eq!(t.counts.outliers, 5);
+    }
+
+    #[test]
+    fn a_track_moved_by_the_hands_keeps_its_age_and_judges_detections_where_the_object_now_is() {
+        let mut t = ObjectTrack::new(TrackConfig::default());
+        for i in 0..3 {
+            t.detected(i as f64 * 0.1, at(1.0), DQuat::IDENTITY);
+        }
+        t.move_to(at(2.0), DQuat::IDENTITY);
+        let e = t.estimate(0.7).unwrap();
+        assert!((e.pos - at(2.0)).length() < 1e-12 && (e.age_s - 0.5).abs() < 1e-9);
+        // One detection where the hands took it is accepted at once (no confirmation needed).
+        t.detected(0.8, at(2.02), DQuat::IDENTITY);
+        assert_eq!(t.estimate(0.8).unwrap().age_s, 0.0);
+        // Placed by the hands' release: the pose and a fresh age, as from a detection.
+        t.place(5.0, at(3.0), DQuat::IDENTITY);
+        let e = t.estimate(5.5).expect("placed, not dropped");
+        assert!((e.pos - at(3.0)).length() < 1e-12 && (e.age_s - 0.5).abs() < 1e-9);
     }
 }

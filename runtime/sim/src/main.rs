@@ -57,6 +57,9 @@ struct Args {
     /// One step per joint command (deterministic; as fast as the CPU allows).
     #[arg(long)]
     lockstep: bool,
+    /// Lockstep never ahead of the wall clock (for a camera and perception that run on the wall clock).
+    #[arg(long, requires = "lockstep")]
+    paced: bool,
     /// Plant configuration (TOML, see kino_sim::PlantConfig).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -103,6 +106,7 @@ fn main() -> Result<()> {
     }
     let opts = RunOptions {
         lockstep: args.lockstep,
+        paced: args.paced,
         max_steps: args.max_steps,
         ..Default::default()
     };

@@ -22,6 +22,13 @@ pub struct BackendReport {
     pub invalid_commands: u64,
     pub backend_damping_steps: u64,
     pub lockstep_waits_timed_out: u64,
+    /// The object's last state from the backend itself (MuJoCo: its physics, whichever topic it went to) —
+    /// position and quaternion (w, x, y, z): where the task left it, for evaluation.
+    #[serde(default)]
+    pub object_final: Option<[f32; 7]>,
+    /// The object's highest centre above its first reported height, m (the backend's own state).
+    #[serde(default)]
+    pub object_lift_max_m: Option<f32>,
 }
 
 /// The bus ports of a backend.
@@ -72,6 +79,10 @@ pub struct RunOptions {
     /// Lockstep: how long to wait for the command of the current state before stepping on anyway (the plant then
     /// damps on its own once commands are stale).
     pub lockstep_timeout: Duration,
+    /// Lockstep, never ahead of the wall clock: a step waits until the wall clock has caught up with simulated
+    /// time (behind it, nothing waits). For processes that run on the wall clock beside the loop — a camera and
+    /// the perception that reads it see the robot move at its real speed, not several times faster.
+    pub paced: bool,
 }
 
 impl Default for RunOptions {
@@ -81,6 +92,7 @@ impl Default for RunOptions {
             max_steps: None,
             object_every: 10,
             lockstep_timeout: Duration::from_millis(100),
+            paced: false,
         }
     }
 }
@@ -190,6 +202,8 @@ pub fn run_backend<B: Backend>(
     let mut object = ObjectState::default();
     let mut timer = PeriodicTimer::new((plant.dt() * 1e9) as u64);
     let mut last_cmd_seq = 0u64;
+    let mut paced_t0: Option<std::time::Instant> = None;
+    let mut object_z0: Option<f32> = None;
     loop {
         if stop.load(Ordering::Relaxed)
             || opts.max_steps.map(|m| report.steps >= m).unwrap_or(false)
@@ -204,6 +218,13 @@ pub fn run_backend<B: Backend>(
         let state_seq = io.state.last_seq();
         if report.steps % opts.object_every == 0 && plant.write_object(&mut object) {
             let _ = io.object.publish(&object);
+            if object.valid != 0 {
+                let (p, q) = (object.pos, object.quat);
+                report.object_final = Some([p[0], p[1], p[2], q[0], q[1], q[2], q[3]]);
+                let z0 = *object_z0.get_or_insert(p[2]);
+                let lift = report.object_lift_max_m.unwrap_or(0.0).max(p[2] - z0);
+                report.object_lift_max_m = Some(lift);
+            }
         }
         if opts.lockstep {
             // Wait for the command computed from this very state.
@@ -245,6 +266,13 @@ pub fn run_backend<B: Backend>(
             }
             std::thread::sleep(Duration::from_millis(1));
             continue;
+        }
+        if opts.lockstep && opts.paced {
+            let t0 = *paced_t0.get_or_insert_with(std::time::Instant::now);
+            let sim = Duration::from_secs_f64(report.steps as f64 * plant.dt());
+            if let Some(ahead) = sim.checked_sub(t0.elapsed()) {
+                std::thread::sleep(ahead);
+            }
         }
         plant.step();
         if plant.backend_damping() {

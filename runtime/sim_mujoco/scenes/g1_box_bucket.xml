@@ -27,16 +27,20 @@
              markrgb="0.8 0.8 0.8" width="300" height="300"/>
     <material name="groundplane" texture="groundplane" texuniform="true" texrepeat="5 5" reflectance="0"/>
     <material name="cardboard" rgba="0.72 0.52 0.30 1"/>
-    <!-- The box's AprilTags (tag36h11 ids 0-3 on its +x, -x, +y, -y faces; kino_perception renders these
+    <!-- The box's AprilTags (tag36h11 ids 0-3 on its +x, -x, +y, -y faces, 4 on top, 5 underneath; kino_perception renders these
          files and its registry says where each sits, runtime/perception/src/registry.rs). -->
     <texture type="2d" name="tag0" file="tags/tag36h11_0.png"/>
     <texture type="2d" name="tag1" file="tags/tag36h11_1.png"/>
     <texture type="2d" name="tag2" file="tags/tag36h11_2.png"/>
     <texture type="2d" name="tag3" file="tags/tag36h11_3.png"/>
+    <texture type="2d" name="tag4" file="tags/tag36h11_4.png"/>
+    <texture type="2d" name="tag5" file="tags/tag36h11_5.png"/>
     <material name="tag0" texture="tag0"/>
     <material name="tag1" texture="tag1"/>
     <material name="tag2" texture="tag2"/>
     <material name="tag3" texture="tag3"/>
+    <material name="tag4" texture="tag4"/>
+    <material name="tag5" texture="tag5"/>
     <material name="bucket" rgba="0.15 0.35 0.8 1"/>
   </asset>
   <worldbody>
@@ -48,11 +52,14 @@
       <geom name="box_geom" type="box" size="0.2355 0.2295 0.204" mass="2.0" condim="4" friction="1 0.03 0.0001" material="cardboard"/>
       <!-- Tag sheets: 0.25 m printed images 1 mm off the faces, seen only (no contact, no mass). MuJoCo maps a 2D
            texture mirrored onto a box's -x and +y faces: the sheets on the -x and +y faces are turned half a turn
-           so that their +x and -y faces, which show the image as printed, face out. -->
+           so that their +x and -y faces, which show the image as printed, face out; the sheet underneath is turned
+           half a turn about x so that its +z face does. -->
       <geom name="tag0" type="box" pos="0.2365 0 0" size="0.001 0.125 0.125" material="tag0" contype="0" conaffinity="0" mass="0"/>
       <geom name="tag1" type="box" pos="-0.2365 0 0" euler="0 0 180" size="0.001 0.125 0.125" material="tag1" contype="0" conaffinity="0" mass="0"/>
       <geom name="tag2" type="box" pos="0 0.2305 0" euler="0 0 180" size="0.125 0.001 0.125" material="tag2" contype="0" conaffinity="0" mass="0"/>
       <geom name="tag3" type="box" pos="0 -0.2305 0" size="0.125 0.001 0.125" material="tag3" contype="0" conaffinity="0" mass="0"/>
+      <geom name="tag4" type="box" pos="0 0 0.205" size="0.125 0.125 0.001" material="tag4" contype="0" conaffinity="0" mass="0"/>
+      <geom name="tag5" type="box" pos="0 0 -0.205" euler="180 0 0" size="0.125 0.125 0.001" material="tag5" contype="0" conaffinity="0" mass="0"/>
     </body>
     <body name="bucket" pos="-1.2 1.2 0">
       <freejoint name="bucket_joint"/>

@@ -29,7 +29,17 @@ fn the_box_pose_from_the_head_cameras_tags_matches_the_simulator_within_2_cm_and
     let mut det = TagDetector::new(intr, 1).unwrap();
     let reg = Registry::task_box();
     let mut head = HeadCamera::new(Model::g1()).unwrap();
-    for (x, y, box_yaw) in [(1.3, 0.1, 0.35), (1.0, -0.2, -0.5), (1.8, 0.0, 0.0)] {
+    // Then the box at the pick stance's 0.5 m, where the camera sees only its top; then upside down, showing the
+    // tag underneath (the box turned half a turn about x: a test's set-up, before any physics step).
+    for (x, y, box_yaw, flipped) in [
+        (1.3, 0.1, 0.35, false),
+        (1.0, -0.2, -0.5, false),
+        (1.8, 0.0, 0.0, false),
+        (0.5, 0.0, 0.0, false),
+        (0.55, 0.05, 0.3, false),
+        (0.9, 0.0, 0.0, true),
+        (1.0, 0.1, 0.4, true),
+    ] {
         plant
             .place(&Layout {
                 robot_pos: [0.0, 0.0, 0.76],
@@ -38,6 +48,17 @@ fn the_box_pose_from_the_head_cameras_tags_matches_the_simulator_within_2_cm_and
                 object: Some(([x, y, 0.204], box_yaw)),
             })
             .unwrap();
+        if flipped {
+            let m = plant.model().clone();
+            let j = m
+                .name_to_id(mujoco_rs::prelude::MjtObjBase::mjOBJ_JOINT, "box_joint")
+                .unwrap();
+            let a = m.jnt_qposadr()[j] as usize;
+            let q = plant.data_mut().qpos_mut();
+            // Yaw, then half a turn about the box's x axis: w x y z of Rz(yaw)·Rx(π).
+            let (s, c) = (0.5 * box_yaw).sin_cos();
+            q[a + 3..a + 7].copy_from_slice(&[0.0, c, s, 0.0]);
+        }
         plant.data_mut().forward();
         let mut rgb = vec![0u8; cam.frame_bytes()];
         cam.render_rgb(&mut plant, &mut rgb).unwrap();
@@ -66,8 +87,9 @@ fn the_box_pose_from_the_head_cameras_tags_matches_the_simulator_within_2_cm_and
             .abs()
             .to_degrees();
         eprintln!(
-            "box ({x}, {y}, yaw {box_yaw}): {:.1} mm, yaw {yerr:.2}°",
-            err * 1000.0
+            "box ({x}, {y}, yaw {box_yaw}): {:.1} mm, yaw {yerr:.2}°, tags {:?}",
+            err * 1000.0,
+            seen.iter().map(|s| s.id).collect::<Vec<_>>()
         );
         assert!(
             err < 0.02 && yerr < 2.0,

@@ -211,6 +211,10 @@ enum HeldRule {
 /// at the camera's 5–30 Hz).
 const OUT_OF_SIGHT_MS: u32 = 500;
 
+/// A lost object makes the robot stand up to look for it when its root is lower than this, m (crouched: the G1
+/// stands with its pelvis at 0.74–0.79 m).
+const LOOK_BELOW_ROOT_Z: f32 = 0.65;
+
 pub struct Executive<R: Realizer> {
     cfg: ExecutiveConfig,
     library: Library,
@@ -237,6 +241,8 @@ pub struct Executive<R: Realizer> {
     /// What was last said about where the object's pose comes from: its source, and whether it was out of sight
     /// (a perceived pose older than [`OUT_OF_SIGHT_MS`]); `None` while no pose is observed.
     object_view: Option<(u8, bool)>,
+    /// The robot stood up to look for the lost object (once per loss).
+    looked_for_object: bool,
     /// Both hands touch the object (as the backend reports its contacts).
     object_grasped: bool,
     /// Half extents of the object as last observed (the retargeter scales keyframes with them).
@@ -322,7 +328,9 @@ impl<R: Realizer> Executive<R> {
             start_s: None,
             last_object: None,
             object_speed: 0.0,
-            object_view: None,
+            // Nothing said yet: the first view, observed or not, is announced.
+            object_view: Some((u8::MAX, false)),
+            looked_for_object: false,
             object_grasped: false,
             object_half: None,
             retry_after_s: f64::NEG_INFINITY,
@@ -674,6 +682,16 @@ impl<R: Realizer> Executive<R> {
         if !self.at_rest(status) || inp.now_s < self.retry_after_s {
             return None;
         }
+        // No plan without the object's pose (a perception that has not yet seen it, or lost it for longer than it
+        // holds a pose): planning blind sent the robot to where it stood and into a crouch before nothing.
+        if self.ctx.object.is_none() && !self.ctx.object_held {
+            if !self.looked_for_object && state.root_pos[2] < LOOK_BELOW_ROOT_Z {
+                self.looked_for_object = true;
+                return self.look_for_object(inp.now_s, state);
+            }
+            return None;
+        }
+        self.looked_for_object = false;
         self.request(inp.now_s, state)
     }
 
@@ -787,6 +805,52 @@ impl<R: Realizer> Executive<R> {
             Err(e) => return self.planner_failed(now_s, e),
         };
         self.latencies_ms.push(ms);
+        self.realize_choice(now_s, state, choice, ms, who, request_started)
+    }
+
+    /// The object is lost (not observed, not held) with the robot crouched — after a place that went wrong, its
+    /// arms in front of the camera: stand up, once per loss, to look again. The planner then starts over from what
+    /// the scene shows.
+    fn look_for_object(&mut self, now_s: f64, state: &RobotState) -> Option<Goal> {
+        let stand = self
+            .library
+            .names()
+            .find(|n| self.library.get(n).is_some_and(|k| k.has_tag("stand")))?
+            .to_string();
+        self.say(format!(
+            "the object is lost with the robot crouched: {stand}, to look for it"
+        ));
+        self.planner.reset();
+        if let Some(f) = self.fallback.as_mut() {
+            f.reset();
+        }
+        let choice = Choice {
+            keyframe: stand,
+            object_to_manipulate: false,
+            task_complete: false,
+        };
+        let g = self.realize_choice(
+            now_s,
+            state,
+            choice,
+            0.0,
+            "executive".into(),
+            std::time::Instant::now(),
+        );
+        // Not a step of the task: the planner resumes from the scene, not after this stand.
+        self.ctx.previous_keyframe = None;
+        g
+    }
+
+    fn realize_choice(
+        &mut self,
+        now_s: f64,
+        state: &RobotState,
+        choice: Choice,
+        ms: f64,
+        who: String,
+        request_started: std::time::Instant,
+    ) -> Option<Goal> {
         if choice.task_complete {
             self.planner_failures = 0;
             self.complete = true;

@@ -2,12 +2,14 @@
 //! become a tag detection, the object's pose in the world (the camera placed by the robot's kinematics), and a
 //! filtered track; the track becomes an [`ObjectState`] flagged as perceived, with its age.
 use glam::{DMat3, DQuat, DVec3};
-use ipc_schemas::{object_source, ObjectState};
+use ipc_schemas::{object_contact, object_source, ObjectState};
+use kino_perception::hold::{grip, lowest_corner_z};
 use kino_perception::{
-    CameraIntrinsics, ObjectTrack, PerceptionError, Registry, TagDetector, TrackConfig,
+    CameraIntrinsics, HandHold, HoldConfig, ObjectTrack, PerceptionError, Registry, TagDetector,
+    TrackConfig,
 };
 use kino_robot::head_camera::{HeadCamera, D435_COLOR_VFOV_DEG};
-use kino_robot::{Model, ModelError};
+use kino_robot::{Frame, Kinematics, Model, ModelError};
 
 /// What the process counts (printed at exit).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -29,13 +31,39 @@ pub struct Perceiver {
     /// The registry's name of the object the track follows (its half extents go out with its pose).
     object: &'static str,
     unknown_tags: u64,
+    /// The robot's kinematics for the palms (the hands that hold the object).
+    model: Model,
+    kin: Kinematics,
+    palms: [Frame; 2],
+    hold: HandHold,
     pub counts: Counts,
+}
+
+/// The palms (left, right) and the heading (pelvis yaw) of a configuration.
+fn palms_and_heading(
+    model: &Model,
+    kin: &mut Kinematics,
+    palms: [Frame; 2],
+    qpos: &[f64],
+) -> ([DVec3; 2], f64) {
+    model.forward(qpos, kin);
+    let p = palms.map(|f| model.frame_pose(kin, f).0);
+    let q = DQuat::from_xyzw(qpos[4], qpos[5], qpos[6], qpos[3]);
+    let x = q * DVec3::X;
+    (p, x.y.atan2(x.x))
 }
 
 impl Perceiver {
     pub fn new(track: TrackConfig) -> Result<Self, ModelError> {
+        let model = Model::g1();
+        let kin = model.kinematics();
+        let palms = [model.frame("left_palm")?, model.frame("right_palm")?];
         Ok(Self {
             head: HeadCamera::new(Model::g1())?,
+            model,
+            kin,
+            palms,
+            hold: HandHold::new(HoldConfig::default()),
             registry: Registry::task_box(),
             detector: None,
             track: ObjectTrack::new(track),
@@ -85,33 +113,84 @@ impl Perceiver {
                 self.object = name;
                 self.track.detected(t_s, p, q);
                 self.counts.frames_with_object += 1;
+                // An accepted detection tells the hands' hold where the object is relative to the palms (both
+                // from this frame's configuration).
+                if let Some(e) = self.track.estimate(t_s).filter(|e| e.age_s == 0.0) {
+                    let half = self.half();
+                    let (palms, yaw) =
+                        palms_and_heading(&self.model, &mut self.kin, self.palms, qpos);
+                    self.hold.update(palms, yaw, half, Some((e.pos, e.quat)));
+                }
                 Ok(true)
             }
             None => Ok(false),
         }
     }
 
-    /// The object's state at `t_s`: the track's pose with its age, or `valid` 0 when there is none (never seen,
-    /// or unseen for longer than the track holds it).
-    pub fn object_state(&mut self, t_s: f64) -> ObjectState {
-        let half = self
-            .registry
+    fn half(&self) -> DVec3 {
+        self.registry
             .half_extents(self.object)
-            .unwrap_or(DVec3::ZERO);
+            .unwrap_or(DVec3::ZERO)
+    }
+
+    /// The object's state at `t_s` with the robot at `qpos` (its latest state; `None` before the first): the
+    /// track's pose with its age, or `valid` 0 when there is none (never seen, or unseen for longer than the track
+    /// holds it). While the hands hold the object (both palms on opposite faces, off the floor) it is reported
+    /// held, at the pose the hands carry it to, with the age of the last image that saw it.
+    pub fn object_state(&mut self, t_s: f64, qpos: Option<&[f64]>) -> ObjectState {
+        let half = self.half();
         let mut o = ObjectState {
             object_id: self.object_id,
             source: object_source::PERCEPTION,
             half_extents: half.as_vec3().to_array(),
             ..Default::default()
         };
-        if let Some(e) = self.track.estimate(t_s) {
-            let q: DQuat = e.quat;
+        let mut palms = None;
+        let mut carried = None;
+        if let Some(q) = qpos {
+            let (p, yaw) = palms_and_heading(&self.model, &mut self.kin, self.palms, q);
+            palms = Some(p);
+            carried = self.hold.update(p, yaw, half, None);
+            if let Some((pos, quat)) = carried {
+                self.track.move_to(pos, quat);
+            }
+            if let Some((pos, quat)) = self.hold.take_released() {
+                self.track.place(t_s, pos, quat);
+            }
+        }
+        let pose = match carried {
+            Some((pos, quat)) => Some((pos, quat, t_s - self.track.last_seen_s())),
+            None => self.track.estimate(t_s).map(|e| (e.pos, e.quat, e.age_s)),
+        };
+        if let Some((pos, q, age_s)) = pose {
             o.valid = 1;
-            o.pos = e.pos.as_vec3().to_array();
+            o.pos = pos.as_vec3().to_array();
             o.quat = [q.w as f32, q.x as f32, q.y as f32, q.z as f32];
-            o.age_ms = (e.age_s * 1000.0).min(u32::MAX as f64) as u32;
+            o.age_ms = (age_s.max(0.0) * 1000.0).min(u32::MAX as f64) as u32;
+            o.attached = carried.is_some() as u8;
+            // What touches it, as far as the geometry tells: the palms on its faces, the floor under it.
+            if let Some(p) = palms {
+                let g = grip(&self.hold.cfg, pos, q, half, p);
+                o.contacts = if g.left_on_face {
+                    object_contact::LEFT_HAND
+                } else {
+                    0
+                } | if g.right_on_face {
+                    object_contact::RIGHT_HAND
+                } else {
+                    0
+                };
+            }
+            if lowest_corner_z(pos, q, half) < self.hold.cfg.off_floor_m {
+                o.contacts |= object_contact::ENVIRONMENT;
+            }
         }
         o
+    }
+
+    /// The hands' hold counts (grips recognised, releases).
+    pub fn hold_counts(&self) -> kino_perception::HoldCounts {
+        self.hold.counts
     }
 
     /// The track's counts (accepted, outliers, dropped).

@@ -71,21 +71,23 @@ fn main() -> anyhow::Result<()> {
     let period_ns = (1e9 / args.rate_hz) as u64;
     let mut next_pub = ipc_schemas::monotonic_ns();
     let mut qpos = [0.0f64; 36];
+    let mut have_state = false;
     while !STOP.load(Ordering::SeqCst) {
         while state.next().context("reading the robot state")?.is_some() {}
-        let mut busy = false;
-        while let Some(f) = camera.next().context("reading the camera")? {
-            if f.camera != camera_id::HEAD {
-                continue;
-            }
-            let Some(s) = state.latest() else {
-                continue;
-            };
-            busy = true;
+        // The configuration the latest robot state reports: the camera's pose for a frame, the palms for the hold.
+        if let Some(s) = state.latest() {
             let root = s.root_pos.iter().chain(&s.root_quat).chain(&s.q);
             for (v, x) in qpos.iter_mut().zip(root) {
                 *v = f64::from(*x);
             }
+            have_state = qpos.iter().all(|v| v.is_finite());
+        }
+        let mut busy = false;
+        while let Some(f) = camera.next().context("reading the camera")? {
+            if f.camera != camera_id::HEAD || !have_state {
+                continue;
+            }
+            busy = true;
             if let Err(e) = perceiver.frame(
                 secs(f.header.stamp_ns),
                 f.width as usize,
@@ -99,7 +101,7 @@ fn main() -> anyhow::Result<()> {
         let now = ipc_schemas::monotonic_ns();
         if now >= next_pub {
             next_pub = now + period_ns;
-            let o = perceiver.object_state(secs(now));
+            let o = perceiver.object_state(secs(now), have_state.then_some(&qpos[..]));
             object.publish(&o).context("publishing the object state")?;
         }
         if !busy {
@@ -108,9 +110,10 @@ fn main() -> anyhow::Result<()> {
     }
     let c = perceiver.counts;
     let t = perceiver.track_counts();
+    let h = perceiver.hold_counts();
     eprintln!(
-        "perception: {} frames, object seen in {}, {} tag detections refused; track: {} accepted, {} outliers, {} dropped",
-        c.frames, c.frames_with_object, c.rejected_tags, t.accepted, t.outliers, t.dropped
+        "perception: {} frames, object seen in {}, {} tag detections refused; track: {} accepted, {} outliers, {} dropped; hands: {} grips, {} releases",
+        c.frames, c.frames_with_object, c.rejected_tags, t.accepted, t.outliers, t.dropped, h.grips, h.releases
     );
     Ok(())
 }

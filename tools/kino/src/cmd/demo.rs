@@ -66,6 +66,10 @@ pub struct Args {
     /// robot's data to that network). Layout: services/foxglove_bridge/layout/kino.json.
     #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = kino_launch::foxglove::DEFAULT_ADDR)]
     pub foxglove: Option<String>,
+    /// MuJoCo: the object's pose from the head camera's AprilTags (the `perception` process) instead of the
+    /// simulator's ground truth, which is then recorded for evaluation only.
+    #[arg(long)]
+    pub perception: bool,
 }
 
 fn scenario(a: Args) -> Result<Scenario> {
@@ -80,6 +84,9 @@ fn scenario(a: Args) -> Result<Scenario> {
         None => a.object.half_extents(),
     };
     let mujoco = match a.sim {
+        Backend::Kinematic if a.perception => {
+            bail!("--perception needs the MuJoCo backend (the kinematic plant renders no camera)")
+        }
         Backend::Kinematic => None,
         Backend::Mujoco => Some(MujocoFiles::resolve(
             a.mujoco_robot,
@@ -109,6 +116,7 @@ fn scenario(a: Args) -> Result<Scenario> {
         foxglove: a.foxglove,
         ncpu: kino_rt::num_cpus(),
         restart_budget: 5,
+        perception: a.perception,
     })
 }
 
@@ -164,6 +172,12 @@ fn print_table(out: &DemoReport) {
             .map(|d| format!("{d:.3} m"))
             .unwrap_or("-".into())
     );
+    if let Some(d) = out.backend_object_error_m {
+        println!(
+            "object in the backend's physics: {d:.3} m from the target   the runtime's object state: {}",
+            out.object_source
+        );
+    }
     let p = &out.planner;
     println!(
         "planner: {} requests, p50 {:.2} ms, max {:.2} ms, {} invalid replies",
