@@ -181,3 +181,174 @@ pub fn bench_perception(rate_rounds: usize) -> Result<PerceptionBench> {
         per_view: errs,
     })
 }
+
+/// `kino bench perception --recording FILE`: the object's pose the runtime used against the simulator's truth, from
+/// a recorded run. A run recorded with perception in the loop carries both (`/object_state` from perception,
+/// `/object_truth` from the simulator): its perceived poses are compared as they were published (`online`). A run
+/// recorded without perception has the truth on `/object_state`: the perception pipeline is run offline on its
+/// head-camera images and robot states, in recorded order (`offline`). Poses reported while the hands held the
+/// object are counted apart.
+#[derive(Debug, Clone, Serialize)]
+pub struct RecordingEval {
+    pub mode: &'static str,
+    /// Perceived object states (online), or head-camera frames with a robot state before them (offline).
+    pub samples: usize,
+    /// Of those, with the object reported (seen, held with its age, or carried by the hands).
+    pub reported: usize,
+    /// Of those, held by the hands.
+    pub held: usize,
+    /// Reported poses compared with a truth at the same time.
+    pub compared: usize,
+    /// Error against the truth while not held, and while held.
+    pub pos_err_mm: Spread,
+    /// Rotation error (the angle of the relative rotation: a box on its side has no meaningful yaw).
+    pub rot_err_deg: Spread,
+    pub held_pos_err_mm: Spread,
+    pub held_rot_err_deg: Spread,
+    /// Age of the reported poses (time since the image that last saw the object), ms.
+    pub age_ms: Spread,
+}
+
+#[derive(Default)]
+struct Errors {
+    pos: Vec<f64>,
+    rot: Vec<f64>,
+    held_pos: Vec<f64>,
+    held_rot: Vec<f64>,
+    age: Vec<f64>,
+    reported: usize,
+    held: usize,
+    compared: usize,
+}
+
+impl Errors {
+    fn add(&mut self, o: &ipc_schemas::ObjectState, truth: Option<&ipc_schemas::ObjectState>) {
+        if o.valid == 0 {
+            return;
+        }
+        self.reported += 1;
+        self.held += usize::from(o.attached != 0);
+        self.age.push(f64::from(o.age_ms));
+        let Some(tr) = truth.filter(|t| t.valid != 0) else {
+            return;
+        };
+        self.compared += 1;
+        let quat =
+            |q: [f32; 4]| DQuat::from_xyzw(q[1] as f64, q[2] as f64, q[3] as f64, q[0] as f64);
+        let d = (DVec3::from(o.pos.map(f64::from)) - DVec3::from(tr.pos.map(f64::from))).length();
+        let a = quat(o.quat).angle_between(quat(tr.quat)).to_degrees();
+        if o.attached != 0 {
+            self.held_pos.push(d * 1000.0);
+            self.held_rot.push(a);
+        } else {
+            self.pos.push(d * 1000.0);
+            self.rot.push(a);
+        }
+    }
+
+    fn report(mut self, mode: &'static str, samples: usize) -> RecordingEval {
+        RecordingEval {
+            mode,
+            samples,
+            reported: self.reported,
+            held: self.held,
+            compared: self.compared,
+            pos_err_mm: Spread::of(&mut self.pos),
+            rot_err_deg: Spread::of(&mut self.rot),
+            held_pos_err_mm: Spread::of(&mut self.held_pos),
+            held_rot_err_deg: Spread::of(&mut self.held_rot),
+            age_ms: Spread::of(&mut self.age),
+        }
+    }
+}
+
+pub fn on_recording(path: &std::path::Path, images_topic: &str) -> Result<RecordingEval> {
+    use ipc_schemas::{object_source, Topic};
+    use kino_recorder::read::{bus_messages, images};
+    use kino_recorder::sink::Sample;
+    let msgs = bus_messages(
+        path,
+        Some(&[Topic::RobotState, Topic::ObjectState, Topic::ObjectTruth]),
+    )?;
+    let mut e = Errors::default();
+    if msgs
+        .iter()
+        .any(|m| matches!(m.sample, Sample::ObjectTruth(_)))
+    {
+        let (mut truth, mut n) = (None, 0usize);
+        for m in &msgs {
+            match &m.sample {
+                Sample::ObjectTruth(t) => truth = Some(*t),
+                Sample::ObjectState(o) if o.source == object_source::PERCEPTION => {
+                    n += 1;
+                    e.add(o, truth.as_ref());
+                }
+                _ => {}
+            }
+        }
+        return Ok(e.report("online", n));
+    }
+    let imgs = images(path, images_topic)?;
+    let mut p = kino_perception_service::Perceiver::new(kino_perception::TrackConfig::default())
+        .context("the head camera of the robot description")?;
+    let (mut i, mut state, mut truth) = (0usize, None, None);
+    let mut qpos = [0.0f64; 36];
+    let mut n = 0usize;
+    for img in &imgs {
+        while i < msgs.len() && msgs[i].log_time <= img.log_time {
+            match &msgs[i].sample {
+                Sample::RobotState(s) => state = Some(*s),
+                Sample::ObjectState(o) if o.source == object_source::SIMULATOR => truth = Some(*o),
+                _ => {}
+            }
+            i += 1;
+        }
+        let Some(s) = state else { continue };
+        for (v, x) in qpos
+            .iter_mut()
+            .zip(s.root_pos.iter().chain(&s.root_quat).chain(&s.q))
+        {
+            *v = f64::from(*x);
+        }
+        let t = img.log_time as f64 * 1e-9;
+        n += 1;
+        // A frame the detector refuses (corrupt, wrong size) counts as a frame without a detection.
+        let _ = p.frame(t, img.width, img.height, &img.rgb, &qpos);
+        let o = p.object_state(t, Some(&qpos));
+        e.add(&o, truth.as_ref());
+    }
+    Ok(e.report("offline", n))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipc_schemas::ObjectState;
+
+    fn state(pos: [f32; 3], yaw: f32, attached: u8) -> ObjectState {
+        ObjectState {
+            pos,
+            quat: [(yaw / 2.0).cos(), 0.0, 0.0, (yaw / 2.0).sin()],
+            valid: 1,
+            attached,
+            age_ms: 100,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn reported_poses_are_compared_with_the_truth_apart_for_held_ones_and_invalid_ones_are_not_counted(
+    ) {
+        let mut e = Errors::default();
+        let truth = state([1.0, 0.0, 0.2], 0.0, 0);
+        e.add(&state([1.01, 0.0, 0.2], 0.1, 0), Some(&truth));
+        e.add(&state([1.0, 0.0, 0.25], 0.0, 1), Some(&truth));
+        e.add(&state([1.0, 0.0, 0.2], 0.0, 0), None);
+        e.add(&ObjectState::default(), Some(&truth));
+        let r = e.report("online", 4);
+        assert_eq!((r.samples, r.reported, r.held, r.compared), (4, 3, 1, 2));
+        assert!((r.pos_err_mm.max - 10.0).abs() < 1e-3, "{:?}", r.pos_err_mm);
+        assert!((r.rot_err_deg.max - 0.1f64.to_degrees()).abs() < 1e-3);
+        assert!((r.held_pos_err_mm.max - 50.0).abs() < 1e-3);
+    }
+}

@@ -23,13 +23,15 @@ pub enum Sample {
     SafetyOverride(SafetyOverride),
     VlmRequest(Box<VlmRequest>),
     VlmReply(Box<VlmReply>),
+    /// The simulator's object truth while perception publishes the object state (evaluation only).
+    ObjectTruth(ObjectState),
 }
 
 /// How many topics a [`Tap`] reads; [`Sample::index`] numbers them in this order.
-pub const TAPPED: usize = 10;
+pub const TAPPED: usize = 11;
 
 impl Sample {
-    /// The topic's place in the tap's order (robot state 0 … VLM reply 9).
+    /// The topic's place in the tap's order (robot state 0 … VLM reply 9, object truth 10).
     pub fn index(&self) -> usize {
         match self {
             Sample::RobotState(_) => 0,
@@ -42,6 +44,7 @@ impl Sample {
             Sample::SafetyOverride(_) => 7,
             Sample::VlmRequest(_) => 8,
             Sample::VlmReply(_) => 9,
+            Sample::ObjectTruth(_) => 10,
         }
     }
 
@@ -57,6 +60,7 @@ impl Sample {
             Sample::SafetyOverride(m) => m.header(),
             Sample::VlmRequest(m) => m.header(),
             Sample::VlmReply(m) => m.header(),
+            Sample::ObjectTruth(m) => m.header(),
         }
     }
 }
@@ -74,6 +78,7 @@ pub struct Tap {
     safety: Subscriber<SafetyOverride>,
     request: Subscriber<VlmRequest>,
     reply: Subscriber<VlmReply>,
+    truth: Subscriber<ObjectState>,
     /// Last: fields drop in order, and the node's root is removed only once its ports are gone (a port keeps the
     /// node alive; declared first, the bus found its node still alive and left the root's files behind).
     _bus: Bus,
@@ -94,6 +99,9 @@ impl Tap {
             safety: bus.history_subscriber()?,
             request: bus.subscriber()?,
             reply: bus.subscriber()?,
+            truth: bus
+                .pubsub_service_for::<ObjectState>(ipc_schemas::Topic::ObjectTruth)?
+                .subscriber()?,
             _bus: bus,
         })
     }
@@ -122,5 +130,6 @@ impl Tap {
             Sample::VlmRequest(Box::new(m))
         });
         each(&mut self.reply, &mut f, |m| Sample::VlmReply(Box::new(m)));
+        each(&mut self.truth, &mut f, Sample::ObjectTruth);
     }
 }

@@ -4,8 +4,8 @@
 //! A carried box sits under the head camera's field or so close that its tags leave the image, and the hands
 //! hide its faces: detection alone would lose it for the whole carry, and with it the planner's "held" rule. The
 //! hands, though, are measured (the robot's kinematics from its encoders): when both palms lie on opposite
-//! faces of the perceived box and the box is off the floor, the box is held, and while it stays held it moves with
-//! the hands. [`HandHold`] records the box's pose in the hands' frame whenever a detection confirms the grip, and
+//! faces of the perceived box it is gripped, and from then on it moves with the hands; gripped and off the floor,
+//! it is held (lifted). [`HandHold`] records the box's pose in the hands' frame whenever a detection confirms the grip, and
 //! moves the last confirmed pose with the hands while no detection arrives. It lets go when a palm leaves its
 //! face (the release opens the hands) or when a detection shows the box elsewhere than between the palms.
 //!
@@ -22,7 +22,7 @@ pub struct HoldConfig {
     pub face_out_m: f64,
     /// … and within the face's extent plus this margin.
     pub face_margin_m: f64,
-    /// Off the floor: the object's lowest corner at least this high, m.
+    /// Off the floor (a grip that lifted it): the object's lowest corner at least this high, m.
     pub off_floor_m: f64,
 }
 
@@ -120,14 +120,39 @@ impl HandHold {
         self.held.is_some()
     }
 
+    /// A grip on the last known pose of an object that is not held (no detection needed: the hands that close on
+    /// it hide it from the camera): true when both palms are on its opposite faces — from then on it moves with
+    /// the hands.
+    pub fn try_grip(
+        &mut self,
+        palms: [DVec3; 2],
+        heading_yaw: f64,
+        half: DVec3,
+        pose: (DVec3, DQuat),
+    ) -> bool {
+        if self.held.is_some() || !grip(&self.cfg, pose.0, pose.1, half, palms).opposite {
+            return false;
+        }
+        let (o, r) = hands_frame(palms, heading_yaw);
+        let inv = r.inverse();
+        self.held = Some((inv * (pose.0 - o), (inv * pose.1).normalize()));
+        self.counts.grips += 1;
+        true
+    }
+
+    /// Whether a held object at `pose` is off the floor (lifted), not only gripped.
+    pub fn lifted(&self, half: DVec3, pose: (DVec3, DQuat)) -> bool {
+        self.held.is_some() && lowest_corner_z(pose.0, pose.1, half) >= self.cfg.off_floor_m
+    }
+
     /// The pose at which the hands last let go of an object they carried unseen, once.
     pub fn take_released(&mut self) -> Option<(DVec3, DQuat)> {
         self.released_at.take()
     }
 
     /// One step: the palms now, the robot's heading, the object's size, and a fresh detection of its pose if the
-    /// camera just saw it. Returns the pose of a held object (the detection's, or the hands' prediction while
-    /// unseen); `None` when the object is not held.
+    /// camera just saw it. Returns the pose of a gripped object (the detection's, or the hands' prediction while
+    /// unseen); `None` when the object is not gripped.
     pub fn update(
         &mut self,
         palms: [DVec3; 2],
@@ -137,9 +162,7 @@ impl HandHold {
     ) -> Option<(DVec3, DQuat)> {
         let (o, r) = hands_frame(palms, heading_yaw);
         let cfg = self.cfg;
-        let holds = |p: DVec3, q: DQuat| {
-            grip(&cfg, p, q, half, palms).opposite && lowest_corner_z(p, q, half) >= cfg.off_floor_m
-        };
+        let holds = |p: DVec3, q: DQuat| grip(&cfg, p, q, half, palms).opposite;
         match (self.held, seen) {
             (_, Some((p, q))) => {
                 if holds(p, q) {
@@ -209,18 +232,35 @@ mod tests {
     }
 
     #[test]
-    fn a_box_on_the_floor_between_the_palms_is_not_held_and_one_lifted_is() {
+    fn a_box_on_the_floor_between_the_palms_is_gripped_not_lifted_and_one_lifted_is() {
         let mut h = HandHold::new(HoldConfig::default());
         let floor = DVec3::new(1.0, 0.0, HALF.z);
-        let seen = Some((floor, DQuat::IDENTITY));
-        assert!(h.update(palms_on(floor), 0.0, HALF, seen).is_none());
-        assert!(!h.held());
-        let up = floor + DVec3::Z * 0.3;
-        assert!(h
-            .update(palms_on(up), 0.0, HALF, Some((up, DQuat::IDENTITY)))
-            .is_some());
-        assert!(h.held());
+        let seen = (floor, DQuat::IDENTITY);
+        assert!(h.update(palms_on(floor), 0.0, HALF, Some(seen)).is_some());
+        assert!(h.held() && !h.lifted(HALF, seen), "gripped, on the floor");
         assert_eq!(h.counts.grips, 1);
+        let up = floor + DVec3::Z * 0.3;
+        let p = h
+            .update(palms_on(up), 0.0, HALF, None)
+            .expect("moved with the hands");
+        assert!((p.0 - up).length() < 1e-9 && h.lifted(HALF, p));
+    }
+
+    #[test]
+    fn hands_closing_on_a_box_out_of_sight_grip_its_last_known_pose() {
+        let mut h = HandHold::new(HoldConfig::default());
+        let c = DVec3::new(1.0, 0.0, HALF.z);
+        let mut open = palms_on(c);
+        open[0].y += 0.1;
+        assert!(!h.try_grip(open, 0.0, HALF, (c, DQuat::IDENTITY)));
+        assert!(h.try_grip(palms_on(c), 0.0, HALF, (c, DQuat::IDENTITY)));
+        assert!(
+            !h.try_grip(palms_on(c), 0.0, HALF, (c, DQuat::IDENTITY)),
+            "once"
+        );
+        let up = c + DVec3::Z * 0.25;
+        let p = h.update(palms_on(up), 0.0, HALF, None).unwrap();
+        assert!((p.0 - up).length() < 1e-9);
     }
 
     #[test]

@@ -10,6 +10,7 @@ use kino_sim_mujoco::{
     scenes_dir, Camera, CameraConfig, CameraView, Layout, MujocoPlant, PlantOptions, RobotConfig,
     SceneSpec,
 };
+use std::f64::consts::{FRAC_PI_2, PI};
 
 #[test]
 fn the_box_pose_from_the_head_cameras_tags_matches_the_simulator_within_2_cm_and_2_degrees() {
@@ -39,6 +40,13 @@ fn the_box_pose_from_the_head_cameras_tags_matches_the_simulator_within_2_cm_and
         (0.55, 0.05, 0.3, false),
         (0.9, 0.0, 0.0, true),
         (1.0, 0.1, 0.4, true),
+        // Turned a quarter, a half and three quarters: the other vertical faces' tags, upright and upside down.
+        (1.3, 0.0, FRAC_PI_2, false),
+        (1.3, 0.0, PI, false),
+        (1.3, 0.0, -FRAC_PI_2, false),
+        (1.3, 0.0, FRAC_PI_2, true),
+        (1.3, 0.0, PI, true),
+        (1.3, 0.0, -FRAC_PI_2, true),
     ] {
         plant
             .place(&Layout {
@@ -82,18 +90,25 @@ fn the_box_pose_from_the_head_cameras_tags_matches_the_simulator_within_2_cm_and
         let o = plant.object_state().unwrap();
         let truth = DVec3::new(o.pos[0] as f64, o.pos[1] as f64, o.pos[2] as f64);
         let err = (p - truth).length();
+        let tq = glam::DQuat::from_xyzw(
+            o.quat[1] as f64,
+            o.quat[2] as f64,
+            o.quat[3] as f64,
+            o.quat[0] as f64,
+        );
+        let rot_err = q.angle_between(tq).to_degrees();
         let q = [q.w as f32, q.x as f32, q.y as f32, q.z as f32];
         let yerr = angle_diff(quat_yaw_of(&q), quat_yaw_of(&o.quat))
             .abs()
             .to_degrees();
         eprintln!(
-            "box ({x}, {y}, yaw {box_yaw}): {:.1} mm, yaw {yerr:.2}°, tags {:?}",
+            "box ({x}, {y}, yaw {box_yaw}): {:.1} mm, yaw {yerr:.2}°, rotation {rot_err:.2}°, tags {:?}",
             err * 1000.0,
             seen.iter().map(|s| s.id).collect::<Vec<_>>()
         );
         assert!(
-            err < 0.02 && yerr < 2.0,
-            "box ({x}, {y}): {:.1} mm, {yerr:.2}°",
+            err < 0.02 && yerr < 2.0 && rot_err < 2.0,
+            "box ({x}, {y}, yaw {box_yaw}, flipped {flipped}): {:.1} mm, yaw {yerr:.2}°, rotation {rot_err:.2}°",
             err * 1000.0
         );
     }

@@ -113,6 +113,7 @@ pub const READ: [&str; TAPPED] = [
     "safety_override",
     "vlm_request",
     "vlm_reply",
+    "object_truth",
 ];
 
 /// The channels served, in a fixed order (index into the counters).
@@ -771,6 +772,8 @@ impl Publisher {
                     t,
                 );
             }
+            // Evaluation only: the live view shows what the runtime uses.
+            Sample::ObjectTruth(_) => {}
             Sample::VlmRequest(m) => {
                 let t = self.clock.unix_ns(stamp_of(&m.header));
                 let text = format!(

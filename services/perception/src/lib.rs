@@ -135,8 +135,8 @@ impl Perceiver {
 
     /// The object's state at `t_s` with the robot at `qpos` (its latest state; `None` before the first): the
     /// track's pose with its age, or `valid` 0 when there is none (never seen, or unseen for longer than the track
-    /// holds it). While the hands hold the object (both palms on opposite faces, off the floor) it is reported
-    /// held, at the pose the hands carry it to, with the age of the last image that saw it.
+    /// holds it). While the hands grip the object (both palms on opposite faces) it is reported at the pose the
+    /// hands carry it to, with the age of the last image that saw it, and held (`attached`) once off the floor.
     pub fn object_state(&mut self, t_s: f64, qpos: Option<&[f64]>) -> ObjectState {
         let half = self.half();
         let mut o = ObjectState {
@@ -150,6 +150,12 @@ impl Perceiver {
         if let Some(q) = qpos {
             let (p, yaw) = palms_and_heading(&self.model, &mut self.kin, self.palms, q);
             palms = Some(p);
+            // Hands that close on the object hide it: the grip is judged on its last known pose too.
+            if !self.hold.held() {
+                if let Some(e) = self.track.estimate(t_s) {
+                    self.hold.try_grip(p, yaw, half, (e.pos, e.quat));
+                }
+            }
             carried = self.hold.update(p, yaw, half, None);
             if let Some((pos, quat)) = carried {
                 self.track.move_to(pos, quat);
@@ -167,7 +173,7 @@ impl Perceiver {
             o.pos = pos.as_vec3().to_array();
             o.quat = [q.w as f32, q.x as f32, q.y as f32, q.z as f32];
             o.age_ms = (age_s.max(0.0) * 1000.0).min(u32::MAX as f64) as u32;
-            o.attached = carried.is_some() as u8;
+            o.attached = carried.is_some_and(|c| self.hold.lifted(half, c)) as u8;
             // What touches it, as far as the geometry tells: the palms on its faces, the floor under it.
             if let Some(p) = palms {
                 let g = grip(&self.hold.cfg, pos, q, half, p);

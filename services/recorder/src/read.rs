@@ -401,6 +401,65 @@ pub fn bus_messages(path: &Path, topics: Option<&[Topic]>) -> Result<Vec<Recorde
     Ok(out)
 }
 
+/// A camera image of a recording (RGB8).
+#[derive(Debug, Clone)]
+pub struct Image {
+    pub log_time: u64,
+    pub width: usize,
+    pub height: usize,
+    pub rgb: Vec<u8>,
+}
+
+/// The images of an image channel (`/camera/head/image`, `/camera/image`) in time order.
+pub fn images(path: &Path, topic: &str) -> Result<Vec<Image>, ReadError> {
+    use kino_viz::foxglove::Decode;
+    let buf = read_file(path)?;
+    check_magic(path, &buf)?;
+    let (msgs, _) = messages(&buf);
+    let mut out = Vec::new();
+    let mut seen = false;
+    for m in msgs {
+        if m.channel.topic != topic {
+            continue;
+        }
+        seen = true;
+        let img = kino_viz::foxglove::messages::RawImage::decode(&m.data[..]).map_err(|e| {
+            ReadError::Decode {
+                path: path.to_path_buf(),
+                detail: format!("a message on {topic} is not a foxglove.RawImage: {e}"),
+            }
+        })?;
+        let (w, h) = (img.width as usize, img.height as usize);
+        if img.encoding != "rgb8" || img.step as usize != 3 * w || img.data.len() != 3 * w * h {
+            return Err(ReadError::Decode {
+                path: path.to_path_buf(),
+                detail: format!(
+                    "{topic}: a {w}x{h} image with encoding {:?}, step {}, {} bytes (rgb8, 3·width, 3·width·height \
+                     expected)",
+                    img.encoding,
+                    img.step,
+                    img.data.len()
+                ),
+            });
+        }
+        out.push(Image {
+            log_time: m.log_time,
+            width: w,
+            height: h,
+            rgb: img.data.to_vec(),
+        });
+    }
+    if !seen {
+        return Err(ReadError::NoTopic {
+            path: path.to_path_buf(),
+            topic: topic.to_string(),
+            available: "see kino inspect".into(),
+        });
+    }
+    out.sort_by_key(|i| i.log_time);
+    Ok(out)
+}
+
 /// One step of a field path: an object key or an array index.
 #[derive(Debug, Clone, PartialEq, Eq)]
 enum Step {

@@ -212,7 +212,8 @@ impl Ports {
             Sample::SafetyOverride(m) => go(&mut self.safety, *m, shift),
             Sample::VlmRequest(m) => go(&mut self.vlm_request, **m, shift),
             Sample::VlmReply(m) => go(&mut self.vlm_reply, **m, shift),
-            Sample::Camera(_) => Ok(()),
+            // Evaluation only: a replay drives the runtime with what it used, not with the simulator's truth.
+            Sample::Camera(_) | Sample::ObjectTruth(_) => Ok(()),
         }
     }
 }

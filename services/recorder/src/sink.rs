@@ -16,7 +16,7 @@ use std::fmt::Write as _;
 use std::io::{Seek, Write};
 
 /// The publish–subscribe topics the recorder subscribes to, in a fixed order (index = position).
-pub const RECORDED: [Topic; 10] = [
+pub const RECORDED: [Topic; 11] = [
     Topic::RobotState,
     Topic::ObjectState,
     Topic::JointCommand,
@@ -27,6 +27,7 @@ pub const RECORDED: [Topic; 10] = [
     Topic::SafetyOverride,
     Topic::VlmRequest,
     Topic::VlmReply,
+    Topic::ObjectTruth,
 ];
 
 /// Index of a recorded topic in [`RECORDED`].
@@ -59,6 +60,7 @@ pub fn topic(s: &Sample) -> Topic {
         Sample::SafetyOverride(_) => Topic::SafetyOverride,
         Sample::VlmRequest(_) => Topic::VlmRequest,
         Sample::VlmReply(_) => Topic::VlmReply,
+        Sample::ObjectTruth(_) => Topic::ObjectTruth,
     }
 }
 
@@ -75,6 +77,7 @@ pub fn packed(s: &Sample) -> Option<Vec<u8>> {
         Sample::SafetyOverride(m) => codec::encode(m),
         Sample::VlmRequest(m) => codec::encode(m.as_ref()),
         Sample::VlmReply(m) => codec::encode(m.as_ref()),
+        Sample::ObjectTruth(m) => codec::encode(m),
     })
 }
 
@@ -90,6 +93,7 @@ pub fn from_packed(topic: Topic, bytes: &[u8]) -> Result<Sample, codec::CodecErr
         Topic::SafetyOverride => Sample::SafetyOverride(codec::decode(bytes)?),
         Topic::VlmRequest => Sample::VlmRequest(Box::new(codec::decode(bytes)?)),
         Topic::VlmReply => Sample::VlmReply(Box::new(codec::decode(bytes)?)),
+        Topic::ObjectTruth => Sample::ObjectTruth(codec::decode(bytes)?),
         other => return Err(codec::CodecError::Unsupported(other.name())),
     })
 }
@@ -383,6 +387,7 @@ impl<W: Write + Seek> Sink<W> {
             Sample::SafetyOverride(m) => m.json(&mut self.text),
             Sample::VlmRequest(m) => m.json(&mut self.text),
             Sample::VlmReply(m) => m.json(&mut self.text),
+            Sample::ObjectTruth(m) => m.json(&mut self.text),
         }
         if !self.text.is_empty() {
             self.put_text(self.topics[idx].json, seq, t)?;
@@ -587,7 +592,7 @@ fn schema_for<T: Field + ipc_schemas::Message>(
 fn topic_schema(t: Topic) -> Option<(String, serde_json::Value, &'static str, String)> {
     Some(match t {
         Topic::RobotState => schema_for::<RobotState>("kino.RobotState"),
-        Topic::ObjectState => schema_for::<ObjectState>("kino.ObjectState"),
+        Topic::ObjectState | Topic::ObjectTruth => schema_for::<ObjectState>("kino.ObjectState"),
         Topic::JointCommand => schema_for::<JointCommand>("kino.JointCommand"),
         Topic::Goal => schema_for::<Goal>("kino.Goal"),
         Topic::ControlStatus => schema_for::<ControlStatus>("kino.ControlStatus"),

@@ -58,9 +58,40 @@ pub struct PerceptionArgs {
     /// Times the rendered views are run through the detector for the rate.
     #[arg(long, default_value_t = 3)]
     rounds: usize,
+    /// Instead of rendered views: run the pipeline offline on a recorded run's head-camera images and robot states,
+    /// against the object state recorded beside them (the simulator's truth in a run without perception).
+    #[arg(long)]
+    recording: Option<std::path::PathBuf>,
+    /// The recording's image channel.
+    #[arg(long, default_value = "/camera/head/image")]
+    images: String,
 }
 
 pub fn perception(a: PerceptionArgs, json: bool) -> Result<()> {
+    if let Some(rec) = &a.recording {
+        let r = kino_benchmarks::perception::on_recording(rec, &a.images)?;
+        if json {
+            return print(&r, true);
+        }
+        println!(
+            "{}: {} samples, object reported in {} ({} held by the hands), {} compared with the truth",
+            r.mode, r.samples, r.reported, r.held, r.compared
+        );
+        println!(
+            "not held: p50/p99/max {:.1}/{:.1}/{:.1} mm, rotation p99 {:.2}°; held: {:.1}/{:.1}/{:.1} mm, rotation p99 {:.1}°; age p50/p99 {:.0}/{:.0} ms",
+            r.pos_err_mm.p50,
+            r.pos_err_mm.p99,
+            r.pos_err_mm.max,
+            r.rot_err_deg.p99,
+            r.held_pos_err_mm.p50,
+            r.held_pos_err_mm.p99,
+            r.held_pos_err_mm.max,
+            r.held_rot_err_deg.p99,
+            r.age_ms.p50,
+            r.age_ms.p99
+        );
+        return Ok(());
+    }
     let r = kino_benchmarks::perception::bench_perception(a.rounds)?;
     if json {
         return print(&r, true);
