@@ -9,17 +9,7 @@ use kino_executive::{Executive, ExecutiveConfig};
 const TARGET: [f64; 4] = [4.0, 0.0, 0.2, 0.0];
 
 fn executive(first: &'static str) -> Executive<FakeRealizer> {
-    let (p, _) = Scripted::new(move |_, _| Ok(choice(first, false)));
-    let (realizer, _, _) = FakeRealizer::new(1);
-    Executive::new(
-        ExecutiveConfig::default(),
-        box_library(),
-        Box::new(p),
-        None,
-        realizer,
-        "Put the box on the target.",
-        TARGET,
-    )
+    scripted_executive(ExecutiveConfig::default(), first, false, 1, TARGET).0
 }
 
 #[test]

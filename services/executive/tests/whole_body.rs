@@ -21,21 +21,11 @@ fn executive_logged(
     Executive<FakeRealizer>,
     std::rc::Rc<std::cell::RefCell<RealizerLog>>,
 ) {
-    let (p, _) = Scripted::new(move |_, _| Ok(choice(first, object)));
-    let (realizer, log, _) = FakeRealizer::new(3);
-    let ex = Executive::new(
-        ExecutiveConfig {
-            whole_body: Some(WholeBodyReach::default()),
-            ..Default::default()
-        },
-        box_library(),
-        Box::new(p),
-        None,
-        realizer,
-        "Put the box on the target.",
-        TARGET,
-    );
-    (ex, log)
+    let cfg = ExecutiveConfig {
+        whole_body: Some(WholeBodyReach::default()),
+        ..Default::default()
+    };
+    scripted_executive(cfg, first, object, 3, TARGET)
 }
 
 #[test]

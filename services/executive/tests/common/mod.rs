@@ -8,7 +8,8 @@ use std::rc::Rc;
 
 use ipc_schemas::{ControlStatus, Goal, KeyframePose, ObjectFrame, ObjectState, RobotState};
 use kino_executive::{
-    Choice, Executive, Inputs, Planner, PlannerContext, PlannerError, RealizeError, Realizer,
+    Choice, Executive, ExecutiveConfig, Inputs, Planner, PlannerContext, PlannerError,
+    RealizeError, Realizer,
 };
 use kino_keyframes::library::{Keyframe, Library};
 
@@ -262,4 +263,27 @@ impl World {
         self.status.joint_rmse_rad = joints;
         self.status.object_err_m = object;
     }
+}
+
+/// An executive on the box library whose planner always answers `first` (manipulating the object or not), with a
+/// fake realiser planning `waypoints` goals per walk, towards `target`; and the realiser's log.
+pub fn scripted_executive(
+    cfg: ExecutiveConfig,
+    first: &'static str,
+    object: bool,
+    waypoints: usize,
+    target: [f64; 4],
+) -> (Executive<FakeRealizer>, Rc<RefCell<RealizerLog>>) {
+    let (p, _) = Scripted::new(move |_, _| Ok(choice(first, object)));
+    let (realizer, log, _) = FakeRealizer::new(waypoints);
+    let ex = Executive::new(
+        cfg,
+        box_library(),
+        Box::new(p),
+        None,
+        realizer,
+        "Put the box on the target.",
+        target,
+    );
+    (ex, log)
 }
