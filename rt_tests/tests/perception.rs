@@ -122,3 +122,69 @@ fn the_perception_process_publishes_the_boxs_pose_from_the_head_camera_and_drops
     assert!(dropped < Duration::from_secs(4), "dropped in {dropped:?}");
     assert!(status.success(), "perception exits cleanly: {status}");
 }
+
+#[test]
+fn poses_from_a_mocap_bridge_over_udp_become_the_object_state_and_bad_datagrams_are_refused() {
+    let root = rt_tests::unique_root("mocap");
+    let bus = kino_bus::Bus::new(&root, "mocap-test", ipc_schemas::source::TEST).unwrap();
+    let mut object = bus.subscriber::<ObjectState>().unwrap();
+    // A free port: taken and released (the perception process binds it next).
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let addr = format!("127.0.0.1:{port}");
+    let mut perception = Command::new(bin("perception"))
+        .args(["--root", &root, "--hold-s", "1.0", "--mocap-udp", &addr])
+        .spawn()
+        .expect("starting perception");
+    let bridge = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let send = |d: &str| {
+        bridge.send_to(d.as_bytes(), &addr).unwrap();
+    };
+    let pose =
+        r#"{"object": "box", "pos": [2.0, 0.5, 0.204], "quat": [0.9659258, 0, 0, 0.2588190]}"#;
+    // Three agreeing poses start the track, as three detections would.
+    let seen = rt_tests::wait_until(Duration::from_secs(20), || {
+        send(pose);
+        std::thread::sleep(Duration::from_millis(20));
+        while let Ok(Some(o)) = object.next() {
+            if o.valid != 0 {
+                return Some(o);
+            }
+        }
+        None
+    })
+    .expect("the mocap pose on the object topic");
+    assert_eq!(seen.source, object_source::MOCAP, "{seen:?}");
+    assert!((DVec3::from(seen.pos.map(f64::from)) - DVec3::new(2.0, 0.5, 0.204)).length() < 1e-5);
+    assert!((quat_yaw_of(&seen.quat) - 30f64.to_radians()).abs() < 1e-4);
+    assert_eq!(seen.half_extents, [0.2355, 0.2295, 0.204]);
+    // Malformed and impossible poses change nothing; the last good pose ages out once the bridge is quiet.
+    for bad in [
+        "{\"object\": \"box\", \"pos\": [9, 9], \"quat\": [1, 0, 0, 0]}",
+        "{\"object\": \"crate\", \"pos\": [9, 9, 9], \"quat\": [1, 0, 0, 0]}",
+        "{\"object\": \"box\", \"pos\": [9, 9, 9], \"quat\": [2, 0, 0, 0]}",
+        "garbage",
+    ] {
+        send(bad);
+    }
+    let t0 = Instant::now();
+    let dropped = rt_tests::wait_until(Duration::from_secs(10), || {
+        while let Ok(Some(o)) = object.next() {
+            if o.valid == 0 {
+                return Some(t0.elapsed());
+            }
+            assert!(
+                (DVec3::from(o.pos.map(f64::from)) - DVec3::new(2.0, 0.5, 0.204)).length() < 1e-5,
+                "a refused datagram moved the object: {o:?}"
+            );
+        }
+        None
+    })
+    .expect("dropped after the hold time");
+    assert!(dropped < Duration::from_secs(4), "{dropped:?}");
+    kino_launch::child::terminate(&perception);
+    assert!(perception.wait().unwrap().success());
+}

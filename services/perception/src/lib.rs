@@ -11,6 +11,8 @@ use kino_perception::{
 use kino_robot::head_camera::{HeadCamera, D435_COLOR_VFOV_DEG};
 use kino_robot::{Frame, Kinematics, Model, ModelError};
 
+pub mod mocap;
+
 /// What the process counts (printed at exit).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Counts {
@@ -36,6 +38,8 @@ pub struct Perceiver {
     kin: Kinematics,
     palms: [Frame; 2],
     hold: HandHold,
+    /// Where the poses come from ([`object_source`]): the head camera, or a mocap bridge.
+    source: u8,
     pub counts: Counts,
 }
 
@@ -64,6 +68,7 @@ impl Perceiver {
             kin,
             palms,
             hold: HandHold::new(HoldConfig::default()),
+            source: object_source::PERCEPTION,
             registry: Registry::task_box(),
             detector: None,
             track: ObjectTrack::new(track),
@@ -111,20 +116,47 @@ impl Perceiver {
         match reg.best_object_pose(&sightings, cam_r, cam_p) {
             Some((name, p, q)) => {
                 self.object = name;
-                self.track.detected(t_s, p, q);
                 self.counts.frames_with_object += 1;
-                // An accepted detection tells the hands' hold where the object is relative to the palms (both
-                // from this frame's configuration).
-                if let Some(e) = self.track.estimate(t_s).filter(|e| e.age_s == 0.0) {
-                    let half = self.half();
-                    let (palms, yaw) =
-                        palms_and_heading(&self.model, &mut self.kin, self.palms, qpos);
-                    self.hold.update(palms, yaw, half, Some((e.pos, e.quat)));
-                }
+                self.sighting(t_s, p, q, Some(qpos));
                 Ok(true)
             }
             None => Ok(false),
         }
+    }
+
+    /// One pose of the object seen at `t_s` (a tag detection, or a mocap pose) with the robot at `qpos` then: into
+    /// the track, and — accepted — into the hands' hold (where the object is relative to the palms).
+    fn sighting(&mut self, t_s: f64, p: DVec3, q: DQuat, qpos: Option<&[f64]>) {
+        self.track.detected(t_s, p, q);
+        let (Some(qpos), Some(e)) = (qpos, self.track.estimate(t_s).filter(|e| e.age_s == 0.0))
+        else {
+            return;
+        };
+        let half = self.half();
+        let (palms, yaw) = palms_and_heading(&self.model, &mut self.kin, self.palms, qpos);
+        self.hold.update(palms, yaw, half, Some((e.pos, e.quat)));
+    }
+
+    /// A pose from the mocap bridge, received at `t_s` with the robot at `qpos` (its latest state). From then on
+    /// the object state says its source is motion capture. Refused for an object the registry does not know.
+    pub fn mocap(&mut self, t_s: f64, pose: &mocap::MocapPose, qpos: Option<&[f64]>) -> bool {
+        let Some(&(name, _)) = self
+            .registry
+            .objects
+            .iter()
+            .find(|(n, _)| *n == pose.object)
+        else {
+            return false;
+        };
+        self.object = name;
+        self.source = object_source::MOCAP;
+        self.sighting(t_s, pose.pos, pose.quat, qpos);
+        true
+    }
+
+    /// Whether the registry knows an object of this name.
+    pub fn knows(&self, object: &str) -> bool {
+        self.registry.half_extents(object).is_some()
     }
 
     fn half(&self) -> DVec3 {
@@ -141,7 +173,7 @@ impl Perceiver {
         let half = self.half();
         let mut o = ObjectState {
             object_id: self.object_id,
-            source: object_source::PERCEPTION,
+            source: self.source,
             half_extents: half.as_vec3().to_array(),
             ..Default::default()
         };

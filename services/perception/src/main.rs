@@ -24,6 +24,10 @@ struct Args {
     /// Report a pose this long after the last detection, s (then `valid` 0).
     #[arg(long, default_value_t = 2.0)]
     hold_s: f64,
+    /// Take the object's pose from a motion-capture bridge instead of the head camera: UDP datagrams on this
+    /// address (e.g. 127.0.0.1:9870), one JSON pose each (see `kino_perception_service::mocap`).
+    #[arg(long, value_name = "ADDR:PORT")]
+    mocap_udp: Option<std::net::SocketAddr>,
 }
 
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -67,7 +71,26 @@ fn main() -> anyhow::Result<()> {
     let mut object = bus
         .publisher::<ObjectState>()
         .context("the object state topic")?;
-    eprintln!("perception: head camera → {}", object.service());
+    let mocap = match args.mocap_udp {
+        Some(addr) => {
+            let sock = std::net::UdpSocket::bind(addr)
+                .with_context(|| format!("--mocap-udp {addr}: binding the socket"))?;
+            sock.set_nonblocking(true)
+                .context("--mocap-udp: a non-blocking socket")?;
+            eprintln!(
+                "perception: motion capture on udp {} → {}",
+                sock.local_addr().map_or(addr, |a| a),
+                object.service()
+            );
+            Some(sock)
+        }
+        None => {
+            eprintln!("perception: head camera → {}", object.service());
+            None
+        }
+    };
+    let mut datagram = [0u8; kino_perception_service::mocap::MAX_DATAGRAM + 1];
+    let (mut mocap_poses, mut mocap_refused) = (0u64, 0u64);
     let period_ns = (1e9 / args.rate_hz) as u64;
     let mut next_pub = ipc_schemas::monotonic_ns();
     let mut qpos = [0.0f64; 36];
@@ -83,8 +106,34 @@ fn main() -> anyhow::Result<()> {
             have_state = qpos.iter().all(|v| v.is_finite());
         }
         let mut busy = false;
+        if let Some(sock) = &mocap {
+            loop {
+                let n = match sock.recv(&mut datagram) {
+                    Ok(n) => n,
+                    Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
+                    Err(e) => return Err(e).context("--mocap-udp: receiving"),
+                };
+                busy = true;
+                let now = secs(ipc_schemas::monotonic_ns());
+                let parsed =
+                    kino_perception_service::mocap::parse(&datagram[..n], |o| perceiver.knows(o));
+                match parsed {
+                    Ok(p) => {
+                        perceiver.mocap(now, &p, have_state.then_some(&qpos[..]));
+                        mocap_poses += 1;
+                    }
+                    Err(e) => {
+                        mocap_refused += 1;
+                        // The first few in full, then one in a thousand: a misconfigured bridge floods.
+                        if mocap_refused <= 5 || mocap_refused.is_multiple_of(1000) {
+                            eprintln!("perception: refused ({mocap_refused} so far): {e}");
+                        }
+                    }
+                }
+            }
+        }
         while let Some(f) = camera.next().context("reading the camera")? {
-            if f.camera != camera_id::HEAD || !have_state {
+            if f.camera != camera_id::HEAD || !have_state || mocap.is_some() {
                 continue;
             }
             busy = true;
@@ -112,7 +161,7 @@ fn main() -> anyhow::Result<()> {
     let t = perceiver.track_counts();
     let h = perceiver.hold_counts();
     eprintln!(
-        "perception: {} frames, object seen in {}, {} tag detections refused; track: {} accepted, {} outliers, {} dropped; hands: {} grips, {} releases",
+        "perception: {} frames, object seen in {}, {} tag detections refused; {mocap_poses} mocap poses, {mocap_refused} refused; track: {} accepted, {} outliers, {} dropped; hands: {} grips, {} releases",
         c.frames, c.frames_with_object, c.rejected_tags, t.accepted, t.outliers, t.dropped, h.grips, h.releases
     );
     Ok(())
