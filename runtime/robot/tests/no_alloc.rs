@@ -2,15 +2,24 @@
 use glam::DVec3;
 use kino_robot::{G1Frames, Model};
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    // Only the measuring thread counts: the test harness's own threads allocate when they like (4 allocations
+    // landed in the window on a loaded CI run).
+    static ARMED: Cell<bool> = const { Cell::new(false) };
+}
+
 // SAFETY: forwards every call to the system allocator unchanged; only counts allocations.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        if ARMED.with(Cell::get) {
+            ALLOCS.fetch_add(1, Ordering::SeqCst);
+        }
         // SAFETY: same contract as the caller's.
         unsafe { System.alloc(l) }
     }
@@ -34,6 +43,7 @@ fn forward_kinematics_jacobians_and_integration_do_not_allocate_after_set_up() {
     let mut jp = vec![DVec3::ZERO; model.nv()];
     let mut jr = vec![DVec3::ZERO; model.nv()];
     let before = ALLOCS.load(Ordering::SeqCst);
+    ARMED.with(|a| a.set(true));
     for _ in 0..1000 {
         model.forward(&q, &mut kin);
         for f in [
@@ -46,5 +56,6 @@ fn forward_kinematics_jacobians_and_integration_do_not_allocate_after_set_up() {
         }
         model.integrate(&mut q, &v, 0.01);
     }
+    ARMED.with(|a| a.set(false));
     assert_eq!(ALLOCS.load(Ordering::SeqCst) - before, 0);
 }

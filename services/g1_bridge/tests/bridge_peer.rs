@@ -267,11 +267,12 @@ fn bridge_sends_damping_within_10_ms_when_control_falls_silent() {
         gap_ms <= 10.0,
         "damping came {gap_ms:.2} ms after control's last command (limit 10 ms)"
     );
-    // And it stays damped: nothing but damping after that point.
+    // And it stays damped: nothing but damping written after that point (writer-side timestamps again: under load
+    // the peer received a command control had written before the damping after it, and that is no fault).
     let after: Vec<_> = res
         .records
         .iter()
-        .filter(|r| r["t"].as_u64().unwrap() >= damp["t"].as_u64().unwrap())
+        .filter(|r| r["src_t"].as_u64().unwrap() >= damp["src_t"].as_u64().unwrap())
         .collect();
     assert!(
         after.len() > 50 && after.iter().all(|r| is_bridge_damping(r)),
