@@ -304,11 +304,8 @@ pub fn on_recording(path: &std::path::Path, images_topic: &str) -> Result<Record
             i += 1;
         }
         let Some(s) = state else { continue };
-        for (v, x) in qpos
-            .iter_mut()
-            .zip(s.root_pos.iter().chain(&s.root_quat).chain(&s.q))
-        {
-            *v = f64::from(*x);
+        if !kino_perception_service::qpos_of(&s, &mut qpos) {
+            continue;
         }
         let t = img.log_time as f64 * 1e-9;
         n += 1;

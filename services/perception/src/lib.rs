@@ -52,9 +52,22 @@ fn palms_and_heading(
 ) -> ([DVec3; 2], f64) {
     model.forward(qpos, kin);
     let p = palms.map(|f| model.frame_pose(kin, f).0);
-    let q = DQuat::from_xyzw(qpos[4], qpos[5], qpos[6], qpos[3]);
-    let x = q * DVec3::X;
-    (p, x.y.atan2(x.x))
+    (
+        p,
+        ipc_schemas::geom::quat_yaw(&[qpos[3], qpos[4], qpos[5], qpos[6]]),
+    )
+}
+
+/// The configuration a robot state reports (root position, root quaternion w x y z, joints in SDK order) into
+/// `qpos`; false when a value is not finite (then `qpos` must not be used).
+pub fn qpos_of(s: &ipc_schemas::RobotState, qpos: &mut [f64; 36]) -> bool {
+    for (v, x) in qpos
+        .iter_mut()
+        .zip(s.root_pos.iter().chain(&s.root_quat).chain(&s.q))
+    {
+        *v = f64::from(*x);
+    }
+    qpos.iter().all(|v| v.is_finite())
 }
 
 impl Perceiver {

@@ -99,11 +99,7 @@ fn main() -> anyhow::Result<()> {
         while state.next().context("reading the robot state")?.is_some() {}
         // The configuration the latest robot state reports: the camera's pose for a frame, the palms for the hold.
         if let Some(s) = state.latest() {
-            let root = s.root_pos.iter().chain(&s.root_quat).chain(&s.q);
-            for (v, x) in qpos.iter_mut().zip(root) {
-                *v = f64::from(*x);
-            }
-            have_state = qpos.iter().all(|v| v.is_finite());
+            have_state = kino_perception_service::qpos_of(s, &mut qpos);
         }
         let mut busy = false;
         if let Some(sock) = &mocap {
