@@ -10,7 +10,7 @@ use kino_executive::{BuiltinPlanner, Planner, PlannerContext};
 use kino_keyframes::library::Library;
 use kino_launch::demo::demo_subprocess;
 use kino_launch::report::{DemoControl, DemoPlanner, DemoReport};
-use kino_launch::scenario::Object;
+use kino_launch::scenario::{Backend, Object};
 use kino_vlm_gateway::testserver::{MockConfig, MockServer, ObservedRequest, Policy, Protocol};
 use serde::Serialize;
 
@@ -24,6 +24,8 @@ pub struct EndToEnd {
     pub stall_at: usize,
     pub protocol: Protocol,
     pub object: Object,
+    /// The demo's backend: the kinematic plant, or MuJoCo physics (the 29-DoF G1 with the whole-body controller).
+    pub sim: Backend,
 }
 
 /// `kino bench planner --json`.
@@ -79,6 +81,7 @@ pub fn demo_through_mock(
     policy: Policy,
     protocol: Protocol,
     object: Object,
+    sim: Backend,
     tag: &str,
 ) -> Result<(DemoReport, Vec<ObservedRequest>)> {
     let mut cfg = MockConfig::new(protocol, policy);
@@ -92,6 +95,8 @@ pub fn demo_through_mock(
         object.name().into(),
         "--planner".into(),
         server.planner_spec("mock-vlm"),
+        "--sim".into(),
+        kino_launch::eval::sim_name(sim).into(),
     ];
     let v = demo_subprocess(kino, &args, &run_dir).with_context(|| format!("kino demo ({tag})"))?;
     Ok((v, server.requests()))
@@ -197,6 +202,8 @@ pub struct Ratios {
 #[derive(Debug, Clone, Serialize)]
 pub struct EndToEndReport {
     pub protocol: &'static str,
+    /// The backend the demos ran on: `kinematic` or `mujoco`.
+    pub sim: &'static str,
     pub object: &'static str,
     pub stall_s: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -225,10 +232,12 @@ fn bench_end_to_end(kino: &Path, e: &EndToEnd) -> Result<EndToEndReport> {
         Policy::sequence(steps.clone()),
         e.protocol,
         e.object,
+        e.sim,
         "base",
     )?;
     let mut out = EndToEndReport {
         protocol: protocol_name(e.protocol),
+        sim: kino_launch::eval::sim_name(e.sim),
         object: e.object.name(),
         stall_s: e.stall_s.max(0.0),
         stall_at_request: None,
@@ -244,7 +253,8 @@ fn bench_end_to_end(kino: &Path, e: &EndToEnd) -> Result<EndToEndReport> {
         e.stall_at,
         Duration::from_secs_f64(e.stall_s),
     );
-    let (stall, stall_req) = demo_through_mock(kino, stalling, e.protocol, e.object, "stall")?;
+    let (stall, stall_req) =
+        demo_through_mock(kino, stalling, e.protocol, e.object, e.sim, "stall")?;
     let ratio = |f: fn(&DemoControl) -> f32| match (&stall.control, &base.control) {
         (Some(x), Some(y)) if f(y) > 0.0 => Some(f64::from(f(x)) / f64::from(f(y))),
         _ => None,

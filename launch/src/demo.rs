@@ -253,9 +253,23 @@ pub fn run_demo_with(
         backend_object_lift_max_m: sim_report
             .as_ref()
             .and_then(|v| v.get("object_lift_max_m")?.as_f64()),
+        backend_object_tilt_deg: sim_report
+            .as_ref()
+            .and_then(|v| v.get("object_final")?.as_array().cloned())
+            .and_then(|a| Some([a.get(4)?.as_f64()?, a.get(5)?.as_f64()?]))
+            .map(|[x, y]| tilt_deg(x, y)),
         wall_s: t0.elapsed().as_secs_f64(),
         run_dir: sc.run_dir.display().to_string(),
     })
+}
+
+/// The angle between a body's z axis and the vertical, degrees, from the x and y of its unit quaternion
+/// (w, x, y, z): cos θ = 1 − 2(x² + y²).
+fn tilt_deg(x: f64, y: f64) -> f64 {
+    (1.0 - 2.0 * (x * x + y * y))
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees()
 }
 
 /// `KINO demo --json --no-record ARGS --run-dir DIR` as a subprocess (`kino` is the CLI binary); its summary.

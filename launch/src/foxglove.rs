@@ -18,7 +18,8 @@ pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
 pub fn bridge_process(addr: &str, target: Option<[f64; 2]>, cpus: Vec<usize>) -> ProcessSpec {
     let mut args = vec!["--bind".to_string(), addr.to_string()];
     if let Some([x, y]) = target {
-        args.extend(["--target".to_string(), format!("{x},{y}")]);
+        // One argument with `=`: a negative coordinate would read as a flag.
+        args.push(format!("--target={x},{y}"));
     }
     ProcessSpec {
         cpus,
@@ -169,7 +170,7 @@ mod tests {
         let again = with_foxglove(f.clone(), DEFAULT_ADDR, 4);
         assert_eq!(again.process.len(), f.process.len(), "one bridge per plan");
         let p = bridge_process(DEFAULT_ADDR, Some([2.5, 1.0]), vec![]);
-        assert_eq!(p.args, ["--bind", DEFAULT_ADDR, "--target", "2.5,1"]);
+        assert_eq!(p.args, ["--bind", DEFAULT_ADDR, "--target=2.5,1"]);
         assert_eq!(ProcessKind::Foxglove.name(), "foxglove_bridge");
     }
 }

@@ -158,6 +158,10 @@ pub struct DemoReport {
     /// The object's highest centre above its start in the backend (its physics), m, from the backend's report.
     #[serde(default)]
     pub backend_object_lift_max_m: Option<f64>,
+    /// The object's final tilt from upright in the backend (its physics), degrees: about 0 standing on its
+    /// bottom, 90 on a side.
+    #[serde(default)]
+    pub backend_object_tilt_deg: Option<f64>,
     pub wall_s: f64,
     pub run_dir: String,
 }

@@ -239,8 +239,8 @@ impl Scenario {
                     path(&m.scene),
                     s("--robot"),
                     path(&m.robot),
-                    s("--object"),
-                    object,
+                    // One argument with `=`: a negative coordinate would read as a flag.
+                    format!("--object={object}"),
                     s("--start"),
                     s("0,0,0"),
                     s("--head-camera"),
@@ -268,8 +268,8 @@ impl Scenario {
             }
             None => {
                 vec![
-                    s("--object"),
-                    object,
+                    // One argument with `=`: a negative coordinate would read as a flag.
+                    format!("--object={object}"),
                     s("--object-half"),
                     format!("{},{},{}", h[0], h[1], h[2]),
                 ]
@@ -321,8 +321,7 @@ impl Scenario {
                 s(self.object.name()),
                 s("--planner"),
                 s(if builtin { "builtin" } else { "vlm" }),
-                s("--target"),
-                format!("{},{}", self.target[0], self.target[1]),
+                format!("--target={},{}", self.target[0], self.target[1]),
                 s("--timeout-s"),
                 self.timeout_s.to_string(),
                 s("--summary-json"),
@@ -387,8 +386,7 @@ mod tests {
         assert_eq!(
             args(&f, "sim"),
             [
-                "--object",
-                "1.5,0,0.17,0",
+                "--object=1.5,0,0.17,0",
                 "--object-half",
                 "0.15,0.15,0.17",
                 "--report-json",
@@ -451,7 +449,7 @@ mod tests {
         let sim = args(&f, "sim");
         assert_eq!(&sim[..4], ["--backend", "mujoco", "--scene", "/s.xml"]);
         assert!(sim.windows(2).any(|w| w == ["--camera-hz", "1"]));
-        assert!(sim.windows(2).any(|w| w == ["--object", "1.5,0,0.17,0"]));
+        assert!(sim.iter().any(|a| a == "--object=1.5,0,0.17,0"));
         assert!(sim.iter().any(|a| a == "--head-camera"));
         assert!(!sim.iter().any(|a| a == "--lockstep"));
         let control = args(&f, "control");
@@ -536,7 +534,7 @@ mod tests {
             .iter()
             .find(|p| p.kind == ProcessKind::Foxglove)
             .unwrap();
-        assert_eq!(b.args, ["--bind", "127.0.0.1:8765", "--target", "2.5,1"]);
+        assert_eq!(b.args, ["--bind", "127.0.0.1:8765", "--target=2.5,1"]);
         assert_eq!(b.cpus, vec![0, 1, 2]);
         assert_eq!(f.process.last().unwrap().name, "executive");
     }

@@ -40,6 +40,33 @@ fn assert_task_done(v: &Value, stages: &[&str]) {
     assert_eq!(v["success"], true, "{v:#}");
     let err = v["object_error_m"].as_f64().expect("object error");
     assert!(err <= 0.3, "object error {err} m");
+    assert_stages_in_order(v, stages);
+    assert_eq!(v["control"]["loop_allocations"], 0, "{:#}", v["control"]);
+    assert_eq!(
+        v["control"]["safety_interventions"], 0,
+        "{:#}",
+        v["control"]
+    );
+}
+
+/// By the backend's own report (its physics, not a goal): the box ended within the paper's 0.3 m of the target,
+/// standing upright.
+fn assert_put_down_upright_by_the_physics(v: &Value) {
+    let err = v["backend_object_error_m"]
+        .as_f64()
+        .expect("backend_object_error_m");
+    assert!(
+        err <= 0.3,
+        "the box ended {err} m from the target in physics"
+    );
+    let tilt = v["backend_object_tilt_deg"]
+        .as_f64()
+        .expect("backend_object_tilt_deg");
+    assert!(tilt < 5.0, "the box stands upright: tilt {tilt}°");
+}
+
+/// Each of `stages` has a successful keyframe, in this order.
+fn assert_stages_in_order(v: &Value, stages: &[&str]) {
     let names: Vec<&str> = v["keyframes"]
         .as_array()
         .expect("keyframes")
@@ -51,15 +78,9 @@ fn assert_task_done(v: &Value, stages: &[&str]) {
     for s in stages {
         assert!(
             it.any(|n| n.contains(s)),
-            "stage {s:?} missing or out of order in {names:?}"
+            "stage {s:?} missing or out of order in {names:?}: {v:#}"
         );
     }
-    assert_eq!(v["control"]["loop_allocations"], 0, "{:#}", v["control"]);
-    assert_eq!(
-        v["control"]["safety_interventions"], 0,
-        "{:#}",
-        v["control"]
-    );
 }
 
 const BOX_STAGES: [&str; 7] = [
@@ -236,16 +257,15 @@ fn on_mujoco_physics_the_walking_policy_takes_the_robot_to_the_box_and_the_pick_
 }
 
 #[test]
-fn by_default_the_demo_runs_physics_where_the_g1_walks_to_the_box_grasps_it_by_contact_and_lifts_it(
+fn by_default_the_demo_runs_physics_where_the_g1_carries_the_box_to_the_target_and_puts_it_down_upright(
 ) {
     // No backend flag: the 29-DoF G1 in MuJoCo (lockstep), the holosoma walking policy for the walks and the
-    // whole-body keyframe controller for the manipulation stages. Every stage below is judged by the executive from
-    // what the backend measured: the pick by both hands touching the box (MuJoCo's contacts), the lift by the box
-    // held (off the floor, touched by nothing but the robot) — never from the goal that was sent. The carry (reached
-    // in 10 of 14 runs here), the place (9 of those 10), the stand-up after it (4 of 9) and the task (3 of 14) are
-    // not asserted yet: issue 15's closing note.
+    // whole-body keyframe controller for the manipulation stages. Every stage is judged by the executive from what
+    // the backend measured: the pick by both hands touching the box (MuJoCo's contacts), the lift by the box held
+    // (off the floor, touched by nothing but the robot), the place by where the box is — never from the goal that
+    // was sent; the figures below are the physics' own (the backend's report), not the runtime's.
     let dir = scratch("physics");
-    let v = run_json(&["demo", "--json", "--timeout-s", "60", "--run-dir", &dir]);
+    let v = run_json(&["demo", "--json", "--timeout-s", "90", "--run-dir", &dir]);
     assert_eq!(v["backend"], "mujoco", "{v:#}");
     assert!(
         v["robot"]
@@ -253,22 +273,19 @@ fn by_default_the_demo_runs_physics_where_the_g1_walks_to_the_box_grasps_it_by_c
             .is_some_and(|r| r.ends_with("g1_mjlab_nomesh.xml")),
         "{v:#}"
     );
-    let ks = v["keyframes"].as_array().expect("keyframes");
-    for name in ["approach_box", "crouch_to_pick_box", "lift_box"] {
-        assert!(
-            ks.iter()
-                .any(|k| k["name"] == name && k["succeeded"] == true),
-            "{name} succeeded in physics: {v:#}"
-        );
-    }
-    assert!(
-        ks.iter().any(|k| k["name"] == "carry_box"),
-        "the carry was attempted: {v:#}"
-    );
+    assert_stages_in_order(&v, &BOX_STAGES);
+    assert_eq!(v["task_complete"], true, "{v:#}");
+    assert_eq!(v["success"], true, "{v:#}");
+    assert_eq!(v["fell"], false, "{v:#}");
+    let root = v["root_error_m"].as_f64().expect("root_error_m");
+    assert!(root <= 0.3, "the robot ended {root} m from its final goal");
+    assert_put_down_upright_by_the_physics(&v);
+    let lift = v["backend_object_lift_max_m"]
+        .as_f64()
+        .expect("backend_object_lift_max_m");
+    assert!(lift >= 0.1, "the box was lifted {lift} m");
+    assert_eq!(v["invalid_commands"], 0, "{v:#}");
     assert_eq!(v["control"]["loop_allocations"], 0, "{v:#}");
-    // From the recording, i.e. from MuJoCo's object state: the box left the floor by at least 0.1 m.
-    let lift = v["object_lift_max_m"].as_f64().expect("object_lift_max_m");
-    assert!(lift >= 0.1, "the box was lifted {lift} m: {v:#}");
     // The video a person watches: an animated GIF of the recorded run.
     let video = v["video"].as_str().expect("the demo writes a video");
     let bytes = std::fs::read(video).expect("the video file");
@@ -281,12 +298,12 @@ fn by_default_the_demo_runs_physics_where_the_g1_walks_to_the_box_grasps_it_by_c
 }
 
 #[test]
-fn with_perception_in_the_loop_the_g1_finds_the_box_by_its_tags_picks_it_up_and_lifts_it_in_physics(
+fn with_perception_in_the_loop_the_g1_finds_the_box_by_its_tags_and_carries_it_to_the_target_in_physics(
 ) {
     // The object state the runtime uses comes from the perception process (the head camera's AprilTags, the hands'
     // hold while the box is carried), the simulator's truth going only to the evaluation topic; the physics runs in
-    // lockstep paced to the wall clock, since camera and detector run on it. The executive judges the stages from
-    // the perceived state; the box's lift is checked against the physics' own record (the backend's report).
+    // lockstep paced to the wall clock, since camera and detector run on it (~45 s here). The executive judges the
+    // stages from the perceived state; where the box ended is checked against the physics' own pose.
     let dir = scratch("perception");
     let v = run_json(&[
         "demo",
@@ -294,23 +311,19 @@ fn with_perception_in_the_loop_the_g1_finds_the_box_by_its_tags_picks_it_up_and_
         "--perception",
         "--no-record",
         "--timeout-s",
-        "25",
+        "120",
         "--run-dir",
         &dir,
     ]);
     assert_eq!(v["object_source"], "perception", "{v:#}");
-    let ks = v["keyframes"].as_array().expect("keyframes");
-    for name in ["approach_box", "crouch_to_pick_box", "lift_box"] {
-        assert!(
-            ks.iter()
-                .any(|k| k["name"] == name && k["succeeded"] == true),
-            "{name} succeeded on the perceived pose: {v:#}"
-        );
-    }
+    assert_stages_in_order(&v, &BOX_STAGES);
+    assert_eq!(v["task_complete"], true, "{v:#}");
+    assert_eq!(v["success"], true, "{v:#}");
     let lift = v["backend_object_lift_max_m"]
         .as_f64()
         .expect("backend_object_lift_max_m");
     assert!(lift >= 0.2, "the box was lifted {lift} m in physics: {v:#}");
+    assert_put_down_upright_by_the_physics(&v);
     assert_eq!(v["control"]["loop_allocations"], 0, "{v:#}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -83,6 +83,15 @@ fn the_same_task_succeeds_on_the_estimators_root_state_from_the_imu_and_encoders
 /// The script; with `robot_sensing` the robot state carries only what the G1 measures (noisy IMU and encoders)
 /// and the estimator's root state, and MuJoCo's truth (ground-truth topic) checks both the estimate and that the
 /// robot did not fall.
+/// The box's tilt from upright, degrees.
+fn box_tilt_deg(o: &ObjectState) -> f32 {
+    let q = o.quat;
+    (1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]))
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees()
+}
+
 fn carry_script(robot_sensing: bool) {
     let root = unique_root(if robot_sensing {
         "wbc_carry_est"
@@ -220,12 +229,7 @@ fn carry_script(robot_sensing: bool) {
         let fine = std::env::var_os("KINO_TRACE").is_some() && matches!(phase, Phase::Place);
         if t - report_t > if fine { 0.2 } else { 1.0 } {
             report_t = t;
-            // The box's tilt from upright, degrees.
-            let q = o.quat;
-            let tilt = (1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]))
-                .clamp(-1.0, 1.0)
-                .acos()
-                .to_degrees();
+            let tilt = box_tilt_deg(&o);
             eprintln!(
                 "t {t:6.2} {phase:?} pelvis [{:.3} {:.3} {:.3}] v {speed:.2} feet {:?} box [{:.3} {:.3} {:.3}] tilt {tilt:.1}",
                 s.root_pos[0], s.root_pos[1], s.root_pos[2], s.foot_contact, o.pos[0], o.pos[1], o.pos[2]
@@ -377,23 +381,34 @@ fn carry_script(robot_sensing: bool) {
         o.pos[2],
         BOX_Z
     );
-    let moved = (0..3)
-        .map(|i| (o.pos[i] - box_at_stand[i]).powi(2))
-        .sum::<f32>()
-        .sqrt();
+    // Let go: at the release the box stands on its far bottom edge, leaning on the shins (its far end went down
+    // first); as the robot stands up it settles flat where it was let go. So: no hand touches it at the end, it
+    // moved no more than that settling while the robot stood up, and it stands upright.
+    let moved = (o.pos[0] - box_at_stand[0]).hypot(o.pos[1] - box_at_stand[1]);
     let pelvis_end = last_pelvis_z;
+    let tilt = box_tilt_deg(&o);
     assert!(
-        moved < 0.01 && pelvis_end - pelvis_at_stand > 0.15,
-        "the hands let go: the box stayed put ({moved:.3} m) while the robot stood up ({pelvis_at_stand:.3} → \
+        o.contacts & ipc_schemas::object_contact::BOTH_HANDS == 0,
+        "the hands let go: contacts {:#b} at the end",
+        o.contacts
+    );
+    assert!(
+        moved < 0.05 && pelvis_end - pelvis_at_stand > 0.15,
+        "the box stayed where it was let go ({moved:.3} m) while the robot stood up ({pelvis_at_stand:.3} → \
          {pelvis_end:.3} m)"
     );
+    assert!(tilt < 5.0, "the box stands upright: tilt {tilt:.1}°");
     assert!(
         pelvis_end > 0.7,
         "stands at the end: pelvis {pelvis_end:.3} m"
     );
+    // The script walks in the frame of the robot's state; with robot-like sensing that is the estimate's, which
+    // drifts from the world's (the box's pose is the simulator's truth): the box lands 0.08–0.18 m from the
+    // target by the truth (9 runs), 0.01–0.02 m with the true state.
+    let bound = if robot_sensing { 0.2 } else { 0.1 };
     assert!(
-        final_err < 0.6,
-        "the box lies within 0.6 m of the place target: {final_err:.3} m"
+        final_err < bound,
+        "the box stands within {bound} m of the place target: {final_err:.3} m"
     );
     if robot_sensing {
         eprintln!(

@@ -11,8 +11,7 @@ use kino_plot::{draw_error, DrawError};
 use serde::Serialize;
 
 use super::grid::{grid_cells, CellResult, GridSpec};
-use super::{run_trial, EvalReport, Layout, Tally, NOTE};
-use crate::scenario::Object;
+use super::{run_trial, EvalReport, Layout, Tally, TrialSetup};
 
 /// Where the object starts for the map (`kino demo`'s default).
 pub const MAP_OBJECT_AT: [f64; 2] = [1.5, 0.0];
@@ -301,7 +300,7 @@ pub struct MapSummary {
 /// `progress` sees each trial with the run directory holding its logs (kept for failed trials only).
 pub fn run_map(
     kino: &Path,
-    object: Object,
+    setup: TrialSetup,
     grid: usize,
     trials_per_cell: usize,
     png: &Path,
@@ -321,7 +320,7 @@ pub fn run_map(
                 object: obj,
                 target: cell.target,
             };
-            let r = run_trial(kino, object, layout, &run_dir);
+            let r = run_trial(kino, setup, layout, &run_dir);
             successes += r.success as usize;
             tally.add(layout, &r);
             if r.success {
@@ -337,17 +336,13 @@ pub fn run_map(
         });
     }
     let labels = MapLabels {
-        object: object.name(),
+        object: setup.object.name(),
         trials_per_cell,
         planner: PLANNER,
     };
     let labelled = render_map(png, obj, &spec, &done, &labels)?;
     let trials = tally.rows.len();
     Ok(EvalReport {
-        trials,
-        success: tally.rates(trials),
-        results: tally.rows,
-        note: NOTE,
         map: Some(MapSummary {
             png: png.display().to_string(),
             grid,
@@ -368,6 +363,7 @@ pub fn run_map(
                 })
                 .collect(),
         }),
+        ..tally.report(trials, setup.sim)
     })
 }
 

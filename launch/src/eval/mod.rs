@@ -13,10 +13,33 @@ use rand::{RngExt, SeedableRng};
 use serde::Serialize;
 
 use crate::demo::{demo_subprocess, SUCCESS_RADIUS_M};
-use crate::scenario::Object;
+use crate::report::DemoReport;
+use crate::scenario::{Backend, Object};
 
-/// The note every eval summary carries.
-pub const NOTE: &str = "on the kinematic plant this measures the planning stack, not a policy";
+/// The note an eval summary carries, by backend.
+pub fn note(sim: Backend) -> &'static str {
+    match sim {
+        Backend::Kinematic => "on the kinematic plant this measures the planning stack, not a policy",
+        Backend::Mujoco => {
+            "in MuJoCo physics: the walking policy and the whole-body controller; the place and the object error \
+             are judged from the physics' own object pose"
+        }
+    }
+}
+
+/// What every trial runs: the object and the backend.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TrialSetup {
+    pub object: Object,
+    pub sim: Backend,
+}
+
+/// The stages of the paper's Table II (mean goal-reaching errors), by the keyframe-name tag that marks them.
+pub const TABLE_II_STAGES: [&str; 5] = ["approach", "pick", "lift", "carry", "place"];
+
+/// One stage's goal-reaching errors in a trial (root m, joint RMSE rad, object m), from the stage's last
+/// successful keyframe.
+pub type StageErrors = [Option<f64>; 3];
 
 /// Object start and placement target of one trial (world x, y; m).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -58,40 +81,74 @@ pub struct TrialResult {
     pub pick: bool,
     pub place: bool,
     pub success: bool,
+    /// The object's final distance from the target, m: in physics the backend's own (its object pose), on the
+    /// kinematic plant the runtime's.
     pub object_error_m: Option<f64>,
+    /// Table II: per [`TABLE_II_STAGES`] entry, the errors of its last successful keyframe (absent: none).
+    pub stage_errors: [Option<StageErrors>; 5],
+    /// Wall time of the trial, s.
+    pub wall_s: Option<f64>,
 }
 
-/// One trial: `kino demo --json --no-record` (through the CLI binary `kino`) with `layout`. A demo that prints no
-/// summary counts as failed at every stage.
-pub fn run_trial(kino: &Path, object: Object, layout: Layout, run_dir: &Path) -> TrialResult {
-    let (o, t) = (layout.object, layout.target);
-    let args = [
-        "--object".to_string(),
-        object.name().into(),
-        "--object-at".into(),
-        format!("{},{}", o[0], o[1]),
-        "--target".into(),
-        format!("{},{}", t[0], t[1]),
-    ];
-    match demo_subprocess(kino, &args, run_dir) {
-        Ok(v) => TrialResult {
-            approach: v.stage_succeeded("approach"),
-            pick: v.stage_succeeded("lift") || v.stage_succeeded("pick"),
-            place: v.object_error_m.is_some_and(|e| e <= SUCCESS_RADIUS_M),
-            success: v.success,
-            object_error_m: v.object_error_m,
-        },
-        Err(e) => {
-            eprintln!("kino eval: trial failed: {e}");
-            TrialResult {
-                approach: false,
-                pick: false,
-                place: false,
-                success: false,
-                object_error_m: None,
-            }
+impl TrialResult {
+    fn failed() -> Self {
+        Self {
+            approach: false,
+            pick: false,
+            place: false,
+            success: false,
+            object_error_m: None,
+            stage_errors: [None; 5],
+            wall_s: None,
         }
     }
+
+    fn of(v: &DemoReport) -> Self {
+        let object_error_m = v.backend_object_error_m.or(v.object_error_m);
+        let stage_errors = TABLE_II_STAGES.map(|tag| {
+            v.keyframes
+                .iter()
+                .rev()
+                .find(|k| k.name.contains(tag) && k.succeeded == Some(true))
+                .map(|k| [k.root_err_m, k.joint_rmse_rad, k.object_err_m])
+        });
+        Self {
+            approach: v.stage_succeeded("approach"),
+            pick: v.stage_succeeded("lift") || v.stage_succeeded("pick"),
+            place: object_error_m.is_some_and(|e| e <= SUCCESS_RADIUS_M),
+            success: v.success,
+            object_error_m,
+            stage_errors,
+            wall_s: Some(v.wall_s),
+        }
+    }
+}
+
+/// One trial: `kino demo --json --no-record` (through the CLI binary `kino`) with `layout` on the setup's backend.
+/// A demo that prints no summary counts as failed at every stage.
+pub fn run_trial(kino: &Path, setup: TrialSetup, layout: Layout, run_dir: &Path) -> TrialResult {
+    match demo_subprocess(kino, &trial_args(setup, layout), run_dir) {
+        Ok(v) => TrialResult::of(&v),
+        Err(e) => {
+            eprintln!("kino eval: trial failed: {e}");
+            TrialResult::failed()
+        }
+    }
+}
+
+/// The `kino demo` arguments of one trial.
+pub fn trial_args(setup: TrialSetup, layout: Layout) -> Vec<String> {
+    let (o, t) = (layout.object, layout.target);
+    let sim = sim_name(setup.sim);
+    vec![
+        "--object".to_string(),
+        setup.object.name().into(),
+        "--sim".into(),
+        sim.into(),
+        // One argument each with `=`: a negative coordinate would read as a flag.
+        format!("--object-at={},{}", o[0], o[1]),
+        format!("--target={},{}", t[0], t[1]),
+    ]
 }
 
 /// Stage success rates over the trials.
@@ -111,6 +168,18 @@ pub struct TrialRow {
     pub target: [f64; 2],
     pub success: bool,
     pub object_error_m: Option<f64>,
+    pub wall_s: Option<f64>,
+}
+
+/// Table II: one stage's mean goal-reaching errors over the trials where it succeeded.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct StageErrorRow {
+    pub stage: &'static str,
+    /// Trials in which the stage succeeded (the means are over these).
+    pub trials: usize,
+    pub root_err_m: Option<f64>,
+    pub joint_rmse_rad: Option<f64>,
+    pub object_err_m: Option<f64>,
 }
 
 /// The trials so far, and their rates.
@@ -118,6 +187,8 @@ pub struct TrialRow {
 pub struct Tally {
     pub rows: Vec<TrialRow>,
     counts: [usize; 4],
+    /// Per Table II stage: trials, and per error the sum and count of the values present.
+    errors: [(usize, [(f64, usize); 3]); 5],
 }
 
 impl Tally {
@@ -135,7 +206,34 @@ impl Tally {
             target: layout.target,
             success: r.success,
             object_error_m: r.object_error_m,
+            wall_s: r.wall_s,
         });
+        for (acc, e) in self.errors.iter_mut().zip(r.stage_errors) {
+            let Some(e) = e else { continue };
+            acc.0 += 1;
+            for (sum, v) in acc.1.iter_mut().zip(e) {
+                if let Some(v) = v.filter(|v| v.is_finite()) {
+                    sum.0 += v;
+                    sum.1 += 1;
+                }
+            }
+        }
+    }
+
+    /// Table II: the mean errors per stage.
+    pub fn stage_errors(&self) -> Vec<StageErrorRow> {
+        let mean = |(s, n): (f64, usize)| (n > 0).then(|| s / n as f64);
+        TABLE_II_STAGES
+            .iter()
+            .zip(self.errors)
+            .map(|(stage, (trials, e))| StageErrorRow {
+                stage,
+                trials,
+                root_err_m: mean(e[0]),
+                joint_rmse_rad: mean(e[1]),
+                object_err_m: mean(e[2]),
+            })
+            .collect()
     }
 
     /// Rates over `n` trials (at least one, so that no trials give zeros).
@@ -155,7 +253,12 @@ impl Tally {
 #[derive(Debug, Clone, Serialize)]
 pub struct EvalReport {
     pub trials: usize,
+    /// The backend the trials ran on: `kinematic` or `mujoco`.
+    pub sim: &'static str,
+    /// Table I: stage and end-to-end success rates.
     pub success: Rates,
+    /// Table II: mean goal-reaching errors per stage.
+    pub stage_errors: Vec<StageErrorRow>,
     pub results: Vec<TrialRow>,
     pub note: &'static str,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -165,7 +268,7 @@ pub struct EvalReport {
 /// `trials` random trials from `seed`; `progress` sees each as it ends.
 pub fn run_random(
     kino: &Path,
-    object: Object,
+    setup: TrialSetup,
     trials: usize,
     seed: u64,
     mut progress: impl FnMut(usize, Layout, &TrialResult),
@@ -174,16 +277,33 @@ pub fn run_random(
     for (trial, layout) in Layouts::new(seed).take(trials).enumerate() {
         let run_dir =
             std::env::temp_dir().join(format!("kino-eval-{}-{trial}", std::process::id()));
-        let r = run_trial(kino, object, layout, &run_dir);
+        let r = run_trial(kino, setup, layout, &run_dir);
         progress(trial, layout, &r);
         tally.add(layout, &r);
     }
-    EvalReport {
-        trials,
-        success: tally.rates(trials),
-        results: tally.rows,
-        note: NOTE,
-        map: None,
+    tally.report(trials, setup.sim)
+}
+
+impl Tally {
+    /// The summary of `trials` trials on `sim`.
+    pub fn report(self, trials: usize, sim: Backend) -> EvalReport {
+        EvalReport {
+            trials,
+            sim: sim_name(sim),
+            success: self.rates(trials),
+            stage_errors: self.stage_errors(),
+            results: self.rows,
+            note: note(sim),
+            map: None,
+        }
+    }
+}
+
+/// The backend's name as `kino demo --sim` spells it.
+pub fn sim_name(sim: Backend) -> &'static str {
+    match sim {
+        Backend::Kinematic => "kinematic",
+        Backend::Mujoco => "mujoco",
     }
 }
 
@@ -207,6 +327,25 @@ mod tests {
     }
 
     #[test]
+    fn a_trial_with_a_negative_coordinate_passes_it_as_a_value_not_a_flag() {
+        // Trial 16 of `kino eval --sim mujoco --trials 20` (seed 1) failed as "unexpected argument '-0'".
+        let a = trial_args(
+            TrialSetup {
+                object: Object::Box,
+                sim: Backend::Mujoco,
+            },
+            Layout {
+                object: [1.28, -0.25],
+                target: [-0.31, 0.54],
+            },
+        );
+        assert!(a.iter().any(|s| s == "--object-at=1.28,-0.25"), "{a:?}");
+        assert!(a.iter().any(|s| s == "--target=-0.31,0.54"), "{a:?}");
+        assert!(!a.iter().any(|s| s.starts_with("-0")), "{a:?}");
+        assert!(a.windows(2).any(|w| w == ["--sim", "mujoco"]), "{a:?}");
+    }
+
+    #[test]
     fn rates_count_each_stage_over_the_trials() {
         let mut t = Tally::default();
         let l = Layout {
@@ -219,6 +358,8 @@ mod tests {
             place: true,
             success: true,
             object_error_m: Some(0.1),
+            stage_errors: [Some([Some(0.05), Some(0.1), None]); 5],
+            wall_s: Some(12.0),
         };
         t.add(l, &ok);
         t.add(
@@ -237,5 +378,13 @@ mod tests {
         );
         assert_eq!(t.rows[1].trial, 1);
         assert_eq!(Tally::default().rates(0), Rates::default());
+        // Table II: means over the trials where the stage succeeded; an error no trial reported stays absent.
+        let e = t.stage_errors();
+        assert_eq!(e.len(), TABLE_II_STAGES.len());
+        assert_eq!(e[0].stage, "approach");
+        assert_eq!(e[0].trials, 2);
+        assert!((e[0].root_err_m.unwrap() - 0.05).abs() < 1e-12);
+        assert!((e[0].joint_rmse_rad.unwrap() - 0.1).abs() < 1e-12);
+        assert_eq!(e[0].object_err_m, None);
     }
 }

@@ -47,6 +47,12 @@ pub struct WbcConfig {
     pub lift_pelvis_z: f64,
     pub lift_pelvis_weight: f64,
     pub lift_torso_pitch: f64,
+    /// Lowering a held object: the first part (this fraction of the stage) bends at the hips to a pelvis height
+    /// and torso pitch, ending with the object's centre this far above where it is put down; the rest squats.
+    pub place_hinge_above_m: f64,
+    pub place_hinge_pelvis_z: f64,
+    pub place_hinge_torso_pitch: f64,
+    pub place_hinge_fraction: f64,
     /// Distance of a palm from its squeeze target within which a grasp counts as made, m.
     pub grasp_tolerance_m: f64,
     /// Transition from the previous controller's targets, s.
@@ -93,6 +99,10 @@ impl Default for WbcConfig {
             lift_pelvis_weight: 20.0,
             lift_torso_pitch: -0.1,
             carry_ahead_m: 0.42,
+            place_hinge_above_m: 0.14,
+            place_hinge_pelvis_z: 0.62,
+            place_hinge_torso_pitch: 0.5,
+            place_hinge_fraction: 0.6,
             grasp_tolerance_m: 0.16,
             blend_s: 0.5,
         }
@@ -316,9 +326,34 @@ pub struct KeyframeController {
     /// robot over backwards as it began to stand (measured from the recording).
     last_wp: Option<Waypoint>,
     last_w_pelvis_z: f64,
+    /// Where the palms reached at the grasp, in the grasp frame (along the approach, height): a lowering puts the
+    /// hands back there rather than at the designed grasp depth, which the arms fall 4–5 cm short of. Aimed at
+    /// the unreachable depth, the crouched robot leant on the box through its arms, and fell over backwards when
+    /// the box settled flat and slid from under the palms (`kino demo`, from the recordings).
+    grasp_reached: Option<(f64, f64)>,
+    /// A lowering or a release is under way: the hands' load follows the object onto the floor (picking up, the
+    /// load is the object's whole weight from the grasp on, as the lift was tuned).
+    putting_down: bool,
     /// The pelvis-height weight the current stage starts from.
     start_w_pelvis_z: f64,
     last_w_hands: f64,
+}
+
+/// Height over which a held object's weight passes from the floor to the hands, m.
+const CARRIED_OVER_M: f64 = 0.04;
+
+/// The share (0–1) of an object's weight the hands carry, from how high its centre is above where it rests on
+/// the floor: none resting upright, all once it is `CARRIED_OVER_M` higher (a box standing on one bottom edge,
+/// tipped 15–20°, is 5–7 cm higher and mostly in the hands).
+fn carried_share(o: &WbcObject) -> f64 {
+    let r = DMat3::from_quat(
+        glam::DQuat::from_xyzw(o.quat[1], o.quat[2], o.quat[3], o.quat[0]).normalize(),
+    );
+    // Resting height: the half extent along the box axis closest to vertical.
+    let rest = (0..3)
+        .max_by(|&i, &j| r.col(i).z.abs().total_cmp(&r.col(j).z.abs()))
+        .map_or(o.half_extents.z, |i| o.half_extents[i]);
+    ((o.pos.z - rest) / CARRIED_OVER_M).clamp(0.0, 1.0)
 }
 
 fn yaw_frame(r: DMat3) -> DMat3 {
@@ -379,6 +414,8 @@ impl KeyframeController {
             have_com: false,
             last_wp: None,
             last_w_pelvis_z: 20.0,
+            putting_down: false,
+            grasp_reached: None,
             start_w_pelvis_z: 20.0,
             last_w_hands: 0.0,
         })
@@ -418,6 +455,12 @@ impl KeyframeController {
             g.center = DVec3::new(c.x, c.y, g.center.z);
             g.a = r * g.a;
             g.b = r * g.b;
+            // Sideways, the box is where the hands hold it now: walking with it (turning, side steps) moves it in
+            // the palms, and a place aimed at where it was picked up pushed it 7 cm sideways out of the grip
+            // (`kino demo`, from the recording). Along the approach the pick's distance is kept: the knees' plane
+            // and the squat's reach are set by it.
+            let palms = 0.5 * (self.wb.palm_pos(0) + self.wb.palm_pos(1));
+            g.center += g.b * g.b.dot(palms - g.center);
             self.knee_plane = Some((g.a, g.near_face_offset() - self.cfg.knee_clearance_m));
         } else {
             self.knee_plane = None;
@@ -541,6 +584,7 @@ impl KeyframeController {
         let dur = goal.duration_s.max(0.0);
         // The grasp frame exists exactly while the object is held (set by the pick, cleared by the release).
         let held = self.grasp.filter(|_| self.holding);
+        self.putting_down = false;
         self.stage = match (goal.has_object, held, frame) {
             (true, None, Some(f)) => {
                 // Reach: hands wide and above the box first, so they come down outside its faces; then press.
@@ -610,8 +654,16 @@ impl KeyframeController {
                 }
                 // Never below resting on the floor.
                 c.z = c.z.max(g0.half.z);
+                let reached = self.grasp_reached.filter(|_| !up);
+                let press_at = |f: GraspFrame| match reached {
+                    Some((x, z)) => {
+                        let y = f.half.y - cfg.grasp.squeeze;
+                        [f.point(DVec3::new(x, y, z)), f.point(DVec3::new(x, -y, z))]
+                    }
+                    None => f.palm_points(&cfg.grasp, -cfg.grasp.squeeze),
+                };
                 let moved = g0.moved_to(c);
-                let press = moved.palm_points(&cfg.grasp, -cfg.grasp.squeeze);
+                let press = press_at(moved);
                 let (pz, w_z, pitch) = if up {
                     (
                         stand_z.max(cfg.lift_pelvis_z),
@@ -627,20 +679,52 @@ impl KeyframeController {
                     torso_pitch: pitch,
                     wrists: self.wrists_for(press, dir),
                 };
-                self.segments[0] = seg(dur.max(2.5), end, true, w_z);
+                let d = dur.max(2.5);
+                self.putting_down = !up;
+                if up {
+                    self.segments[0] = seg(d, end, true, w_z);
+                } else {
+                    // Lowering: first bend at the hips with the knees nearly straight, until the box is a little
+                    // above the floor, then squat. The box hangs from the two palm contacts (a hinge through
+                    // them) and rests on the upper thighs, tipped 15–19° far end down after a walk; squatting at
+                    // once raised the thighs into its near bottom edge and turned it onto its far face
+                    // (rt_tests/tests/wbc_carry.rs, 10 of 10 runs). Bent at the hips first, its far bottom edge
+                    // meets the floor while the thighs are still low, and the squat then lays it flat about
+                    // that edge.
+                    let hinge_c = moved.moved_to(c + DVec3::Z * cfg.place_hinge_above_m);
+                    let hinge_press = press_at(hinge_c);
+                    let hinge = Waypoint {
+                        com_xy: com,
+                        pelvis_z: cfg.place_hinge_pelvis_z,
+                        torso_pitch: cfg.place_hinge_torso_pitch,
+                        wrists: self.wrists_for(hinge_press, dir),
+                    };
+                    self.segments[0] = seg(
+                        d * cfg.place_hinge_fraction,
+                        hinge,
+                        true,
+                        cfg.lift_pelvis_weight,
+                    );
+                    self.segments[1] = seg(d, end, true, w_z);
+                }
                 Stage::MoveObject
             }
             (false, Some(held), _) => {
-                let f = frame.unwrap_or(held);
-                let open = f.palm_points(&cfg.grasp, cfg.grasp.clearance);
+                // The hands open outwards from where they are commanded to hold the box, in the frame the grasp
+                // moved in with the robot — not from the observed pose, which is in another frame when the robot's
+                // pose is an estimate (off by its drift: one hand pushed the box while letting go).
+                let f = held;
+                self.putting_down = true;
+                let out = f.b * (cfg.grasp.clearance + cfg.grasp.squeeze);
+                let open_wrists = [cur.wrists[0] + out, cur.wrists[1] - out];
                 let back = [
-                    open[0] - f.a * 0.15 + DVec3::Z * 0.1,
-                    open[1] - f.a * 0.15 + DVec3::Z * 0.1,
+                    open_wrists[0] - f.a * 0.15 + DVec3::Z * 0.1,
+                    open_wrists[1] - f.a * 0.15 + DVec3::Z * 0.1,
                 ];
                 self.segments[0] = seg(
                     1.0,
                     Waypoint {
-                        wrists: self.wrists_for(open, dir),
+                        wrists: open_wrists,
                         ..cur
                     },
                     true,
@@ -652,7 +736,7 @@ impl KeyframeController {
                         com_xy: com,
                         pelvis_z: stand_z,
                         torso_pitch: 0.0,
-                        wrists: self.wrists_for(back, dir),
+                        wrists: back,
                     },
                     true,
                     5.0,
@@ -663,6 +747,7 @@ impl KeyframeController {
                 // The knee plane stays (standing up beside a box just put down); the next entry clears it. The
                 // regulariser moves on from where it is.
                 self.grasp = None;
+                self.grasp_reached = None;
                 self.posture_to = goal.q;
                 // The hands keep their place while their weight fades out; the posture regulariser takes the arms.
                 self.segments[0] = seg(
@@ -768,11 +853,19 @@ impl KeyframeController {
             (kb * (c_meas.x - c_ref.x)).clamp(-lim, lim),
             (kb * (c_meas.y - c_ref.y)).clamp(-lim, lim),
         ];
+        // The share of the object's weight in the hands while putting it down: all of it in the air, none once it
+        // rests on the floor (the feed-forward and the centre-of-mass shift below otherwise hold 2 kg that the
+        // floor already carries).
+        let carried = match (self.holding, input.object) {
+            (true, Some(o)) if self.putting_down => carried_share(o),
+            (true, Some(_)) => 1.0,
+            _ => 0.0,
+        };
         // A held object moves the robot-and-object centre of mass towards it: the robot's own centre of mass is
         // placed so that the combined one is on the target.
         let held_shift = match (self.holding, input.object) {
             (true, Some(o)) => {
-                let m = self.cfg.object_mass_kg;
+                let m = self.cfg.object_mass_kg * carried;
                 let k = m / self.wb.mass;
                 [k * (o.pos.x - wp.com_xy[0]), k * (o.pos.y - wp.com_xy[1])]
             }
@@ -824,12 +917,17 @@ impl KeyframeController {
                 if progress >= 1.0 && !self.holding && hand_err < self.cfg.grasp_tolerance_m =>
             {
                 self.holding = true;
+                self.grasp_reached = self.grasp.map(|g| {
+                    let (l, r) = (g.local(palms_meas[0]), g.local(palms_meas[1]));
+                    (0.5 * (l.x + r.x), 0.5 * (l.z + r.z))
+                });
             }
             Stage::Release
                 if self.holding && self.segments[0].is_some_and(|s| self.t >= s.end_s) =>
             {
                 self.holding = false;
                 self.grasp = None;
+                self.grasp_reached = None;
             }
             _ => {}
         }
@@ -846,7 +944,9 @@ impl KeyframeController {
         self.wb.forward(&self.measured);
         let mut tau = [0.0; NUM_JOINTS];
         let load = if self.holding {
-            input.object.map(|o| (self.cfg.object_mass_kg, o.pos))
+            input
+                .object
+                .map(|o| (self.cfg.object_mass_kg * carried, o.pos))
         } else {
             None
         };
@@ -893,5 +993,35 @@ impl KeyframeController {
             goal_id: self.goal_id,
         };
         &self.cmd
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn box_at(z: f64, pitch: f64) -> WbcObject {
+        let q = glam::DQuat::from_rotation_y(pitch);
+        WbcObject {
+            pos: DVec3::new(0.5, 0.0, z),
+            quat: [q.w, q.x, q.y, q.z],
+            half_extents: DVec3::new(0.2355, 0.2295, 0.204),
+        }
+    }
+
+    #[test]
+    fn the_hands_carry_none_of_a_box_resting_on_the_floor_and_all_of_one_in_the_air() {
+        assert_eq!(carried_share(&box_at(0.204, 0.0)), 0.0);
+        assert!((carried_share(&box_at(0.224, 0.0)) - 0.5).abs() < 1e-9);
+        assert_eq!(carried_share(&box_at(0.60, 0.0)), 1.0);
+        // Standing on its far bottom edge, tipped 20°: its centre is 5.6 cm above resting, mostly in the hands.
+        let t = 20f64.to_radians();
+        let z = 0.2355 * t.sin() + 0.204 * t.cos();
+        assert_eq!(carried_share(&box_at(z, t)), 1.0);
+        // On its side the resting height is the half depth, not the half height.
+        assert_eq!(
+            carried_share(&box_at(0.2355, std::f64::consts::FRAC_PI_2)),
+            0.0
+        );
     }
 }

@@ -215,6 +215,9 @@ const OUT_OF_SIGHT_MS: u32 = 500;
 /// stands with its pelvis at 0.74–0.79 m).
 const LOOK_BELOW_ROOT_Z: f32 = 0.65;
 
+/// A carry near its goal counts as arrived below this base speed, m/s (stepping in place sways at 0.02–0.1).
+const CARRY_ARRIVED_MPS: f32 = 0.15;
+
 pub struct Executive<R: Realizer> {
     cfg: ExecutiveConfig,
     library: Library,
@@ -243,6 +246,8 @@ pub struct Executive<R: Realizer> {
     object_view: Option<(u8, bool)>,
     /// The robot stood up to look for the lost object (once per loss).
     looked_for_object: bool,
+    /// The last carry arrived while the robot still stepped (see [`CARRY_ARRIVED_MPS`]).
+    carry_arrived: bool,
     /// Both hands touch the object (as the backend reports its contacts).
     object_grasped: bool,
     /// Half extents of the object as last observed (the retargeter scales keyframes with them).
@@ -331,6 +336,7 @@ impl<R: Realizer> Executive<R> {
             // Nothing said yet: the first view, observed or not, is announced.
             object_view: Some((u8::MAX, false)),
             looked_for_object: false,
+            carry_arrived: false,
             object_grasped: false,
             object_half: None,
             retry_after_s: f64::NEG_INFINITY,
@@ -539,15 +545,18 @@ impl<R: Realizer> Executive<R> {
     }
 
     /// The readiness rule of the paper: control reports the robot stationary and the object is still.
-    fn at_rest(&self, status: &ControlStatus) -> bool {
-        // A robot that is still standing up (or damped) is not following the goal yet: not ready either.
-        let following = matches!(
+    /// A robot that is still standing up (or damped) is not following the goal yet.
+    fn following(&self, status: &ControlStatus) -> bool {
+        matches!(
             ipc_schemas::ControlMode::from_u32(status.mode),
             Some(ipc_schemas::ControlMode::HoldPose | ipc_schemas::ControlMode::Policy)
-        );
+        )
+    }
+
+    fn at_rest(&self, status: &ControlStatus) -> bool {
         // A controller still realising its goal (a whole-body stage between two of its phases) is not at rest
         // even when the robot is momentarily still.
-        following
+        self.following(status)
             && status.stationary != 0
             && status.goal_in_progress == 0
             && self.object_speed < self.cfg.object_still_mps
@@ -638,7 +647,19 @@ impl<R: Realizer> Executive<R> {
             // The last goal of the choice: finished when control reports it and everything is still.
             let ours = status.goal_id == goal.goal_id;
             let min_time = followed_s >= self.cfg.min_goal_s && elapsed >= goal.duration_s as f64;
-            if ours && min_time && self.at_rest(status) {
+            // A carry ends once the robot is near its goal and slow, without waiting for it to stand still: the
+            // loaded walking policy keeps stepping beside a goal it cannot close in on (10 s of side steps in
+            // `kino demo` while the box turned further in the palms), and the next keyframe goal makes it stand
+            // before the whole-body controller takes over (runtime/control/src/wbc.rs).
+            let carry_arrived = held == Some(HeldRule::Carried)
+                && self.following(status)
+                && status.goal_in_progress == 0
+                && self.ctx.object_held
+                && self.goal_errors(status)[0]
+                    <= self.cfg.whole_body.map_or(0.0, |r| r.carry_tol_m)
+                && state.base_lin_vel[0].hypot(state.base_lin_vel[1]) < CARRY_ARRIVED_MPS;
+            if ours && min_time && (self.at_rest(status) || carry_arrived) {
+                self.carry_arrived = carry_arrived && !self.at_rest(status);
                 let e = self.goal_errors(status);
                 let carry_tol = self.cfg.whole_body.map_or(0.0, |r| r.carry_tol_m);
                 let held_ok = match held {
@@ -679,9 +700,13 @@ impl<R: Realizer> Executive<R> {
         }
         // No goal is active: ask only when everything is at rest (a goal that timed out may have left the robot
         // moving) and not while backing off from a failed request.
-        if !self.at_rest(status) || inp.now_s < self.retry_after_s {
+        // After a carry that arrived while the robot still stepped, the next keyframe is asked for at once: its
+        // goal is what stops the walk (waiting for rest kept the robot stepping toward the carry goal).
+        let moving_on = self.carry_arrived && self.ctx.object_held;
+        if !(moving_on || self.at_rest(status)) || inp.now_s < self.retry_after_s {
             return None;
         }
+        self.carry_arrived = false;
         // No plan without the object's pose (a perception that has not yet seen it, or lost it for longer than it
         // holds a pose): planning blind sent the robot to where it stood and into a crouch before nothing.
         if self.ctx.object.is_none() && !self.ctx.object_held {

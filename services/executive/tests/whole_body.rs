@@ -132,3 +132,50 @@ fn the_reach_the_executive_assumes_is_the_whole_body_controllers() {
     assert_eq!(r.carry_ahead_m, wbc.carry_ahead_m);
     assert_eq!(r.max_lift_m, wbc.max_lift_m);
 }
+
+#[test]
+fn a_carry_near_its_goal_ends_while_the_loaded_robot_still_steps_and_the_next_keyframe_follows_at_once(
+) {
+    // The loaded walking policy steps on beside a carry goal it cannot close in on: never stationary. Within the
+    // carry tolerance and slow, the carry ends and the next keyframe is asked for without waiting for rest (its
+    // goal is what stops the walk); outside the tolerance, or still walking fast, it goes on.
+    let tol = WholeBodyReach::default().carry_tol_m as f32;
+    for (root_err, speed, ends) in [
+        (tol - 0.05, 0.05, true),
+        (tol + 0.05, 0.05, false),
+        (tol - 0.05, 0.3, false),
+    ] {
+        let mut ex = executive("carry_box", true);
+        let mut w = World::new();
+        w.object.pos = [0.5, 0.0, 0.6];
+        w.object.attached = 1;
+        w.object.contacts = object_contact::BOTH_HANDS;
+        w.status.mode = ipc_schemas::ControlMode::Policy as u32;
+        w.run_until(&mut ex, 0.1, |_| {});
+        assert!(!w.goals.is_empty(), "carry goals: {:?}", ex.take_log());
+        w.status.stationary = 0;
+        w.state.base_lin_vel = [speed, 0.0, 0.0];
+        w.report(root_err, 0.05, 0.05);
+        // The robot follows the walk's waypoints; the last one is where control reports the root error.
+        let follow = |w: &mut World| {
+            if let Some(g) = w.goals.last().filter(|g| g.kind == goal_kind::LOCOMOTION) {
+                w.state.root_pos[0] = g.root_pos[0];
+                w.state.root_pos[1] = g.root_pos[1];
+            }
+        };
+        w.run_until(&mut ex, 1.0, follow);
+        let before = w.goals.len();
+        w.run_until(&mut ex, 3.0, follow);
+        let r = &ex.records()[0];
+        if ends {
+            assert_eq!(r.succeeded, Some(true), "{r:?}");
+            assert!(
+                w.goals.len() > before && ex.records().len() >= 2,
+                "the next keyframe was asked for while the robot still stepped: {:?}",
+                ex.take_log()
+            );
+        } else {
+            assert_eq!(r.succeeded, None, "err {root_err} m at {speed} m/s: {r:?}");
+        }
+    }
+}

@@ -174,7 +174,10 @@ fn print_table(out: &DemoReport) {
     );
     if let Some(d) = out.backend_object_error_m {
         println!(
-            "object in the backend's physics: {d:.3} m from the target   the runtime's object state: {}",
+            "object in the backend's physics: {d:.3} m from the target, tilted {}   the runtime's object state: {}",
+            out.backend_object_tilt_deg
+                .map(|t| format!("{t:.1}°"))
+                .unwrap_or("-".into()),
             out.object_source
         );
     }

@@ -4,8 +4,8 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use kino_launch::eval::{self, map};
-use kino_launch::scenario::Object;
+use kino_launch::eval::{self, map, TrialSetup};
+use kino_launch::scenario::{Backend, Object};
 
 use crate::output::{kino_exe, print};
 
@@ -19,6 +19,10 @@ pub struct Args {
     pub seed: u64,
     #[arg(long, value_enum, default_value_t = Object::Box)]
     pub object: Object,
+    /// The backend of every trial: the kinematic plant (fast; measures the planning stack) or MuJoCo physics
+    /// (the walking policy and the whole-body controller; ~10–60 s of wall time per trial on 2 cores).
+    #[arg(long, value_enum, default_value_t = Backend::Kinematic)]
+    pub sim: Backend,
     /// Success-rate map: instead of the random trials (--trials, --seed are then unused), run --trials-per-cell
     /// trials at each cell of a --grid × --grid grid of placement targets covering ±2 m around the object, which
     /// starts at (1.5, 0) (cells whose centre is not 0.2–2.0 m from it are not run), and draw the map to this PNG.
@@ -35,8 +39,12 @@ pub struct Args {
 
 pub fn run(a: Args, json: bool) -> Result<()> {
     let kino = kino_exe()?;
+    let setup = TrialSetup {
+        object: a.object,
+        sim: a.sim,
+    };
     let report = match &a.map_out {
-        None => eval::run_random(&kino, a.object, a.trials, a.seed, |trial, l, r| {
+        None => eval::run_random(&kino, setup, a.trials, a.seed, |trial, l, r| {
             if !json {
                 let (o, t) = (l.object, l.target);
                 eprintln!(
@@ -65,7 +73,7 @@ pub fn run(a: Args, json: bool) -> Result<()> {
             }
             map::run_map(
                 &kino,
-                a.object,
+                setup,
                 a.grid,
                 a.trials_per_cell,
                 png,

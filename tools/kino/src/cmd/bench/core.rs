@@ -3,7 +3,7 @@
 use anyhow::Result;
 use kino_benchmarks::planner::EndToEnd;
 use kino_benchmarks::{control_loop, ipc, isolation, planner};
-use kino_launch::scenario::Object;
+use kino_launch::scenario::{Backend, Object};
 use kino_vlm_gateway::testserver::Protocol;
 
 use crate::output::{kino_exe, print};
@@ -49,6 +49,9 @@ pub struct PlannerArgs {
     pub protocol: Protocol,
     #[arg(long, value_enum, default_value_t = Object::Box)]
     pub object: Object,
+    /// Backend of the end-to-end demos: the kinematic plant, or MuJoCo physics.
+    #[arg(long, value_enum, default_value_t = Backend::Kinematic)]
+    pub sim: Backend,
 }
 
 pub fn bench_loop(a: LoopArgs, json: bool) -> Result<()> {
@@ -72,6 +75,7 @@ pub fn bench_planner(a: PlannerArgs, json: bool) -> Result<()> {
         stall_at: a.stall_at,
         protocol: a.protocol,
         object: a.object,
+        sim: a.sim,
     });
     print(
         &planner::bench_planner(&kino_exe()?, a.requests, e2e)?,
