@@ -96,7 +96,7 @@ pub fn demo_through_mock(
         "--planner".into(),
         server.planner_spec("mock-vlm"),
         "--sim".into(),
-        kino_launch::eval::sim_name(sim).into(),
+        sim.name().into(),
     ];
     let v = demo_subprocess(kino, &args, &run_dir).with_context(|| format!("kino demo ({tag})"))?;
     Ok((v, server.requests()))
@@ -237,7 +237,7 @@ fn bench_end_to_end(kino: &Path, e: &EndToEnd) -> Result<EndToEndReport> {
     )?;
     let mut out = EndToEndReport {
         protocol: protocol_name(e.protocol),
-        sim: kino_launch::eval::sim_name(e.sim),
+        sim: e.sim.name(),
         object: e.object.name(),
         stall_s: e.stall_s.max(0.0),
         stall_at_request: None,

@@ -345,12 +345,9 @@ pub fn run_chaos(cfg: &ChaosConfig) -> Result<ChaosReport, ChaosError> {
         .filter(|b| b.wake_p99_median_us > 0.0)
         .map(|b| f64::from(chaos.wake_p99_median_us) / f64::from(b.wake_p99_median_us));
     Ok(ChaosReport {
-        backend: if cfg.mujoco.is_some() {
-            "mujoco"
-        } else {
-            "kinematic"
-        }
-        .into(),
+        backend: crate::scenario::Backend::of(cfg.mujoco.is_some())
+            .name()
+            .into(),
         seed: cfg.seed,
         kills_total: kills.values().sum(),
         kills,

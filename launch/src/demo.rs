@@ -207,12 +207,9 @@ pub fn run_demo_with(
     Ok(DemoReport {
         instruction: sc.instruction.clone(),
         object: sc.object.name().into(),
-        backend: if sc.mujoco.is_some() {
-            "mujoco"
-        } else {
-            "kinematic"
-        }
-        .into(),
+        backend: crate::scenario::Backend::of(sc.mujoco.is_some())
+            .name()
+            .into(),
         robot: sc.mujoco.as_ref().map(|m| m.robot.display().to_string()),
         fell: figures.map(|f| f.fell),
         pelvis_min_m: figures.map(|f| f.pelvis_min_m),

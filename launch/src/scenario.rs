@@ -14,6 +14,25 @@ pub enum Backend {
     Mujoco,
 }
 
+impl Backend {
+    /// The backend's name as `--sim` spells it (and the reports' `backend` field).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Kinematic => "kinematic",
+            Self::Mujoco => "mujoco",
+        }
+    }
+
+    /// The backend a scenario with (or without) MuJoCo files runs on.
+    pub fn of(mujoco: bool) -> Self {
+        if mujoco {
+            Self::Mujoco
+        } else {
+            Self::Kinematic
+        }
+    }
+}
+
 /// The object of the task.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Object {
@@ -234,7 +253,7 @@ impl Scenario {
                 // on the live view, and perception's input): --camera-hz 1 each, 5 with perception.
                 let mut a = vec![
                     s("--backend"),
-                    s("mujoco"),
+                    s(Backend::Mujoco.name()),
                     s("--scene"),
                     path(&m.scene),
                     s("--robot"),

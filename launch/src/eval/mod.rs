@@ -139,7 +139,7 @@ pub fn run_trial(kino: &Path, setup: TrialSetup, layout: Layout, run_dir: &Path)
 /// The `kino demo` arguments of one trial.
 pub fn trial_args(setup: TrialSetup, layout: Layout) -> Vec<String> {
     let (o, t) = (layout.object, layout.target);
-    let sim = sim_name(setup.sim);
+    let sim = setup.sim.name();
     vec![
         "--object".to_string(),
         setup.object.name().into(),
@@ -289,21 +289,13 @@ impl Tally {
     pub fn report(self, trials: usize, sim: Backend) -> EvalReport {
         EvalReport {
             trials,
-            sim: sim_name(sim),
+            sim: sim.name(),
             success: self.rates(trials),
             stage_errors: self.stage_errors(),
             results: self.rows,
             note: note(sim),
             map: None,
         }
-    }
-}
-
-/// The backend's name as `kino demo --sim` spells it.
-pub fn sim_name(sim: Backend) -> &'static str {
-    match sim {
-        Backend::Kinematic => "kinematic",
-        Backend::Mujoco => "mujoco",
     }
 }
 

@@ -218,6 +218,40 @@ const LOOK_BELOW_ROOT_Z: f32 = 0.65;
 /// A carry near its goal counts as arrived below this base speed, m/s (stepping in place sways at 0.02–0.1).
 const CARRY_ARRIVED_MPS: f32 = 0.15;
 
+/// A locomotion goal this near is stepped to directly when its planned path loops, m (see [`direct_step`]).
+const DIRECT_STEP_MAX_M: f32 = 1.0;
+/// A path loops when it turns more than the heading change it must make plus this, rad.
+const LOOP_EXCESS_TURN_RAD: f32 = std::f32::consts::FRAC_PI_2;
+
+/// Whether to replace the planned path by one direct goal, and why (the log line).
+///
+/// A curvature-bounded (Dubins) path to a pose less than two turning radii to the side of the robot is a loop: in
+/// the eval's layouts an approach ending 0.5 m to the side and a carry to a target beside the pick turned through
+/// 300–400° (the box slid out of the palms in the turn, or the robot arrived turning and crouched 18° off the box
+/// and fell). The paper bounds curvature because its policy was trained on such paths; the walking policy here
+/// takes (vx, vy, wz) commands over its whole training range (forward, sideways and turning at once; the
+/// holosoma contract's command ranges), so a short reposition is a side step while turning, not a loop.
+pub fn direct_step(start: [f32; 3], end: [f32; 3], path: &[[f32; 3]]) -> Option<String> {
+    let d = (end[0] - start[0]).hypot(end[1] - start[1]);
+    if d.is_nan() || d > DIRECT_STEP_MAX_M || path.len() < 2 {
+        return None;
+    }
+    let mut turn = 0.0f32;
+    let mut prev = start[2];
+    for p in path {
+        turn += ipc_schemas::geom::wrap_pi_f32(p[2] - prev).abs();
+        prev = p[2];
+    }
+    let needed = ipc_schemas::geom::wrap_pi_f32(end[2] - start[2]).abs();
+    (turn > needed + LOOP_EXCESS_TURN_RAD).then(|| {
+        format!(
+            "the planned path turns {:.0}° for a {d:.2} m move needing {:.0}°: stepping there directly",
+            turn.to_degrees(),
+            needed.to_degrees()
+        )
+    })
+}
+
 pub struct Executive<R: Realizer> {
     cfg: ExecutiveConfig,
     library: Library,
@@ -988,10 +1022,14 @@ impl<R: Realizer> Executive<R> {
                 pose.root_pos[1],
                 quat_yaw_of(&pose.root_quat) as f32,
             ];
-            let path = match self.realizer.plan(start, end) {
+            let mut path = match self.realizer.plan(start, end) {
                 Ok(p) => p,
                 Err(e) => return self.realize_failed(now_s, record, e),
             };
+            if let Some(why) = direct_step(start, end, &path) {
+                self.say(format!("{}: {why}", kf.name));
+                path = vec![end];
+            }
             for (i, p) in path.iter().enumerate() {
                 let mut g = base;
                 g.kind = goal_kind::LOCOMOTION;
