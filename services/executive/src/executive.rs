@@ -218,6 +218,17 @@ const LOOK_BELOW_ROOT_Z: f32 = 0.65;
 /// A carry near its goal counts as arrived below this base speed, m/s (stepping in place sways at 0.02–0.1).
 const CARRY_ARRIVED_MPS: f32 = 0.15;
 
+/// Heading tolerance of the last goal of an approach, rad: the pursuit turns the robot the rest of the way.
+const APPROACH_HEADING_TOL_RAD: f32 = 10.0 * std::f32::consts::PI / 180.0;
+
+/// |heading of the robot − heading of the goal|, rad, in [0, π].
+fn heading_error(state: &RobotState, goal: &Goal) -> f32 {
+    ipc_schemas::geom::wrap_pi_f32(
+        (quat_yaw_of(&state.root_quat) - quat_yaw_of(&goal.root_quat)) as f32,
+    )
+    .abs()
+}
+
 /// A locomotion goal this near is stepped to directly when its planned path loops, m (see [`direct_step`]).
 const DIRECT_STEP_MAX_M: f32 = 1.0;
 /// A path loops when it turns more than the heading change it must make plus this, rad.
@@ -692,7 +703,14 @@ impl<R: Realizer> Executive<R> {
                 && self.goal_errors(status)[0]
                     <= self.cfg.whole_body.map_or(0.0, |r| r.carry_tol_m)
                 && state.base_lin_vel[0].hypot(state.base_lin_vel[1]) < CARRY_ARRIVED_MPS;
-            if ours && min_time && (self.at_rest(status) || carry_arrived) {
+            // The last goal of a walk is reached with its heading too: the robot crouches, grasps and places with its
+            // feet where they stand, and an approach that ended 18° off the box made the crouch fall (kino eval).
+            // A carry is not held back for its heading: the loaded walk turns slowly and a carry waiting to turn
+            // ended at rest outside its position tolerance (kino eval).
+            let heading_ok = goal.kind != goal_kind::LOCOMOTION
+                || held.is_some()
+                || heading_error(state, &goal) <= APPROACH_HEADING_TOL_RAD;
+            if ours && min_time && heading_ok && (self.at_rest(status) || carry_arrived) {
                 self.carry_arrived = carry_arrived && !self.at_rest(status);
                 let e = self.goal_errors(status);
                 let carry_tol = self.cfg.whole_body.map_or(0.0, |r| r.carry_tol_m);

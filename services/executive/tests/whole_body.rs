@@ -179,3 +179,43 @@ fn a_carry_near_its_goal_ends_while_the_loaded_robot_still_steps_and_the_next_ke
         }
     }
 }
+
+#[test]
+fn an_approach_that_arrives_off_its_heading_ends_only_once_the_robot_has_turned_to_it() {
+    // The box turned 30°: the approach ends facing it at 30°. Arriving at the spot still facing 0°, the robot would
+    // crouch 30° off the box with its feet fixed (an 18° error made the crouch fall in kino eval).
+    let mut ex = executive("walk_to_box", false);
+    let mut w = World::new();
+    let yaw = 30f32.to_radians();
+    w.object.quat = [(yaw / 2.0).cos(), 0.0, 0.0, (yaw / 2.0).sin()];
+    w.status.mode = ipc_schemas::ControlMode::Policy as u32;
+    w.run_until(&mut ex, 0.1, |_| {});
+    assert!(!w.goals.is_empty(), "approach goals: {:?}", ex.take_log());
+    w.report(0.02, 0.05, f32::NAN);
+    // Control follows the waypoints' positions only; the heading stays `facing`.
+    let follow = |facing: f32| {
+        move |w: &mut World| {
+            if let Some(g) = w.goals.last().filter(|g| g.kind == goal_kind::LOCOMOTION) {
+                w.state.root_pos[0] = g.root_pos[0];
+                w.state.root_pos[1] = g.root_pos[1];
+            }
+            w.state.root_quat = [(facing / 2.0).cos(), 0.0, 0.0, (facing / 2.0).sin()];
+        }
+    };
+    w.run_until(&mut ex, 3.0, follow(0.0));
+    let r = ex.records()[0].succeeded;
+    assert_eq!(
+        r,
+        None,
+        "reached at the spot but 30° off: {:?}",
+        ex.take_log()
+    );
+    w.run_until(&mut ex, 5.0, follow(yaw - 5f32.to_radians()));
+    let r = ex.records()[0].succeeded;
+    assert_eq!(
+        r,
+        Some(true),
+        "turned to within 5° of the box: {:?}",
+        ex.take_log()
+    );
+}
