@@ -68,7 +68,8 @@ pub enum ConfigError {
         value: f64,
         expected: &'static str,
     },
-    #[error("control config: hold_gains names unknown joint {0:?}")]
+    // The name as given (quoted, not escaped): the message must contain what the file says.
+    #[error("control config: hold_gains names unknown joint \"{0}\"")]
     UnknownJoint(String),
     #[error("control config: cannot parse {path}: {detail}")]
     Parse { path: String, detail: String },
