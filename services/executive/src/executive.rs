@@ -223,10 +223,8 @@ const APPROACH_HEADING_TOL_RAD: f32 = 10.0 * std::f32::consts::PI / 180.0;
 
 /// |heading of the robot − heading of the goal|, rad, in [0, π].
 fn heading_error(state: &RobotState, goal: &Goal) -> f32 {
-    ipc_schemas::geom::wrap_pi_f32(
-        (quat_yaw_of(&state.root_quat) - quat_yaw_of(&goal.root_quat)) as f32,
-    )
-    .abs()
+    ipc_schemas::geom::angle_diff(quat_yaw_of(&state.root_quat), quat_yaw_of(&goal.root_quat)).abs()
+        as f32
 }
 
 /// A locomotion goal this near is stepped to directly when its planned path loops, m (see [`direct_step`]).
