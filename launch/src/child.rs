@@ -56,6 +56,11 @@ pub struct Launch {
     pub cpus: Vec<usize>,
     pub nice: i32,
     pub output: Output,
+    /// The child gets SIGTERM when the thread that started it ends (`PR_SET_PDEATHSIG`): a supervisor killed with
+    /// SIGKILL, or crashed, leaves no process behind (a `kino eval` stopped from outside left `control`, `retarget`
+    /// and `path_planner` running for an hour, one of them at 21 % of a CPU). Only for children started from a
+    /// thread that outlives them (the supervisor's loop, the caller's thread).
+    pub stop_with_parent: bool,
 }
 
 impl Launch {
@@ -73,7 +78,14 @@ impl Launch {
             cpus: Vec::new(),
             nice: 0,
             output: Output::Inherit,
+            stop_with_parent: false,
         }
+    }
+
+    /// See [`Launch::stop_with_parent`].
+    pub fn stop_with_parent(mut self) -> Self {
+        self.stop_with_parent = true;
+        self
     }
 
     /// The project binary `name` next to the running executable.
@@ -148,8 +160,9 @@ impl Launch {
         }
         let pin = !self.cpus.is_empty();
         let nice = self.nice;
+        let parent = self.stop_with_parent.then(std::process::id);
         // SAFETY: the closure runs between fork and exec and only makes async-signal-safe system calls
-        // (sched_setaffinity, setpriority) on data prepared before the fork; it allocates nothing.
+        // (sched_setaffinity, setpriority, prctl, getppid) on data prepared before the fork; it allocates nothing.
         unsafe {
             cmd.pre_exec(move || {
                 if pin {
@@ -157,6 +170,9 @@ impl Launch {
                 }
                 if nice != 0 {
                     libc::setpriority(libc::PRIO_PROCESS, 0, nice);
+                }
+                if let Some(p) = parent {
+                    stop_with_parent(p)?;
                 }
                 Ok(())
             });
@@ -167,6 +183,26 @@ impl Launch {
             source,
         })
     }
+}
+
+/// Between fork and exec: SIGTERM to this process when its parent's thread ends; refuses to start when the parent
+/// (`parent`, its pid before the fork) is already gone, since the signal would then never come.
+///
+/// # Safety
+/// Only between fork and exec of the child (async-signal-safe calls only).
+pub unsafe fn stop_with_parent(parent: u32) -> std::io::Result<()> {
+    // SAFETY: prctl(PR_SET_PDEATHSIG) and getppid are async-signal-safe and take no pointers.
+    unsafe {
+        if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        if libc::getppid() as u32 != parent {
+            return Err(std::io::Error::other(
+                "the parent exited before the child started",
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The project binary `name` next to the running executable, or why not.
@@ -269,6 +305,40 @@ mod tests {
         assert!(!status.success(), "a SIGTERMed sleep does not exit 0");
         let _ = std::fs::remove_file(&out);
         let _ = std::fs::remove_file(&script);
+    }
+
+    #[test]
+    fn a_child_started_to_stop_with_its_parent_gets_sigterm_when_the_starting_thread_ends_and_others_do_not(
+    ) {
+        use std::os::unix::process::ExitStatusExt;
+        let start = |with_parent: bool| {
+            std::thread::spawn(move || {
+                let l = Launch::new("sleep").arg("30").quiet();
+                let l = if with_parent { l.stop_with_parent() } else { l };
+                l.spawn().unwrap()
+            })
+            .join()
+            .unwrap()
+        };
+        let (mut bound, mut free) = (start(true), start(false));
+        let t0 = Instant::now();
+        let status = loop {
+            if let Some(s) = bound.try_wait().unwrap() {
+                break s;
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(10),
+                "still running after its thread ended"
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        };
+        assert_eq!(status.signal(), Some(libc::SIGTERM), "{status:?}");
+        assert!(
+            free.try_wait().unwrap().is_none(),
+            "a child not bound to its parent runs on"
+        );
+        terminate(&free);
+        let _ = free.wait();
     }
 
     #[test]

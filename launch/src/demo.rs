@@ -281,14 +281,21 @@ pub fn demo_subprocess(
     } else {
         &["--sim", "kinematic"]
     };
-    let out = std::process::Command::new(kino)
-        .args(["demo", "--json", "--no-record"])
+    let mut cmd = std::process::Command::new(kino);
+    cmd.args(["demo", "--json", "--no-record"])
         .args(sim)
         .args(args)
         .arg("--run-dir")
-        .arg(run_dir)
-        .output()
-        .map_err(DemoError::Spawn)?;
+        .arg(run_dir);
+    let parent = std::process::id();
+    // SAFETY: the closure only makes async-signal-safe calls (see `child::stop_with_parent`); it allocates nothing.
+    // The demo (and through its supervisor every process of the trial) stops when the caller's thread ends.
+    unsafe {
+        std::os::unix::process::CommandExt::pre_exec(&mut cmd, move || {
+            crate::child::stop_with_parent(parent)
+        });
+    }
+    let out = cmd.output().map_err(DemoError::Spawn)?;
     serde_json::from_slice(&out.stdout).map_err(|source| {
         let err = String::from_utf8_lossy(&out.stderr);
         let tail: String = err

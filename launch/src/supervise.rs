@@ -157,6 +157,8 @@ fn launch_of(spec: &ProcessSpec, binary: &Path, root: &str, opts: &UpOptions) ->
         cpus: spec.cpus.clone(),
         nice: spec.nice,
         output,
+        // The loop that starts them runs until they are stopped: none outlives a supervisor that dies.
+        stop_with_parent: true,
     }
 }
 

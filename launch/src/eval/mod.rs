@@ -193,6 +193,12 @@ pub struct Tally {
 
 impl Tally {
     pub fn add(&mut self, layout: Layout, r: &TrialResult) {
+        let trial = self.rows.len();
+        self.add_numbered(trial, layout, r);
+    }
+
+    /// [`Tally::add`] with the trial's own number (a run that starts inside a seed's sequence).
+    pub fn add_numbered(&mut self, trial: usize, layout: Layout, r: &TrialResult) {
         for (c, ok) in self
             .counts
             .iter_mut()
@@ -201,7 +207,7 @@ impl Tally {
             *c += ok as usize;
         }
         self.rows.push(TrialRow {
-            trial: self.rows.len(),
+            trial,
             object: layout.object,
             target: layout.target,
             success: r.success,
@@ -265,21 +271,23 @@ pub struct EvalReport {
     pub map: Option<map::MapSummary>,
 }
 
-/// `trials` random trials from `seed`; `progress` sees each as it ends.
+/// `trials` random trials from `seed`, starting at the sequence's trial `first` (to rerun one trial of a longer
+/// evaluation alone: trial numbers are the sequence's); `progress` sees each as it ends.
 pub fn run_random(
     kino: &Path,
     setup: TrialSetup,
     trials: usize,
     seed: u64,
+    first: usize,
     mut progress: impl FnMut(usize, Layout, &TrialResult),
 ) -> EvalReport {
     let mut tally = Tally::default();
-    for (trial, layout) in Layouts::new(seed).take(trials).enumerate() {
+    for (trial, layout) in Layouts::new(seed).enumerate().skip(first).take(trials) {
         let run_dir =
             std::env::temp_dir().join(format!("kino-eval-{}-{trial}", std::process::id()));
         let r = run_trial(kino, setup, layout, &run_dir);
         progress(trial, layout, &r);
-        tally.add(layout, &r);
+        tally.add_numbered(trial, layout, &r);
     }
     tally.report(trials, setup.sim)
 }

@@ -90,6 +90,12 @@ pub struct WholeBodyReach {
     /// Root tolerance of a walk carrying the object, m: the loaded walking policy stops 0.08–0.16 m from the goal
     /// (measured in these runs; unloaded it stops within 0.06 m).
     pub carry_tol_m: f64,
+    /// A carry ends only with its heading within [`CARRY_HEADING_TOL_RAD`], or where the box would be put down within
+    /// this of the target, m: the controller lowers it where it was picked relative to the feet, so the heading
+    /// counts as much as the position (a carry judged by the root alone ended 40–45° short of a turn it had to make,
+    /// and the box went down 0.36–0.40 m from the target, five times over, in
+    /// `kino eval --sim mujoco --first 21 --trials 1`).
+    pub place_tol_m: f64,
     /// Duration of the lowering, s. Measured 2026-12-17: with 4 s the robot fell at the release in 21 of 30 runs
     /// of rt_tests/tests/wbc_carry.rs (1 of 30 with 2.5 s); in `kino demo` the place succeeded in 9 of the 10 runs
     /// (of 14) that carried the box there with 2.5 s, 3 of 6 with 4 s (stop 23).
@@ -104,6 +110,7 @@ impl Default for WholeBodyReach {
             max_lift_m: 0.45,
             lift_m: 0.40,
             carry_tol_m: 0.2,
+            place_tol_m: 0.12,
             place_s: 2.5,
         }
     }
@@ -202,7 +209,9 @@ enum HeldRule {
     Any,
     /// Release: no longer held.
     Released,
-    /// Carry: still held, the root within [`WholeBodyReach::carry_tol_m`] of the goal.
+    /// Carry: still held, the root within [`WholeBodyReach::carry_tol_m`] of the goal, and the heading within
+    /// [`CARRY_HEADING_TOL_RAD`] or the place point (where the box would be put down) within
+    /// [`WholeBodyReach::place_tol_m`] of the target.
     Carried,
 }
 
@@ -217,6 +226,10 @@ const LOOK_BELOW_ROOT_Z: f32 = 0.65;
 
 /// A carry near its goal counts as arrived below this base speed, m/s (stepping in place sways at 0.02–0.1).
 const CARRY_ARRIVED_MPS: f32 = 0.15;
+
+/// Heading tolerance of a carry, rad (see [`WholeBodyReach::place_tol_m`]): 15° at the 0.5 m stand-off puts the box
+/// down 0.14 m to the side. Not tighter: a carry ending at rest outside its tolerance fails and is walked again.
+const CARRY_HEADING_TOL_RAD: f32 = 15.0 * std::f32::consts::PI / 180.0;
 
 /// Heading tolerance of the last goal of an approach, rad: the pursuit turns the robot the rest of the way.
 const APPROACH_HEADING_TOL_RAD: f32 = 10.0 * std::f32::consts::PI / 180.0;
@@ -291,6 +304,9 @@ pub struct Executive<R: Realizer> {
     looked_for_object: bool,
     /// The last carry arrived while the robot still stepped (see [`CARRY_ARRIVED_MPS`]).
     carry_arrived: bool,
+    /// Where the object was relative to the robot when the pick was asked for (heading frame, x ahead, y left), m:
+    /// a whole-body controller puts it down there relative to the feet.
+    pick_offset: Option<[f64; 2]>,
     /// Both hands touch the object (as the backend reports its contacts).
     object_grasped: bool,
     /// Half extents of the object as last observed (the retargeter scales keyframes with them).
@@ -380,6 +396,7 @@ impl<R: Realizer> Executive<R> {
             object_view: Some((u8::MAX, false)),
             looked_for_object: false,
             carry_arrived: false,
+            pick_offset: None,
             object_grasped: false,
             object_half: None,
             retry_after_s: f64::NEG_INFINITY,
@@ -605,6 +622,34 @@ impl<R: Realizer> Executive<R> {
             && self.object_speed < self.cfg.object_still_mps
     }
 
+    /// The held object's offset from the robot where a whole-body controller puts it down (heading frame, m): as
+    /// picked, else the stand-off straight ahead.
+    fn place_offset(&self, reach: &WholeBodyReach) -> [f64; 2] {
+        self.pick_offset.unwrap_or([reach.standoff_m, 0.0])
+    }
+
+    /// Whether a carry toward `goal` stands to put the held object down: its heading within
+    /// [`CARRY_HEADING_TOL_RAD`] of the goal's, or where a whole-body controller would put the object down within
+    /// [`WholeBodyReach::place_tol_m`] of the target (always, without a whole-body controller).
+    fn carry_placed_ok(&self, state: &RobotState, goal: &Goal) -> bool {
+        let Some(reach) = self.cfg.whole_body else {
+            return true;
+        };
+        let p = self.place_point(&reach, state);
+        heading_error(state, goal) <= CARRY_HEADING_TOL_RAD
+            || (p[0] - self.target[0]).hypot(p[1] - self.target[1]) <= reach.place_tol_m
+    }
+
+    /// Where a whole-body controller would put the held object down with the robot standing as it does, m.
+    fn place_point(&self, reach: &WholeBodyReach, state: &RobotState) -> [f64; 2] {
+        let [ox, oy] = self.place_offset(reach);
+        let (sn, cs) = quat_yaw_of(&state.root_quat).sin_cos();
+        [
+            state.root_pos[0] as f64 + cs * ox - sn * oy,
+            state.root_pos[1] as f64 + sn * ox + cs * oy,
+        ]
+    }
+
     fn goal_errors(&self, status: &ControlStatus) -> [f64; 3] {
         [
             status.root_err_m as f64,
@@ -700,6 +745,7 @@ impl<R: Realizer> Executive<R> {
                 && self.ctx.object_held
                 && self.goal_errors(status)[0]
                     <= self.cfg.whole_body.map_or(0.0, |r| r.carry_tol_m)
+                && self.carry_placed_ok(state, &goal)
                 && state.base_lin_vel[0].hypot(state.base_lin_vel[1]) < CARRY_ARRIVED_MPS;
             // The last goal of a walk is reached with its heading too: the robot crouches, grasps and places with its
             // feet where they stand, and an approach that ended 18° off the box made the crouch fall (kino eval).
@@ -714,7 +760,11 @@ impl<R: Realizer> Executive<R> {
                 let carry_tol = self.cfg.whole_body.map_or(0.0, |r| r.carry_tol_m);
                 let held_ok = match held {
                     None => e[0] <= self.cfg.root_tol_m,
-                    Some(HeldRule::Carried) => e[0] <= carry_tol && self.ctx.object_held,
+                    Some(HeldRule::Carried) => {
+                        e[0] <= carry_tol
+                            && self.ctx.object_held
+                            && self.carry_placed_ok(state, &goal)
+                    }
                     Some(HeldRule::Grasped) => self.object_grasped,
                     Some(HeldRule::Held) => self.ctx.object_held,
                     Some(HeldRule::Any) => true,
@@ -1102,7 +1152,7 @@ impl<R: Realizer> Executive<R> {
     /// Places a retargeted keyframe where a whole-body controller that keeps its feet can realise it (see
     /// [`WholeBodyReach`]). Postures and heights stay the keyframe's.
     fn place_for_whole_body(
-        &self,
+        &mut self,
         kf: &kino_keyframes::library::Keyframe,
         reach: &WholeBodyReach,
         state: &RobotState,
@@ -1131,12 +1181,11 @@ impl<R: Realizer> Executive<R> {
         } else if kf.has_tag("carry") {
             let t = self.target;
             let dir = (t[1] - here[1]).atan2(t[0] - here[0]);
-            // The controller puts the box down where it was picked relative to the feet (the stand-off), not where
-            // it carries it (`carry_ahead_m`): the walk ends that far short of the target.
-            let xy = [
-                t[0] - reach.standoff_m * dir.cos(),
-                t[1] - reach.standoff_m * dir.sin(),
-            ];
+            // The controller puts the box down where it was picked relative to the feet, not where it carries it
+            // (`carry_ahead_m`): the walk ends with that point on the target.
+            let [ox, oy] = self.place_offset(reach);
+            let (sn, cs) = dir.sin_cos();
+            let xy = [t[0] - (cs * ox - sn * oy), t[1] - (sn * ox + cs * oy)];
             set_root(pose, xy, dir);
             // Where the held object should arrive: over the target at the height it is carried at.
             if let Some(o) = object {
@@ -1147,6 +1196,9 @@ impl<R: Realizer> Executive<R> {
             if let (true, Some(o)) = (kf.has_tag("pick"), object) {
                 pose.object_pos = [o[0] as f32, o[1] as f32, o[2] as f32];
                 pose.has_object = 1;
+                let (dx, dy) = (o[0] - here[0], o[1] - here[1]);
+                let (sn, cs) = yaw_here.sin_cos();
+                self.pick_offset = Some([cs * dx + sn * dy, -sn * dx + cs * dy]);
             } else if let (true, Some(o)) = (kf.has_tag("lift"), object) {
                 // Lifted as far as the controller lifts (the keyframe's box is at chest height, 0.52 m up); the
                 // controller draws it in to `carry_ahead` ahead of the feet, a few cm from where it was picked.
@@ -1154,13 +1206,14 @@ impl<R: Realizer> Executive<R> {
                 pose.has_object = 1;
                 pose.object_pos = [o[0] as f32, o[1] as f32, z as f32];
             } else if let (true, Some(o)) = (kf.has_tag("place"), object) {
-                // Lowered straight down to where it rests.
+                // Put down where the controller puts it: the pick's offset from the robot, at resting height.
                 let z = if self.target[2].is_finite() {
                     self.target[2]
                 } else {
                     o[2]
                 };
-                pose.object_pos = [o[0] as f32, o[1] as f32, z as f32];
+                let p = self.place_point(reach, state);
+                pose.object_pos = [p[0] as f32, p[1] as f32, z as f32];
                 pose.has_object = 1;
             }
         }

@@ -125,6 +125,23 @@ fn the_minimum_goal_time_counts_from_when_control_stops_realising_the_goal() {
     assert_eq!(ex.records()[0].succeeded, Some(true));
 }
 
+/// A carry asked for with the box held in both hands, the loaded robot stepping at `speed` (never stationary) and
+/// control reporting `root_err` from the goal.
+fn carrying(speed: f32, root_err: f32) -> (Executive<FakeRealizer>, World) {
+    let mut ex = executive("carry_box", true);
+    let mut w = World::new();
+    w.object.pos = [0.5, 0.0, 0.6];
+    w.object.attached = 1;
+    w.object.contacts = object_contact::BOTH_HANDS;
+    w.status.mode = ipc_schemas::ControlMode::Policy as u32;
+    w.run_until(&mut ex, 0.1, |_| {});
+    assert!(!w.goals.is_empty(), "carry goals: {:?}", ex.take_log());
+    w.status.stationary = 0;
+    w.state.base_lin_vel = [speed, 0.0, 0.0];
+    w.report(root_err, 0.05, 0.05);
+    (ex, w)
+}
+
 #[test]
 fn the_reach_the_executive_assumes_is_the_whole_body_controllers() {
     let wbc = kino_wbc::WbcConfig::default();
@@ -145,17 +162,7 @@ fn a_carry_near_its_goal_ends_while_the_loaded_robot_still_steps_and_the_next_ke
         (tol + 0.05, 0.05, false),
         (tol - 0.05, 0.3, false),
     ] {
-        let mut ex = executive("carry_box", true);
-        let mut w = World::new();
-        w.object.pos = [0.5, 0.0, 0.6];
-        w.object.attached = 1;
-        w.object.contacts = object_contact::BOTH_HANDS;
-        w.status.mode = ipc_schemas::ControlMode::Policy as u32;
-        w.run_until(&mut ex, 0.1, |_| {});
-        assert!(!w.goals.is_empty(), "carry goals: {:?}", ex.take_log());
-        w.status.stationary = 0;
-        w.state.base_lin_vel = [speed, 0.0, 0.0];
-        w.report(root_err, 0.05, 0.05);
+        let (mut ex, mut w) = carrying(speed, root_err);
         // The robot follows the walk's waypoints; the last one is where control reports the root error.
         let follow = |w: &mut World| {
             if let Some(g) = w.goals.last().filter(|g| g.kind == goal_kind::LOCOMOTION) {
@@ -218,4 +225,35 @@ fn an_approach_that_arrives_off_its_heading_ends_only_once_the_robot_has_turned_
         "turned to within 5° of the box: {:?}",
         ex.take_log()
     );
+}
+
+#[test]
+fn a_carry_at_its_goal_but_still_turning_walks_on_until_its_heading_would_put_the_box_on_the_target(
+) {
+    // The controller puts the box down where it was picked relative to the feet, ahead of the robot: at the carry
+    // goal's position but still 45° short of its heading the box would land 0.4 m from the target (kino eval trial
+    // 21 placed it 0.36–0.40 m off five times over). Turned to within 5°, the carry ends.
+    let (mut ex, mut w) = carrying(0.05, 0.03);
+    let follow = |facing: f32| {
+        move |w: &mut World| {
+            if let Some(g) = w.goals.last().filter(|g| g.kind == goal_kind::LOCOMOTION) {
+                w.state.root_pos[0] = g.root_pos[0];
+                w.state.root_pos[1] = g.root_pos[1];
+                let goal_yaw = ipc_schemas::geom::quat_yaw_f32(&g.root_quat);
+                let y = goal_yaw + facing;
+                w.state.root_quat = [(y / 2.0).cos(), 0.0, 0.0, (y / 2.0).sin()];
+            }
+        }
+    };
+    w.run_until(&mut ex, 3.0, follow(45f32.to_radians()));
+    let r = ex.records()[0].succeeded;
+    assert_eq!(
+        r,
+        None,
+        "at the goal, 45° off its heading: {:?}",
+        ex.take_log()
+    );
+    w.run_until(&mut ex, 5.0, follow(5f32.to_radians()));
+    let r = ex.records()[0].succeeded;
+    assert_eq!(r, Some(true), "turned to within 5°: {:?}", ex.take_log());
 }

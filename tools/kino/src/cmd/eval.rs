@@ -17,6 +17,10 @@ pub struct Args {
     /// Random seed of the trial layouts.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Start at this trial of the seed's sequence (trial numbers stay the sequence's): reruns one trial of a
+    /// longer evaluation alone, e.g. `--first 37 --trials 1`.
+    #[arg(long, default_value_t = 0)]
+    pub first: usize,
     #[arg(long, value_enum, default_value_t = Object::Box)]
     pub object: Object,
     /// The backend of every trial: the kinematic plant (fast; measures the planning stack) or MuJoCo physics
@@ -44,7 +48,7 @@ pub fn run(a: Args, json: bool) -> Result<()> {
         sim: a.sim,
     };
     let report = match &a.map_out {
-        None => eval::run_random(&kino, setup, a.trials, a.seed, |trial, l, r| {
+        None => eval::run_random(&kino, setup, a.trials, a.seed, a.first, |trial, l, r| {
             if !json {
                 let (o, t) = (l.object, l.target);
                 eprintln!(
