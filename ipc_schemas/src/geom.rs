@@ -192,6 +192,21 @@ pub fn quat_rotate_inv(q: &[f64; 4], v: &[f64; 3]) -> [f64; 3] {
     quat_rotate(&[q[0], -q[1], -q[2], -q[3]], v)
 }
 
+/// A world-frame planar displacement expressed in the frame of a body with heading `yaw` (x ahead, y left).
+#[inline]
+pub fn to_heading_frame(yaw: f64, dx: f64, dy: f64) -> [f64; 2] {
+    let (s, c) = yaw.sin_cos();
+    [c * dx + s * dy, -s * dx + c * dy]
+}
+
+/// A displacement given in the frame of a body with heading `yaw` (x ahead, y left), in the world frame: the inverse
+/// of [`to_heading_frame`].
+#[inline]
+pub fn from_heading_frame(yaw: f64, x: f64, y: f64) -> [f64; 2] {
+    let (s, c) = yaw.sin_cos();
+    [c * x - s * y, s * x + c * y]
+}
+
 /// A world-frame planar displacement expressed in the frame of a body with heading `yaw` (f32, for the loop).
 #[inline]
 pub fn to_heading_frame_f32(yaw: f32, dx: f32, dy: f32) -> [f32; 2] {
@@ -202,6 +217,20 @@ pub fn to_heading_frame_f32(yaw: f32, dx: f32, dy: f32) -> [f32; 2] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_displacement_taken_into_a_heading_frame_and_back_is_unchanged_and_ahead_is_along_the_heading(
+    ) {
+        let [x, y] = to_heading_frame(std::f64::consts::FRAC_PI_2, 0.0, 1.0);
+        assert!((x - 1.0).abs() < 1e-12 && y.abs() < 1e-12, "{x} {y}");
+        for yaw in [-3.0, -0.4, 0.0, 1.2, 3.1] {
+            let [x, y] = to_heading_frame(yaw, 0.3, -0.7);
+            let [dx, dy] = from_heading_frame(yaw, x, y);
+            assert!((dx - 0.3).abs() < 1e-12 && (dy + 0.7).abs() < 1e-12);
+            let f = to_heading_frame_f32(yaw as f32, 0.3, -0.7);
+            assert!((f64::from(f[0]) - x).abs() < 1e-6 && (f64::from(f[1]) - y).abs() < 1e-6);
+        }
+    }
 
     #[test]
     fn mod2pi_maps_every_input_into_the_half_open_turn() {

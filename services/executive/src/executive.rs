@@ -7,7 +7,10 @@ use serde::Serialize;
 use crate::journal::Entry;
 use crate::realize::{RealizeError, Realizer};
 use crate::BuiltinPlanner;
-use ipc_schemas::geom::{quat_mul, quat_rotate, quat_yaw_of, yaw_quat, yaw_quat_f32};
+use ipc_schemas::geom::{
+    from_heading_frame, quat_mul, quat_rotate, quat_yaw_of, to_heading_frame, yaw_quat,
+    yaw_quat_f32,
+};
 use ipc_schemas::{GoalErrors, PlannerContext, Pose2};
 
 /// A validated planner choice.
@@ -643,11 +646,8 @@ impl<R: Realizer> Executive<R> {
     /// Where a whole-body controller would put the held object down with the robot standing as it does, m.
     fn place_point(&self, reach: &WholeBodyReach, state: &RobotState) -> [f64; 2] {
         let [ox, oy] = self.place_offset(reach);
-        let (sn, cs) = quat_yaw_of(&state.root_quat).sin_cos();
-        [
-            state.root_pos[0] as f64 + cs * ox - sn * oy,
-            state.root_pos[1] as f64 + sn * ox + cs * oy,
-        ]
+        let [dx, dy] = from_heading_frame(quat_yaw_of(&state.root_quat), ox, oy);
+        [state.root_pos[0] as f64 + dx, state.root_pos[1] as f64 + dy]
     }
 
     fn goal_errors(&self, status: &ControlStatus) -> [f64; 3] {
@@ -1184,8 +1184,8 @@ impl<R: Realizer> Executive<R> {
             // The controller puts the box down where it was picked relative to the feet, not where it carries it
             // (`carry_ahead_m`): the walk ends with that point on the target.
             let [ox, oy] = self.place_offset(reach);
-            let (sn, cs) = dir.sin_cos();
-            let xy = [t[0] - (cs * ox - sn * oy), t[1] - (sn * ox + cs * oy)];
+            let [dx, dy] = from_heading_frame(dir, ox, oy);
+            let xy = [t[0] - dx, t[1] - dy];
             set_root(pose, xy, dir);
             // Where the held object should arrive: over the target at the height it is carried at.
             if let Some(o) = object {
@@ -1196,9 +1196,7 @@ impl<R: Realizer> Executive<R> {
             if let (true, Some(o)) = (kf.has_tag("pick"), object) {
                 pose.object_pos = [o[0] as f32, o[1] as f32, o[2] as f32];
                 pose.has_object = 1;
-                let (dx, dy) = (o[0] - here[0], o[1] - here[1]);
-                let (sn, cs) = yaw_here.sin_cos();
-                self.pick_offset = Some([cs * dx + sn * dy, -sn * dx + cs * dy]);
+                self.pick_offset = Some(to_heading_frame(yaw_here, o[0] - here[0], o[1] - here[1]));
             } else if let (true, Some(o)) = (kf.has_tag("lift"), object) {
                 // Lifted as far as the controller lifts (the keyframe's box is at chest height, 0.52 m up); the
                 // controller draws it in to `carry_ahead` ahead of the feet, a few cm from where it was picked.
