@@ -25,8 +25,8 @@ const STILL_SPEED: f32 = 0.05;
 const STILL_TICKS: u32 = 250;
 const CARRY_STILL_SPEED: f32 = 0.15;
 const CARRY_STILL_TICKS: u32 = 40;
-/// Braking while carrying: the pursuit target lies this many seconds of motion behind the base (gain 1: the
-/// command is −0.5 × the velocity).
+/// Braking while carrying: the pursuit target lies this many seconds of motion behind the held pose (gain 1: the
+/// command is the position error − 0.5 × the velocity).
 const BRAKE_S: f32 = 0.5;
 /// Walking with the object toward a path goal: the pursuit target is pulled back by this many seconds of motion
 /// (command = error − 1.0 × velocity), so the loaded robot, slow to stop, begins braking 0.3 m before the goal at
@@ -210,6 +210,10 @@ pub struct ManipulationSwitch {
     blend_tick: u32,
     /// The braking target while carrying towards a keyframe goal (rewritten every tick).
     brake_goal: Goal,
+    /// Where the robot stood (x, y) and how it faced when a keyframe goal found it walking with the object: the
+    /// braking holds that pose.
+    hold_pos: [f32; 2],
+    hold_quat: [f32; 4],
     switches: u64,
     /// The last tick's goal was a keyframe (the whole-body controller's, taken over or pending).
     keyframe_goal: bool,
@@ -230,6 +234,8 @@ impl ManipulationSwitch {
             from_cmd: JointCommand::default(),
             blend_tick: BLEND_TICKS,
             brake_goal: Goal::default(),
+            hold_pos: [0.0; 2],
+            hold_quat: [1.0, 0.0, 0.0, 0.0],
             switches: 0,
             keyframe_goal: false,
         }
@@ -280,6 +286,11 @@ impl Controller for ManipulationSwitch {
         let still = self.still(input);
         let keyframe = input.goal.is_some_and(|g| g.kind == goal_kind::KEYFRAME);
         let path = input.goal.is_some_and(|g| g.kind == goal_kind::LOCOMOTION);
+        if keyframe && !self.keyframe_goal {
+            let s = input.state;
+            self.hold_pos = [s.root_pos[0], s.root_pos[1]];
+            self.hold_quat = s.root_quat;
+        }
         self.keyframe_goal = keyframe;
         match self.active {
             Active::Locomotion if keyframe && still => {
@@ -305,8 +316,11 @@ impl Controller for ManipulationSwitch {
                 let holding = self.wbc.holding();
                 let walk = match (keyframe, holding, input.goal) {
                     // Carrying, zero command does not stop the walking policy (the load makes it step on): it
-                    // gets a pursuit target behind its motion, i.e. a command against its velocity, until the
-                    // next double support hands over.
+                    // holds the pose where the keyframe goal found it, with a command against its velocity
+                    // (position and damping), until the next double support hands over. A target behind the
+                    // moving base alone (damping without position) let the loaded robot step on 0.28 m past the
+                    // carry's goal at 0.1–0.25 m/s for 1.6 s; the whole-body controller then took over in motion
+                    // and the robot fell in the lowering (kino demo, 1 run of 6 with two demos at once).
                     //
                     // Walking with it toward a path goal, the same velocity term damps the pursuit (command =
                     // error − 0.5 × velocity): position control with damping, so the loaded robot stops at the goal
@@ -319,8 +333,8 @@ impl Controller for ManipulationSwitch {
                         let vw = [cs * v[0] - sn * v[1], sn * v[0] + cs * v[1]];
                         self.brake_goal = *g;
                         let (to, k) = if keyframe {
-                            self.brake_goal.root_quat = s.root_quat;
-                            ([s.root_pos[0], s.root_pos[1]], BRAKE_S)
+                            self.brake_goal.root_quat = self.hold_quat;
+                            (self.hold_pos, BRAKE_S)
                         } else {
                             ([g.root_pos[0], g.root_pos[1]], CARRY_DAMPING_S)
                         };

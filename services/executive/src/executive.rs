@@ -227,8 +227,13 @@ const OUT_OF_SIGHT_MS: u32 = 500;
 /// stands with its pelvis at 0.74–0.79 m).
 const LOOK_BELOW_ROOT_Z: f32 = 0.65;
 
-/// A carry near its goal counts as arrived below this base speed, m/s (stepping in place sways at 0.02–0.1).
-const CARRY_ARRIVED_MPS: f32 = 0.15;
+/// A carry near its goal counts as arrived below this base speed (low-passed, [`BASE_SPEED_TAU_S`]), m/s (stepping
+/// in place sways at 0.02–0.1).
+const CARRY_ARRIVED_MPS: f64 = 0.15;
+
+/// Time constant of the executive's base-speed filter, s: the loaded walk's speed swings 0.07–0.26 m/s within a
+/// step, and one sample under [`CARRY_ARRIVED_MPS`] ended a carry still walking at 0.2 m/s (kino demo).
+const BASE_SPEED_TAU_S: f64 = 0.5;
 
 /// Heading tolerance of a carry, rad (see [`WholeBodyReach::place_tol_m`]): 15° at the 0.5 m stand-off puts the box
 /// down 0.14 m to the side. Not tighter: a carry ending at rest outside its tolerance fails and is walked again.
@@ -300,6 +305,9 @@ pub struct Executive<R: Realizer> {
     start_s: Option<f64>,
     last_object: Option<(f64, [f64; 3])>,
     object_speed: f64,
+    /// Horizontal base speed low-passed with τ = [`BASE_SPEED_TAU_S`], m/s, and when it was last updated.
+    base_speed: f64,
+    base_speed_at: Option<f64>,
     /// What was last said about where the object's pose comes from: its source, and whether it was out of sight
     /// (a perceived pose older than [`OUT_OF_SIGHT_MS`]); `None` while no pose is observed.
     object_view: Option<(u8, bool)>,
@@ -395,6 +403,8 @@ impl<R: Realizer> Executive<R> {
             start_s: None,
             last_object: None,
             object_speed: 0.0,
+            base_speed: 0.0,
+            base_speed_at: None,
             // Nothing said yet: the first view, observed or not, is announced.
             object_view: Some((u8::MAX, false)),
             looked_for_object: false,
@@ -556,6 +566,13 @@ impl<R: Realizer> Executive<R> {
                 };
                 self.ctx.robot_root_z = s.root_pos[2] as f64;
                 self.ctx.robot_root_quat = s.root_quat.map(|v| v as f64);
+            }
+            let v = (s.base_lin_vel[0] as f64).hypot(s.base_lin_vel[1] as f64);
+            if v.is_finite() {
+                let dt = self.base_speed_at.map_or(f64::INFINITY, |t| inp.now_s - t);
+                let a = (dt / BASE_SPEED_TAU_S).clamp(0.0, 1.0);
+                self.base_speed += a * (v - self.base_speed);
+                self.base_speed_at = Some(inp.now_s);
             }
         }
         let observed = inp
@@ -746,7 +763,7 @@ impl<R: Realizer> Executive<R> {
                 && self.goal_errors(status)[0]
                     <= self.cfg.whole_body.map_or(0.0, |r| r.carry_tol_m)
                 && self.carry_placed_ok(state, &goal)
-                && state.base_lin_vel[0].hypot(state.base_lin_vel[1]) < CARRY_ARRIVED_MPS;
+                && self.base_speed < CARRY_ARRIVED_MPS;
             // The last goal of a walk is reached with its heading too: the robot crouches, grasps and places with its
             // feet where they stand, and an approach that ended 18° off the box made the crouch fall (kino eval).
             // A carry is not held back for its heading: the loaded walk turns slowly and a carry waiting to turn

@@ -188,6 +188,39 @@ fn a_carry_near_its_goal_ends_while_the_loaded_robot_still_steps_and_the_next_ke
 }
 
 #[test]
+fn a_carry_whose_speed_only_dips_under_the_arrival_speed_within_a_step_walks_on_until_the_robot_has_slowed(
+) {
+    // The loaded walk's speed swings within each step (0.07–0.26 m/s in kino demo): one sample under the arrival
+    // speed ended a carry still walking at 0.2 m/s, and the lowering that followed fell. The carry ends on the
+    // speed over half a second, not on one sample.
+    let tol = WholeBodyReach::default().carry_tol_m as f32;
+    for (slow, fast, ends) in [(0.05, 0.35, false), (0.03, 0.12, true)] {
+        let (mut ex, mut w) = carrying(fast, tol - 0.05);
+        let mut n = 0u32;
+        let sway = |w: &mut World| {
+            if let Some(g) = w.goals.last().filter(|g| g.kind == goal_kind::LOCOMOTION) {
+                w.state.root_pos[0] = g.root_pos[0];
+                w.state.root_pos[1] = g.root_pos[1];
+            }
+            n += 1;
+            w.state.base_lin_vel[0] = if n.is_multiple_of(4) { slow } else { fast };
+        };
+        w.run_until(&mut ex, 3.0, sway);
+        let r = ex.records()[0].succeeded;
+        if ends {
+            assert_eq!(r, Some(true), "{:?}", ex.take_log());
+        } else {
+            assert_eq!(
+                r,
+                None,
+                "a carry swinging between {slow} and {fast} m/s ended: {:?}",
+                ex.take_log()
+            );
+        }
+    }
+}
+
+#[test]
 fn an_approach_that_arrives_off_its_heading_ends_only_once_the_robot_has_turned_to_it() {
     // The box turned 30°: the approach ends facing it at 30°. Arriving at the spot still facing 0°, the robot would
     // crouch 30° off the box with its feet fixed (an 18° error made the crouch fall in kino eval).
