@@ -48,6 +48,14 @@ pub struct Layout {
     pub target: [f64; 2],
 }
 
+impl Layout {
+    /// The object starts within the success radius of the target: the task is done before it begins (the
+    /// paper's ranges put the target 0.2–2.0 m from the object, and success is within 0.3 m).
+    pub fn done_at_start(&self) -> bool {
+        (self.object[0] - self.target[0]).hypot(self.object[1] - self.target[1]) <= SUCCESS_RADIUS_M
+    }
+}
+
 /// Random layouts in the paper's ablation ranges: the object 0.5–2.3 m from the robot within ±0.6 rad of its
 /// heading, the target 0.2–2.0 m from the object in any direction. The same seed gives the same layouts.
 pub struct Layouts(rand_pcg::Pcg64);
@@ -84,6 +92,8 @@ pub struct TrialResult {
     /// The object's final distance from the target, m: in physics the backend's own (its object pose), on the
     /// kinematic plant the runtime's.
     pub object_error_m: Option<f64>,
+    /// The object's final tilt from upright, degrees (the backend's own pose; absent on the kinematic plant).
+    pub object_tilt_deg: Option<f64>,
     /// Table II: per [`TABLE_II_STAGES`] entry, the errors of its last successful keyframe (absent: none).
     pub stage_errors: [Option<StageErrors>; 5],
     /// Wall time of the trial, s.
@@ -91,6 +101,11 @@ pub struct TrialResult {
 }
 
 impl TrialResult {
+    /// A success that left the object upright by the backend's pose.
+    pub fn success_upright(&self) -> bool {
+        self.success && self.object_tilt_deg.is_some_and(|t| t < UPRIGHT_DEG)
+    }
+
     fn failed() -> Self {
         Self {
             approach: false,
@@ -98,6 +113,7 @@ impl TrialResult {
             place: false,
             success: false,
             object_error_m: None,
+            object_tilt_deg: None,
             stage_errors: [None; 5],
             wall_s: None,
         }
@@ -118,6 +134,7 @@ impl TrialResult {
             place: object_error_m.is_some_and(|e| e <= SUCCESS_RADIUS_M),
             success: v.success,
             object_error_m,
+            object_tilt_deg: v.backend_object_tilt_deg,
             stage_errors,
             wall_s: Some(v.wall_s),
         }
@@ -158,7 +175,17 @@ pub struct Rates {
     pub pick: f64,
     pub place: f64,
     pub end_to_end: f64,
+    /// End-to-end successes that also left the object standing upright (tilt under [`UPRIGHT_DEG`] by the
+    /// backend's pose; the paper's success is by position only, and a box put down on its side counts there).
+    pub end_to_end_upright: f64,
+    /// Trials whose object started within the success radius of the target (done before it began), and the
+    /// end-to-end rate over the others: the trials in which the object had to be moved.
+    pub done_at_start: usize,
+    pub end_to_end_when_moved: f64,
 }
+
+/// An object tilted less than this from upright stands upright, degrees.
+pub const UPRIGHT_DEG: f64 = 5.0;
 
 /// One line of the results table.
 #[derive(Debug, Clone, Serialize)]
@@ -168,6 +195,7 @@ pub struct TrialRow {
     pub target: [f64; 2],
     pub success: bool,
     pub object_error_m: Option<f64>,
+    pub object_tilt_deg: Option<f64>,
     pub wall_s: Option<f64>,
 }
 
@@ -186,7 +214,10 @@ pub struct StageErrorRow {
 #[derive(Debug, Clone, Default)]
 pub struct Tally {
     pub rows: Vec<TrialRow>,
-    counts: [usize; 4],
+    counts: [usize; 5],
+    /// Trials done at start, and the successes among the others.
+    done_at_start: usize,
+    moved_successes: usize,
     /// Per Table II stage: trials, and per error the sum and count of the values present.
     errors: [(usize, [(f64, usize); 3]); 5],
 }
@@ -199,12 +230,19 @@ impl Tally {
 
     /// [`Tally::add`] with the trial's own number (a run that starts inside a seed's sequence).
     pub fn add_numbered(&mut self, trial: usize, layout: Layout, r: &TrialResult) {
-        for (c, ok) in self
-            .counts
-            .iter_mut()
-            .zip([r.approach, r.pick, r.place, r.success])
-        {
+        for (c, ok) in self.counts.iter_mut().zip([
+            r.approach,
+            r.pick,
+            r.place,
+            r.success,
+            r.success_upright(),
+        ]) {
             *c += ok as usize;
+        }
+        if layout.done_at_start() {
+            self.done_at_start += 1;
+        } else {
+            self.moved_successes += r.success as usize;
         }
         self.rows.push(TrialRow {
             trial,
@@ -212,6 +250,7 @@ impl Tally {
             target: layout.target,
             success: r.success,
             object_error_m: r.object_error_m,
+            object_tilt_deg: r.object_tilt_deg,
             wall_s: r.wall_s,
         });
         for (acc, e) in self.errors.iter_mut().zip(r.stage_errors) {
@@ -245,12 +284,16 @@ impl Tally {
     /// Rates over `n` trials (at least one, so that no trials give zeros).
     pub fn rates(&self, n: usize) -> Rates {
         let n = n.max(1) as f64;
-        let [a, p, l, e] = self.counts.map(|c| c as f64 / n);
+        let [a, p, l, e, u] = self.counts.map(|c| c as f64 / n);
+        let moved = (n - self.done_at_start as f64).max(1.0);
         Rates {
             approach: a,
             pick: p,
             place: l,
             end_to_end: e,
+            end_to_end_upright: u,
+            done_at_start: self.done_at_start,
+            end_to_end_when_moved: self.moved_successes as f64 / moved,
         }
     }
 }
@@ -358,10 +401,19 @@ mod tests {
             place: true,
             success: true,
             object_error_m: Some(0.1),
+            object_tilt_deg: Some(1.0),
             stage_errors: [Some([Some(0.05), Some(0.1), None]); 5],
             wall_s: Some(12.0),
         };
         t.add(l, &ok);
+        // Within the paper's radius but on its side: a success, not an upright one.
+        t.add(
+            l,
+            &TrialResult {
+                object_tilt_deg: Some(89.0),
+                ..ok
+            },
+        );
         t.add(
             l,
             &TrialResult {
@@ -371,18 +423,31 @@ mod tests {
                 ..ok
             },
         );
-        let r = t.rates(2);
+        let r = t.rates(4);
         assert_eq!(
             (r.approach, r.pick, r.place, r.end_to_end),
-            (1.0, 0.5, 0.5, 0.5)
+            (0.75, 0.5, 0.5, 0.5)
         );
+        assert_eq!(r.end_to_end_upright, 0.25);
+        assert_eq!((r.done_at_start, r.end_to_end_when_moved), (0, 0.5));
+        // A box that starts 0.25 m from the target is a success before the task begins; the rate of the trials
+        // that had to move it leaves it out.
+        let near = Layout {
+            object: [1.0, 0.0],
+            target: [1.25, 0.0],
+        };
+        assert!(near.done_at_start() && !l.done_at_start());
+        t.add(near, &ok);
+        let r = t.rates(5);
+        assert_eq!((r.done_at_start, r.end_to_end), (1, 0.6));
+        assert_eq!(r.end_to_end_when_moved, 0.5);
         assert_eq!(t.rows[1].trial, 1);
         assert_eq!(Tally::default().rates(0), Rates::default());
         // Table II: means over the trials where the stage succeeded; an error no trial reported stays absent.
         let e = t.stage_errors();
         assert_eq!(e.len(), TABLE_II_STAGES.len());
         assert_eq!(e[0].stage, "approach");
-        assert_eq!(e[0].trials, 2);
+        assert_eq!(e[0].trials, 4);
         assert!((e[0].root_err_m.unwrap() - 0.05).abs() < 1e-12);
         assert!((e[0].joint_rmse_rad.unwrap() - 0.1).abs() < 1e-12);
         assert_eq!(e[0].object_err_m, None);

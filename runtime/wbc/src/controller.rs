@@ -100,8 +100,8 @@ impl Default for WbcConfig {
             lift_torso_pitch: -0.1,
             carry_ahead_m: 0.42,
             place_hinge_above_m: 0.14,
-            place_hinge_pelvis_z: 0.62,
-            place_hinge_torso_pitch: 0.5,
+            place_hinge_pelvis_z: 0.68,
+            place_hinge_torso_pitch: 0.6,
             place_hinge_fraction: 0.6,
             grasp_tolerance_m: 0.16,
             blend_s: 0.5,
@@ -690,7 +690,10 @@ impl KeyframeController {
                     // once raised the thighs into its near bottom edge and turned it onto its far face
                     // (rt_tests/tests/wbc_carry.rs, 10 of 10 runs). Bent at the hips first, its far bottom edge
                     // meets the floor while the thighs are still low, and the squat then lays it flat about
-                    // that edge.
+                    // that edge. The hinge keeps the knees straight enough (pelvis 0.68 m, torso 0.6 rad): with
+                    // the pelvis at 0.62 m (torso 0.5) the thighs (hip-yaw links) came up under the box's near
+                    // bottom edge, tipped it further in the palms and it slipped out forward onto its side
+                    // (MuJoCo's contacts in the recordings; 25 of 100 `kino eval` trials).
                     let hinge_c = moved.moved_to(c + DVec3::Z * cfg.place_hinge_above_m);
                     let hinge_press = press_at(hinge_c);
                     let hinge = Waypoint {
