@@ -693,7 +693,7 @@ impl KeyframeController {
                     // that edge. The hinge keeps the knees straight enough (pelvis 0.68 m, torso 0.6 rad): with
                     // the pelvis at 0.62 m (torso 0.5) the thighs (hip-yaw links) came up under the box's near
                     // bottom edge, tipped it further in the palms and it slipped out forward onto its side
-                    // (MuJoCo's contacts in the recordings; 25 of 100 `kino eval` trials).
+                    // (MuJoCo's contacts in the recordings; 20 of 100 `kino eval` trials).
                     let hinge_c = moved.moved_to(c + DVec3::Z * cfg.place_hinge_above_m);
                     let hinge_press = press_at(hinge_c);
                     let hinge = Waypoint {
