@@ -10,7 +10,8 @@
 //! the hand-over back to the policy (a 1 s blend of the leg targets; the whole-body controller keeps waist and
 //! arms, the policy sees them at its default pose and walks at 0.4 × its speed limits), the carry (≈ 0.95 m at
 //! 0.2–0.45 m/s, the box ≥ 0.34 m off the floor), the brake (with a keyframe goal while carrying, the policy holds
-//! the pose where the goal found it, with damping, until a double support hands over), the place, the release and the stand-up.
+//! the pose where the goal found it, with damping, until a double support hands over), the place, the release
+//! and the stand-up.
 //! The second test runs the same script with `sim --sensing robot`: the robot state carries only what the G1
 //! measures (a MEMS IMU with noise and bias, noisy encoders) and the estimator's root pose, velocity and
 //! contacts; MuJoCo's truth (the ground-truth topic) checks the estimate (pelvis within 4.4 cm all run) and that
