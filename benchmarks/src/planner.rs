@@ -97,6 +97,7 @@ pub fn demo_through_mock(
         server.planner_spec("mock-vlm"),
         "--sim".into(),
         sim.name().into(),
+        "--no-record".into(),
     ];
     let v = demo_subprocess(kino, &args, &run_dir).with_context(|| format!("kino demo ({tag})"))?;
     Ok((v, server.requests()))

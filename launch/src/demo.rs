@@ -269,7 +269,7 @@ fn tilt_deg(x: f64, y: f64) -> f64 {
         .to_degrees()
 }
 
-/// `KINO demo --json --no-record ARGS --run-dir DIR` as a subprocess (`kino` is the CLI binary); its summary.
+/// `KINO demo --json ARGS --run-dir DIR` as a subprocess (`kino` is the CLI binary); its summary.
 pub fn demo_subprocess(
     kino: &Path,
     args: &[String],
@@ -282,7 +282,7 @@ pub fn demo_subprocess(
         &["--sim", "kinematic"]
     };
     let mut cmd = std::process::Command::new(kino);
-    cmd.args(["demo", "--json", "--no-record"])
+    cmd.args(["demo", "--json"])
         .args(sim)
         .args(args)
         .arg("--run-dir")

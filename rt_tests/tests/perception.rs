@@ -1,7 +1,9 @@
 //! The perception process on the bus: the MuJoCo backend renders the G1's head camera and publishes the object's
 //! truth only on the evaluation topic; the `perception` process detects the box's AprilTags, places the camera by
 //! the robot state's kinematics and publishes the object state the runtime uses, flagged as perceived. Its pose is
-//! checked against the simulator's truth; when the images stop, the pose ages and is then dropped.
+//! checked against the simulator's truth; when the images stop, the pose ages and is then dropped. The recording of
+//! that run, replayed with its head camera images (`kino replay --head-images`), gives a fresh perception process
+//! the same pose: the robot-side input path for recorded images.
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -13,9 +15,10 @@ use rt_tests::bin;
 const BOX: [f64; 4] = [1.3, 0.1, 0.204, 0.35];
 
 #[test]
-fn the_perception_process_publishes_the_boxs_pose_from_the_head_camera_and_drops_it_when_the_images_stop(
+fn the_perception_process_publishes_the_boxs_pose_from_the_head_camera_drops_it_when_the_images_stop_and_sees_it_again_in_the_recording(
 ) {
     let root = rt_tests::unique_root("percept");
+    let rec_dir = std::env::temp_dir().join(&root);
     let bus = kino_bus::Bus::new(&root, "perception-test", ipc_schemas::source::TEST).unwrap();
     let mut perceived = bus.subscriber::<ObjectState>().unwrap();
     let mut truth = bus
@@ -55,6 +58,20 @@ fn the_perception_process_publishes_the_boxs_pose_from_the_head_camera_and_drops
             .spawn()
             .expect("starting perception"),
     );
+    let mut recorder = rt_tests::Children(vec![Command::new(bin("recorder"))
+        .args([
+            "--root",
+            &root,
+            "--name",
+            "run.mcap",
+            "--camera-hz",
+            "5",
+            "--out",
+        ])
+        .arg(&rec_dir)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("starting the recorder")]);
 
     // The first valid perceived pose, with the truth beside it.
     let mut truth_pose = None;
@@ -93,6 +110,10 @@ fn the_perception_process_publishes_the_boxs_pose_from_the_head_camera_and_drops
     assert!(yerr < 3.0, "yaw error {yerr:.2}°");
     assert_eq!(o.half_extents, [0.2355, 0.2295, 0.204]);
 
+    // A few more seconds of images for the recording (replayed below), then the subscriber is caught up.
+    std::thread::sleep(Duration::from_secs(4));
+    while let Ok(Some(_)) = perceived.next() {}
+
     // No more images: the pose is held with a growing age, then dropped (valid 0) — never a stale pose as new.
     // The backend is the first process: stopping it stops the images.
     kino_launch::child::terminate(&procs.0[0]);
@@ -121,6 +142,69 @@ fn the_perception_process_publishes_the_boxs_pose_from_the_head_camera_and_drops
     assert!(oldest_valid >= 1000, "held while unseen: {oldest_valid} ms");
     assert!(dropped < Duration::from_secs(4), "dropped in {dropped:?}");
     assert!(status.success(), "perception exits cleanly: {status}");
+
+    // The recording's robot states and head camera images, replayed on a fresh bus: a fresh perception process
+    // finds the box where the simulator has it.
+    kino_launch::child::terminate(&recorder.0[0]);
+    let status = recorder.0[0].wait().unwrap();
+    assert!(status.success(), "the recorder exits cleanly: {status}");
+    let replay_root = rt_tests::unique_root("percept-replay");
+    let bus2 =
+        kino_bus::Bus::new(&replay_root, "perception-test", ipc_schemas::source::TEST).unwrap();
+    let mut replayed = bus2.subscriber::<ObjectState>().unwrap();
+    let mut replay = rt_tests::Children(vec![
+        Command::new(bin("perception"))
+            .args(["--root", &replay_root, "--hold-s", "1.5"])
+            .spawn()
+            .expect("starting perception on the replay"),
+        Command::new(bin("kino"))
+            .arg("replay")
+            .arg(rec_dir.join("run.mcap"))
+            // The robot states and the images only: the recorded (perceived) object state stays out.
+            .args([
+                "--root",
+                &replay_root,
+                "--speed",
+                "2",
+                "--topics",
+                "robot_state",
+            ])
+            .args(["--head-images", "--wait-s", "10"])
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .expect("starting kino replay"),
+    ]);
+    let o = rt_tests::wait_until(Duration::from_secs(60), || {
+        while let Ok(Some(o)) = replayed.next() {
+            if o.valid != 0 {
+                return Some(o);
+            }
+        }
+        None
+    })
+    .expect("a perceived box from the replayed images within 60 s");
+    let err = (DVec3::from(o.pos.map(f64::from)) - DVec3::from(t.pos.map(f64::from))).length();
+    let yerr = angle_diff(quat_yaw_of(&o.quat), quat_yaw_of(&t.quat))
+        .abs()
+        .to_degrees();
+    eprintln!(
+        "from the recording: {:?} vs truth {:?}: {:.1} mm, yaw {:.2}°",
+        o.pos,
+        t.pos,
+        err * 1000.0,
+        yerr
+    );
+    assert_eq!(o.source, object_source::PERCEPTION);
+    assert!(err < 0.03, "position error {:.1} mm", err * 1000.0);
+    assert!(yerr < 3.0, "yaw error {yerr:.2}°");
+    let status = replay.0[1].wait().unwrap();
+    assert!(status.success(), "kino replay exits cleanly: {status}");
+    kino_launch::child::terminate(&replay.0[0]);
+    assert!(
+        replay.0[0].wait().unwrap().success(),
+        "perception exits cleanly"
+    );
+    let _ = std::fs::remove_dir_all(&rec_dir);
 }
 
 #[test]

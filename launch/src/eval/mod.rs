@@ -32,6 +32,9 @@ pub fn note(sim: Backend) -> &'static str {
 pub struct TrialSetup {
     pub object: Object,
     pub sim: Backend,
+    /// Keep each trial's MCAP recording in its run directory (to look into a failed trial afterwards); off, the
+    /// trials run without the recorder.
+    pub record: bool,
 }
 
 /// The stages of the paper's Table II (mean goal-reaching errors), by the keyframe-name tag that marks them.
@@ -141,7 +144,7 @@ impl TrialResult {
     }
 }
 
-/// One trial: `kino demo --json --no-record` (through the CLI binary `kino`) with `layout` on the setup's backend.
+/// One trial: `kino demo --json` (through the CLI binary `kino`) with `layout` on the setup's backend.
 /// A demo that prints no summary counts as failed at every stage.
 pub fn run_trial(kino: &Path, setup: TrialSetup, layout: Layout, run_dir: &Path) -> TrialResult {
     match demo_subprocess(kino, &trial_args(setup, layout), run_dir) {
@@ -157,7 +160,7 @@ pub fn run_trial(kino: &Path, setup: TrialSetup, layout: Layout, run_dir: &Path)
 pub fn trial_args(setup: TrialSetup, layout: Layout) -> Vec<String> {
     let (o, t) = (layout.object, layout.target);
     let sim = setup.sim.name();
-    vec![
+    let mut args = vec![
         "--object".to_string(),
         setup.object.name().into(),
         "--sim".into(),
@@ -165,7 +168,11 @@ pub fn trial_args(setup: TrialSetup, layout: Layout) -> Vec<String> {
         // One argument each with `=`: a negative coordinate would read as a flag.
         format!("--object-at={},{}", o[0], o[1]),
         format!("--target={},{}", t[0], t[1]),
-    ]
+    ];
+    if !setup.record {
+        args.push("--no-record".into());
+    }
+    args
 }
 
 /// Stage success rates over the trials.
@@ -315,21 +322,21 @@ pub struct EvalReport {
 }
 
 /// `trials` random trials from `seed`, starting at the sequence's trial `first` (to rerun one trial of a longer
-/// evaluation alone: trial numbers are the sequence's); `progress` sees each as it ends.
+/// evaluation alone: trial numbers are the sequence's); `progress` sees each as it ends, with its run directory.
 pub fn run_random(
     kino: &Path,
     setup: TrialSetup,
     trials: usize,
     seed: u64,
     first: usize,
-    mut progress: impl FnMut(usize, Layout, &TrialResult),
+    mut progress: impl FnMut(usize, Layout, &TrialResult, &Path),
 ) -> EvalReport {
     let mut tally = Tally::default();
     for (trial, layout) in Layouts::new(seed).enumerate().skip(first).take(trials) {
         let run_dir =
             std::env::temp_dir().join(format!("kino-eval-{}-{trial}", std::process::id()));
         let r = run_trial(kino, setup, layout, &run_dir);
-        progress(trial, layout, &r);
+        progress(trial, layout, &r, &run_dir);
         tally.add_numbered(trial, layout, &r);
     }
     tally.report(trials, setup.sim)
@@ -376,6 +383,7 @@ mod tests {
             TrialSetup {
                 object: Object::Box,
                 sim: Backend::Mujoco,
+                record: false,
             },
             Layout {
                 object: [1.28, -0.25],
@@ -386,6 +394,7 @@ mod tests {
         assert!(a.iter().any(|s| s == "--target=-0.31,0.54"), "{a:?}");
         assert!(!a.iter().any(|s| s.starts_with("-0")), "{a:?}");
         assert!(a.windows(2).any(|w| w == ["--sim", "mujoco"]), "{a:?}");
+        assert!(a.iter().any(|s| s == "--no-record"), "{a:?}");
     }
 
     #[test]

@@ -1,5 +1,7 @@
 //! The recorder process: a **poller** thread that drains every subscription into a bounded queue (never
-//! blocking: when the queue is full a sample is dropped and counted) and a **writer** thread that turns samples
+//! blocking: when the queue is full a sample is dropped and counted; the last quarter of the queue is kept for the
+//! event topics — goals, planner log, safety overrides, VLM traffic — so a writer falling behind the 500 Hz streams
+//! thins those streams and keeps every event) and a **writer** thread that turns samples
 //! into MCAP records, compresses chunks in-thread and closes a chunk at least every `flush_period` so a `kill -9`
 //! loses at most that much. Both threads run at nice 19, optionally pinned to the non-real-time cores.
 //!
@@ -453,6 +455,8 @@ impl SeqTrack {
 
 struct Poller {
     tx: mpsc::SyncSender<(Sample, u64)>,
+    /// Queue length from which stream samples are dropped (see [`stream_limit`]).
+    stream_limit: usize,
     shared: Arc<Shared>,
     seq: [SeqTrack; RECORDED.len()],
     disconnected: bool,
@@ -465,6 +469,12 @@ impl Poller {
         let missed = self.seq[i].missed(s.header().seq);
         if missed > 0 {
             self.shared.missed[i].fetch_add(missed, Ordering::Relaxed);
+        }
+        if crate::sink::is_stream(crate::sink::topic(&s))
+            && self.shared.queue_len.load(Ordering::Relaxed) >= self.stream_limit
+        {
+            self.shared.queue_drops[i].fetch_add(1, Ordering::Relaxed);
+            return;
         }
         match self.tx.try_send((s, ipc_schemas::monotonic_ns())) {
             Ok(()) => {
@@ -479,6 +489,13 @@ impl Poller {
             }
         }
     }
+}
+
+/// The queue length from which the periodic streams are dropped: three quarters of the queue (a lockstep simulation
+/// runs faster than real time and its 500 Hz streams outrun a nice-19 writer; with one shared limit a goal arriving
+/// at a full queue was dropped, 9 of 15 in a `kino eval` trial).
+fn stream_limit(capacity: usize) -> usize {
+    capacity - capacity / 4
 }
 
 fn poll_loop(
@@ -502,6 +519,7 @@ fn poll_loop(
     };
     let mut p = Poller {
         tx,
+        stream_limit: stream_limit(cfg.queue_capacity),
         shared,
         seq: [SeqTrack::default(); RECORDED.len()],
         disconnected: false,
@@ -596,4 +614,42 @@ fn write_loop<W: Write + Seek>(
         .writer_cpu_ns
         .store(thread_cpu_ns(), Ordering::Relaxed);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipc_schemas::{Goal, RobotState};
+
+    #[test]
+    fn a_queue_full_of_robot_states_still_takes_every_goal() {
+        let (tx, rx) = mpsc::sync_channel(8);
+        let mut p = Poller {
+            tx,
+            stream_limit: stream_limit(8),
+            shared: Arc::new(Shared::default()),
+            seq: [SeqTrack::default(); RECORDED.len()],
+            disconnected: false,
+        };
+        for _ in 0..20 {
+            p.offer(Sample::RobotState(RobotState::default()));
+        }
+        for _ in 0..2 {
+            p.offer(Sample::Goal(Goal::default()));
+        }
+        let counts = p.shared.counts();
+        let rs = crate::sink::topic_index(ipc_schemas::Topic::RobotState).unwrap();
+        let goal = crate::sink::topic_index(ipc_schemas::Topic::Goal).unwrap();
+        assert_eq!(
+            counts[rs].queue_drops, 14,
+            "6 of 20 robot states fit under the streams' limit"
+        );
+        assert_eq!(counts[goal].queue_drops, 0);
+        let queued: Vec<_> = rx.try_iter().map(|(s, _)| crate::sink::topic(&s)).collect();
+        assert_eq!(queued.len(), 8);
+        assert_eq!(
+            queued[6..],
+            [ipc_schemas::Topic::Goal, ipc_schemas::Topic::Goal]
+        );
+    }
 }

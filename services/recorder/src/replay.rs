@@ -2,8 +2,10 @@
 //! as fast as possible, so the executive or the retargeter can be re-run offline on recorded data.
 //!
 //! Messages are sent with their recorded headers (sequence number, source) byte for byte; only the time stamp is,
-//! by default, shifted to "now" so consumers that judge inputs by their age accept them. Camera frames are
-//! recorded as images for viewing only and are not replayed.
+//! by default, shifted to "now" so consumers that judge inputs by their age accept them. Camera frames have no
+//! packed form (they are recorded as images); with [`ReplayConfig::head_images`] the head camera's recorded images
+//! go out as camera frames, between the robot states they were taken with, so the perception process runs on a
+//! recording as it runs on the robot's camera.
 
 use crate::read::{bus_messages, ReadError, Recorded};
 use crate::sink::Sample;
@@ -35,6 +37,8 @@ pub struct ReplayConfig {
     /// Wait up to this long for at least one subscriber on every replayed topic before starting.
     pub wait_for_subscribers: Duration,
     pub node_name: String,
+    /// Also publish the head camera's recorded images (`/camera/head/image`) as camera frames.
+    pub head_images: bool,
 }
 
 impl ReplayConfig {
@@ -46,6 +50,7 @@ impl ReplayConfig {
             stamps: StampMode::Shifted,
             wait_for_subscribers: Duration::ZERO,
             node_name: format!("replay-{}", std::process::id()),
+            head_images: false,
         }
     }
 }
@@ -58,6 +63,15 @@ pub enum ReplayError {
     Bus(#[from] BusError),
     #[error("sending on {topic}: {detail}")]
     Send { topic: &'static str, detail: String },
+    #[error(
+        "{path}: a {width}x{height} head camera image does not fit a camera frame ({max} bytes)"
+    )]
+    ImageTooLarge {
+        path: std::path::PathBuf,
+        width: usize,
+        height: usize,
+        max: usize,
+    },
 }
 
 /// What a replay published.
@@ -144,6 +158,7 @@ struct Ports {
     safety: Option<Port<ipc_schemas::SafetyOverride>>,
     vlm_request: Option<Port<ipc_schemas::VlmRequest>>,
     vlm_reply: Option<Port<ipc_schemas::VlmReply>>,
+    camera: Option<Port<ipc_schemas::CameraFrame>>,
 }
 
 fn open<T: ipc_schemas::Message + Default>(
@@ -168,6 +183,7 @@ impl Ports {
             Topic::SafetyOverride => open(&mut self.safety, bus),
             Topic::VlmRequest => open(&mut self.vlm_request, bus),
             Topic::VlmReply => open(&mut self.vlm_reply, bus),
+            Topic::Camera => open(&mut self.camera, bus),
             _ => Ok(()),
         }
     }
@@ -186,7 +202,8 @@ impl Ports {
             planner_log,
             safety,
             vlm_request,
-            vlm_reply
+            vlm_reply,
+            camera
         );
         v
     }
@@ -212,10 +229,41 @@ impl Ports {
             Sample::SafetyOverride(m) => go(&mut self.safety, *m, shift),
             Sample::VlmRequest(m) => go(&mut self.vlm_request, **m, shift),
             Sample::VlmReply(m) => go(&mut self.vlm_reply, **m, shift),
+            // Only the head camera's frames are ever replayed (see `head_frames`).
+            Sample::Camera(m) => go(&mut self.camera, **m, shift),
             // Evaluation only: a replay drives the runtime with what it used, not with the simulator's truth.
-            Sample::Camera(_) | Sample::ObjectTruth(_) => Ok(()),
+            Sample::ObjectTruth(_) => Ok(()),
         }
     }
+}
+
+/// The head camera's recorded images of `path` as camera frames, stamped and numbered in recorded order.
+pub fn head_frames(path: &Path) -> Result<Vec<Recorded>, ReplayError> {
+    let images = crate::read::images(path, "/camera/head/image")?;
+    let mut out = Vec::with_capacity(images.len());
+    for (i, img) in images.into_iter().enumerate() {
+        let mut f = Box::<ipc_schemas::CameraFrame>::default();
+        if img.rgb.len() > f.data.len() {
+            return Err(ReplayError::ImageTooLarge {
+                path: path.to_path_buf(),
+                width: img.width,
+                height: img.height,
+                max: f.data.len(),
+            });
+        }
+        f.header.seq = i as u64 + 1;
+        f.header.stamp_ns = img.log_time;
+        f.header.source = ipc_schemas::source::REPLAY;
+        f.width = img.width as u32;
+        f.height = img.height as u32;
+        f.camera = ipc_schemas::camera_id::HEAD;
+        f.data[..img.rgb.len()].copy_from_slice(&img.rgb);
+        out.push(Recorded {
+            log_time: img.log_time,
+            sample: Sample::Camera(f),
+        });
+    }
+    Ok(out)
 }
 
 /// Replays `path` on `cfg.root` until the end of the recording or `stop`.
@@ -224,7 +272,12 @@ pub fn replay(
     cfg: &ReplayConfig,
     stop: &AtomicBool,
 ) -> Result<ReplayReport, ReplayError> {
-    let msgs: Vec<Recorded> = bus_messages(path, cfg.topics.as_deref())?;
+    let mut msgs: Vec<Recorded> = bus_messages(path, cfg.topics.as_deref())?;
+    if cfg.head_images {
+        msgs.extend(head_frames(path)?);
+        // Stable: a frame recorded at the same time as a robot state stays after it.
+        msgs.sort_by_key(|m| m.log_time);
+    }
     let bus = Bus::new(&cfg.root, &cfg.node_name, ipc_schemas::source::REPLAY)?;
     let mut ports = Ports::default();
     for m in &msgs {

@@ -30,6 +30,20 @@ pub const RECORDED: [Topic; 11] = [
     Topic::ObjectTruth,
 ];
 
+/// A periodic stream (robot state, commands, object state, control status, camera frames), as opposed to an event
+/// topic whose every sample matters (goals, planner log, safety overrides, VLM traffic).
+pub fn is_stream(t: Topic) -> bool {
+    matches!(
+        t,
+        Topic::RobotState
+            | Topic::ObjectState
+            | Topic::JointCommand
+            | Topic::ControlStatus
+            | Topic::Camera
+            | Topic::ObjectTruth
+    )
+}
+
 /// Index of a recorded topic in [`RECORDED`].
 pub fn topic_index(t: Topic) -> Option<usize> {
     RECORDED.iter().position(|x| *x == t)

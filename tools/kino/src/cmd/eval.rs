@@ -36,6 +36,10 @@ pub struct Args {
     /// Cells per side of the map (--map-out); each trial takes ~17 s on the kinematic plant.
     #[arg(long, default_value_t = 5)]
     pub grid: usize,
+    /// Keep each trial's recording (`recording.mcap`, and the summary) in its run directory,
+    /// `$TMPDIR/kino-eval-PID-TRIAL`, to look into a failed trial afterwards (its path is printed).
+    #[arg(long)]
+    pub record: bool,
     /// Trials per cell of the map (--map-out).
     #[arg(long, default_value_t = 1)]
     pub trials_per_cell: usize,
@@ -46,17 +50,30 @@ pub fn run(a: Args, json: bool) -> Result<()> {
     let setup = TrialSetup {
         object: a.object,
         sim: a.sim,
+        record: a.record,
     };
     let report = match &a.map_out {
-        None => eval::run_random(&kino, setup, a.trials, a.seed, a.first, |trial, l, r| {
-            if !json {
-                let (o, t) = (l.object, l.target);
-                eprintln!(
-                    "trial {trial}: object ({:.2}, {:.2}) target ({:.2}, {:.2}) → success {}",
-                    o[0], o[1], t[0], t[1], r.success
+        None => eval::run_random(
+            &kino,
+            setup,
+            a.trials,
+            a.seed,
+            a.first,
+            |trial, l, r, dir| {
+                if !json {
+                    let (o, t) = (l.object, l.target);
+                    eprintln!(
+                    "trial {trial}: object ({:.2}, {:.2}) target ({:.2}, {:.2}) → success {} ({})",
+                    o[0],
+                    o[1],
+                    t[0],
+                    t[1],
+                    r.success,
+                    dir.display()
                 );
-            }
-        }),
+                }
+            },
+        ),
         Some(png) => {
             if a.grid == 0 {
                 bail!("--grid must be at least 1");

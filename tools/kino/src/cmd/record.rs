@@ -38,6 +38,10 @@ pub struct ReplayArgs {
     /// Wait up to this many seconds for a subscriber on every replayed topic.
     #[arg(long, default_value_t = 0.0)]
     pub wait_s: f64,
+    /// Also publish the head camera's recorded images as camera frames (the perception process then runs on the
+    /// recording as on the robot's camera).
+    #[arg(long)]
+    pub head_images: bool,
     /// Serve the replay to the live Foxglove view on ADDR:PORT (default 127.0.0.1:8765); the replay starts once
     /// a client connected (or after --foxglove-wait-s).
     #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = kino_launch::foxglove::DEFAULT_ADDR)]
@@ -135,6 +139,7 @@ pub fn replay(a: ReplayArgs, json: bool) -> anyhow::Result<()> {
     cfg.speed = if a.fast { None } else { Some(a.speed) };
     cfg.stamps = a.stamps;
     cfg.wait_for_subscribers = Duration::from_secs_f64(a.wait_s.max(0.0));
+    cfg.head_images = a.head_images;
     if let Some(ts) = &a.topics {
         let topics = ts
             .iter()
