@@ -101,7 +101,7 @@ impl Default for WbcConfig {
             carry_ahead_m: 0.42,
             place_hinge_above_m: 0.14,
             place_hinge_pelvis_z: 0.68,
-            place_hinge_torso_pitch: 0.6,
+            place_hinge_torso_pitch: 0.75,
             place_hinge_fraction: 0.6,
             grasp_tolerance_m: 0.16,
             blend_s: 0.5,
@@ -690,10 +690,12 @@ impl KeyframeController {
                     // once raised the thighs into its near bottom edge and turned it onto its far face
                     // (rt_tests/tests/wbc_carry.rs, 10 of 10 runs). Bent at the hips first, its far bottom edge
                     // meets the floor while the thighs are still low, and the squat then lays it flat about
-                    // that edge. The hinge keeps the knees straight enough (pelvis 0.68 m, torso 0.6 rad): with
+                    // that edge. The hinge keeps the knees straight enough (pelvis 0.68 m, torso 0.75 rad): with
                     // the pelvis at 0.62 m (torso 0.5) the thighs (hip-yaw links) came up under the box's near
                     // bottom edge, tipped it further in the palms and it slipped out forward onto its side
-                    // (MuJoCo's contacts in the recordings; 20 of 100 `kino eval` trials).
+                    // (MuJoCo's contacts in the recordings; 20 of 100 `kino eval` trials). The deeper bend (0.75
+                    // rad, from 0.6) takes the hands lower before the squat: place 0.91 → 0.96 over the same 100
+                    // trials. Moving the box 6 cm further out instead made it worse (33 of 43).
                     let hinge_c = moved.moved_to(c + DVec3::Z * cfg.place_hinge_above_m);
                     let hinge_press = press_at(hinge_c);
                     let hinge = Waypoint {
