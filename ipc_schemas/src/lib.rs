@@ -87,6 +87,7 @@ wire_enum! {
         Supervisor = 9, SUPERVISOR, "supervisor";
         Replay = 10, REPLAY, "replay";
         Perception = 11, PERCEPTION, "perception";
+        Camera = 12, CAMERA, "camera";
         Test = 100, TEST, "test";
     }
 }

@@ -54,6 +54,7 @@ const LAYERS: &[(&str, u32, u32)] = &[
     ("kino_recorder", 3, 0),
     ("kino_g1_bridge", 3, 0),
     ("kino_perception_service", 3, 0),
+    ("kino_camera_service", 3, 0),
     ("kino_foxglove", 3, 0),
     // 4: orchestration, and the benchmarks that run through it.
     ("kino_launch", 4, 0),
