@@ -32,6 +32,12 @@ pub struct WbcConfig {
     /// its velocity, both ankles together (positive pitch torque pushes the body back over the feet).
     pub ankle_kp: f64,
     pub ankle_kd: f64,
+    /// The same sideways: ankle roll torque per metre of centre-of-mass error to the left of its target and per
+    /// m/s, both ankles together (negative roll torque pushes the body right), each ankle's share bounded by
+    /// `ankle_roll_max_nm` (a foot tips onto its edge beyond its half-width times its load).
+    pub ankle_roll_kp: f64,
+    pub ankle_roll_kd: f64,
+    pub ankle_roll_max_nm: f64,
     pub balance_limit_m: f64,
     /// Lowest pelvis height the IK may choose, m.
     pub pelvis_min_z: f64,
@@ -91,6 +97,12 @@ impl Default for WbcConfig {
             // 0.50–0.52 m only, 1500/300 over the whole range.
             ankle_kp: 1500.0,
             ankle_kd: 300.0,
+            // The G1's foot is ~0.1 m wide: under half the robot's weight (~170 N) it tips at ~8 N·m about its
+            // edge. The crouched robot drifted 4–10 cm sideways with an ankle roll at its limit before falls in
+            // the squat and the stand-up (`kino eval` layouts, from the recordings).
+            ankle_roll_kp: 300.0,
+            ankle_roll_kd: 60.0,
+            ankle_roll_max_nm: 6.0,
             balance_limit_m: 0.04,
             pelvis_min_z: 0.40,
             knee_clearance_m: 0.07,
@@ -285,6 +297,9 @@ const HELD_JOINTS: usize = 12;
 
 /// SDK indices of the ankle pitch joints (left, right).
 const ANKLE_PITCH: [usize; 2] = [4, 10];
+
+/// SDK indices of the ankle roll joints (left, right).
+const ANKLE_ROLL: [usize; 2] = [5, 11];
 
 /// The whole-body keyframe controller.
 pub struct KeyframeController {
@@ -973,6 +988,15 @@ impl KeyframeController {
             let t_ank = (self.cfg.ankle_kp * ex + self.cfg.ankle_kd * vx) * 0.5;
             for &j in &ANKLE_PITCH {
                 tau[j] += t_ank;
+            }
+            let left = heading.col(1);
+            let ey = (c_meas.x - des[0]) * left.x + (c_meas.y - des[1]) * left.y;
+            let vy = self.com_vel.x * left.x + self.com_vel.y * left.y;
+            let m = self.cfg.ankle_roll_max_nm;
+            let t_roll =
+                (-(self.cfg.ankle_roll_kp * ey + self.cfg.ankle_roll_kd * vy) * 0.5).clamp(-m, m);
+            for &j in &ANKLE_ROLL {
+                tau[j] += t_roll;
             }
         }
         let fade = if self.cfg.blend_s > 0.0 {
