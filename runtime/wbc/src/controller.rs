@@ -981,20 +981,18 @@ impl KeyframeController {
         // divergence the reference alone does not stop; the ankles add a torque against the measured centre of
         // mass error and velocity (heading frame), split over both feet.
         {
-            let fwd = heading.col(0);
+            // Error and velocity in the heading frame: x ahead, y to the left.
             let des = [wp.com_xy[0] - held_shift[0], wp.com_xy[1] - held_shift[1]];
-            let ex = (c_meas.x - des[0]) * fwd.x + (c_meas.y - des[1]) * fwd.y;
-            let vx = self.com_vel.x * fwd.x + self.com_vel.y * fwd.y;
-            let t_ank = (self.cfg.ankle_kp * ex + self.cfg.ankle_kd * vx) * 0.5;
+            let err = DVec3::new(c_meas.x - des[0], c_meas.y - des[1], 0.0);
+            let vel = DVec3::new(self.com_vel.x, self.com_vel.y, 0.0);
+            let (e, v) = (heading.transpose() * err, heading.transpose() * vel);
+            let t_ank = (self.cfg.ankle_kp * e.x + self.cfg.ankle_kd * v.x) * 0.5;
             for &j in &ANKLE_PITCH {
                 tau[j] += t_ank;
             }
-            let left = heading.col(1);
-            let ey = (c_meas.x - des[0]) * left.x + (c_meas.y - des[1]) * left.y;
-            let vy = self.com_vel.x * left.x + self.com_vel.y * left.y;
             let m = self.cfg.ankle_roll_max_nm;
             let t_roll =
-                (-(self.cfg.ankle_roll_kp * ey + self.cfg.ankle_roll_kd * vy) * 0.5).clamp(-m, m);
+                (-(self.cfg.ankle_roll_kp * e.y + self.cfg.ankle_roll_kd * v.y) * 0.5).clamp(-m, m);
             for &j in &ANKLE_ROLL {
                 tau[j] += t_roll;
             }

@@ -189,9 +189,12 @@ impl V4l2Camera {
                     return Ok(false);
                 }
                 Ok(match out {
+                    // The length was checked above; the size against the frame at open.
                     Some(f) => {
                         let ok = convert::to_frame(&layout, &buf, f);
-                        f.camera = camera_id::HEAD;
+                        if ok {
+                            f.camera = camera_id::HEAD;
+                        }
                         ok
                     }
                     None => true,

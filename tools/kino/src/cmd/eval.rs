@@ -53,27 +53,22 @@ pub fn run(a: Args, json: bool) -> Result<()> {
         record: a.record,
     };
     let report = match &a.map_out {
-        None => eval::run_random(
-            &kino,
-            setup,
-            a.trials,
-            a.seed,
-            a.first,
-            |trial, l, r, dir| {
+        None => {
+            let progress = |trial,
+                            l: eval::Layout,
+                            r: &eval::TrialResult,
+                            dir: &std::path::Path| {
                 if !json {
-                    let (o, t) = (l.object, l.target);
+                    let ([ox, oy], [tx, ty]) = (l.object, l.target);
+                    let ok = r.success;
                     eprintln!(
-                    "trial {trial}: object ({:.2}, {:.2}) target ({:.2}, {:.2}) → success {} ({})",
-                    o[0],
-                    o[1],
-                    t[0],
-                    t[1],
-                    r.success,
-                    dir.display()
-                );
+                        "trial {trial}: object ({ox:.2}, {oy:.2}) target ({tx:.2}, {ty:.2}) → success {ok} ({})",
+                        dir.display()
+                    );
                 }
-            },
-        ),
+            };
+            eval::run_random(&kino, setup, a.trials, a.seed, a.first, progress)
+        }
         Some(png) => {
             if a.grid == 0 {
                 bail!("--grid must be at least 1");
