@@ -202,8 +202,9 @@ struct Active {
 /// A stage of a whole-body controller that keeps its feet: the pelvis height and its sway are that controller's
 /// choice (its IK trades them for the hands), so the root error is reported but the stage is judged by the object,
 /// as the backend measures it: grasped, held or let go, and where it is. A carry is judged by both.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum HeldRule {
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HeldRule {
     /// Pick: both hands on the object at the end (it may still rest on the floor: the pick ends as it leaves it).
     Grasped,
     /// Lift: held (off the floor, touched by nothing but the robot) at the end.
@@ -337,7 +338,17 @@ pub struct Executive<R: Realizer> {
     /// with the stage's name, checked against the first observation of the object.
     resume_elapsed_s: Option<f64>,
     resume_check: Option<(bool, String)>,
+    /// Resuming: the stage that was under way when the executive stopped (its journaled goals), adopted once
+    /// control's status shows which goal it follows.
+    in_flight: Option<InFlight>,
     resumes: u32,
+}
+
+/// A journaled stage that had begun and not finished.
+struct InFlight {
+    record: StageRecord,
+    goals: Vec<Goal>,
+    held: Option<HeldRule>,
 }
 
 /// What [`Executive::resume`] found in a journal.
@@ -420,6 +431,7 @@ impl<R: Realizer> Executive<R> {
             journal_out: Vec::new(),
             resume_elapsed_s: None,
             resume_check: None,
+            in_flight: None,
             resumes: 0,
         }
     }
@@ -451,6 +463,31 @@ impl<R: Realizer> Executive<R> {
             match e {
                 Entry::Done { summary } => return Resume::Done(summary.clone()),
                 Entry::Resumed { .. } => self.resumes += 1,
+                Entry::Begin {
+                    record,
+                    goals,
+                    held,
+                    pick_offset,
+                    target_z,
+                    held_transform,
+                } => {
+                    if let Some(t) = held_transform {
+                        self.held_transform = Some(t.get());
+                    }
+                    if pick_offset.is_some() {
+                        self.pick_offset = *pick_offset;
+                    }
+                    if let Some(z) =
+                        target_z.filter(|z| z.is_finite() && !self.target[2].is_finite())
+                    {
+                        self.set_target_z(z);
+                    }
+                    self.in_flight = (!goals.is_empty()).then(|| InFlight {
+                        record: record.clone(),
+                        goals: goals.iter().map(Goal::from).collect(),
+                        held: *held,
+                    });
+                }
                 Entry::Stage {
                     record,
                     succeeded,
@@ -470,18 +507,21 @@ impl<R: Realizer> Executive<R> {
                     self.next_goal_id = self.next_goal_id.max(*next_goal_id);
                     self.resume_elapsed_s = Some(*elapsed_s);
                     self.resume_check = Some((*object_held, record.name.clone()));
+                    // The stage begun last has finished.
+                    self.in_flight = None;
                 }
                 Entry::Start { .. } => {}
             }
         }
         self.resumes += 1;
-        if self.resume_check.is_none() {
-            // No stage had finished: nothing to check against the world.
+        if self.resume_check.is_none() && self.in_flight.is_none() {
+            // No stage had finished or begun: nothing to check against the world.
             self.journal_out.push(Entry::Resumed {
                 stages: 0,
                 after: None,
                 world_agrees: true,
                 elapsed_s: 0.0,
+                adopted: None,
             });
         }
         // Goal ids continue past anything the killed executive may have sent after its last entry.
@@ -495,6 +535,70 @@ impl<R: Realizer> Executive<R> {
                 .unwrap_or_default()
         ));
         Resume::Resumed { stages, after }
+    }
+
+    /// The first step with control's status after a resume: the stage that was under way is followed to its end when
+    /// control still follows one of its goals (control kept it through the kill, and the world is wherever that goal
+    /// has taken it: judging the last finished stage against it would misread a lift under way as a failed pick);
+    /// otherwise its goals never reached control and the task goes on after the last finished stage.
+    fn adopt_in_flight(
+        &mut self,
+        now_s: f64,
+        elapsed_s: f64,
+        fl: InFlight,
+        status: &ControlStatus,
+    ) {
+        let name = fl.record.name.clone();
+        let n = fl.goals.len();
+        let Some(index) = fl.goals.iter().position(|g| g.goal_id == status.goal_id) else {
+            self.say(format!(
+                "{name} had begun but control follows none of its goals (goal {}): it is decided again",
+                status.goal_id
+            ));
+            if self.resume_check.is_none() {
+                self.journal_out.push(Entry::Resumed {
+                    stages: self.records.len(),
+                    after: None,
+                    world_agrees: true,
+                    elapsed_s,
+                    adopted: None,
+                });
+            }
+            return;
+        };
+        // The adopted stage is judged by its own rule when it ends, not the finished one by the world now.
+        let after = self.resume_check.take().map(|(_, stage)| stage);
+        self.say(format!(
+            "{name} was under way and control still follows its goal {} of {n}: following it to its end",
+            index + 1
+        ));
+        self.journal_out.push(Entry::Resumed {
+            stages: self.records.len(),
+            after,
+            world_agrees: true,
+            elapsed_s,
+            adopted: Some(name.clone()),
+        });
+        self.ctx.previous_keyframe = Some(name);
+        self.ctx.previous_finished = false;
+        self.records.push(fl.record);
+        self.active = Some(Active {
+            record: self.records.len() - 1,
+            goals: fl.goals,
+            index,
+            goal_start_s: now_s,
+            held: fl.held,
+            following_since_s: None,
+        });
+    }
+
+    fn set_target_z(&mut self, z: f64) {
+        self.target[2] = z;
+        self.ctx.target_object = self
+            .target
+            .iter()
+            .all(|v| v.is_finite())
+            .then_some(self.target);
     }
 
     /// Journal entries since the last call.
@@ -596,13 +700,11 @@ impl<R: Realizer> Executive<R> {
         if o.half_extents.iter().all(|h| h.is_finite() && *h > 0.0) {
             self.object_half = Some(o.half_extents);
         }
-        if !self.target[2].is_finite() && o.attached == 0 {
-            self.target[2] = p[2];
-            self.ctx.target_object = self
-                .target
-                .iter()
-                .all(|v| v.is_finite())
-                .then_some(self.target);
+        // The resting height, from an object nothing of the robot touches: "not held" alone is also a box in the
+        // palms for a moment when a hand's contact flickers during the carry.
+        let untouched = o.contacts & ipc_schemas::object_contact::BOTH_HANDS == 0;
+        if !self.target[2].is_finite() && o.attached == 0 && untouched {
+            self.set_target_z(p[2]);
         }
         let d = ((p[0] - self.target[0]).powi(2) + (p[1] - self.target[1]).powi(2)).sqrt();
         self.ctx.object_to_target_m = Some(d);
@@ -686,7 +788,13 @@ impl<R: Realizer> Executive<R> {
             .get_or_insert(inp.now_s - resumed_at.unwrap_or(0.0));
         self.last_now_s = inp.now_s;
         self.update_context(inp);
-        if inp.object.is_some_and(|o| o.valid != 0) {
+        if let Some(fl) = self.in_flight.take() {
+            match inp.status {
+                Some(st) => self.adopt_in_flight(inp.now_s, inp.now_s - start, fl, st),
+                None => self.in_flight = Some(fl),
+            }
+        }
+        if self.in_flight.is_none() && inp.object.is_some_and(|o| o.valid != 0) {
             if let Some((held, stage)) = self.resume_check.take() {
                 let agrees = held == self.ctx.object_held;
                 if !agrees {
@@ -703,6 +811,7 @@ impl<R: Realizer> Executive<R> {
                     after: Some(stage),
                     world_agrees: agrees,
                     elapsed_s: inp.now_s - start,
+                    adopted: None,
                 });
             }
         }
@@ -1155,6 +1264,20 @@ impl<R: Realizer> Executive<R> {
             Some(_) if kf.has_tag("carry") => Some(HeldRule::Carried),
             _ => None,
         };
+        self.journal_out.push(Entry::Begin {
+            record: self.records[self.records.len() - 1].clone(),
+            goals: goals
+                .iter()
+                .map(crate::journal::JournalGoal::from)
+                .collect(),
+            held,
+            pick_offset: self.pick_offset,
+            target_z: self.target[2].is_finite().then_some(self.target[2]),
+            held_transform: self
+                .held_transform
+                .as_ref()
+                .map(crate::journal::HeldTransform::of),
+        });
         self.active = Some(Active {
             record: self.records.len() - 1,
             goals,

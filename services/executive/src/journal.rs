@@ -1,7 +1,8 @@
-//! The executive's journal: one JSON line per finished stage, appended and fsync'd in the run directory, so that an
-//! executive killed mid-task and restarted by the supervisor continues from the stage it had reached instead of
-//! starting over. What it restores is checked against the world before it is trusted (see
-//! [`crate::Executive::resume`]).
+//! The executive's journal: one JSON line per stage begun (its goals, before they are published) and per stage
+//! finished, appended and fsync'd in the run directory, so that an executive killed mid-task and restarted by the
+//! supervisor continues from where it was instead of starting over: it follows the stage that was under way to its
+//! end when control still follows one of its goals, else it goes on after the last finished stage, once the world
+//! agrees with it (see [`crate::Executive::resume`]).
 
 use std::fs::{File, OpenOptions};
 use std::io::Write;
@@ -9,7 +10,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::executive::{StageRecord, Summary};
+use crate::executive::{HeldRule, StageRecord, Summary};
+use ipc_schemas::{Goal, ObjectFrame, NUM_JOINTS};
 
 /// One line of the journal.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -19,6 +21,25 @@ pub enum Entry {
     Start {
         instruction: String,
         target: [f64; 2],
+    },
+    /// A stage's goals were made and are about to be published to control: what a restarted executive needs to
+    /// follow the stage to its end and judge it by its own rule.
+    Begin {
+        record: StageRecord,
+        goals: Vec<JournalGoal>,
+        held: Option<HeldRule>,
+        /// Where the object stood from the robot at the pick (heading frame, m): the carry puts the feet so that
+        /// the controller sets it down on the target from there.
+        #[serde(default)]
+        pick_offset: Option<[f64; 2]>,
+        /// The object's resting height where it was first seen untouched: the height it is put down at. A
+        /// restarted executive whose first sight of it is in the hands would otherwise take the carried height.
+        #[serde(default)]
+        target_z: Option<f64>,
+        /// Where the picked object was realised and the keyframe's own object pose there: the held keyframes
+        /// (lift) are realised relative to it.
+        #[serde(default)]
+        held_transform: Option<HeldTransform>,
     },
     /// A stage finished: its record and the planner's view of the task after it.
     Stage {
@@ -40,9 +61,93 @@ pub enum Entry {
         /// Whether the world agreed with the journal's last stage (object held or not).
         world_agrees: bool,
         elapsed_s: f64,
+        /// The stage under way at the kill, followed to its end because control still followed its goal.
+        #[serde(default)]
+        adopted: Option<String>,
     },
     /// The task ended; a restarted executive reports this summary and exits.
     Done { summary: Box<Summary> },
+}
+
+/// The object frame a pick was realised in, and the keyframe's object pose it was matched from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HeldTransform {
+    pub pos: [f32; 3],
+    pub quat: [f32; 4],
+    pub half_extents: [f32; 3],
+    pub keyframe_pos: [f64; 3],
+    pub keyframe_quat: [f64; 4],
+}
+
+impl HeldTransform {
+    pub fn of(t: &(ObjectFrame, [f64; 3], [f64; 4])) -> Self {
+        Self {
+            pos: t.0.pos,
+            quat: t.0.quat,
+            half_extents: t.0.half_extents,
+            keyframe_pos: t.1,
+            keyframe_quat: t.2,
+        }
+    }
+
+    pub fn get(&self) -> (ObjectFrame, [f64; 3], [f64; 4]) {
+        let frame = ObjectFrame {
+            pos: self.pos,
+            quat: self.quat,
+            half_extents: self.half_extents,
+        };
+        (frame, self.keyframe_pos, self.keyframe_quat)
+    }
+}
+
+/// A goal as journaled: the bus message without its header (stamps belong to the process that sent it).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct JournalGoal {
+    pub goal_id: u64,
+    pub root_pos: [f32; 3],
+    pub root_quat: [f32; 4],
+    pub q: [f32; NUM_JOINTS],
+    pub object_pos: [f32; 3],
+    pub object_quat: [f32; 4],
+    pub has_object: u8,
+    pub library_index: u32,
+    pub kind: u32,
+    pub duration_s: f32,
+}
+
+impl From<&Goal> for JournalGoal {
+    fn from(g: &Goal) -> Self {
+        Self {
+            goal_id: g.goal_id,
+            root_pos: g.root_pos,
+            root_quat: g.root_quat,
+            q: g.q,
+            object_pos: g.object_pos,
+            object_quat: g.object_quat,
+            has_object: g.has_object,
+            library_index: g.library_index,
+            kind: g.kind,
+            duration_s: g.duration_s,
+        }
+    }
+}
+
+impl From<&JournalGoal> for Goal {
+    fn from(g: &JournalGoal) -> Self {
+        Goal {
+            goal_id: g.goal_id,
+            root_pos: g.root_pos,
+            root_quat: g.root_quat,
+            q: g.q,
+            object_pos: g.object_pos,
+            object_quat: g.object_quat,
+            has_object: g.has_object,
+            library_index: g.library_index,
+            kind: g.kind,
+            duration_s: g.duration_s,
+            ..Default::default()
+        }
+    }
 }
 
 /// Why a journal could not be used.
@@ -156,6 +261,48 @@ mod tests {
         d
     }
 
+    fn begin() -> Entry {
+        let mut g = Goal {
+            goal_id: 1_000_017,
+            root_pos: [1.25, -0.5, 0.62],
+            root_quat: [0.0, 0.0, 0.0, 1.0],
+            object_pos: [1.6, -0.5, 0.41],
+            object_quat: [1.0, 0.0, 0.0, 0.0],
+            has_object: 1,
+            library_index: 2,
+            kind: ipc_schemas::goal_kind::KEYFRAME,
+            duration_s: 1.5,
+            ..Default::default()
+        };
+        g.q[3] = 0.1 + f32::EPSILON;
+        Entry::Begin {
+            record: StageRecord {
+                name: "lift_box".into(),
+                start_s: 16.9,
+                end_s: None,
+                succeeded: None,
+                goals: 1,
+                root_err_m: None,
+                joint_rmse_rad: None,
+                object_err_m: None,
+                planner_ms: 0.2,
+                planner: "builtin".into(),
+                note: None,
+            },
+            goals: vec![JournalGoal::from(&g)],
+            held: Some(HeldRule::Held),
+            pick_offset: Some([0.42, -0.01]),
+            target_z: Some(0.204),
+            held_transform: Some(HeldTransform {
+                pos: [1.6, -0.5, 0.2],
+                quat: [1.0, 0.0, 0.0, 0.0],
+                half_extents: [0.2355, 0.2295, 0.204],
+                keyframe_pos: [0.6, 0.0, 0.204],
+                keyframe_quat: [1.0, 0.0, 0.0, 0.0],
+            }),
+        }
+    }
+
     #[test]
     fn entries_written_are_read_back_in_order_by_the_next_process() {
         let p = dir("order").join("j");
@@ -172,12 +319,16 @@ mod tests {
                 after: None,
                 world_agrees: true,
                 elapsed_s: 1.5,
+                adopted: None,
             })
             .unwrap();
+            j.append(&begin()).unwrap();
         }
         let (_, l) = Journal::open(&p).unwrap();
-        assert_eq!(l.entries.len(), 2);
+        assert_eq!(l.entries.len(), 3);
         assert_eq!(l.entries[0], start);
+        // A stage's goals come back exactly (what a restarted executive compares with control's goal id).
+        assert_eq!(l.entries[2], begin());
         assert!(!l.torn_tail);
     }
 

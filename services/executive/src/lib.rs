@@ -20,8 +20,8 @@ pub mod vlm;
 pub use builtin::BuiltinPlanner;
 // The planner context is part of the bus vocabulary (it travels as JSON in `VlmRequest`).
 pub use executive::{
-    Choice, Executive, ExecutiveConfig, Inputs, Planner, PlannerError, Resume, StageRecord,
-    Summary, WholeBodyReach,
+    Choice, Executive, ExecutiveConfig, HeldRule, Inputs, Planner, PlannerError, Resume,
+    StageRecord, Summary, WholeBodyReach,
 };
 pub use ipc_schemas::{GoalErrors, PlannerContext, Pose2};
 pub use realize::{BusRealizer, RealizeError, Realizer};

@@ -179,16 +179,19 @@ fn main() -> Result<()> {
             status: status.latest(),
             object: object.latest(),
         };
-        if let Some(g) = ex.step(&inp) {
-            goals.publish(&g)?;
-        }
-        // Control (re)connecting later still gets the current goal.
-        goals.refresh();
+        let goal = ex.step(&inp);
+        // The journal first: a stage's goals are on disk before control can follow them, so an executive killed in
+        // between finds the stage it sent (and one killed before publishing finds a goal control never had).
         for e in ex.take_journal() {
             if let Some(j) = journal.as_mut() {
                 j.append(&e)?;
             }
         }
+        if let Some(g) = goal {
+            goals.publish(&g)?;
+        }
+        // Control (re)connecting later still gets the current goal.
+        goals.refresh();
         for line in ex.take_log() {
             eprintln!("executive[{}] {:7.2} s: {line}", args.root, now_s);
             seq_log += 1;

@@ -154,6 +154,101 @@ fn a_journal_the_world_contradicts_makes_its_last_stage_count_as_failed() {
     assert_eq!(names(&rlog).first().map(String::as_str), Some("lift_box"));
 }
 
+/// The journal of an executive "killed" right after it published the lift (approach and pick finished, the lift
+/// begun), and the world at that moment.
+fn killed_during_the_lift() -> (Vec<Entry>, World) {
+    let (mut first, _) = executive();
+    let mut w = World::new();
+    w.report(0.02, 0.02, 0.02);
+    let mut out = vec![first.start_entry()];
+    let lift_begun = |out: &[Entry]| {
+        out.iter()
+            .any(|e| matches!(e, Entry::Begin { record, .. } if record.name == "lift_box"))
+    };
+    while !lift_begun(&out) && w.t < 30.0 {
+        world_rule(&mut w);
+        w.step(&mut first);
+        out.extend(first.take_journal());
+    }
+    assert!(lift_begun(&out), "the lift was never begun");
+    (out, w)
+}
+
+#[test]
+fn a_stage_under_way_at_the_kill_is_followed_to_its_end_not_decided_again() {
+    let (entries, mut w) = killed_during_the_lift();
+    let lift_id = w.goals.last().unwrap().goal_id;
+    assert_eq!(w.status.goal_id, lift_id, "control follows the lift");
+    let (mut ex, rlog) = executive();
+    assert_eq!(
+        ex.resume(&entries),
+        Resume::Resumed {
+            stages: 2,
+            after: Some("crouch_to_pick_box".into())
+        }
+    );
+    // The box is off the floor in the hands, as the lift has taken it: the journal's last finished stage (the pick,
+    // object not held) disagrees with the world, and that is no failure of the pick.
+    let mut adopted = None;
+    let mut log = Vec::new();
+    let t_end = w.t + 30.0;
+    while !ex.is_done() && w.t < t_end {
+        world_rule(&mut w);
+        w.step(&mut ex);
+        for e in ex.take_journal() {
+            if let Entry::Resumed { adopted: a, .. } = &e {
+                adopted = Some(a.clone());
+            }
+        }
+        log.extend(ex.take_log());
+    }
+    assert_eq!(adopted, Some(Some("lift_box".to_string())), "{log:#?}");
+    assert!(
+        !log.iter().any(|l| l.contains("counts as failed")),
+        "{log:#?}"
+    );
+    let s = ex.summary();
+    assert!(s.task_complete && s.success, "{s:?}");
+    // Nothing was asked again: the restart's first request is the carry, after the adopted lift ended.
+    assert_eq!(names(&rlog).first().map(String::as_str), Some("carry_box"));
+    let stage_names: Vec<&str> = s.keyframes.iter().map(|k| k.name.as_str()).collect();
+    let expected: Vec<&str> = BOX_STAGES.iter().map(|s| s.0).collect();
+    assert_eq!(stage_names, expected);
+}
+
+#[test]
+fn a_stage_begun_whose_goal_never_reached_control_is_decided_again() {
+    let (entries, mut w) = killed_during_the_lift();
+    // Killed between the journal and the publish: control still follows the pick's goal.
+    let lift = w.goals.pop().unwrap();
+    w.status.goal_id = w.goals.last().unwrap().goal_id;
+    assert_ne!(w.status.goal_id, lift.goal_id);
+    let (mut ex, rlog) = executive();
+    ex.resume(&entries);
+    let mut log = Vec::new();
+    let mut agrees = None;
+    while w.t < 40.0 && names(&rlog).is_empty() {
+        w.step(&mut ex);
+        for e in ex.take_journal() {
+            if let Entry::Resumed {
+                world_agrees,
+                adopted,
+                ..
+            } = e
+            {
+                assert_eq!(adopted, None);
+                agrees = Some(world_agrees);
+            }
+        }
+        log.extend(ex.take_log());
+    }
+    assert!(log.iter().any(|l| l.contains("decided again")), "{log:#?}");
+    // The box still lies as the pick left it: the pick stands, and the lift is asked for again.
+    assert_eq!(agrees, Some(true));
+    assert_eq!(names(&rlog).first().map(String::as_str), Some("lift_box"));
+    assert!(w.goals.last().unwrap().goal_id > lift.goal_id);
+}
+
 #[test]
 fn another_tasks_journal_is_not_resumed() {
     let (mut ex, _) = executive();

@@ -290,3 +290,150 @@ fn a_carry_at_its_goal_but_still_turning_walks_on_until_its_heading_would_put_th
     let r = ex.records()[0].succeeded;
     assert_eq!(r, Some(true), "turned to within 5°: {:?}", ex.take_log());
 }
+
+#[test]
+fn a_restarted_executive_carries_the_box_to_where_the_journaled_pick_offset_sets_it_down() {
+    use kino_executive::journal::Entry;
+    use kino_executive::StageRecord;
+    let pick = StageRecord {
+        name: "crouch_to_pick_box".into(),
+        start_s: 8.0,
+        end_s: Some(12.0),
+        succeeded: Some(true),
+        goals: 1,
+        root_err_m: None,
+        joint_rmse_rad: None,
+        object_err_m: None,
+        planner_ms: 0.1,
+        planner: "scripted".into(),
+        note: None,
+    };
+    // The box stood 0.55 m ahead and 0.1 m to the left of the pelvis when it was picked (not the stand-off).
+    let offset = [0.55, 0.1];
+    let journal = [
+        Entry::Start {
+            instruction: "Put the box on the target.".into(),
+            target: [TARGET[0], TARGET[1]],
+        },
+        Entry::Begin {
+            record: pick.clone(),
+            goals: Vec::new(),
+            held: None,
+            pick_offset: Some(offset),
+            target_z: None,
+            held_transform: None,
+        },
+        Entry::Stage {
+            record: pick,
+            succeeded: true,
+            failures_in_a_row: 0,
+            goal_failures: 0,
+            object_held: true,
+            next_goal_id: 3,
+            elapsed_s: 12.0,
+        },
+    ];
+    let carry_end = |resume: bool| {
+        let (mut ex, log) = executive_logged("carry_box", false);
+        if resume {
+            ex.resume(&journal);
+        }
+        let mut w = World::new();
+        w.object.pos = [0.5, 0.0, 0.6];
+        w.object.attached = 1;
+        w.object.contacts = object_contact::BOTH_HANDS;
+        w.run_until(&mut ex, 0.1, |_| {});
+        let plans = &log.borrow().plans;
+        assert!(!plans.is_empty(), "carry planned: {:?}", ex.take_log());
+        let e = plans[0].1;
+        [e[0] as f64, e[1] as f64]
+    };
+    // Robot at the origin, target straight ahead on x: the feet end the offset short of the target.
+    let resumed = carry_end(true);
+    let want = [TARGET[0] - offset[0], TARGET[1] - offset[1]];
+    assert!(
+        (resumed[0] - want[0]).hypot(resumed[1] - want[1]) < 1e-4,
+        "carry root {resumed:?}, want {want:?}"
+    );
+    // Without the journal's offset the executive would assume the stand-off straight ahead.
+    let fresh = carry_end(false);
+    let standoff = WholeBodyReach::default().standoff_m;
+    assert!((fresh[0] - (TARGET[0] - standoff)).abs() < 1e-4 && fresh[1].abs() < 1e-4);
+}
+
+/// A journal of a task whose executive had seen the box at rest and begun the carry.
+fn journal_after_the_lift(target_z: Option<f64>) -> Vec<kino_executive::journal::Entry> {
+    use kino_executive::journal::Entry;
+    let lift = kino_executive::StageRecord {
+        name: "lift_box".into(),
+        start_s: 12.0,
+        end_s: Some(15.0),
+        succeeded: Some(true),
+        goals: 1,
+        root_err_m: None,
+        joint_rmse_rad: None,
+        object_err_m: None,
+        planner_ms: 0.1,
+        planner: "scripted".into(),
+        note: None,
+    };
+    vec![
+        Entry::Start {
+            instruction: "Put the box on the target.".into(),
+            target: [TARGET[0], TARGET[1]],
+        },
+        Entry::Begin {
+            record: lift.clone(),
+            goals: Vec::new(),
+            held: None,
+            pick_offset: None,
+            target_z,
+            held_transform: None,
+        },
+        Entry::Stage {
+            record: lift,
+            succeeded: true,
+            failures_in_a_row: 0,
+            goal_failures: 0,
+            object_held: true,
+            next_goal_id: 3,
+            elapsed_s: 15.0,
+        },
+    ]
+}
+
+#[test]
+fn a_restarted_executive_that_first_sees_the_box_in_the_hands_puts_it_down_at_its_journaled_resting_height(
+) {
+    let place_z = |journal: &[kino_executive::journal::Entry]| {
+        // The target's height unknown until the box is seen at rest, as `executive --target X,Y` starts.
+        let cfg = ExecutiveConfig {
+            whole_body: Some(WholeBodyReach::default()),
+            ..Default::default()
+        };
+        let target = [TARGET[0], TARGET[1], f64::NAN, 0.0];
+        let (mut ex, log) = scripted_executive(cfg, "place_box", true, 3, target);
+        ex.resume(journal);
+        let mut w = World::new();
+        // In the palms at the carry height, "not held" for a moment (a hand's contact flickered).
+        w.object.pos = [0.5, 0.0, 0.6];
+        w.object.attached = 0;
+        w.object.contacts = object_contact::LEFT_HAND;
+        w.run_until(&mut ex, 0.1, |_| {});
+        let calls = &log.borrow().retargets;
+        let place = calls
+            .iter()
+            .find(|c| c.keyframe == "place_box")
+            .unwrap_or_else(|| panic!("no place: {:?}", ex.take_log()));
+        place.target.expect("the place has a target frame").pos[2]
+    };
+    // It rested 0.25 m up (on a 5 cm mat): not the keyframe's 0.2 m.
+    let z = place_z(&journal_after_the_lift(Some(0.25)));
+    assert!(
+        (z - 0.25).abs() < 1e-6,
+        "put down at {z} m, rests at 0.25 m"
+    );
+    // Without the journaled height it is not taken from the box in the hands either.
+    let z = place_z(&journal_after_the_lift(None));
+    assert!(z < 0.3, "put down at {z} m: the carried height");
+}
