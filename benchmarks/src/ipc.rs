@@ -110,16 +110,27 @@ fn bench_typed(n: usize) -> Result<Vec<f64>> {
 }
 
 fn bench_raw(n: usize) -> Result<Vec<f64>> {
-    use iceoryx2::prelude::*;
     let root = unique_root("bench-ipc-raw");
+    let out = raw_round_trips(&root, n);
+    // Raw nodes have no bus to remove their root when the last one goes.
+    kino_bus::remove_root(&root);
+    out
+}
+
+fn raw_round_trips(root: &str, n: usize) -> Result<Vec<f64>> {
+    use iceoryx2::prelude::*;
     let mk = |name: &str| -> Result<ServiceName> {
         ServiceName::new(&format!("kino/{root}/raw/{name}")).map_err(|e| anyhow::anyhow!("{e:?}"))
     };
     let (ping_name, pong_name) = (mk("ping")?, mk("pong")?);
-    let (p2, q2) = (ping_name, pong_name);
+    // The root's own configuration (its file prefix): with iceoryx2's defaults the nodes' files are `iox2_<hash>_…`,
+    // outside every KINO root, so no run removes them, and the node counter segment is world-writable.
+    let config = kino_bus::root_config(root)?;
+    let (p2, q2, c2) = (ping_name, pong_name, config.clone());
     let echo = std::thread::spawn(move || -> Result<()> {
         pin(1);
         let node = NodeBuilder::new()
+            .config(&c2)
             .create::<ipc::Service>()
             .map_err(|e| anyhow::anyhow!("{e:?}"))?;
         let ping = node
@@ -152,6 +163,7 @@ fn bench_raw(n: usize) -> Result<Vec<f64>> {
     });
     pin(0);
     let node = NodeBuilder::new()
+        .config(&config)
         .create::<ipc::Service>()
         .map_err(|e| anyhow::anyhow!("{e:?}"))?;
     let ping = node

@@ -2,7 +2,7 @@
 //! processes (executive, retarget, path planner, recorder, and the VLM gateway when a VLM plans) at random
 //! intervals. The supervisor restarts them,
 //! the executive resumes from its journal, and the report compares the control loop with a run of the same
-//! layouts without kills, in the same invocation.
+//! layouts without kills, in the same invocation: each layout without kills right before it with kills.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -50,6 +50,8 @@ pub struct ChaosConfig {
     pub seed: u64,
     /// `None`: the kinematic plant.
     pub mujoco: Option<MujocoFiles>,
+    /// MuJoCo in lockstep with control (else in real time, control on its own timer).
+    pub lockstep: bool,
     /// Interval between kills, s (uniform).
     pub interval_s: (f64, f64),
     pub timeout_s: f64,
@@ -91,6 +93,9 @@ pub struct ChaosRun {
     /// The recording files the run left (a restarted recorder continues in a new file) and their bytes.
     pub recording_files: usize,
     pub recording_bytes: u64,
+    /// Per killed recorder's file: the time from its last readable message to the kill, s (what a kill -9 cost
+    /// the recording beyond the recorder's downtime; the recorder closes a chunk every 0.5 s).
+    pub recording_lost_before_kill_s: Vec<f64>,
     pub wall_s: f64,
     pub run_dir: String,
 }
@@ -101,6 +106,10 @@ pub struct LoopComparison {
     pub baseline: Option<LoopFigures>,
     /// chaos / baseline of the per-run wake p99 medians.
     pub wake_p99_ratio: Option<f64>,
+    /// The median over the layouts of each layout's wake p99 with kills over its p99 without (the two runs back to
+    /// back), and the per-layout ratios.
+    pub wake_p99_ratio_paired_median: Option<f64>,
+    pub wake_p99_ratio_paired: Vec<f64>,
 }
 
 /// `kino chaos --json`.
@@ -123,6 +132,8 @@ pub struct ChaosReport {
     /// Runs whose executive fell back to the built-in planner (a VLM request failed: a killed gateway not back
     /// within the grace period, or one killed while the model was answering).
     pub runs_with_fallback: usize,
+    /// The largest [`ChaosRun::recording_lost_before_kill_s`] of every run, s.
+    pub recording_lost_before_kill_max_s: Option<f64>,
     #[serde(rename = "loop")]
     pub loop_figures: LoopComparison,
     pub runs: Vec<ChaosRun>,
@@ -155,7 +166,7 @@ fn scenario(
         target: layout.target,
         object_at: layout.object,
         object_half: Object::Box.half_extents(),
-        lockstep: cfg.mujoco.is_some(),
+        lockstep: cfg.mujoco.is_some() && cfg.lockstep,
         mujoco: cfg.mujoco.clone(),
         timeout_s: cfg.timeout_s,
         run_dir: cfg.out_dir.join(&root),
@@ -189,7 +200,7 @@ fn killer(
     budget: usize,
     interval_s: (f64, f64),
     seed: u64,
-    log: Arc<Mutex<Vec<(f64, String)>>>,
+    log: Arc<Mutex<Vec<Kill>>>,
     total: Arc<AtomicU64>,
 ) {
     let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
@@ -221,11 +232,62 @@ fn killer(
         if rc == 0 {
             done += 1;
             total.fetch_add(1, Ordering::Relaxed);
-            log.lock()
-                .unwrap_or_else(|e| e.into_inner())
-                .push((t0.elapsed().as_secs_f64(), r.name.clone()));
+            log.lock().unwrap_or_else(|e| e.into_inner()).push(Kill {
+                t_s: t0.elapsed().as_secs_f64(),
+                name: r.name.clone(),
+                monotonic_ns: ipc_schemas::monotonic_ns(),
+            });
         }
     }
+}
+
+/// One kill: since the killer started, the process, and when on the clock the recorder stamps messages with.
+struct Kill {
+    t_s: f64,
+    name: String,
+    monotonic_ns: u64,
+}
+
+/// The run's recording files in the order the recorder's instances made them: `recording.mcap`, then
+/// `recording.1.mcap`, `recording.2.mcap`, ….
+fn recording_files(dir: &Path) -> Vec<PathBuf> {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    let mut files: Vec<(u32, PathBuf)> = rd
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let n = match name.strip_prefix("recording.")?.strip_suffix(".mcap")? {
+                "" => return None,
+                rest => rest.parse().ok()?,
+            };
+            Some((n, e.path()))
+        })
+        .chain(Some((0, dir.join("recording.mcap"))).filter(|(_, p)| p.is_file()))
+        .collect();
+    files.sort();
+    files.into_iter().map(|(_, p)| p).collect()
+}
+
+/// For each recording file a killed recorder left (every file but the last): the time from its last readable
+/// message to the first recorder kill after it, s.
+fn lost_before_kills(dir: &Path, recorder_kills_s: &[f64]) -> Vec<f64> {
+    let files = recording_files(dir);
+    let Some((_, killed)) = files.split_last() else {
+        return Vec::new();
+    };
+    killed
+        .iter()
+        .filter_map(|f| kino_recorder::read::inspect(f).ok())
+        .filter(|r| r.messages > 0)
+        .filter_map(|r| {
+            recorder_kills_s
+                .iter()
+                .find(|&&k| k >= r.end_s)
+                .map(|k| k - r.end_s)
+        })
+        .collect()
 }
 
 fn recordings(dir: &Path) -> (usize, u64) {
@@ -259,20 +321,20 @@ fn figures(reports: &[&DemoReport]) -> LoopFigures {
 pub fn run_chaos(cfg: &ChaosConfig) -> Result<ChaosReport, ChaosError> {
     let layouts: Vec<Layout> = Layouts::new(cfg.seed).take(cfg.tasks.max(1)).collect();
     let mut baseline = Vec::new();
-    if cfg.baseline {
-        for (i, l) in layouts.iter().enumerate() {
-            let sc = scenario(cfg, *l, "base", i)?;
-            let r = run_demo_with(&sc, false, None)
-                .map_err(|source| ChaosError::Run { task: i, source })?;
-            baseline.push(r);
-        }
-    }
     let total = Arc::new(AtomicU64::new(0));
     let mut planner_kind = String::new();
     let mut runs = Vec::new();
     let mut reports = Vec::new();
     let n = layouts.len();
     for (i, l) in layouts.iter().enumerate() {
+        // Each layout without kills just before it with kills: the two runs share the machine's state of the
+        // moment (this VM's host stalls come and go over minutes), so their loop figures compare.
+        if cfg.baseline {
+            let sc = scenario(cfg, *l, "base", i)?;
+            let r = run_demo_with(&sc, false, None)
+                .map_err(|source| ChaosError::Run { task: i, source })?;
+            baseline.push(r);
+        }
         let sc = scenario(cfg, *l, "kill", i)?;
         if i == 0 {
             planner_kind = sc.planner.clone();
@@ -309,6 +371,13 @@ pub fn run_chaos(cfg: &ChaosConfig) -> Result<ChaosReport, ChaosError> {
             .collect();
         let (files, bytes) = recordings(&sc.run_dir);
         let kills = std::mem::take(&mut *log.lock().unwrap_or_else(|e| e.into_inner()));
+        let recorder_kills_s: Vec<f64> = kills
+            .iter()
+            .filter(|k| k.name == "recorder")
+            .map(|k| k.monotonic_ns as f64 / 1e9)
+            .collect();
+        let lost = lost_before_kills(&sc.run_dir, &recorder_kills_s);
+        let kills = kills.into_iter().map(|k| (k.t_s, k.name)).collect();
         runs.push(ChaosRun {
             layout: *l,
             kills,
@@ -321,6 +390,7 @@ pub fn run_chaos(cfg: &ChaosConfig) -> Result<ChaosReport, ChaosError> {
             invalid_commands: r.invalid_commands,
             recording_files: files,
             recording_bytes: bytes,
+            recording_lost_before_kill_s: lost,
             wall_s: r.wall_s,
             run_dir: sc.run_dir.display().to_string(),
         });
@@ -344,6 +414,17 @@ pub fn run_chaos(cfg: &ChaosConfig) -> Result<ChaosReport, ChaosError> {
         .as_ref()
         .filter(|b| b.wake_p99_median_us > 0.0)
         .map(|b| f64::from(chaos.wake_p99_median_us) / f64::from(b.wake_p99_median_us));
+    let mut paired: Vec<f64> = reports
+        .iter()
+        .zip(&baseline)
+        .filter_map(|(k, b)| {
+            let (k, b) = (k.control.as_ref()?, b.control.as_ref()?);
+            (b.wake_us.p99 > 0.0).then(|| f64::from(k.wake_us.p99) / f64::from(b.wake_us.p99))
+        })
+        .collect();
+    let paired_in_order = paired.clone();
+    paired.sort_by(f64::total_cmp);
+    let paired_median = paired.get(paired.len() / 2).copied();
     Ok(ChaosReport {
         backend: crate::scenario::Backend::of(cfg.mujoco.is_some())
             .name()
@@ -362,11 +443,54 @@ pub fn run_chaos(cfg: &ChaosConfig) -> Result<ChaosReport, ChaosError> {
         resumed_mid_task: runs.iter().filter(|r| r.resumes > 0).count(),
         planner: planner_kind,
         runs_with_fallback: runs.iter().filter(|r| r.fallback_used).count(),
+        recording_lost_before_kill_max_s: runs
+            .iter()
+            .flat_map(|r| r.recording_lost_before_kill_s.iter().copied())
+            .reduce(f64::max),
         loop_figures: LoopComparison {
             chaos,
             baseline: base,
             wake_p99_ratio,
+            wake_p99_ratio_paired_median: paired_median,
+            wake_p99_ratio_paired: paired_in_order,
         },
         runs,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_runs_recording_files_come_in_the_order_its_recorder_instances_made_them() {
+        let dir = std::env::temp_dir().join(format!("kino-chaos-files-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        for n in [
+            "recording.10.mcap",
+            "recording.2.mcap",
+            "recording.mcap",
+            "recording.1.mcap",
+        ] {
+            std::fs::write(dir.join(n), b"").unwrap();
+        }
+        // Not a recorder's file.
+        std::fs::write(dir.join("recording.x.mcap"), b"").unwrap();
+        std::fs::write(dir.join("demo.gif"), b"").unwrap();
+        let names: Vec<String> = recording_files(&dir)
+            .iter()
+            .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(
+            names,
+            [
+                "recording.mcap",
+                "recording.1.mcap",
+                "recording.2.mcap",
+                "recording.10.mcap"
+            ]
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -357,6 +357,19 @@ impl Scenario {
             exec.args.extend([s("--clock"), s("robot")]);
         }
         processes.push(exec);
+        // Every process the supervisor may restart runs off the control CPU, as the robot's units place them
+        // (`CPUAffinity=`): a process's start and its teardown after a kill are kernel work on whatever CPU it
+        // runs on, and `kino chaos` measured them in the loop's wake latency when they could land on its CPU.
+        // The robot backend (here the simulator) stands for the robot and is left where the kernel puts it.
+        if self.ncpu > 1 {
+            for p in processes
+                .iter_mut()
+                .filter(|p| !matches!(p.kind, ProcessKind::Control | ProcessKind::Sim))
+                .filter(|p| p.cpus.is_empty())
+            {
+                p.cpus = (0..self.ncpu - 1).collect();
+            }
+        }
         LaunchFile {
             restart_budget: self.restart_budget,
             process: processes,
@@ -413,6 +426,13 @@ mod tests {
             ]
         );
         assert_eq!(args(&f, "control"), ["--priority", "80", "--cpu", "3"]);
+        // What the supervisor restarts stays off the control CPU; the robot backend is not pinned.
+        for p in &f.process {
+            match p.name.as_str() {
+                "control" | "sim" => assert!(p.cpus.is_empty(), "{}", p.name),
+                _ => assert_eq!(p.cpus, vec![0, 1, 2], "{}", p.name),
+            }
+        }
         let ex = args(&f, "executive");
         assert!(ex.windows(2).any(|w| w == ["--task", "bucket"]));
         assert!(ex

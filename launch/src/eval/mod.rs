@@ -35,6 +35,9 @@ pub struct TrialSetup {
     /// Keep each trial's MCAP recording in its run directory (to look into a failed trial afterwards); off, the
     /// trials run without the recorder.
     pub record: bool,
+    /// MuJoCo: the runtime plans with the object pose the head camera's tags give (`kino demo --perception`); the
+    /// trial is still judged by the physics' own pose.
+    pub perception: bool,
 }
 
 /// The stages of the paper's Table II (mean goal-reaching errors), by the keyframe-name tag that marks them.
@@ -131,11 +134,14 @@ impl TrialResult {
                 .find(|k| k.name.contains(tag) && k.succeeded == Some(true))
                 .map(|k| [k.root_err_m, k.joint_rmse_rad, k.object_err_m])
         });
+        let place = object_error_m.is_some_and(|e| e <= SUCCESS_RADIUS_M);
         Self {
             approach: v.stage_succeeded("approach"),
             pick: v.stage_succeeded("lift") || v.stage_succeeded("pick"),
-            place: object_error_m.is_some_and(|e| e <= SUCCESS_RADIUS_M),
-            success: v.success,
+            place,
+            // The executive's verdict is from the object state it was given (perceived, with perception): the
+            // trial succeeds only where the backend's own final pose agrees.
+            success: v.success && place,
             object_error_m,
             object_tilt_deg: v.backend_object_tilt_deg,
             stage_errors,
@@ -171,6 +177,9 @@ pub fn trial_args(setup: TrialSetup, layout: Layout) -> Vec<String> {
     ];
     if !setup.record {
         args.push("--no-record".into());
+    }
+    if setup.perception {
+        args.push("--perception".into());
     }
     args
 }
@@ -384,6 +393,7 @@ mod tests {
                 object: Object::Box,
                 sim: Backend::Mujoco,
                 record: false,
+                perception: false,
             },
             Layout {
                 object: [1.28, -0.25],
@@ -395,6 +405,59 @@ mod tests {
         assert!(!a.iter().any(|s| s.starts_with("-0")), "{a:?}");
         assert!(a.windows(2).any(|w| w == ["--sim", "mujoco"]), "{a:?}");
         assert!(a.iter().any(|s| s == "--no-record"), "{a:?}");
+    }
+
+    fn report(success: bool, perceived_m: f64, backend_m: Option<f64>) -> DemoReport {
+        DemoReport {
+            instruction: "Pick up the box and place it at the target.".into(),
+            object: "box".into(),
+            backend: "mujoco".into(),
+            robot: None,
+            fell: Some(false),
+            pelvis_min_m: None,
+            object_lift_max_m: None,
+            root_error_m: None,
+            video: None,
+            task_complete: success,
+            success,
+            object_error_m: Some(perceived_m),
+            success_radius_m: SUCCESS_RADIUS_M,
+            recording: None,
+            keyframes: Vec::new(),
+            planner: crate::report::DemoPlanner {
+                kind: "builtin".into(),
+                requests: 7,
+                p50_ms: 0.1,
+                max_ms: 0.2,
+                invalid_replies: 0,
+                failures: 0,
+                fallback_used: false,
+            },
+            control: None,
+            resumes: 0,
+            invalid_commands: Some(0),
+            object_source: "perception".into(),
+            backend_object_error_m: backend_m,
+            backend_object_lift_max_m: None,
+            backend_object_tilt_deg: Some(1.0),
+            wall_s: 50.0,
+            run_dir: String::new(),
+        }
+    }
+
+    #[test]
+    fn a_trial_succeeds_only_where_the_backends_own_object_pose_agrees_with_the_executive() {
+        // Perceived 0.1 m from the target, but the physics has the box 0.45 m away: a miss.
+        let r = TrialResult::of(&report(true, 0.1, Some(0.45)));
+        assert!(!r.success && !r.place, "{r:?}");
+        assert_eq!(r.object_error_m, Some(0.45));
+        // Both agree: a success, with the backend's figure.
+        let r = TrialResult::of(&report(true, 0.3, Some(0.12)));
+        assert!(r.success && r.place);
+        assert_eq!(r.object_error_m, Some(0.12));
+        // The executive gave up although the box lies within the radius: not a success (the robot's part failed).
+        let r = TrialResult::of(&report(false, 0.1, Some(0.1)));
+        assert!(!r.success && r.place);
     }
 
     #[test]

@@ -14,9 +14,14 @@ use crate::output::print;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Robot backend: kinematic (the fast plant) or mujoco (the 29-DoF G1 in physics, lockstep).
+    /// Robot backend: kinematic (the fast plant) or mujoco (the 29-DoF G1 in physics, in real time).
     #[arg(long, value_enum, default_value_t = Backend::Kinematic)]
     pub sim: Backend,
+    /// MuJoCo: step physics in lockstep with control instead of in real time. Lockstep runs a task in a few
+    /// seconds of wall time (few kills land in it) and control waits on the simulator, not on its timer, so it
+    /// measures no wake latency; real time is the robot's pace, with control on its own 500 Hz timer.
+    #[arg(long)]
+    pub lockstep: bool,
     /// Tasks (random layouts of `kino eval`, from --seed).
     #[arg(long, default_value_t = 3)]
     pub tasks: usize,
@@ -28,7 +33,7 @@ pub struct Args {
     /// Shortest and longest interval between two kills, s.
     #[arg(long, value_delimiter = ',', default_values_t = [0.3, 3.0])]
     pub interval_s: Vec<f64>,
-    /// Task timeout, s (robot time in lockstep physics).
+    /// Task timeout, s (robot time with --lockstep).
     #[arg(long, default_value_t = 300.0)]
     pub timeout_s: f64,
     /// Skip the run without kills (no baseline for the loop figures).
@@ -61,6 +66,7 @@ pub fn run(a: Args, json: bool) -> Result<()> {
         tasks: a.tasks,
         kills: a.kills,
         seed: a.seed,
+        lockstep: mujoco.is_some() && a.lockstep,
         mujoco,
         interval_s: (a.interval_s[0], a.interval_s[1]),
         timeout_s: a.timeout_s,
@@ -135,6 +141,12 @@ fn print_table(r: &ChaosReport) {
         r.invalid_commands,
         r.resumed_mid_task
     );
+    if let Some(lost) = r.recording_lost_before_kill_max_s {
+        println!(
+            "recordings: at most {:.2} s before a recorder's kill missing from its file (the recorder closes a chunk every 0.5 s)",
+            lost
+        );
+    }
     let l = &r.loop_figures;
     println!(
         "control loop with kills: {} ticks, {} overruns, {} allocations, wake p99 median {:.0} µs (max p99 {:.0}, max {:.0})",
@@ -142,14 +154,23 @@ fn print_table(r: &ChaosReport) {
     );
     if let Some(b) = &l.baseline {
         println!(
-            "control loop without:    {} ticks, {} overruns, {} allocations, wake p99 median {:.0} µs; ratio {}",
+            "control loop without:    {} ticks, {} overruns, {} allocations, wake p99 median {:.0} µs; ratio {}, \
+             median of the layouts' ratios {} ({})",
             b.ticks,
             b.overruns,
             b.loop_allocations,
             b.wake_p99_median_us,
             l.wake_p99_ratio
                 .map(|x| format!("{x:.2}"))
-                .unwrap_or("-".into())
+                .unwrap_or("-".into()),
+            l.wake_p99_ratio_paired_median
+                .map(|x| format!("{x:.2}"))
+                .unwrap_or("-".into()),
+            l.wake_p99_ratio_paired
+                .iter()
+                .map(|x| format!("{x:.2}"))
+                .collect::<Vec<_>>()
+                .join(" ")
         );
     }
 }

@@ -40,6 +40,11 @@ pub struct Args {
     /// `$TMPDIR/kino-eval-PID-TRIAL`, to look into a failed trial afterwards (its path is printed).
     #[arg(long)]
     pub record: bool,
+    /// MuJoCo: every trial plans with the object pose from the head camera's AprilTags (the `perception`
+    /// process, physics paced to the wall clock: ~45–90 s a trial) instead of the simulator's ground truth; the
+    /// success is still the physics' own final pose.
+    #[arg(long)]
+    pub perception: bool,
     /// Trials per cell of the map (--map-out).
     #[arg(long, default_value_t = 1)]
     pub trials_per_cell: usize,
@@ -47,10 +52,14 @@ pub struct Args {
 
 pub fn run(a: Args, json: bool) -> Result<()> {
     let kino = kino_exe()?;
+    if a.perception && a.sim != Backend::Mujoco {
+        bail!("--perception needs --sim mujoco (the kinematic plant renders no camera)");
+    }
     let setup = TrialSetup {
         object: a.object,
         sim: a.sim,
         record: a.record,
+        perception: a.perception,
     };
     let report = match &a.map_out {
         None => {
