@@ -228,6 +228,16 @@ const OUT_OF_SIGHT_MS: u32 = 500;
 /// stands with its pelvis at 0.74–0.79 m).
 const LOOK_BELOW_ROOT_Z: f32 = 0.65;
 
+/// A standing robot that has not seen the object for this long turns in place to look for it, s (the head camera's
+/// first detection comes within a second of the object entering its view).
+const SEARCH_AFTER_S: f64 = 3.0;
+/// The headings a look-around visits, degrees from where the robot faced when it began: nearest first, left and
+/// right in turn, 50° apart (under the head camera's horizontal field, 54° at 640×480 with a 42° vertical field,
+/// so neighbouring views overlap) — seven views cover the whole turn.
+const SEARCH_HEADINGS_DEG: [f64; 7] = [50.0, -50.0, 100.0, -100.0, 150.0, -150.0, 180.0];
+/// Turns before the robot stops looking.
+const SEARCH_TURNS: u32 = SEARCH_HEADINGS_DEG.len() as u32;
+
 /// A carry near its goal counts as arrived below this base speed (low-passed, [`BASE_SPEED_TAU_S`]), m/s (stepping
 /// in place sways at 0.02–0.1).
 const CARRY_ARRIVED_MPS: f64 = 0.15;
@@ -314,6 +324,11 @@ pub struct Executive<R: Realizer> {
     object_view: Option<(u8, bool)>,
     /// The robot stood up to look for the lost object (once per loss).
     looked_for_object: bool,
+    /// Since when the object has not been observed, and the look-around turns made since it was last seen.
+    unseen_since_s: Option<f64>,
+    search_turns: u32,
+    /// The heading the look-around started from, rad.
+    search_from_yaw: f64,
     /// The last carry arrived while the robot still stepped (see [`CARRY_ARRIVED_MPS`]).
     carry_arrived: bool,
     /// Where the object was relative to the robot when the pick was asked for (heading frame, x ahead, y left), m:
@@ -419,6 +434,9 @@ impl<R: Realizer> Executive<R> {
             // Nothing said yet: the first view, observed or not, is announced.
             object_view: Some((u8::MAX, false)),
             looked_for_object: false,
+            unseen_since_s: None,
+            search_turns: 0,
+            search_from_yaw: 0.0,
             carry_arrived: false,
             pick_offset: None,
             object_grasped: false,
@@ -690,8 +708,11 @@ impl<R: Realizer> Executive<R> {
             self.ctx.object_to_target_m = None;
             self.last_object = None;
             self.object_speed = 0.0;
+            self.unseen_since_s.get_or_insert(inp.now_s);
             return;
         };
+        self.unseen_since_s = None;
+        self.search_turns = 0;
         let p = [o.pos[0] as f64, o.pos[1] as f64, o.pos[2] as f64];
         self.ctx.object = Some([p[0], p[1], p[2], quat_yaw_of(&o.quat)]);
         self.ctx.object_held = o.attached != 0;
@@ -940,6 +961,15 @@ impl<R: Realizer> Executive<R> {
                 self.looked_for_object = true;
                 return self.look_for_object(inp.now_s, state);
             }
+            // Standing and still not seeing it (outside the camera's view from where the robot stands): turn to
+            // look around, a camera's field at a time.
+            let unseen_s = self.unseen_since_s.map_or(0.0, |t| inp.now_s - t);
+            if state.root_pos[2] >= LOOK_BELOW_ROOT_Z
+                && unseen_s >= SEARCH_AFTER_S
+                && self.search_turns < SEARCH_TURNS
+            {
+                return self.turn_to_look(inp.now_s, state);
+            }
             return None;
         }
         self.looked_for_object = false;
@@ -1091,6 +1121,78 @@ impl<R: Realizer> Executive<R> {
         // Not a step of the task: the planner resumes from the scene, not after this stand.
         self.ctx.previous_keyframe = None;
         g
+    }
+
+    /// The object is not in view of a standing robot: turn in place to the next of [`SEARCH_HEADINGS_DEG`] (a
+    /// walking goal at the robot's own position) so the head camera sees another sector. Not a step of the task:
+    /// the planner starts again from the scene once the object is seen.
+    fn turn_to_look(&mut self, now_s: f64, state: &RobotState) -> Option<Goal> {
+        let stand = self
+            .library
+            .names()
+            .find(|n| self.library.get(n).is_some_and(|k| k.has_tag("stand")))?
+            .to_string();
+        let kf = self.library.get(&stand)?.clone();
+        if self.search_turns == 0 {
+            self.search_from_yaw = quat_yaw_of(&state.root_quat);
+        }
+        let heading_deg = SEARCH_HEADINGS_DEG[self.search_turns as usize];
+        self.search_turns += 1;
+        self.say(format!(
+            "the object is not in view: turning to {heading_deg:+.0}° to look for it ({} of {SEARCH_TURNS})",
+            self.search_turns
+        ));
+        self.planner.reset();
+        if let Some(f) = self.fallback.as_mut() {
+            f.reset();
+        }
+        let yaw = self.search_from_yaw + heading_deg.to_radians();
+        let goal = Goal {
+            goal_id: self.next_goal_id,
+            root_pos: state.root_pos,
+            root_quat: yaw_quat_f32(yaw),
+            q: kf.pose.q.map(|v| v as f32),
+            library_index: self.library.index_of(&stand).unwrap_or(u32::MAX as usize) as u32,
+            kind: goal_kind::LOCOMOTION,
+            duration_s: self.cfg.min_goal_s as f32,
+            ..Default::default()
+        };
+        self.next_goal_id += 1;
+        self.records.push(StageRecord {
+            name: "look_around".into(),
+            start_s: now_s - self.start_s.unwrap_or(now_s),
+            end_s: None,
+            succeeded: None,
+            goals: 1,
+            root_err_m: None,
+            joint_rmse_rad: None,
+            object_err_m: None,
+            planner_ms: 0.0,
+            planner: "executive".into(),
+            note: None,
+        });
+        self.journal_out.push(Entry::Begin {
+            record: self.records[self.records.len() - 1].clone(),
+            goals: vec![crate::journal::JournalGoal::from(&goal)],
+            held: None,
+            pick_offset: self.pick_offset,
+            target_z: self.target[2].is_finite().then_some(self.target[2]),
+            held_transform: self
+                .held_transform
+                .as_ref()
+                .map(crate::journal::HeldTransform::of),
+        });
+        self.active = Some(Active {
+            record: self.records.len() - 1,
+            goals: vec![goal],
+            index: 0,
+            goal_start_s: now_s,
+            held: None,
+            following_since_s: None,
+        });
+        // Not a step of the task (as the stand of `look_for_object`).
+        self.ctx.previous_keyframe = None;
+        Some(goal)
     }
 
     fn realize_choice(

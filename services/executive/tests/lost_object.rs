@@ -52,3 +52,65 @@ fn a_lost_object_makes_a_crouched_robot_stand_up_once_to_look_for_it_and_a_stand
     let goals = w.run_until(&mut ex, 3.5, |_| {});
     assert!(!goals.is_empty(), "{:?}", ex.take_log());
 }
+
+#[test]
+fn a_standing_robot_that_does_not_see_the_object_looks_left_then_right_a_camera_field_at_a_time_then_plans_once_it_does(
+) {
+    let mut ex = executive("walk_to_box");
+    let mut w = World::new();
+    w.object.valid = 0;
+    // The first detection may take a moment: nothing for the first 3 s.
+    assert!(w.run_until(&mut ex, 2.9, |_| {}).is_empty());
+    let goals = w.run_until(&mut ex, 3.2, |_| {});
+    assert_eq!(goals.len(), 1, "{:?}", ex.take_log());
+    let turn = goals[0];
+    assert_eq!(turn.kind, ipc_schemas::goal_kind::LOCOMOTION);
+    // Where it stands, turned 50° to the left first.
+    assert_eq!(turn.root_pos, w.state.root_pos);
+    let yaw = 2.0 * f64::from(turn.root_quat[3]).atan2(f64::from(turn.root_quat[0]));
+    assert!((yaw.to_degrees() - 50.0).abs() < 1e-3, "turn {yaw} rad");
+    assert!(ex
+        .take_log()
+        .iter()
+        .any(|l| l.contains("turning to +50° to look for it (1 of 7)")));
+    // Turned (control reports it reached, the robot faces the new heading): the next turn, to the right of where
+    // it started.
+    w.state.root_quat = turn.root_quat;
+    w.report(0.01, 0.01, f32::NAN);
+    let more = w.run_until(&mut ex, 5.0, |_| {});
+    assert_eq!(more.len(), 1, "{:?}", ex.take_log());
+    let yaw2 = 2.0 * f64::from(more[0].root_quat[3]).atan2(f64::from(more[0].root_quat[0]));
+    assert!(
+        (yaw2.to_degrees() + 50.0).abs() < 1e-3,
+        "second turn {yaw2} rad"
+    );
+    // Seen during the second turn: once it ends, the planner is asked (no third turn).
+    w.object.valid = 1;
+    w.state.root_quat = more[0].root_quat;
+    let next = w.run_until(&mut ex, 7.0, |_| {});
+    assert!(!next.is_empty(), "{:?}", ex.take_log());
+    assert!(
+        next.iter()
+            .all(|g| (g.root_pos[0] - w.state.root_pos[0]).abs() > 1e-3),
+        "a walk to the box, not a turn: {next:?}"
+    );
+}
+
+#[test]
+fn the_robot_stops_looking_around_after_a_full_turn() {
+    let mut ex = executive("walk_to_box");
+    let mut w = World::new();
+    w.object.valid = 0;
+    w.report(0.01, 0.01, f32::NAN);
+    let goals = w.run_until(&mut ex, 60.0, |w| {
+        // Control turns the robot to each goal at once.
+        if let Some(g) = w.goals.last() {
+            w.state.root_quat = g.root_quat;
+        }
+    });
+    assert_eq!(goals.len(), 7, "{:?}", ex.take_log());
+    assert!(
+        !ex.is_done(),
+        "it waits (the task timeout ends it), never plans blind"
+    );
+}
