@@ -1171,10 +1171,23 @@ impl<R: Realizer> Executive<R> {
             planner: "executive".into(),
             note: None,
         });
+        self.begin_stage(vec![goal], None, now_s);
+        // Not a step of the task (as the stand of `look_for_object`).
+        self.ctx.previous_keyframe = None;
+        Some(goal)
+    }
+
+    /// Starts the stage of the last record: journals its goals with what later stages need (before control can
+    /// follow them: the caller publishes the first after this), then follows them.
+    fn begin_stage(&mut self, goals: Vec<Goal>, held: Option<HeldRule>, goal_start_s: f64) {
+        let record = self.records.len() - 1;
         self.journal_out.push(Entry::Begin {
-            record: self.records[self.records.len() - 1].clone(),
-            goals: vec![crate::journal::JournalGoal::from(&goal)],
-            held: None,
+            record: self.records[record].clone(),
+            goals: goals
+                .iter()
+                .map(crate::journal::JournalGoal::from)
+                .collect(),
+            held,
             pick_offset: self.pick_offset,
             target_z: self.target[2].is_finite().then_some(self.target[2]),
             held_transform: self
@@ -1183,16 +1196,13 @@ impl<R: Realizer> Executive<R> {
                 .map(crate::journal::HeldTransform::of),
         });
         self.active = Some(Active {
-            record: self.records.len() - 1,
-            goals: vec![goal],
+            record,
+            goals,
             index: 0,
-            goal_start_s: now_s,
-            held: None,
+            goal_start_s,
+            held,
             following_since_s: None,
         });
-        // Not a step of the task (as the stand of `look_for_object`).
-        self.ctx.previous_keyframe = None;
-        Some(goal)
     }
 
     fn realize_choice(
@@ -1366,28 +1376,7 @@ impl<R: Realizer> Executive<R> {
             Some(_) if kf.has_tag("carry") => Some(HeldRule::Carried),
             _ => None,
         };
-        self.journal_out.push(Entry::Begin {
-            record: self.records[self.records.len() - 1].clone(),
-            goals: goals
-                .iter()
-                .map(crate::journal::JournalGoal::from)
-                .collect(),
-            held,
-            pick_offset: self.pick_offset,
-            target_z: self.target[2].is_finite().then_some(self.target[2]),
-            held_transform: self
-                .held_transform
-                .as_ref()
-                .map(crate::journal::HeldTransform::of),
-        });
-        self.active = Some(Active {
-            record: self.records.len() - 1,
-            goals,
-            index: 0,
-            goal_start_s: published_s,
-            held,
-            following_since_s: None,
-        });
+        self.begin_stage(goals, held, published_s);
         Some(first)
     }
 

@@ -291,14 +291,12 @@ fn a_carry_at_its_goal_but_still_turning_walks_on_until_its_heading_would_put_th
     assert_eq!(r, Some(true), "turned to within 5°: {:?}", ex.take_log());
 }
 
-#[test]
-fn a_restarted_executive_carries_the_box_to_where_the_journaled_pick_offset_sets_it_down() {
-    use kino_executive::journal::Entry;
-    use kino_executive::StageRecord;
-    let pick = StageRecord {
-        name: "crouch_to_pick_box".into(),
-        start_s: 8.0,
-        end_s: Some(12.0),
+/// A stage the scripted planner chose and that succeeded, as a journal records it.
+fn finished_stage(name: &str, start_s: f64, end_s: f64) -> kino_executive::StageRecord {
+    kino_executive::StageRecord {
+        name: name.into(),
+        start_s,
+        end_s: Some(end_s),
         succeeded: Some(true),
         goals: 1,
         root_err_m: None,
@@ -307,7 +305,13 @@ fn a_restarted_executive_carries_the_box_to_where_the_journaled_pick_offset_sets
         planner_ms: 0.1,
         planner: "scripted".into(),
         note: None,
-    };
+    }
+}
+
+#[test]
+fn a_restarted_executive_carries_the_box_to_where_the_journaled_pick_offset_sets_it_down() {
+    use kino_executive::journal::Entry;
+    let pick = finished_stage("crouch_to_pick_box", 8.0, 12.0);
     // The box stood 0.55 m ahead and 0.1 m to the left of the pelvis when it was picked (not the stand-off).
     let offset = [0.55, 0.1];
     let journal = [
@@ -364,19 +368,7 @@ fn a_restarted_executive_carries_the_box_to_where_the_journaled_pick_offset_sets
 /// A journal of a task whose executive had seen the box at rest and begun the carry.
 fn journal_after_the_lift(target_z: Option<f64>) -> Vec<kino_executive::journal::Entry> {
     use kino_executive::journal::Entry;
-    let lift = kino_executive::StageRecord {
-        name: "lift_box".into(),
-        start_s: 12.0,
-        end_s: Some(15.0),
-        succeeded: Some(true),
-        goals: 1,
-        root_err_m: None,
-        joint_rmse_rad: None,
-        object_err_m: None,
-        planner_ms: 0.1,
-        planner: "scripted".into(),
-        note: None,
-    };
+    let lift = finished_stage("lift_box", 12.0, 15.0);
     vec![
         Entry::Start {
             instruction: "Put the box on the target.".into(),
