@@ -27,8 +27,13 @@ pub fn note(sim: Backend) -> &'static str {
     }
 }
 
+/// A perception trial's task timeout, s (`kino demo`'s own for lockstep MuJoCo is 900): the perception runs that
+/// completed took 39–90 s, look-arounds included, and a trial whose box is lost for good otherwise waits 15 minutes
+/// for its verdict.
+pub const PERCEPTION_TIMEOUT_S: f64 = 240.0;
+
 /// What every trial runs: the object and the backend.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrialSetup {
     pub object: Object,
     pub sim: Backend,
@@ -38,6 +43,9 @@ pub struct TrialSetup {
     /// MuJoCo: the runtime plans with the object pose the head camera's tags give (`kino demo --perception`); the
     /// trial is still judged by the physics' own pose.
     pub perception: bool,
+    /// The task timeout of each trial, s (`kino demo --timeout-s`); `None`: the demo's own, or
+    /// [`PERCEPTION_TIMEOUT_S`] with perception.
+    pub timeout_s: Option<f64>,
 }
 
 /// The stages of the paper's Table II (mean goal-reaching errors), by the keyframe-name tag that marks them.
@@ -180,6 +188,12 @@ pub fn trial_args(setup: TrialSetup, layout: Layout) -> Vec<String> {
     }
     if setup.perception {
         args.push("--perception".into());
+    }
+    let timeout = setup
+        .timeout_s
+        .or(setup.perception.then_some(PERCEPTION_TIMEOUT_S));
+    if let Some(t) = timeout {
+        args.push(format!("--timeout-s={t}"));
     }
     args
 }
@@ -394,6 +408,7 @@ mod tests {
                 sim: Backend::Mujoco,
                 record: false,
                 perception: false,
+                timeout_s: None,
             },
             Layout {
                 object: [1.28, -0.25],
@@ -405,6 +420,29 @@ mod tests {
         assert!(!a.iter().any(|s| s.starts_with("-0")), "{a:?}");
         assert!(a.windows(2).any(|w| w == ["--sim", "mujoco"]), "{a:?}");
         assert!(a.iter().any(|s| s == "--no-record"), "{a:?}");
+        assert!(!a.iter().any(|s| s.starts_with("--timeout-s")), "{a:?}");
+    }
+
+    #[test]
+    fn a_perception_trial_ends_at_its_own_timeout_unless_one_is_given() {
+        let layout = Layout {
+            object: [1.0, 0.0],
+            target: [2.0, 0.0],
+        };
+        let mut setup = TrialSetup {
+            object: Object::Box,
+            sim: Backend::Mujoco,
+            record: false,
+            perception: true,
+            timeout_s: None,
+        };
+        let a = trial_args(setup, layout);
+        assert!(a.iter().any(|s| s == "--perception"), "{a:?}");
+        assert!(a.iter().any(|s| s == "--timeout-s=240"), "{a:?}");
+        setup.timeout_s = Some(90.0);
+        let a = trial_args(setup, layout);
+        assert!(a.iter().any(|s| s == "--timeout-s=90"), "{a:?}");
+        assert_eq!(a.iter().filter(|s| s.starts_with("--timeout-s")).count(), 1);
     }
 
     fn report(success: bool, perceived_m: f64, backend_m: Option<f64>) -> DemoReport {

@@ -10,7 +10,7 @@
 
 use glam::DVec3;
 use ipc_schemas::geom::quat_yaw_f32;
-use ipc_schemas::{goal_kind, Goal, JointCommand, NUM_JOINTS};
+use ipc_schemas::{goal_kind, Goal, JointCommand, ObjectState, NUM_JOINTS};
 use kino_wbc::controller::{WbcGoal, WbcObject};
 use kino_wbc::{KeyframeController, Stage, WbcInput};
 
@@ -36,6 +36,11 @@ const CARRY_DAMPING_S: f32 = 1.0;
 /// controller's last one into the policy's over this many ticks (1 s at 500 Hz), so the legs rise from the lift's
 /// stance to the policy's instead of jumping.
 const BLEND_TICKS: u32 = 500;
+/// An object reported with neither hand on it for this long, while the whole-body controller holds it, has left
+/// the hands, s. Longer than a hand's contact flickers while carrying (MuJoCo: one hand at a time, for tens of ms;
+/// the perceived hold: one 50 Hz sample), shorter than the executive's wait before it judges a stage.
+pub const GRASP_LOST_S: f64 = 0.5;
+
 /// Walking-speed scale while the object is held (0.5 m/s → 0.2 m/s): a carry is slow.
 const CARRY_SPEED_SCALE: f32 = 0.4;
 
@@ -187,6 +192,49 @@ impl Controller for WbcAdapter {
     }
 }
 
+/// Notices a grasp the object has left: the whole-body controller's hold is its own record (made at the end of a
+/// pick, ended by a release), and a box that slipped out during a lift lay at the feet while the controller still
+/// held it, so the next pick was planned as a lift of nothing (`kino eval --perception`, trial 0 of seed 1). The
+/// grasp counts as lost once the object state has reported neither hand on the object for [`GRASP_LOST_S`] while
+/// the controller holds it; not while it lets go (a release ends the hold itself), and not without an object
+/// state (no evidence either way).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GraspWatch {
+    untouched_ticks: u32,
+    limit_ticks: u32,
+    /// Grasps given up so far.
+    pub lost: u32,
+}
+
+impl GraspWatch {
+    pub fn new(rate_hz: f64) -> Self {
+        Self {
+            untouched_ticks: 0,
+            limit_ticks: (GRASP_LOST_S * rate_hz).ceil().max(1.0) as u32,
+            lost: 0,
+        }
+    }
+
+    /// One tick: whether the controller holds the object and is letting it go, and the object state. True on the
+    /// tick the grasp counts as lost.
+    pub fn lost(&mut self, holding: bool, releasing: bool, object: Option<&ObjectState>) -> bool {
+        let untouched = object.is_some_and(|o| {
+            o.valid != 0 && o.contacts & ipc_schemas::object_contact::BOTH_HANDS == 0
+        });
+        if !(holding && !releasing && untouched) {
+            self.untouched_ticks = 0;
+            return false;
+        }
+        self.untouched_ticks = self.untouched_ticks.saturating_add(1);
+        if self.untouched_ticks < self.limit_ticks {
+            return false;
+        }
+        self.untouched_ticks = 0;
+        self.lost = self.lost.saturating_add(1);
+        true
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Active {
     Locomotion,
@@ -217,6 +265,7 @@ pub struct ManipulationSwitch {
     switches: u64,
     /// The last tick's goal was a keyframe (the whole-body controller's, taken over or pending).
     keyframe_goal: bool,
+    grasp_watch: GraspWatch,
 }
 
 impl ManipulationSwitch {
@@ -238,12 +287,13 @@ impl ManipulationSwitch {
             hold_quat: [1.0, 0.0, 0.0, 0.0],
             switches: 0,
             keyframe_goal: false,
+            grasp_watch: GraspWatch::new(rate_hz),
         }
     }
 
-    /// Hand-overs so far (either way).
-    pub fn switches(&self) -> u64 {
-        self.switches
+    /// Grasps given up because the object left the hands without a release ([`GraspWatch`]).
+    pub fn grasps_lost(&self) -> u32 {
+        self.grasp_watch.lost
     }
 
     fn still(&mut self, input: &TickInput) -> bool {
@@ -283,6 +333,13 @@ impl Controller for ManipulationSwitch {
     }
 
     fn tick(&mut self, input: &TickInput, cmd: &mut JointCommand) -> Result<(), ControllerFault> {
+        let st = self.wbc.wbc.status();
+        if self
+            .grasp_watch
+            .lost(st.holding, st.stage == Stage::Release, input.object)
+        {
+            self.wbc.wbc.lose_grasp();
+        }
         let still = self.still(input);
         let keyframe = input.goal.is_some_and(|g| g.kind == goal_kind::KEYFRAME);
         let path = input.goal.is_some_and(|g| g.kind == goal_kind::LOCOMOTION);
@@ -407,5 +464,57 @@ impl Controller for ManipulationSwitch {
             Active::Locomotion => self.keyframe_goal || self.blend_tick < BLEND_TICKS,
             Active::WholeBody => self.keyframe_goal && !self.wbc.stage_done(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipc_schemas::object_contact::{ENVIRONMENT, LEFT_HAND, RIGHT_HAND};
+
+    fn object(contacts: u8) -> ObjectState {
+        ObjectState {
+            valid: 1,
+            contacts,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn a_held_object_reported_with_no_hand_on_it_for_half_a_second_is_a_lost_grasp() {
+        let mut w = GraspWatch::new(500.0);
+        let dropped = object(ENVIRONMENT);
+        let lost_at = (1..=1000).find(|_| w.lost(true, false, Some(&dropped)));
+        assert_eq!(lost_at, Some(250));
+        assert_eq!(w.lost, 1);
+    }
+
+    #[test]
+    fn a_flickering_hand_contact_or_one_hand_on_the_object_keeps_the_grasp() {
+        let mut w = GraspWatch::new(500.0);
+        for tick in 0..5000 {
+            // One hand at a time flickers off for 20 ms of every 100 ms; both are off for 0.2 s once a second.
+            let c = match tick % 500 {
+                0..=99 => 0,
+                t if t % 50 < 10 => RIGHT_HAND,
+                _ => LEFT_HAND | RIGHT_HAND,
+            };
+            assert!(!w.lost(true, false, Some(&object(c))), "tick {tick}");
+        }
+        assert_eq!(w.lost, 0);
+    }
+
+    #[test]
+    fn no_grasp_is_lost_while_releasing_not_holding_or_without_an_object_state() {
+        let mut w = GraspWatch::new(500.0);
+        let gone = object(0);
+        let invalid = ObjectState::default();
+        for _ in 0..2000 {
+            assert!(!w.lost(true, true, Some(&gone)));
+            assert!(!w.lost(false, false, Some(&gone)));
+            assert!(!w.lost(true, false, None));
+            assert!(!w.lost(true, false, Some(&invalid)));
+        }
+        assert_eq!(w.lost, 0);
     }
 }

@@ -440,6 +440,16 @@ impl KeyframeController {
         self.status
     }
 
+    /// The object is no longer in the hands although no release let it go (it slipped out, or was taken): the
+    /// grasp is forgotten, so that the next keyframe goal with the object is a pick again, not a lift or a lowering
+    /// of nothing. The squeeze fades out as after a release.
+    pub fn lose_grasp(&mut self) {
+        self.holding = false;
+        self.grasp = None;
+        self.grasp_reached = None;
+        self.status.holding = false;
+    }
+
     /// The reference configuration the IK integrates.
     pub fn reference(&self) -> &[f64; NQ] {
         &self.ik.q

@@ -238,6 +238,20 @@ const SEARCH_HEADINGS_DEG: [f64; 7] = [50.0, -50.0, 100.0, -100.0, 150.0, -150.0
 /// Turns before the robot stops looking.
 const SEARCH_TURNS: u32 = SEARCH_HEADINGS_DEG.len() as u32;
 
+/// An object lost this near the robot (horizontally, from the pelvis) is under the head camera's view or behind the
+/// hands, m: the robot steps back from it before it turns to look. A box that slipped out of the hands in a lift
+/// lay 0.5 m ahead of the feet with its top tag cut by the image's lower edge and behind the forearms, and seven
+/// turns on the spot never saw it (`kino eval --perception`, trial 0 of seed 1); at the approach's 0.58 m stand-off
+/// with the arms down it is seen.
+const LOOK_NEAR_M: f64 = 0.9;
+/// Where the robot steps back to, from where the object was last seen, m.
+const STEP_BACK_TO_M: f64 = 1.1;
+/// After a full turn without seeing the object, the robot walks this far ahead (toward where it first faced) and
+/// turns once more, m. The head camera looks down steeply (the D435 on the G1's head): standing, it sees the floor
+/// from about 0.4 m to 2 m, and a box 2.24 m away at −33° (trial 15 of seed 1; the paper's layouts reach 2.3 m)
+/// was seen in 3 of 1201 frames, at the upper edge while the robot turned, and never tracked.
+const SEARCH_ADVANCE_M: f64 = 1.0;
+
 /// A carry near its goal counts as arrived below this base speed (low-passed, [`BASE_SPEED_TAU_S`]), m/s (stepping
 /// in place sways at 0.02–0.1).
 const CARRY_ARRIVED_MPS: f64 = 0.15;
@@ -329,6 +343,12 @@ pub struct Executive<R: Realizer> {
     search_turns: u32,
     /// The heading the look-around started from, rad.
     search_from_yaw: f64,
+    /// Where the object was last observed (x, y), and whether the robot has stepped back from there to look for it
+    /// since it was lost.
+    last_seen_xy: Option<[f64; 2]>,
+    stepped_back: bool,
+    /// The look-around has walked ahead once ([`SEARCH_ADVANCE_M`]) since the object was lost.
+    search_advanced: bool,
     /// The last carry arrived while the robot still stepped (see [`CARRY_ARRIVED_MPS`]).
     carry_arrived: bool,
     /// Where the object was relative to the robot when the pick was asked for (heading frame, x ahead, y left), m:
@@ -437,6 +457,9 @@ impl<R: Realizer> Executive<R> {
             unseen_since_s: None,
             search_turns: 0,
             search_from_yaw: 0.0,
+            last_seen_xy: None,
+            stepped_back: false,
+            search_advanced: false,
             carry_arrived: false,
             pick_offset: None,
             object_grasped: false,
@@ -713,7 +736,10 @@ impl<R: Realizer> Executive<R> {
         };
         self.unseen_since_s = None;
         self.search_turns = 0;
+        self.stepped_back = false;
+        self.search_advanced = false;
         let p = [o.pos[0] as f64, o.pos[1] as f64, o.pos[2] as f64];
+        self.last_seen_xy = Some([p[0], p[1]]);
         self.ctx.object = Some([p[0], p[1], p[2], quat_yaw_of(&o.quat)]);
         self.ctx.object_held = o.attached != 0;
         self.object_grasped = o.contacts & ipc_schemas::object_contact::BOTH_HANDS
@@ -964,11 +990,23 @@ impl<R: Realizer> Executive<R> {
             // Standing and still not seeing it (outside the camera's view from where the robot stands): turn to
             // look around, a camera's field at a time.
             let unseen_s = self.unseen_since_s.map_or(0.0, |t| inp.now_s - t);
-            if state.root_pos[2] >= LOOK_BELOW_ROOT_Z
-                && unseen_s >= SEARCH_AFTER_S
-                && self.search_turns < SEARCH_TURNS
-            {
-                return self.turn_to_look(inp.now_s, state);
+            if state.root_pos[2] >= LOOK_BELOW_ROOT_Z && unseen_s >= SEARCH_AFTER_S {
+                // Lost at the feet (dropped): first out from over it, then around.
+                if let Some(from) = self.last_seen_xy.filter(|_| !self.stepped_back) {
+                    let d = (state.root_pos[0] as f64 - from[0])
+                        .hypot(state.root_pos[1] as f64 - from[1]);
+                    if d < LOOK_NEAR_M {
+                        self.stepped_back = true;
+                        return self.step_back_to_look(inp.now_s, state, from);
+                    }
+                }
+                if self.search_turns < SEARCH_TURNS {
+                    return self.turn_to_look(inp.now_s, state);
+                }
+                if !self.search_advanced {
+                    self.search_advanced = true;
+                    return self.advance_to_look(inp.now_s, state);
+                }
             }
             return None;
         }
@@ -1127,29 +1165,93 @@ impl<R: Realizer> Executive<R> {
     /// walking goal at the robot's own position) so the head camera sees another sector. Not a step of the task:
     /// the planner starts again from the scene once the object is seen.
     fn turn_to_look(&mut self, now_s: f64, state: &RobotState) -> Option<Goal> {
+        if self.search_turns == 0 {
+            self.search_from_yaw = quat_yaw_of(&state.root_quat);
+        }
+        let heading_deg = SEARCH_HEADINGS_DEG[self.search_turns as usize];
+        self.search_turns += 1;
+        let msg = format!(
+            "the object is not in view: turning to {heading_deg:+.0}° to look for it ({} of {SEARCH_TURNS})",
+            self.search_turns
+        );
+        let yaw = self.search_from_yaw + heading_deg.to_radians();
+        self.look_from(now_s, state.root_pos, yaw, "look_around", msg)
+    }
+
+    /// A full turn has not found the object: walk [`SEARCH_ADVANCE_M`] ahead along the heading the look-around
+    /// started from, facing it, and turn once more from there (the turns start again).
+    fn advance_to_look(&mut self, now_s: f64, state: &RobotState) -> Option<Goal> {
+        let yaw = self.search_from_yaw;
+        let mut pos = state.root_pos;
+        pos[0] += (SEARCH_ADVANCE_M * yaw.cos()) as f32;
+        pos[1] += (SEARCH_ADVANCE_M * yaw.sin()) as f32;
+        self.search_turns = 0;
+        let msg = format!(
+            "the object is not in view after a full turn: walking {SEARCH_ADVANCE_M:.1} m ahead (where the robot \
+             first faced) to look again (the camera sees the floor to about 2 m)"
+        );
+        self.look_from(now_s, pos, yaw, "look_around", msg)
+    }
+
+    /// The object was lost within [`LOOK_NEAR_M`] of a standing robot (last seen at `from`): walk back to
+    /// [`STEP_BACK_TO_M`] from there, facing it, so that the head camera sees the floor where it fell. Not a step
+    /// of the task, as [`Self::turn_to_look`].
+    fn step_back_to_look(
+        &mut self,
+        now_s: f64,
+        state: &RobotState,
+        from: [f64; 2],
+    ) -> Option<Goal> {
+        let (rx, ry) = (state.root_pos[0] as f64, state.root_pos[1] as f64);
+        let (dx, dy) = (rx - from[0], ry - from[1]);
+        let d = dx.hypot(dy);
+        // Straight over it: back along the robot's own heading.
+        let away = if d > 0.05 {
+            dy.atan2(dx)
+        } else {
+            quat_yaw_of(&state.root_quat) + std::f64::consts::PI
+        };
+        let mut pos = state.root_pos;
+        pos[0] = (from[0] + STEP_BACK_TO_M * away.cos()) as f32;
+        pos[1] = (from[1] + STEP_BACK_TO_M * away.sin()) as f32;
+        let msg = format!(
+            "the object is not in view and was last seen {d:.2} m from the robot (at its feet): stepping back to \
+             {STEP_BACK_TO_M:.1} m from there to look for it"
+        );
+        self.look_from(
+            now_s,
+            pos,
+            away + std::f64::consts::PI,
+            "step_back_to_look",
+            msg,
+        )
+    }
+
+    /// A walking goal to stand at `pos` facing `yaw` and look (the stand keyframe's joints): the look-around's and
+    /// the step back's, recorded as `record` and not as a step of the task (the planner starts again from the
+    /// scene once the object is seen).
+    fn look_from(
+        &mut self,
+        now_s: f64,
+        pos: [f32; 3],
+        yaw: f64,
+        record: &str,
+        msg: String,
+    ) -> Option<Goal> {
         let stand = self
             .library
             .names()
             .find(|n| self.library.get(n).is_some_and(|k| k.has_tag("stand")))?
             .to_string();
         let kf = self.library.get(&stand)?.clone();
-        if self.search_turns == 0 {
-            self.search_from_yaw = quat_yaw_of(&state.root_quat);
-        }
-        let heading_deg = SEARCH_HEADINGS_DEG[self.search_turns as usize];
-        self.search_turns += 1;
-        self.say(format!(
-            "the object is not in view: turning to {heading_deg:+.0}° to look for it ({} of {SEARCH_TURNS})",
-            self.search_turns
-        ));
+        self.say(msg);
         self.planner.reset();
         if let Some(f) = self.fallback.as_mut() {
             f.reset();
         }
-        let yaw = self.search_from_yaw + heading_deg.to_radians();
         let goal = Goal {
             goal_id: self.next_goal_id,
-            root_pos: state.root_pos,
+            root_pos: pos,
             root_quat: yaw_quat_f32(yaw),
             q: kf.pose.q.map(|v| v as f32),
             library_index: self.library.index_of(&stand).unwrap_or(u32::MAX as usize) as u32,
@@ -1159,7 +1261,7 @@ impl<R: Realizer> Executive<R> {
         };
         self.next_goal_id += 1;
         self.records.push(StageRecord {
-            name: "look_around".into(),
+            name: record.into(),
             start_s: now_s - self.start_s.unwrap_or(now_s),
             end_s: None,
             succeeded: None,

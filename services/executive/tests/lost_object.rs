@@ -97,20 +97,104 @@ fn a_standing_robot_that_does_not_see_the_object_looks_left_then_right_a_camera_
 }
 
 #[test]
-fn the_robot_stops_looking_around_after_a_full_turn() {
+fn after_a_full_turn_the_robot_walks_a_metre_ahead_turns_once_more_and_then_stops_looking() {
     let mut ex = executive("walk_to_box");
     let mut w = World::new();
     w.object.valid = 0;
     w.report(0.01, 0.01, f32::NAN);
-    let goals = w.run_until(&mut ex, 60.0, |w| {
-        // Control turns the robot to each goal at once.
+    let goals = w.run_until(&mut ex, 120.0, |w| {
+        // Control takes the robot to each goal at once.
         if let Some(g) = w.goals.last() {
             w.state.root_quat = g.root_quat;
+            w.state.root_pos = g.root_pos;
         }
     });
-    assert_eq!(goals.len(), 7, "{:?}", ex.take_log());
+    assert_eq!(goals.len(), 15, "{:?}", ex.take_log());
+    // Seven turns where it stood, one metre ahead along the heading it started with (facing it), seven turns there.
+    assert!(goals[..7].iter().all(|g| g.root_pos == [0.0, 0.0, 0.75]));
+    let ahead = goals[7];
+    assert!(
+        (ahead.root_pos[0] - 1.0).abs() < 1e-5 && ahead.root_pos[1].abs() < 1e-5,
+        "{:?}",
+        ahead.root_pos
+    );
+    let yaw = 2.0 * f64::from(ahead.root_quat[3]).atan2(f64::from(ahead.root_quat[0]));
+    assert!(
+        ipc_schemas::geom::angle_diff(yaw, 0.0).abs() < 1e-3,
+        "yaw {yaw}"
+    );
+    assert!(goals[8..].iter().all(|g| g.root_pos == ahead.root_pos));
+    let second = 2.0 * f64::from(goals[8].root_quat[3]).atan2(f64::from(goals[8].root_quat[0]));
+    assert!((second.to_degrees() - 50.0).abs() < 1e-3, "{second}");
+    assert!(ex
+        .take_log()
+        .iter()
+        .any(|l| l.contains("walking 1.0 m ahead")));
     assert!(
         !ex.is_done(),
         "it waits (the task timeout ends it), never plans blind"
     );
+}
+
+#[test]
+fn an_object_lost_at_the_feet_makes_the_robot_step_back_from_it_facing_it_once_then_look_around() {
+    let mut ex = executive("walk_to_box");
+    let mut w = World::new();
+    // Seen 0.5 m ahead (a box that slipped out of the hands), then lost: under the camera's view.
+    // (Seen while the robot still moves: nothing is planned yet.)
+    w.object.pos = [0.5, 0.0, 0.2];
+    w.status.stationary = 0;
+    assert!(w.run_until(&mut ex, 0.5, |_| {}).is_empty());
+    w.status.stationary = 1;
+    w.object.valid = 0;
+    w.report(0.01, 0.01, f32::NAN);
+    let before = w.goals.len();
+    w.run_until(&mut ex, 4.0, |_| {});
+    let back = &w.goals[before..];
+    assert_eq!(back.len(), 1, "{back:?} {:?}", ex.take_log());
+    let back = back[0];
+    assert_eq!(back.kind, ipc_schemas::goal_kind::LOCOMOTION);
+    // 1.1 m from where it was seen, on the robot's side of it, facing it.
+    assert!(
+        (back.root_pos[0] - (0.5 - 1.1)).abs() < 1e-4 && back.root_pos[1].abs() < 1e-4,
+        "{:?}",
+        back.root_pos
+    );
+    let yaw = 2.0 * f64::from(back.root_quat[3]).atan2(f64::from(back.root_quat[0]));
+    assert!(
+        ipc_schemas::geom::angle_diff(yaw, 0.0).abs() < 1e-3,
+        "yaw {yaw}"
+    );
+    let log = ex.take_log().join("\n");
+    assert!(log.contains("stepping back to 1.1 m"), "{log}");
+    // There and still not seeing it: the turns follow, no second step back.
+    w.state.root_pos = back.root_pos;
+    w.report(0.01, 0.01, f32::NAN);
+    let n = w.goals.len();
+    w.run_until(&mut ex, 8.0, |_| {});
+    let next = &w.goals[n..];
+    assert_eq!(next.len(), 1, "{next:?} {:?}", ex.take_log());
+    assert_eq!(next[0].root_pos, back.root_pos, "a turn where it stands");
+    assert!(ex
+        .take_log()
+        .iter()
+        .any(|l| l.contains("turning to +50° to look for it (1 of 7)")));
+}
+
+#[test]
+fn an_object_lost_far_from_the_robot_is_looked_for_by_turning_without_a_step_back() {
+    let mut ex = executive("walk_to_box");
+    let mut w = World::new();
+    // Seen 2 m ahead while the robot still moves, then lost.
+    w.status.stationary = 0;
+    assert!(w.run_until(&mut ex, 0.5, |_| {}).is_empty());
+    w.status.stationary = 1;
+    w.object.valid = 0;
+    w.report(0.01, 0.01, f32::NAN);
+    let n = w.goals.len();
+    w.run_until(&mut ex, 4.0, |_| {});
+    let next = &w.goals[n..];
+    assert!(!next.is_empty(), "{:?}", ex.take_log());
+    assert_eq!(next[0].root_pos, w.state.root_pos, "a turn where it stands");
+    assert!(!ex.take_log().iter().any(|l| l.contains("stepping back")));
 }

@@ -45,6 +45,9 @@ pub struct Args {
     /// success is still the physics' own final pose.
     #[arg(long)]
     pub perception: bool,
+    /// Task timeout of each trial, s (default: `kino demo`'s, 900 for lockstep MuJoCo; 240 with --perception).
+    #[arg(long)]
+    pub timeout_s: Option<f64>,
     /// Trials per cell of the map (--map-out).
     #[arg(long, default_value_t = 1)]
     pub trials_per_cell: usize,
@@ -55,11 +58,15 @@ pub fn run(a: Args, json: bool) -> Result<()> {
     if a.perception && a.sim != Backend::Mujoco {
         bail!("--perception needs --sim mujoco (the kinematic plant renders no camera)");
     }
+    if a.timeout_s.is_some_and(|t| !(t.is_finite() && t > 0.0)) {
+        bail!("--timeout-s takes a positive number of seconds");
+    }
     let setup = TrialSetup {
         object: a.object,
         sim: a.sim,
         record: a.record,
         perception: a.perception,
+        timeout_s: a.timeout_s,
     };
     let report = match &a.map_out {
         None => {
