@@ -224,6 +224,15 @@ pub enum HeldRule {
 /// at the camera's 5–30 Hz).
 const OUT_OF_SIGHT_MS: u32 = 500;
 
+/// A perceived pose is planned with once it has held without a jump for this long, s; a jump is a change of more
+/// than [`PERCEIVED_JUMP_M`] between two observations. The head camera's first detections of a tag seen at a grazing
+/// angle can be the mirror solution of the planar pose (the box 0.4 m off, yaw 126°, on its side: trial 38 of seed
+/// 1), and the approach planned from the first sight stood the robot 18° off the box's face — it fell in the crouch.
+/// The simulator's truth and motion capture are planned with at once.
+const PERCEIVED_SETTLE_S: f64 = 1.0;
+/// See [`PERCEIVED_SETTLE_S`], m (an object carried at 0.5 m/s moves 1 cm between the executive's 50 Hz steps).
+const PERCEIVED_JUMP_M: f64 = 0.1;
+
 /// A lost object makes the robot stand up to look for it when its root is lower than this, m (crouched: the G1
 /// stands with its pelvis at 0.74–0.79 m).
 const LOOK_BELOW_ROOT_Z: f32 = 0.65;
@@ -347,6 +356,8 @@ pub struct Executive<R: Realizer> {
     /// since it was lost.
     last_seen_xy: Option<[f64; 2]>,
     stepped_back: bool,
+    /// Since when the perceived pose has held without a jump ([`PERCEIVED_SETTLE_S`]); `None` while unobserved.
+    settled_since_s: Option<f64>,
     /// The look-around has walked ahead once ([`SEARCH_ADVANCE_M`]) since the object was lost.
     search_advanced: bool,
     /// The last carry arrived while the robot still stepped (see [`CARRY_ARRIVED_MPS`]).
@@ -459,6 +470,7 @@ impl<R: Realizer> Executive<R> {
             search_from_yaw: 0.0,
             last_seen_xy: None,
             stepped_back: false,
+            settled_since_s: None,
             search_advanced: false,
             carry_arrived: false,
             pick_offset: None,
@@ -731,6 +743,7 @@ impl<R: Realizer> Executive<R> {
             self.ctx.object_to_target_m = None;
             self.last_object = None;
             self.object_speed = 0.0;
+            self.settled_since_s = None;
             self.unseen_since_s.get_or_insert(inp.now_s);
             return;
         };
@@ -740,6 +753,13 @@ impl<R: Realizer> Executive<R> {
         self.search_advanced = false;
         let p = [o.pos[0] as f64, o.pos[1] as f64, o.pos[2] as f64];
         self.last_seen_xy = Some([p[0], p[1]]);
+        let jumped = self.ctx.object.is_none_or(|q| {
+            ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2)).sqrt()
+                > PERCEIVED_JUMP_M
+        });
+        if jumped || self.settled_since_s.is_none() {
+            self.settled_since_s = Some(inp.now_s);
+        }
         self.ctx.object = Some([p[0], p[1], p[2], quat_yaw_of(&o.quat)]);
         self.ctx.object_held = o.attached != 0;
         self.object_grasped = o.contacts & ipc_schemas::object_contact::BOTH_HANDS
@@ -780,6 +800,18 @@ impl<R: Realizer> Executive<R> {
             ipc_schemas::ControlMode::from_u32(status.mode),
             Some(ipc_schemas::ControlMode::HoldPose | ipc_schemas::ControlMode::Policy)
         )
+    }
+
+    /// Whether the object's pose may be planned with: unobserved (nothing to plan with, the look-around decides),
+    /// not perceived, or perceived and steady for [`PERCEIVED_SETTLE_S`].
+    fn pose_settled(&self, now_s: f64) -> bool {
+        self.ctx.object.is_none()
+            || self
+                .object_view
+                .is_none_or(|(src, _)| src != ipc_schemas::object_source::PERCEPTION)
+            || self
+                .settled_since_s
+                .is_some_and(|t| now_s - t >= PERCEIVED_SETTLE_S)
     }
 
     fn at_rest(&self, status: &ControlStatus) -> bool {
@@ -976,7 +1008,10 @@ impl<R: Realizer> Executive<R> {
         // After a carry that arrived while the robot still stepped, the next keyframe is asked for at once: its
         // goal is what stops the walk (waiting for rest kept the robot stepping toward the carry goal).
         let moving_on = self.carry_arrived && self.ctx.object_held;
-        if !(moving_on || self.at_rest(status)) || inp.now_s < self.retry_after_s {
+        if !(moving_on || self.at_rest(status))
+            || inp.now_s < self.retry_after_s
+            || !self.pose_settled(inp.now_s)
+        {
             return None;
         }
         self.carry_arrived = false;

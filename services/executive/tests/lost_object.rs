@@ -198,3 +198,27 @@ fn an_object_lost_far_from_the_robot_is_looked_for_by_turning_without_a_step_bac
     assert_eq!(next[0].root_pos, w.state.root_pos, "a turn where it stands");
     assert!(!ex.take_log().iter().any(|l| l.contains("stepping back")));
 }
+
+#[test]
+fn a_perceived_pose_is_planned_with_once_it_has_held_without_a_jump_for_a_second() {
+    let mut ex = executive("walk_to_box");
+    let mut w = World::new();
+    w.object.source = ipc_schemas::object_source::PERCEPTION;
+    // A first sight that is the wrong solution (0.4 m off), replaced by the right one at 0.5 s: nothing is planned
+    // on the first, and the plan comes a second after the jump.
+    w.object.pos = [2.0, 0.4, 0.2];
+    assert!(w.run_until(&mut ex, 0.5, |_| {}).is_empty());
+    w.object.pos = [2.0, 0.0, 0.2];
+    assert!(
+        w.run_until(&mut ex, 1.45, |_| {}).is_empty(),
+        "{:?}",
+        ex.take_log()
+    );
+    let goals = w.run_until(&mut ex, 1.7, |_| {});
+    assert!(!goals.is_empty(), "{:?}", ex.take_log());
+
+    // The simulator's truth is planned with at once.
+    let mut ex = executive("walk_to_box");
+    let mut w = World::new();
+    assert!(!w.run_until(&mut ex, 0.1, |_| {}).is_empty());
+}

@@ -21,6 +21,21 @@ pub struct Counts {
     pub frames_with_object: u64,
     /// Tag detections the detector refused (corrected bits, low margin, no pose) or whose id is unknown.
     pub rejected_tags: u64,
+    /// Object poses refused because the object would be inside the floor ([`inside_floor`]).
+    pub inside_floor: u64,
+}
+
+/// An object pose this far into the floor (its lowest corner below z = 0) is refused, m: several times the
+/// detector's error (p99 under 20 mm at 1–2 m, `kino bench perception`).
+pub const FLOOR_TOL_M: f64 = 0.05;
+
+/// Whether the object at this pose would be inside the floor: its lowest corner more than [`FLOOR_TOL_M`] below
+/// z = 0 (the world frame's floor, where the feet stand). A tag seen at a grazing angle can give the mirror
+/// solution of its planar pose; for the box 1.27 m away at the start of trial 38 of seed 1, every frame for 1.5 s
+/// gave one 0.4 m off, turned 126° and on its side with its centre 4 cm under the floor, the track confirmed it, and
+/// the approach planned from it stood the robot 34° off the box's face (it fell in the crouch).
+pub fn inside_floor(pos: DVec3, quat: DQuat, half: DVec3) -> bool {
+    lowest_corner_z(pos, quat, half) < -FLOOR_TOL_M
 }
 
 pub struct Perceiver {
@@ -127,6 +142,12 @@ impl Perceiver {
         self.counts.rejected_tags = det.rejected + self.unknown_tags;
         let (cam_r, cam_p): (DMat3, DVec3) = self.head.optical_pose(qpos);
         match reg.best_object_pose(&sightings, cam_r, cam_p) {
+            Some((name, p, q))
+                if inside_floor(p, q, reg.half_extents(name).unwrap_or(DVec3::ZERO)) =>
+            {
+                self.counts.inside_floor += 1;
+                Ok(false)
+            }
             Some((name, p, q)) => {
                 self.object = name;
                 self.counts.frames_with_object += 1;
@@ -247,5 +268,49 @@ impl Perceiver {
     /// The track's counts (accepted, outliers, dropped).
     pub fn track_counts(&self) -> kino_perception::TrackCounts {
         self.track.counts
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn half() -> DVec3 {
+        Registry::task_box()
+            .half_extents("box")
+            .expect("the task box")
+    }
+
+    #[test]
+    fn the_mirror_pose_of_trial_38_is_inside_the_floor_and_the_true_one_is_not() {
+        // As perception reported them (kino eval --sim mujoco --perception --first 38 --trials 1, the recording).
+        let mirror = DQuat::from_xyzw(0.011, 0.717, 0.377, 0.587);
+        assert!(inside_floor(
+            DVec3::new(0.862, 0.712, -0.043),
+            mirror,
+            half()
+        ));
+        let upright = DQuat::IDENTITY;
+        assert!(!inside_floor(
+            DVec3::new(1.126, 0.581, 0.204),
+            upright,
+            half()
+        ));
+        // Detection noise of a few centimetres is no reason to refuse.
+        assert!(!inside_floor(
+            DVec3::new(1.126, 0.581, 0.175),
+            upright,
+            half()
+        ));
+    }
+
+    #[test]
+    fn a_box_on_its_side_or_in_the_air_is_not_inside_the_floor() {
+        let h = half();
+        let on_side = DQuat::from_rotation_x(std::f64::consts::FRAC_PI_2);
+        assert!(!inside_floor(DVec3::new(1.0, 0.0, h.y), on_side, h));
+        let tilted = DQuat::from_rotation_y(0.3);
+        assert!(!inside_floor(DVec3::new(0.5, 0.0, 0.6), tilted, h));
+        assert!(inside_floor(DVec3::new(1.0, 0.0, 0.1), DQuat::IDENTITY, h));
     }
 }

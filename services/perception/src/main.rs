@@ -157,8 +157,8 @@ fn main() -> anyhow::Result<()> {
     let t = perceiver.track_counts();
     let h = perceiver.hold_counts();
     eprintln!(
-        "perception: {} frames, object seen in {}, {} tag detections refused; {mocap_poses} mocap poses, {mocap_refused} refused; track: {} accepted, {} outliers, {} dropped; hands: {} grips, {} releases",
-        c.frames, c.frames_with_object, c.rejected_tags, t.accepted, t.outliers, t.dropped, h.grips, h.releases
+        "perception: {} frames, object seen in {}, {} tag detections refused, {} poses inside the floor refused; {mocap_poses} mocap poses, {mocap_refused} refused; track: {} accepted, {} outliers, {} dropped; hands: {} grips, {} releases",
+        c.frames, c.frames_with_object, c.rejected_tags, c.inside_floor, t.accepted, t.outliers, t.dropped, h.grips, h.releases
     );
     Ok(())
 }
