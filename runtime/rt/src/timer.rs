@@ -112,11 +112,16 @@ mod tests {
     use super::*;
 
     #[test]
-    fn deadlines_advance_by_exactly_one_period_when_on_time() {
+    fn deadlines_advance_by_whole_periods_one_plus_the_skipped_ones() {
+        // On time, one period; a host stall between the waits (this VM stalls vCPUs for milliseconds: CI saw 3 ms)
+        // skips whole periods and says how many — the deadline grid never shifts.
         let mut t = PeriodicTimer::new(1_000_000);
-        let a = t.wait();
-        let b = t.wait();
-        assert_eq!(b.deadline_ns - a.deadline_ns, 1_000_000);
+        let mut a = t.wait();
+        for _ in 0..200 {
+            let b = t.wait();
+            assert_eq!(b.deadline_ns - a.deadline_ns, (1 + b.skipped) * 1_000_000);
+            a = b;
+        }
     }
 
     #[test]
