@@ -113,15 +113,27 @@ mod tests {
 
     #[test]
     fn deadlines_advance_by_whole_periods_one_plus_the_skipped_ones() {
-        // On time, one period; a host stall between the waits (this VM stalls vCPUs for milliseconds: CI saw 3 ms)
-        // skips whole periods and says how many — the deadline grid never shifts.
+        // On time, one period; a wake-up late by whole periods (this VM stalls vCPUs for milliseconds: CI saw 3 ms)
+        // skips them and says how many. The skip moves the *next* deadline, so the step from a to b is
+        // 1 + a.skipped periods — the deadline grid never shifts.
         let mut t = PeriodicTimer::new(1_000_000);
         let mut a = t.wait();
-        for _ in 0..200 {
+        let mut skipped = a.skipped;
+        for i in 0..200 {
+            if i % 50 == 25 {
+                // A stall of our own, so the skip path runs on every run, not only when the host stalls.
+                std::thread::sleep(std::time::Duration::from_micros(3_500));
+            }
             let b = t.wait();
-            assert_eq!(b.deadline_ns - a.deadline_ns, (1 + b.skipped) * 1_000_000);
+            assert_eq!(b.deadline_ns - a.deadline_ns, (1 + a.skipped) * 1_000_000);
+            skipped += b.skipped;
             a = b;
         }
+        assert!(
+            skipped >= 8,
+            "four 3.5 ms stalls skip at least 2 periods each, saw {skipped}"
+        );
+        assert_eq!(t.skipped(), skipped);
     }
 
     #[test]
