@@ -357,6 +357,7 @@ wire_enum! {
         GoalReceived = 5, GOAL_RECEIVED, "goal_received";
         PolicyFault = 6, POLICY_FAULT, "policy_fault";
         StateRecovered = 7, STATE_RECOVERED, "state_recovered";
+        Fallen = 8, FALLEN, "fallen";
     }
 }
 
@@ -372,6 +373,7 @@ impl ModeReason {
             ModeReason::GoalReceived => "goal received",
             ModeReason::PolicyFault => "policy fault",
             ModeReason::StateRecovered => "robot state fresh again",
+            ModeReason::Fallen => "robot fell (base tilt over the limit)",
         }
     }
 }

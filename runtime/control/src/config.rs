@@ -35,6 +35,11 @@ pub struct ControlConfig {
     pub stationary_joint_speed: f64,
     pub stationary_base_speed: f64,
     pub stationary_seconds: f64,
+    /// Fall detection: a base (pelvis IMU) tilt from upright beyond this, held for `fall_seconds`, while holding a
+    /// pose or running the policy is a fall → damping, latched, deg. 60° is the walking study's fall criterion
+    /// (`runtime/sim/src/walk.rs`); the largest tilt measured in the physics box task is well below it.
+    pub fall_tilt_deg: f64,
+    pub fall_seconds: f64,
 }
 
 impl Default for ControlConfig {
@@ -55,6 +60,8 @@ impl Default for ControlConfig {
             stationary_joint_speed: 0.1,
             stationary_base_speed: 0.05,
             stationary_seconds: 0.3,
+            fall_tilt_deg: 60.0,
+            fall_seconds: 0.1,
         }
     }
 }
@@ -99,6 +106,9 @@ pub struct Resolved {
     pub stationary_joint_speed: f32,
     pub stationary_base_speed: f32,
     pub auto_standup: bool,
+    /// cos of the fall tilt: the pelvis z axis's world z component below it is a tilt beyond the limit.
+    pub fall_cos_tilt: f32,
+    pub fall_ticks: u64,
 }
 
 impl ControlConfig {
@@ -188,6 +198,8 @@ impl ControlConfig {
             100.0,
             "0..=100",
         )?;
+        range("fall_tilt_deg", self.fall_tilt_deg, 20.0, 90.0, "20..=90")?;
+        range("fall_seconds", self.fall_seconds, 0.0, 2.0, "0..=2")?;
         if let Some(kd) = self.damping_kd {
             range("damping_kd", kd, 0.0, self.max_kd, "0..=max_kd")?;
         }
@@ -213,6 +225,8 @@ impl ControlConfig {
             stationary_joint_speed: self.stationary_joint_speed as f32,
             stationary_base_speed: self.stationary_base_speed as f32,
             auto_standup: self.auto_standup,
+            fall_cos_tilt: self.fall_tilt_deg.to_radians().cos() as f32,
+            fall_ticks: (self.fall_seconds * self.rate_hz).round().max(1.0) as u64,
         };
         for (i, j) in JOINTS.iter().enumerate() {
             r.damping_kd[i] = self.damping_kd.unwrap_or(j.hold_kd) as f32;

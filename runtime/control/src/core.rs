@@ -63,6 +63,11 @@ pub trait Controller: Send {
     fn goal_in_progress(&self) -> bool {
         false
     }
+    /// Grasps the controller gave up because the object left the hands without a release (a controller that
+    /// never holds anything: 0).
+    fn grasps_lost(&self) -> u32 {
+        0
+    }
 }
 
 /// A mode transition, reported to a non-real-time thread.
@@ -100,6 +105,8 @@ pub struct ControlCore {
     events: Option<rtrb::Producer<ModeEvent>>,
     events_dropped: u64,
     stationary_ticks: u64,
+    /// Consecutive ticks with the base tilted beyond the fall limit.
+    tilted_ticks: u64,
     /// Low-passed horizontal base velocity (body frame), for stationarity under a walking policy, and the
     /// filter's per-tick gain (resolved at start-up).
     base_vel_filt: [f32; 2],
@@ -152,6 +159,7 @@ impl ControlCore {
             events,
             events_dropped: 0,
             stationary_ticks: 0,
+            tilted_ticks: 0,
             base_vel_filt: [0.0; 2],
             base_vel_alpha: (cfg.dt / POLICY_STATIONARY_TAU_S).min(1.0),
             policy_ignores_goal_joints,
@@ -182,6 +190,11 @@ impl ControlCore {
 
     pub fn interventions(&self) -> u64 {
         self.interventions
+    }
+
+    /// Grasps the installed controller gave up (see [`Controller::grasps_lost`]).
+    pub fn grasps_lost(&self) -> u32 {
+        self.policy.as_ref().map_or(0, |p| p.grasps_lost())
     }
 
     pub fn rejected_goals(&self) -> u64 {
@@ -342,6 +355,8 @@ impl ControlCore {
             }
         }
 
+        self.watch_for_fall(state);
+
         match self.mode {
             ControlMode::Damping | ControlMode::Passive => {
                 safety::write_damping(&self.cfg, &state.q, &mut self.cmd);
@@ -432,6 +447,29 @@ impl ControlCore {
         self.cmd.state_seq = state.map(|s| s.header.seq).unwrap_or(0);
         if self.mode == ControlMode::Damping {
             self.cmd.mode = ControlMode::Damping as u32;
+        }
+    }
+
+    /// A robot that fell is damped, latched: a walking policy or a pose hold driving the joints of a robot on the
+    /// floor thrashes its limbs against it (the stand-up is not a get-up controller, so nothing resumes on its
+    /// own). The tilt is the pelvis IMU's, from its projected gravity (upright: (0, 0, −1)); a backend that sends
+    /// no gravity (a zero vector) is never judged fallen by it.
+    fn watch_for_fall(&mut self, s: &RobotState) {
+        if !matches!(self.mode, ControlMode::HoldPose | ControlMode::Policy) {
+            self.tilted_ticks = 0;
+            return;
+        }
+        let g = s.projected_gravity;
+        let n = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+        if n > 0.5 && -g[2] < self.cfg.fall_cos_tilt * n {
+            self.tilted_ticks += 1;
+        } else {
+            self.tilted_ticks = 0;
+        }
+        if self.tilted_ticks >= self.cfg.fall_ticks {
+            self.tilted_ticks = 0;
+            self.latched = true;
+            self.set_mode(ControlMode::Damping, mode_reason::FALLEN);
         }
     }
 
@@ -533,6 +571,84 @@ mod tests {
     }
 
     const MS: u64 = 1_000_000;
+
+    /// Body-frame gravity of a base pitched by `deg` from upright.
+    fn tilted(deg: f32) -> [f32; 3] {
+        let (s, c) = deg.to_radians().sin_cos();
+        [s, 0.0, -c]
+    }
+
+    #[test]
+    fn a_base_tilted_past_the_fall_limit_for_a_tenth_of_a_second_is_a_fall_and_damping_stays_latched(
+    ) {
+        let mut c = core();
+        let q0 = [0.0f32; NUM_JOINTS];
+        let mut t = 0;
+        let mut k = 0;
+        let mut tick = |c: &mut ControlCore, g: [f32; 3]| {
+            k += 1;
+            t += 2 * MS;
+            let mut s = state(k, t, q0);
+            s.projected_gravity = g;
+            *c.tick(t, Some(&s), None, None, None)
+        };
+        for _ in 0..200 {
+            tick(&mut c, [0.0, 0.0, -1.0]);
+        }
+        assert_eq!(c.mode(), ControlMode::HoldPose);
+        // A deep crouch, and a tilt past the limit shorter than the hold time, are no fall.
+        for _ in 0..500 {
+            tick(&mut c, tilted(55.0));
+        }
+        for _ in 0..49 {
+            tick(&mut c, tilted(70.0));
+        }
+        tick(&mut c, tilted(30.0));
+        assert_eq!(c.mode(), ControlMode::HoldPose);
+        // 50 ticks (0.1 s at 500 Hz) past 60°: damping, for that reason.
+        for i in 1..=50 {
+            let cmd = tick(&mut c, tilted(70.0));
+            if i < 50 {
+                assert_eq!(c.mode(), ControlMode::HoldPose, "tick {i}");
+            } else {
+                assert_eq!(cmd.mode, ControlMode::Damping as u32);
+                assert!(cmd.kp.iter().all(|&kp| kp == 0.0));
+            }
+        }
+        assert_eq!(c.mode_reason(), mode_reason::FALLEN);
+        // Upright again (picked up), the robot stays damped: nothing stands it up on its own.
+        for _ in 0..2000 {
+            tick(&mut c, [0.0, 0.0, -1.0]);
+        }
+        assert_eq!(c.mode(), ControlMode::Damping);
+        assert_eq!(c.mode_reason(), mode_reason::FALLEN);
+    }
+
+    #[test]
+    fn a_backend_that_sends_no_gravity_is_never_judged_fallen_and_the_stand_up_ignores_the_tilt() {
+        let mut c = core();
+        let q0 = [0.0f32; NUM_JOINTS];
+        for k in 1..=400u64 {
+            let mut s = state(k, 2 * k * MS, q0);
+            // The stand-up (ticks 1..100) runs tilted; after it, a zero vector.
+            s.projected_gravity = if k <= 100 { tilted(80.0) } else { [0.0; 3] };
+            c.tick(2 * k * MS, Some(&s), None, None, None);
+        }
+        assert_eq!(c.mode(), ControlMode::HoldPose);
+    }
+
+    #[test]
+    fn a_fall_limit_outside_20_to_90_degrees_is_refused_by_name() {
+        for (deg, s) in [(10.0, 0.1), (95.0, 0.1), (f64::NAN, 0.1), (60.0, -1.0)] {
+            let cfg = ControlConfig {
+                fall_tilt_deg: deg,
+                fall_seconds: s,
+                ..Default::default()
+            };
+            let e = ControlCore::new(&cfg, None, None).err().expect("refused");
+            assert!(e.to_string().contains("fall_"), "{e}");
+        }
+    }
 
     #[test]
     fn without_any_state_the_core_commands_damping() {

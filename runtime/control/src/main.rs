@@ -238,8 +238,8 @@ fn main() -> Result<()> {
             .with_context(|| format!("writing {}", p.display()))?;
     }
     eprintln!(
-        "control[{}]: stopped after {} ticks ({} overruns, {} allocations in the loop)",
-        args.root, report.ticks, report.overruns, report.allocations_in_loop
+        "control[{}]: stopped after {} ticks ({} overruns, {} allocations in the loop, {} grasps lost)",
+        args.root, report.ticks, report.overruns, report.allocations_in_loop, report.grasps_lost
     );
     Ok(())
 }

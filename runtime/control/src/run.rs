@@ -162,6 +162,9 @@ pub struct LoopReport {
     pub voluntary_switches_per_tick: f64,
     pub involuntary_switches: u64,
     pub safety_interventions: u64,
+    /// Grasps the whole-body controller gave up because the object left the hands without a release.
+    #[serde(default)]
+    pub grasps_lost: u32,
     pub publish_errors: u64,
     pub final_mode: std::borrow::Cow<'static, str>,
 }
@@ -201,14 +204,22 @@ impl LoopStats {
             },
             involuntary_switches: self.involuntary_switches,
             safety_interventions: core.interventions(),
+            grasps_lost: core.grasps_lost(),
             publish_errors: self.publish_errors,
             final_mode: core.mode().name().into(),
         }
     }
 }
 
-/// Waits, without a timer, for a robot state newer than `last_seq` (lockstep), at most `timeout_ns`.
-fn wait_for_new_state(io: &mut LoopIo, last_seq: u64, timeout_ns: u64, stop: &AtomicBool) {
+/// Lockstep: how long the loop waits for the backend's next state before it ticks with the old one (which the core
+/// then finds stale → damping). Robot time stands still while the backend is late, so only a backend that is gone
+/// should make the loop act; with the wall-clock stale limit (20 ms) a host stall of the backend's vCPU (20–110 ms
+/// on this VM) sent the physics one-tick damping commands about 15 times in a box task (`kino eval`, trial 6).
+pub const LOCKSTEP_STATE_WAIT_NS: u64 = 500_000_000;
+
+/// Waits, without a timer, for a robot state newer than `last_seq` (lockstep), at most `timeout_ns`; whether one
+/// came.
+fn wait_for_new_state(io: &mut LoopIo, last_seq: u64, timeout_ns: u64, stop: &AtomicBool) -> bool {
     let t0 = now_ns();
     let mut spins = 0u32;
     loop {
@@ -219,10 +230,10 @@ fn wait_for_new_state(io: &mut LoopIo, last_seq: u64, timeout_ns: u64, stop: &At
             .map(|s| s.header.seq > last_seq)
             .unwrap_or(false)
         {
-            return;
+            return true;
         }
         if stop.load(Ordering::Relaxed) || now_ns() - t0 > timeout_ns {
-            return;
+            return false;
         }
         spins += 1;
         if spins < 64 {
@@ -245,7 +256,6 @@ pub fn run_loop(
 ) {
     let mut status = ControlStatus::default();
     let status_every = core.status_every();
-    let stale_ns = core.resolved().state_stale_ns;
     let mut timer = PeriodicTimer::new(core.period_ns());
     let (v0, iv0) = kino_rt::thread_context_switches();
     let a0 = alloc::armed_allocations();
@@ -261,9 +271,15 @@ pub fn run_loop(
             }
         }
         let t_wake;
+        // The time the core judges the state's age by: the wall clock, except for a new state in lockstep, which
+        // is fresh by construction (the backend waits for this tick's command).
+        let mut t_judge = None;
         if opts.lockstep {
-            wait_for_new_state(io, last_state_seq, stale_ns, stop);
+            let new_state = wait_for_new_state(io, last_state_seq, LOCKSTEP_STATE_WAIT_NS, stop);
             t_wake = now_ns();
+            if new_state {
+                t_judge = io.state.latest().map(|s| s.header.stamp_ns.min(t_wake));
+            }
             stats.wake.record_ns(0);
         } else {
             let w = timer.wait();
@@ -281,7 +297,7 @@ pub fn run_loop(
             last_state_seq = s.header.seq;
         }
         let cmd = *core.tick(
-            t_wake,
+            t_judge.unwrap_or(t_wake),
             state.as_ref(),
             io.goal.latest(),
             io.object.latest(),

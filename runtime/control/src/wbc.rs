@@ -291,11 +291,6 @@ impl ManipulationSwitch {
         }
     }
 
-    /// Grasps given up because the object left the hands without a release ([`GraspWatch`]).
-    pub fn grasps_lost(&self) -> u32 {
-        self.grasp_watch.lost
-    }
-
     fn still(&mut self, input: &TickInput) -> bool {
         let v = input.state.base_lin_vel;
         let speed = (v[0] * v[0] + v[1] * v[1]).sqrt();
@@ -464,6 +459,10 @@ impl Controller for ManipulationSwitch {
             Active::Locomotion => self.keyframe_goal || self.blend_tick < BLEND_TICKS,
             Active::WholeBody => self.keyframe_goal && !self.wbc.stage_done(),
         }
+    }
+
+    fn grasps_lost(&self) -> u32 {
+        self.grasp_watch.lost
     }
 }
 

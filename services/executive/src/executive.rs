@@ -907,6 +907,19 @@ impl<R: Realizer> Executive<R> {
             (Some(s), Some(st)) => (s, st),
             _ => return None, // nothing to decide on yet
         };
+        if status.mode == ipc_schemas::ControlMode::Damping as u32
+            && status.mode_reason == ipc_schemas::mode_reason::FALLEN
+        {
+            // Control damped a robot that fell; nothing here can stand it up, so no goal is asked for again.
+            let note = "the robot fell: control switched to damping";
+            if self.active.is_some() {
+                self.finish(inp.now_s, false, Some(note.into()), status);
+            }
+            self.say(format!("{note}; the task ends"));
+            self.abandoned = Some("the robot fell".into());
+            self.done_s = Some(inp.now_s);
+            return None;
+        }
         if let Some(act) = self.active.as_mut() {
             // The minimum goal time counts from when the controller follows the goal: a whole-body stage, or the
             // legs rising into the walking policy's stance after one, is not yet the goal being followed.
