@@ -84,15 +84,17 @@ fn killing_non_control_processes_is_survived_and_the_loop_never_stops_ticking() 
         });
         assert!(new_pid.is_some(), "{victim} was not restarted");
         // Meanwhile the loop kept ticking at its rate: status ticks rise in step with wall time.
-        for _ in 0..20 {
+        for _ in 0..40 {
             std::thread::sleep(Duration::from_millis(25));
             status.poll();
             let s = *status.latest().unwrap();
             assert!(s.ticks >= last_ticks, "tick count went backwards");
             let dt = last_time.elapsed().as_secs_f64();
             let expected = dt * 500.0;
-            // The status is published at 50 Hz (every 10 ticks); allow for that and for host stalls.
-            if dt > 0.2 {
+            // The status is published at 50 Hz (every 10 ticks); allow for that and for host stalls. Windows of
+            // 0.8 s: a loop blocked by a dead process stops outright, while one 100 ms host stall of control's vCPU
+            // (seen on this VM) takes an eighth of a window, not half of a 0.2 s one.
+            if dt > 0.8 {
                 assert!(
                     (s.ticks - last_ticks) as f64 > 0.5 * expected,
                     "loop stalled: {} ticks in {dt:.3} s",

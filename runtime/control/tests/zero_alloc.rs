@@ -60,6 +60,8 @@ fn the_control_loop_allocates_nothing_and_sleeps_once_per_tick_over_5000_ticks()
         reached_hold |= ev.to == ipc_schemas::ControlMode::HoldPose;
     }
     assert!(reached_hold, "never reached hold_pose");
-    assert!(backend.commands_applied > 4000, "{backend:?}");
+    // The plant steps on its own 2 ms timer and applies the latest command: with the two timers nearly in phase,
+    // jitter makes a step see none now and two the next (counted once), so not every tick's command is counted.
+    assert!(backend.commands_applied > 2500, "{backend:?}");
     assert_eq!(backend.invalid_commands, 0);
 }

@@ -142,15 +142,15 @@ mod tests {
         t.wait();
         std::thread::sleep(std::time::Duration::from_millis(5));
         let w = t.wait();
-        // The wait after a 5 ms stall returns at once, reports the skipped periods, and the next deadline is in
-        // the future (no burst of back-to-back ticks).
+        // The wait after a 5 ms stall returns at once, reports the skipped periods, and the next deadline is the
+        // first one on the grid after that wake-up (no burst of back-to-back ticks).
         assert!(w.skipped >= 3, "skipped {}", w.skipped);
         assert!(t.overruns() >= 1);
-        let before = now_ns();
         let w2 = t.wait();
+        assert_eq!(w2.deadline_ns, w.deadline_ns + (1 + w.skipped) * 1_000_000);
         assert!(
-            w2.deadline_ns >= before,
-            "next deadline must not be in the past"
+            w2.deadline_ns > w.deadline_ns + w.latency_ns,
+            "the next deadline must be after the late wake-up"
         );
     }
 }

@@ -62,6 +62,11 @@ impl Pacer {
     pub fn period(&self) -> Duration {
         self.period
     }
+
+    /// The deadline the next [`wait`](Pacer::wait) sleeps to.
+    pub fn next_deadline(&self) -> Instant {
+        self.next
+    }
 }
 
 #[cfg(test)]
@@ -70,27 +75,37 @@ mod tests {
 
     #[test]
     fn the_pacer_holds_the_wall_clock_rate() {
-        let mut p = Pacer::new(Duration::from_millis(2));
+        let period = Duration::from_millis(2);
         let t0 = Instant::now();
+        let mut p = Pacer::new(period);
         for _ in 0..50 {
             p.wait();
         }
         let el = t0.elapsed();
-        // 50 periods of 2 ms: never faster than the clock; slack for a loaded CI machine above.
-        assert!(el >= Duration::from_millis(100), "{el:?}");
-        assert!(el < Duration::from_millis(400), "{el:?}");
+        // 50 waits of 2 ms, each returning no earlier than its deadline: never faster than the clock, whatever the
+        // host's stalls (each stall skips periods, which only moves the deadlines later).
+        assert!(el >= period * 50, "{el:?}");
+        // Not slower either, beyond the skipped periods and a margin for one stall of the last wake-up.
+        let bound = period * (50 + p.skipped() as u32) + Duration::from_millis(500);
+        assert!(el < bound, "{el:?} (skipped {})", p.skipped());
     }
 
     #[test]
     fn an_overrun_skips_periods_instead_of_bursting() {
-        let mut p = Pacer::new(Duration::from_millis(2));
+        let period = Duration::from_millis(2);
+        let mut p = Pacer::new(period);
+        let grid = p.next_deadline();
         std::thread::sleep(Duration::from_millis(11));
+        let before = Instant::now();
         p.wait();
         assert!(p.skipped() >= 4, "skipped {}", p.skipped());
-        let t = Instant::now();
-        p.wait();
-        // The next wait sleeps (to the next aligned deadline) rather than returning at once.
-        assert!(t.elapsed() > Duration::from_micros(100));
+        // The late wait returned at once and moved the next deadline to the first one on the grid still ahead of it:
+        // the next wait sleeps rather than returning at once in a burst.
+        let next = p.next_deadline();
+        assert!(next > before, "the next deadline is in the past");
+        let k = (next - grid).as_nanos() / period.as_nanos();
+        assert_eq!(grid + period * k as u32, next, "off the grid");
+        assert_eq!(k as u64, p.skipped() + 1);
     }
 
     #[test]

@@ -152,12 +152,6 @@ fn is_forwarded_stand(r: &Value) -> bool {
 }
 
 /// The bridge's own damping command with the default kd 8.
-fn is_bridge_damping(r: &Value) -> bool {
-    r["damping"].as_bool().unwrap()
-        && r["seq"].as_u64().unwrap() == 0
-        && (0..NUM_JOINTS).all(|i| f(&r["kd"][i]) == 8.0)
-}
-
 #[test]
 fn bridge_forwards_control_commands_and_publishes_the_lowstate_it_receives() {
     let d = domain(1);
@@ -229,7 +223,7 @@ fn bridge_forwards_control_commands_and_publishes_the_lowstate_it_receives() {
 }
 
 #[test]
-fn bridge_sends_damping_within_10_ms_when_control_falls_silent() {
+fn bridge_forwards_a_silent_controls_last_command_only_until_its_timeout_then_damps() {
     let d = domain(2);
     let run = start_bridge(test_config(d), Duration::from_secs(20));
     let peer = Peer::start(d, &["--duration", "5.0"]);
@@ -243,30 +237,11 @@ fn bridge_sends_damping_within_10_ms_when_control_falls_silent() {
     let (r, log, _) = run.finish();
     r.expect("bridge ran");
     res.assert_all_commands_valid();
-    let last_seq = res
-        .records
-        .iter()
-        .map(|r| r["seq"].as_u64().unwrap())
-        .max()
-        .unwrap();
-    let first_last = res
-        .records
-        .iter()
-        .find(|r| r["seq"].as_u64().unwrap() == last_seq)
-        .unwrap();
-    // Gaps are measured with the writer-side source timestamps Cyclone delivers with each sample, so a stall of the
-    // Python peer's own scheduling (this VM has 19–111 ms hypervisor stalls) does not count against the bridge.
-    let t_last = first_last["src_t"].as_u64().unwrap();
-    let damp = res
-        .records
-        .iter()
-        .find(|r| r["src_t"].as_u64().unwrap() > t_last && is_bridge_damping(r))
-        .unwrap_or_else(|| panic!("no damping after control fell silent; log {log:?}"));
-    let gap_ms = (damp["src_t"].as_u64().unwrap() - t_last) as f64 / 1e6;
-    assert!(
-        gap_ms <= 10.0,
-        "damping came {gap_ms:.2} ms after control's last command (limit 10 ms)"
-    );
+    // The writer-side source timestamps Cyclone delivers with each sample: a stall of the Python peer's own
+    // scheduling does not count against the bridge.
+    let timeout_ms = test_config(d).safety.command_timeout_ms;
+    let (damp, _) =
+        assert_damping_follows_the_last_command(&res.records, timeout_ms, &format!("{log:?}"));
     // And it stays damped: nothing but damping written after that point (writer-side timestamps again: under load
     // the peer received a command control had written before the damping after it, and that is no fault).
     let after: Vec<_> = res

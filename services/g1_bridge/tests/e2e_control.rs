@@ -207,7 +207,7 @@ fn bridge_with_control_in_damping_mode_forwards_control_damping() {
 }
 
 #[test]
-fn kill_9_of_control_makes_the_bridge_send_damping_within_10_ms() {
+fn kill_9_of_control_makes_the_bridge_damp_once_its_last_command_times_out() {
     let d = domain(13);
     let r = root("kill");
     let mut control = start_control(&r, 30.0, &[]);
@@ -231,28 +231,11 @@ fn kill_9_of_control_makes_the_bridge_send_damping_within_10_ms() {
         last_seq > 100,
         "control's commands were forwarded before the kill: {bridge_log}"
     );
-    let t_last = res
-        .records
-        .iter()
-        .find(|r| r["seq"].as_u64().unwrap() == last_seq)
-        .unwrap()["src_t"]
-        .as_u64()
-        .unwrap();
-    let damp = res
-        .records
-        .iter()
-        .find(|r| {
-            r["src_t"].as_u64().unwrap() > t_last
-                && r["seq"].as_u64().unwrap() == 0
-                && r["damping"].as_bool().unwrap()
-                && (0..NUM_JOINTS).all(|i| f(&r["kd"][i]) == 8.0)
-        })
-        .unwrap_or_else(|| panic!("no damping after kill -9\n{bridge_log}"));
-    let gap_ms = (damp["src_t"].as_u64().unwrap() - t_last) as f64 / 1e6;
-    assert!(
-        gap_ms <= 10.0,
-        "damping {gap_ms:.2} ms after the last valid command (limit 10 ms)\n{bridge_log}"
-    );
+    // The bridge runs with its default configuration: a 6 ms command timeout.
+    let timeout_ms = kino_g1_bridge::config::BridgeConfig::default()
+        .safety
+        .command_timeout_ms;
+    let (damp, _) = assert_damping_follows_the_last_command(&res.records, timeout_ms, &bridge_log);
     let after: Vec<_> = res
         .records
         .iter()

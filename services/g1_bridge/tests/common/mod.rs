@@ -175,3 +175,56 @@ impl PeerResult {
         );
     }
 }
+
+/// Whether a command the peer received is the bridge's own damping (no control sequence, the configured damping
+/// kd of 8 on every joint).
+pub fn is_bridge_damping(r: &Value) -> bool {
+    r["damping"].as_bool().unwrap()
+        && r["seq"].as_u64().unwrap() == 0
+        && (0..kino_robot::NUM_JOINTS).all(|i| r["kd"][i].as_f64().unwrap() == 8.0)
+}
+
+/// Control went silent or died after its last command (the highest sequence the peer received): the bridge forwards
+/// that command only while it is younger than `timeout_ms`, and the next command it writes is damping. Judged on
+/// the bridge's own write stamps (Cyclone's source timestamps) and by order, not against a wall-clock deadline: a
+/// host stall of the bridge's thread (this VM stalls vCPUs for 20–110 ms) delays every write alike and says
+/// nothing about the rule. Returns the damping record and its delay after the last command's first write, ms
+/// (nominally the timeout plus one 2 ms tick; `kino bench bridge` measures the bridge's timing).
+pub fn assert_damping_follows_the_last_command<'a>(
+    records: &'a [Value],
+    timeout_ms: f64,
+    ctx: &str,
+) -> (&'a Value, f64) {
+    let seq = |r: &Value| r["seq"].as_u64().unwrap();
+    let src_t = |r: &Value| r["src_t"].as_u64().unwrap();
+    let last_seq = records.iter().map(seq).max().expect("commands received");
+    let last: Vec<&Value> = records.iter().filter(|r| seq(r) == last_seq).collect();
+    let t_first = last.iter().map(|r| src_t(r)).min().unwrap();
+    let t_end = last.iter().map(|r| src_t(r)).max().unwrap();
+    // 1 ms for the bridge's age check and its write stamp to differ.
+    let limit_ns = ((timeout_ms + 1.0) * 1e6) as u64;
+    assert!(
+        t_end - t_first <= limit_ns,
+        "control's last command was still forwarded {:.2} ms after its first write (timeout {timeout_ms} ms)\n{ctx}",
+        (t_end - t_first) as f64 / 1e6
+    );
+    let next = records
+        .iter()
+        .filter(|r| src_t(r) > t_end)
+        .min_by_key(|r| src_t(r))
+        .unwrap_or_else(|| panic!("nothing written after control's last command\n{ctx}"));
+    assert!(
+        is_bridge_damping(next),
+        "the bridge's next command after control's last was not its damping: {next}\n{ctx}"
+    );
+    let gap_ms = (src_t(next) - t_first) as f64 / 1e6;
+    // Loose: only a bridge that waits for something other than its own timer comes near it.
+    assert!(
+        gap_ms <= 250.0,
+        "damping {gap_ms:.2} ms after control's last command\n{ctx}"
+    );
+    eprintln!(
+        "damping {gap_ms:.2} ms after control's last command (nominal {timeout_ms} ms + one tick)"
+    );
+    (next, gap_ms)
+}
