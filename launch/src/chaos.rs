@@ -84,8 +84,12 @@ pub struct ChaosRun {
     pub kills: Vec<(f64, String)>,
     pub restarts: BTreeMap<String, u32>,
     pub task_complete: bool,
+    /// The executive's success, and the object where the backend's own final pose says (the physics' pose, not
+    /// the object state the executive judged by) within the success radius of the target.
     pub success: bool,
     pub object_error_m: Option<f64>,
+    /// The backend's final object pose from the target, m (its report; absent if it wrote none).
+    pub backend_object_error_m: Option<f64>,
     pub resumes: u32,
     /// The executive fell back to the built-in planner in this run.
     pub fallback_used: bool,
@@ -301,6 +305,14 @@ fn recordings(dir: &Path) -> (usize, u64) {
         })
 }
 
+/// A run's success: the executive's, and the backend's own final object pose within the success radius (where the
+/// backend reported one).
+fn succeeded(r: &DemoReport) -> bool {
+    r.success
+        && r.backend_object_error_m
+            .is_none_or(|e| e <= crate::demo::SUCCESS_RADIUS_M)
+}
+
 fn figures(reports: &[&DemoReport]) -> LoopFigures {
     let mut f = LoopFigures::default();
     let mut p99s = Vec::new();
@@ -383,8 +395,9 @@ pub fn run_chaos(cfg: &ChaosConfig) -> Result<ChaosReport, ChaosError> {
             kills,
             restarts,
             task_complete: r.task_complete,
-            success: r.success,
+            success: succeeded(&r),
             object_error_m: r.object_error_m,
+            backend_object_error_m: r.backend_object_error_m,
             resumes: r.resumes,
             fallback_used: r.planner.fallback_used,
             invalid_commands: r.invalid_commands,
@@ -438,7 +451,7 @@ pub fn run_chaos(cfg: &ChaosConfig) -> Result<ChaosReport, ChaosError> {
         tasks_successful: runs.iter().filter(|r| r.success).count(),
         baseline_tasks_successful: cfg
             .baseline
-            .then(|| baseline.iter().filter(|r| r.success).count()),
+            .then(|| baseline.iter().filter(|r| succeeded(r)).count()),
         invalid_commands: runs.iter().filter_map(|r| r.invalid_commands).sum(),
         resumed_mid_task: runs.iter().filter(|r| r.resumes > 0).count(),
         planner: planner_kind,

@@ -185,13 +185,23 @@ pub fn run_demo_with(
         .map(|(_, s)| control_of(s, status_timeline(&statuses)));
     // The figures a person checks (did it fall, did the object leave the floor) and the video, from the recording.
     let gif = sc.run_dir.join("demo.gif");
+    // Stopped by SIGINT / SIGTERM: the figures still come from the recording, but no video — its rendering takes
+    // minutes, and a demo asked to stop that goes on rendering looks hung (and is killed half-way by whoever
+    // asked).
+    let signalled = kino_rt::signals::stop_flag().load(Ordering::Relaxed);
+    let render = sc.mujoco.as_ref().filter(|_| !signalled);
+    if signalled && sc.mujoco.is_some() {
+        eprintln!(
+            "kino demo: stopped by signal {}: no video rendered",
+            kino_rt::signals::last_signal()
+        );
+    }
     let (figures, video) = match sc.recording_path().filter(|p| p.is_file()) {
         Some(rec) => {
-            if watch_executive && sc.mujoco.is_some() {
+            if watch_executive && render.is_some() {
                 eprintln!("kino demo: rendering the video from the recording …");
             }
-            match crate::video::from_recording(&rec, sc.mujoco.as_ref().map(|m| (m, gif.as_path())))
-            {
+            match crate::video::from_recording(&rec, render.map(|m| (m, gif.as_path()))) {
                 Ok((f, v)) => (Some(f), v),
                 Err(e) => {
                     eprintln!("kino demo: no figures or video from the recording: {e}");

@@ -121,7 +121,17 @@ pub fn from_recording(
         },
     )?;
     let mut replay = Replay::new(plant, CameraConfig::default())?;
-    let n = replay.write_gif(out, frames.iter().map(|(s, o)| (s, o.as_ref())), FPS, SPEED)?;
+    // A SIGINT / SIGTERM while rendering ends the video where it is (the frames so far are a valid GIF).
+    let stop = kino_rt::signals::stop_flag();
+    let n = replay.write_gif(
+        out,
+        frames
+            .iter()
+            .take_while(|_| !stop.load(std::sync::atomic::Ordering::Relaxed))
+            .map(|(s, o)| (s, o.as_ref())),
+        FPS,
+        SPEED,
+    )?;
     let report = VideoReport {
         path: out.display().to_string(),
         frames: n,

@@ -327,3 +327,39 @@ fn with_perception_in_the_loop_the_g1_finds_the_box_by_its_tags_and_carries_it_t
     assert_eq!(v["control"]["loop_allocations"], 0, "{v:#}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_physics_demo_stopped_by_sigterm_mid_task_exits_at_once_with_its_summary_and_renders_no_video()
+{
+    // A person (or systemd, or `kino eval` ending) stops the demo mid-task: it stops its processes, prints the
+    // summary of what happened so far, with the figures from the recording, and skips the video (minutes of
+    // rendering after being asked to stop looked hung).
+    let dir = scratch("sigterm");
+    let child = Command::new(bin("kino"))
+        .args(["demo", "--json", "--timeout-s", "90", "--run-dir", &dir])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("running kino demo");
+    // The robot has stood up and walks toward the box by then (lockstep physics runs the whole task in ~10 s of
+    // wall time here).
+    std::thread::sleep(std::time::Duration::from_secs(4));
+    kino_launch::child::signal(child.id(), kino_launch::child::Signal::SIGTERM).expect("SIGTERM");
+    let t = std::time::Instant::now();
+    let out = child.wait_with_output().expect("kino demo exits");
+    let took = t.elapsed().as_secs_f64();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{}: {stderr}", out.status);
+    // The supervisor gives each process 3 s (the recorder 20 s) to stop; rendering would take minutes.
+    assert!(
+        took < 40.0,
+        "kino demo took {took:.1} s to exit after SIGTERM: {stderr}"
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).expect("the summary, as JSON");
+    assert_eq!(v["task_complete"], false, "{v:#}");
+    assert!(v["video"].is_null(), "{v:#}");
+    assert!(stderr.contains("no video rendered"), "{stderr}");
+    assert_eq!(v["fell"], false, "figures from the recording: {v:#}");
+    assert!(!v["keyframes"].as_array().unwrap().is_empty(), "{v:#}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
