@@ -47,18 +47,7 @@ pub enum DemoError {
 
 /// The name of a mode reason as the timeline shows it.
 pub fn reason_name(r: u32) -> &'static str {
-    use ipc_schemas::mode_reason as m;
-    match r {
-        m::STARTUP => "startup",
-        m::STATE_STALE => "state_stale",
-        m::NON_FINITE => "non_finite",
-        m::OPERATOR => "operator",
-        m::STAND_UP_DONE => "stand_up_done",
-        m::GOAL_RECEIVED => "goal_received",
-        m::POLICY_FAULT => "policy_fault",
-        m::STATE_RECOVERED => "state_recovered",
-        _ => "other",
-    }
+    ipc_schemas::ModeReason::try_from(r).map_or("other", |r| r.name())
 }
 
 /// One entry per change of (goal, mode, reason), so that a test can see which goal was held, for how long, and

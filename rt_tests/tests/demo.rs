@@ -341,9 +341,15 @@ fn a_physics_demo_stopped_by_sigterm_mid_task_exits_at_once_with_its_summary_and
         .stderr(std::process::Stdio::piped())
         .spawn()
         .expect("running kino demo");
-    // The robot has stood up and walks toward the box by then (lockstep physics runs the whole task in ~10 s of
-    // wall time here).
-    std::thread::sleep(std::time::Duration::from_secs(4));
+    // Once the first goal is out (the robot has stood up and walks toward the box; lockstep physics runs the whole
+    // task in ~10 s of wall time here), 1 s on.
+    let log = std::path::Path::new(&dir).join("logs/executive.log");
+    let t0 = std::time::Instant::now();
+    while !std::fs::read_to_string(&log).is_ok_and(|l| l.contains(" goal(s)")) {
+        assert!(t0.elapsed().as_secs() < 120, "no goal planned in 120 s");
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    std::thread::sleep(std::time::Duration::from_secs(1));
     kino_launch::child::signal(child.id(), kino_launch::child::Signal::SIGTERM).expect("SIGTERM");
     let t = std::time::Instant::now();
     let out = child.wait_with_output().expect("kino demo exits");

@@ -232,6 +232,22 @@ impl ControlCore {
         self.reason = reason;
     }
 
+    /// Stays in damping for a new reason, and says so (an event from damping to damping).
+    fn stay_damped_for(&mut self, reason: u32) {
+        let ev = ModeEvent {
+            tick: self.tick,
+            from: self.mode,
+            to: self.mode,
+            reason,
+        };
+        if let Some(p) = self.events.as_mut() {
+            if p.push(ev).is_err() {
+                self.events_dropped += 1;
+            }
+        }
+        self.reason = reason;
+    }
+
     fn start_standup(&mut self, q_meas: &[f32; NUM_JOINTS], reason: u32) {
         self.standup_from = *q_meas;
         self.standup_t0 = self.tick;
@@ -335,23 +351,30 @@ impl ControlCore {
                 mode_reason::STARTUP | mode_reason::STATE_STALE | mode_reason::STATE_RECOVERED
             )
         {
-            match resume {
-                Some((prev @ (ControlMode::HoldPose | ControlMode::Policy), t0))
-                    if self.tick - t0 <= self.cfg.resume_window_ticks =>
-                {
-                    self.hold_target = state.q;
-                    self.prev_q = state.q;
-                    self.set_mode(prev, mode_reason::STATE_RECOVERED);
+            if self.tilted_past_fall_limit(state) {
+                // A robot lying on the floor (at start-up, or after a fall while the state was stale): the
+                // stand-up's interpolation and the policy would only thrash its limbs against the floor.
+                self.latched = true;
+                self.stay_damped_for(mode_reason::FALLEN);
+            } else {
+                match resume {
+                    Some((prev @ (ControlMode::HoldPose | ControlMode::Policy), t0))
+                        if self.tick - t0 <= self.cfg.resume_window_ticks =>
+                    {
+                        self.hold_target = state.q;
+                        self.prev_q = state.q;
+                        self.set_mode(prev, mode_reason::STATE_RECOVERED);
+                    }
+                    Some((ControlMode::StandUp, t0))
+                        if self.tick - t0 <= self.cfg.resume_window_ticks =>
+                    {
+                        // Continue the same interpolation, shifted by the stall (the plant was damped meanwhile).
+                        self.standup_t0 += self.tick - t0;
+                        self.prev_q = state.q;
+                        self.set_mode(ControlMode::StandUp, mode_reason::STATE_RECOVERED);
+                    }
+                    _ => self.start_standup(&state.q, mode_reason::STATE_RECOVERED),
                 }
-                Some((ControlMode::StandUp, t0))
-                    if self.tick - t0 <= self.cfg.resume_window_ticks =>
-                {
-                    // Continue the same interpolation, shifted by the stall (the plant was damped meanwhile).
-                    self.standup_t0 += self.tick - t0;
-                    self.prev_q = state.q;
-                    self.set_mode(ControlMode::StandUp, mode_reason::STATE_RECOVERED);
-                }
-                _ => self.start_standup(&state.q, mode_reason::STATE_RECOVERED),
             }
         }
 
@@ -459,9 +482,7 @@ impl ControlCore {
             self.tilted_ticks = 0;
             return;
         }
-        let g = s.projected_gravity;
-        let n = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
-        if n > 0.5 && -g[2] < self.cfg.fall_cos_tilt * n {
+        if self.tilted_past_fall_limit(s) {
             self.tilted_ticks += 1;
         } else {
             self.tilted_ticks = 0;
@@ -471,6 +492,12 @@ impl ControlCore {
             self.latched = true;
             self.set_mode(ControlMode::Damping, mode_reason::FALLEN);
         }
+    }
+
+    fn tilted_past_fall_limit(&self, s: &RobotState) -> bool {
+        let g = s.projected_gravity;
+        let n = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+        n > 0.5 && -g[2] < self.cfg.fall_cos_tilt * n
     }
 
     fn update_stationary(&mut self, s: &RobotState) {
@@ -630,11 +657,54 @@ mod tests {
         let q0 = [0.0f32; NUM_JOINTS];
         for k in 1..=400u64 {
             let mut s = state(k, 2 * k * MS, q0);
-            // The stand-up (ticks 1..100) runs tilted; after it, a zero vector.
-            s.projected_gravity = if k <= 100 { tilted(80.0) } else { [0.0; 3] };
+            // The stand-up (ticks 2..101) runs tilted; after it, a vector too short to be gravity (a zero one, or
+            // this, pointing sideways, which the tilt test alone would call a fall).
+            s.projected_gravity = match k {
+                1 => [0.0, 0.0, -1.0],
+                2..=101 => tilted(80.0),
+                _ => [0.1, 0.0, 0.0],
+            };
             c.tick(2 * k * MS, Some(&s), None, None, None);
         }
         assert_eq!(c.mode(), ControlMode::HoldPose);
+    }
+
+    #[test]
+    fn a_robot_lying_on_the_floor_is_not_stood_up_at_start_up_nor_after_a_stale_state() {
+        let lying = |k: u64| {
+            let mut s = state(k, 2 * k * MS, [0.0; NUM_JOINTS]);
+            s.projected_gravity = tilted(85.0);
+            s
+        };
+        // Start-up: damping, for that reason, latched.
+        let mut c = core();
+        for k in 1..=300u64 {
+            c.tick(2 * k * MS, Some(&lying(k)), None, None, None);
+        }
+        assert_eq!(c.mode(), ControlMode::Damping);
+        assert_eq!(c.mode_reason(), mode_reason::FALLEN);
+        // Holding, then the state goes stale while the robot falls: fresh again, it is lying, so no resume.
+        let mut c = core();
+        for k in 1..=200u64 {
+            c.tick(
+                2 * k * MS,
+                Some(&state(k, 2 * k * MS, [0.0; NUM_JOINTS])),
+                None,
+                None,
+                None,
+            );
+        }
+        assert_eq!(c.mode(), ControlMode::HoldPose);
+        let old = state(200, 400 * MS, [0.0; NUM_JOINTS]);
+        for k in 201..=220u64 {
+            c.tick(2 * k * MS + 50 * MS, Some(&old), None, None, None);
+        }
+        assert_eq!(c.mode_reason(), mode_reason::STATE_STALE);
+        let mut s = lying(221);
+        s.header.stamp_ns = 2 * 221 * MS + 50 * MS;
+        c.tick(s.header.stamp_ns, Some(&s), None, None, None);
+        assert_eq!(c.mode(), ControlMode::Damping);
+        assert_eq!(c.mode_reason(), mode_reason::FALLEN);
     }
 
     #[test]

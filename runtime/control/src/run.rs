@@ -277,8 +277,13 @@ pub fn run_loop(
         if opts.lockstep {
             let new_state = wait_for_new_state(io, last_state_seq, LOCKSTEP_STATE_WAIT_NS, stop);
             t_wake = now_ns();
+            // Only a backend that says it is in lockstep waits for the command; any other is judged by the clock.
             if new_state {
-                t_judge = io.state.latest().map(|s| s.header.stamp_ns.min(t_wake));
+                t_judge = io
+                    .state
+                    .latest()
+                    .filter(|s| s.flags & ipc_schemas::state_flags::LOCKSTEP != 0)
+                    .map(|s| s.header.stamp_ns.min(t_wake));
             }
             stats.wake.record_ns(0);
         } else {

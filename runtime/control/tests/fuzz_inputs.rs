@@ -57,7 +57,7 @@ proptest! {
         key in prop::sample::select(vec![
             "rate_hz", "standup_seconds", "state_stale_ms", "resume_window_ms", "hold_speed_rad_s",
             "max_target_rate_rad_s", "max_kp", "max_kd", "status_rate_hz", "stationary_joint_speed",
-            "stationary_base_speed", "stationary_seconds", "damping_kd",
+            "stationary_base_speed", "stationary_seconds", "damping_kd", "fall_tilt_deg", "fall_seconds",
         ]),
         value in prop_oneof![any::<f64>(), Just(f64::NAN), Just(f64::INFINITY), Just(-0.0), -1e3..1e4f64],
     ) {

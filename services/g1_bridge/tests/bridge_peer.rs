@@ -151,7 +151,6 @@ fn is_forwarded_stand(r: &Value) -> bool {
         })
 }
 
-/// The bridge's own damping command with the default kd 8.
 #[test]
 fn bridge_forwards_control_commands_and_publishes_the_lowstate_it_receives() {
     let d = domain(1);
