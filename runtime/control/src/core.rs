@@ -217,6 +217,13 @@ impl ControlCore {
         if to == self.mode {
             return;
         }
+        self.report(to, reason);
+        self.mode = to;
+        self.reason = reason;
+    }
+
+    /// Hands a mode event to the non-real-time side (counted when its ring is full).
+    fn report(&mut self, to: ControlMode, reason: u32) {
         let ev = ModeEvent {
             tick: self.tick,
             from: self.mode,
@@ -228,23 +235,11 @@ impl ControlCore {
                 self.events_dropped += 1;
             }
         }
-        self.mode = to;
-        self.reason = reason;
     }
 
     /// Stays in damping for a new reason, and says so (an event from damping to damping).
     fn stay_damped_for(&mut self, reason: u32) {
-        let ev = ModeEvent {
-            tick: self.tick,
-            from: self.mode,
-            to: self.mode,
-            reason,
-        };
-        if let Some(p) = self.events.as_mut() {
-            if p.push(ev).is_err() {
-                self.events_dropped += 1;
-            }
-        }
+        self.report(self.mode, reason);
         self.reason = reason;
     }
 

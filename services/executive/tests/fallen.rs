@@ -5,10 +5,10 @@ mod common;
 
 use common::*;
 use ipc_schemas::{mode_reason, ControlMode};
-use kino_executive::ExecutiveConfig;
+use kino_executive::{Executive, ExecutiveConfig};
 
-#[test]
-fn control_damping_a_fallen_robot_fails_the_goal_and_ends_the_task_with_no_further_goal() {
+/// An executive whose first goal, a walk to the box, is out.
+fn walking() -> (Executive<FakeRealizer>, World) {
     let (mut ex, _) = scripted_executive(
         ExecutiveConfig::default(),
         "walk_to_box",
@@ -19,6 +19,12 @@ fn control_damping_a_fallen_robot_fails_the_goal_and_ends_the_task_with_no_furth
     let mut w = World::new();
     let first = w.run_until(&mut ex, 0.5, |_| {});
     assert_eq!(first.len(), 1, "{:?}", ex.take_log());
+    (ex, w)
+}
+
+#[test]
+fn control_damping_a_fallen_robot_fails_the_goal_and_ends_the_task_with_no_further_goal() {
+    let (mut ex, mut w) = walking();
     // Walking, the robot falls; control damps it.
     w.status.stationary = 0;
     w.run_until(&mut ex, 1.0, |_| {});
@@ -48,15 +54,7 @@ fn control_damping_a_fallen_robot_fails_the_goal_and_ends_the_task_with_no_furth
 #[test]
 fn damping_for_another_reason_does_not_end_the_task() {
     // A stale state or an operator's damping is waited out (the goal times out as before); only a fall ends it.
-    let (mut ex, _) = scripted_executive(
-        ExecutiveConfig::default(),
-        "walk_to_box",
-        false,
-        1,
-        [4.0, 0.0, 0.2, 0.0],
-    );
-    let mut w = World::new();
-    assert_eq!(w.run_until(&mut ex, 0.5, |_| {}).len(), 1);
+    let (mut ex, mut w) = walking();
     w.status.mode = ControlMode::Damping as u32;
     w.status.mode_reason = mode_reason::STATE_STALE;
     w.run_until(&mut ex, 3.0, |_| {});
