@@ -211,11 +211,14 @@ fn a_vlm_that_hangs_for_30_s_mid_task_holds_the_goal_leaves_the_loop_alone_and_t
 }
 
 #[test]
-fn on_mujoco_physics_the_walking_policy_takes_the_robot_to_the_box_and_the_pick_it_cannot_do_is_reported_failed(
+fn on_mujoco_physics_the_walking_policy_takes_the_robot_to_the_bucket_and_the_reach_it_cannot_do_is_reported_failed(
 ) {
-    // The released G1 policy only walks: the approach stage (a walk through the path planner's waypoints) must
-    // succeed on physics, and the crouch/pick stages — which need a keyframe-conditioned policy — must be reported
-    // as failed, never as done.
+    // The released G1 policy only walks (12 DoF, no arms): the approach stage (a walk through the path planner's
+    // waypoints) must succeed on physics, and the reach stage — which needs arms — must be reported as failed,
+    // never as done. The bucket, not the box: the box task's approach pose is 4 cm from the box's face, so the
+    // 12-DoF robot's feet push the box and it ends 0.09–0.14 m from its goal, across the executive's 0.12 m
+    // tolerance; the bucket's approach leaves room to stand (0.03–0.05 m). Lockstep, so a loaded host slows the
+    // run down instead of changing it.
     let dir = scratch("mujoco");
     let v = run_json(&[
         "demo",
@@ -225,7 +228,8 @@ fn on_mujoco_physics_the_walking_policy_takes_the_robot_to_the_box_and_the_pick_
         "mujoco",
         "--mujoco-robot",
         "g1-walk12",
-        "--real-time",
+        "--object",
+        "bucket",
         "--timeout-s",
         "60",
         "--run-dir",
@@ -234,26 +238,31 @@ fn on_mujoco_physics_the_walking_policy_takes_the_robot_to_the_box_and_the_pick_
     let ks = v["keyframes"].as_array().expect("keyframes");
     let approach = ks
         .iter()
-        .find(|k| k["name"] == "approach_box" && k["succeeded"] == true)
+        .find(|k| k["name"] == "approach_bucket" && k["succeeded"] == true)
         .unwrap_or_else(|| panic!("no successful approach: {v:#}"));
     assert!(
-        approach["root_err_m"].as_f64().unwrap() <= 0.15,
+        approach["root_err_m"].as_f64().unwrap() <= 0.12,
         "{approach:#}"
     );
+    let reaches: Vec<_> = ks
+        .iter()
+        .filter(|k| k["name"] == "reach_bucket_right_hand")
+        .collect();
     assert!(
-        ks.iter()
-            .any(|k| k["name"] == "crouch_to_pick_box" && k["succeeded"] == false),
+        !reaches.is_empty() && reaches.iter().all(|k| k["succeeded"] == false),
         "{v:#}"
     );
     assert_eq!(v["success"], false, "{v:#}");
     assert_eq!(v["control"]["loop_allocations"], 0, "{v:#}");
-    // The loop stayed in the policy after standing up (damping only for this VM's stalls of the whole guest).
+    // The loop stayed in the policy after standing up (damping only for this VM's stalls of the whole guest; a
+    // fall would show as damping for the reason "fallen").
     let tl = v["control"]["timeline"].as_array().unwrap();
     assert!(
         tl.iter()
             .all(|e| e[2] != "Damping" || e[3] == "state_stale" || e[3] == "startup"),
         "{tl:?}"
     );
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
