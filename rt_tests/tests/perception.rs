@@ -42,6 +42,10 @@ fn the_perception_process_publishes_the_boxs_pose_from_the_head_camera_drops_it_
             "640x480",
             "--head-camera",
             "--perceived-object",
+            // Robot time no faster than the wall clock, as in the perception scenario: an unpaced lockstep run
+            // keeps both vCPUs busy, and the nice-19 recorder beside it then recorded 0.3 s of a 7 s run (one
+            // head image) on a loaded host, so the replay below had nothing to find the box in.
+            "--paced",
         ],
         &[
             "--policy".into(),
